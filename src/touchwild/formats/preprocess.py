@@ -1,0 +1,116 @@
+"""Preprocessing shared by the dataset stage, training and a policy's live observations.
+
+One set of functions, so what a policy sees when it acts equals what it was trained on:
+image crop/resize/JPEG, pad stacking, tactile calibration (absolute scale), fixed colormap.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from touchwild.formats.tactile_csv import PAD_COLS, PAD_ROWS
+
+IMAGE_SIZE = 224
+JPEG_QUALITY = 90
+
+
+@dataclass(frozen=True)
+class ImagePrep:
+    """Square center crop (a share of the shorter side), then resize."""
+
+    size_px: int = IMAGE_SIZE
+    crop_fraction: float = 1.0
+
+
+def prepare_image(image_bgr: np.ndarray, prep: ImagePrep = ImagePrep()) -> np.ndarray:
+    """(H, W, 3) uint8 BGR camera frame -> (S, S, 3) uint8 RGB model input."""
+    height, width = image_bgr.shape[:2]
+    side = int(round(min(height, width) * prep.crop_fraction))
+    top, left = (height - side) // 2, (width - side) // 2
+    square = image_bgr[top : top + side, left : left + side]  # (side, side, 3)
+    interpolation = cv2.INTER_AREA if side > prep.size_px else cv2.INTER_LINEAR
+    resized = cv2.resize(square, (prep.size_px, prep.size_px), interpolation=interpolation)
+    return cv2.cvtColor(resized, cv2.COLOR_BGR2RGB)
+
+
+def encode_jpeg(image_rgb: np.ndarray, quality: int = JPEG_QUALITY) -> bytes:
+    ok, data = cv2.imencode(".jpg", cv2.cvtColor(image_rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])
+    if not ok:
+        raise ValueError("JPEG encoding failed")
+    return data.tobytes()
+
+
+def decode_jpeg(data: bytes) -> np.ndarray:
+    """JPEG bytes -> (H, W, 3) uint8 RGB."""
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    if image is None:
+        raise ValueError("not a decodable JPEG")
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+
+@dataclass(frozen=True)
+class PadCalibration:
+    """Counts -> [0, 1] at an absolute scale: one baseline per taxel, one scale per sensor.
+
+    value = clip((raw - baseline - deadband_counts) / scale_counts, 0, 1). The scale is fixed for
+    the sensor (never the frame's own maximum), so a light touch stays light; 1.0 is saturation.
+    """
+
+    sensor_id: str
+    baseline: np.ndarray  # (12, 32) float32 counts with no contact
+    scale_counts: float
+    deadband_counts: float
+
+    def apply(self, raw: np.ndarray) -> np.ndarray:
+        """(..., 12, 32) ADC counts -> (..., 12, 32) float32 in [0, 1]."""
+        above = raw.astype(np.float32) - self.baseline - self.deadband_counts
+        return np.clip(above / self.scale_counts, 0.0, 1.0)
+
+    def to_dict(self) -> dict:
+        return {
+            "sensor_id": self.sensor_id,
+            "baseline": np.round(self.baseline, 3).tolist(),
+            "scale_counts": self.scale_counts,
+            "deadband_counts": self.deadband_counts,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "PadCalibration":
+        baseline = np.asarray(data["baseline"], np.float32).reshape(PAD_ROWS, PAD_COLS)
+        return cls(data["sensor_id"], baseline, float(data["scale_counts"]), float(data["deadband_counts"]))
+
+
+def fit_baseline(raw: np.ndarray, quiet_share: float = 0.2) -> np.ndarray:
+    """Per-taxel baseline from the quietest frames: (N, 12, 32) counts -> (12, 32) float32.
+
+    The frames whose total count is in the lowest `quiet_share` are taken as contact-free (a
+    demo opens with the QR lead-in, fingers open); their per-taxel median is the baseline.
+    """
+    if len(raw) == 0:
+        raise ValueError("no frames to fit a baseline from")
+    totals = raw.reshape(len(raw), -1).sum(axis=1)  # (N,)
+    quiet = raw[totals <= np.quantile(totals, quiet_share)]  # (M, 12, 32)
+    return np.median(quiet, axis=0).astype(np.float32)
+
+
+def stack_pads(left: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """(..., 12, 32) left and right -> (..., 24, 32): left in rows 0-11, right in rows 12-23."""
+    return np.concatenate([left, right], axis=-2)
+
+
+def _viridis_lut() -> np.ndarray:
+    bgr = cv2.applyColorMap(np.arange(256, dtype=np.uint8).reshape(256, 1), cv2.COLORMAP_VIRIDIS)  # (256, 1, 3)
+    return (bgr[:, 0, ::-1].astype(np.float32) / 255.0)  # (256, 3) RGB in [0, 1]
+
+
+COLORMAP_LUT = _viridis_lut()
+
+
+def colormap(tactile: np.ndarray) -> np.ndarray:
+    """(..., H, W) values in [0, 1] -> (..., 3, H, W) float32 RGB through the fixed viridis table."""
+    index = np.clip(np.rint(tactile * 255.0), 0, 255).astype(np.intp)
+    rgb = COLORMAP_LUT[index]  # (..., H, W, 3)
+    return np.moveaxis(rgb, -1, -3)

@@ -1,0 +1,26 @@
+"""The QR clock's payload: the host clock when the code was drawn.
+
+Ours is Unix epoch nanoseconds in decimal. The official recorder's ISO-8601 UTC string
+(`%Y-%m-%dT%H:%M:%S.%fZ`) is read too.
+"""
+
+from __future__ import annotations
+
+from datetime import datetime, timezone
+
+
+def encode_payload(host_time_ns: int) -> str:
+    return str(int(host_time_ns))
+
+
+def decode_payload(text: str) -> int | None:
+    """Host time in Unix epoch ns, or None when the text is neither format."""
+    text = text.strip()
+    if text.isdigit() and 15 <= len(text) <= 20:
+        return int(text)
+    try:
+        moment = datetime.strptime(text, "%Y-%m-%dT%H:%M:%S.%fZ").replace(tzinfo=timezone.utc)
+    except ValueError:
+        return None
+    whole = int(moment.replace(microsecond=0).timestamp())
+    return whole * 1_000_000_000 + moment.microsecond * 1000

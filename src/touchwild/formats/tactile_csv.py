@@ -1,0 +1,147 @@
+"""The raw tactile CSV: one row per pad frame, `host_time_ns,device_time_us,seq,v000..v383`.
+
+Reading is tolerant and counted: a torn last line (a power cut mid-write), garbage rows, values
+out of ADC range, duplicated and out-of-order rows are removed and reported in a
+:class:`TactileReadReport`, never silently dropped. A file that cannot be read at all (missing,
+wrong header) raises :class:`TactileFormatError` naming the file and the fix.
+"""
+
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.csv as pacsv
+
+from touchwild.formats.atomic import atomic_write_text
+
+PAD_ROWS, PAD_COLS = 12, 32
+TAXELS = PAD_ROWS * PAD_COLS
+ADC_MAX = 1023
+VALUE_COLUMNS = [f"v{i:03d}" for i in range(TAXELS)]
+TACTILE_HEADER = ["host_time_ns", "device_time_us", "seq", *VALUE_COLUMNS]
+
+
+class TactileFormatError(ValueError):
+    """A tactile CSV that cannot be used at all."""
+
+
+@dataclass
+class TactileReadReport:
+    """What reading removed, with counts; `rows_kept + sum of the rest` = data lines in the file."""
+
+    path: str
+    rows_in_file: int = 0
+    rows_kept: int = 0
+    torn_last_line: bool = False
+    garbage_rows: int = 0
+    out_of_range_rows: int = 0
+    duplicate_rows: int = 0
+    out_of_order_rows: int = 0
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def rows_removed(self) -> int:
+        return self.rows_in_file - self.rows_kept
+
+
+@dataclass
+class TactileLog:
+    """One pad's frames in arrival order."""
+
+    host_time_ns: np.ndarray  # (N,) int64
+    device_time_us: np.ndarray  # (N,) int64
+    seq: np.ndarray  # (N,) int64
+    values: np.ndarray  # (N, 12, 32) uint16 ADC counts
+    report: TactileReadReport
+
+    def __len__(self) -> int:
+        return len(self.host_time_ns)
+
+
+def format_tactile_row(host_time_ns: int, device_time_us: int, seq: int, values: np.ndarray) -> str:
+    """One CSV line (with newline) for one pad frame; `values` is (12, 32) integer counts."""
+    flat = np.asarray(values).reshape(TAXELS)  # (384,)
+    return f"{int(host_time_ns)},{int(device_time_us)},{int(seq)}," + ",".join(map(str, flat.tolist())) + "\n"
+
+
+def write_tactile_csv(path: Path, host_time_ns, device_time_us, seq, values: np.ndarray) -> None:
+    """Write a whole pad log atomically; `values` is (N, 12, 32)."""
+    lines = [",".join(TACTILE_HEADER) + "\n"]
+    lines += [format_tactile_row(h, d, s, v) for h, d, s, v in zip(host_time_ns, device_time_us, seq, values)]
+    atomic_write_text(Path(path), "".join(lines))
+
+
+def read_tactile_csv(path: Path) -> TactileLog:
+    """Read a pad log, removing and counting bad rows (see the module docstring)."""
+    path = Path(path)
+    if not path.is_file():
+        raise TactileFormatError(f"{path}: tactile CSV missing; record both pads (tactile_left.csv, tactile_right.csv)")
+    text = path.read_bytes().decode("utf-8", errors="replace")
+    report = TactileReadReport(path=str(path))
+    header, _, body = text.partition("\n")
+    if header.strip().split(",") != TACTILE_HEADER:
+        raise TactileFormatError(
+            f"{path}: header is not `host_time_ns,device_time_us,seq,v000..v383`; "
+            "re-export the pad log with `touchwild capture record` or fix the first line"
+        )
+    lines = body.split("\n")
+    if lines and lines[-1] == "":
+        lines.pop()
+    elif lines:
+        report.torn_last_line = True  # the file does not end with a newline: last write was cut
+        report.notes.append("last line has no newline (interrupted write); dropped")
+    report.rows_in_file = len(lines)
+    good = [line for line in lines[: len(lines) - report.torn_last_line] if _looks_complete(line)]
+    report.garbage_rows = len(lines) - report.torn_last_line - len(good)
+    table = _parse(good, path)
+    host, dev, seq, vals = _columns(table)
+    keep = (vals >= 0).all(axis=1) & (vals <= ADC_MAX).all(axis=1)
+    report.out_of_range_rows = int((~keep).sum())
+    host, dev, seq, vals = host[keep], dev[keep], seq[keep], vals[keep]
+    host, dev, seq, vals = _drop_duplicates_and_disorder(host, dev, seq, vals, report)
+    report.rows_kept = len(host)
+    return TactileLog(host, dev, seq, vals.astype(np.uint16).reshape(-1, PAD_ROWS, PAD_COLS), report)
+
+
+def _looks_complete(line: str) -> bool:
+    fields = line.split(",")
+    return len(fields) == len(TACTILE_HEADER) and all(f.strip().lstrip("-").isdigit() for f in fields)
+
+
+def _parse(lines: list[str], path: Path) -> pa.Table:
+    if not lines:
+        return pa.table({name: pa.array([], pa.int64()) for name in TACTILE_HEADER})
+    data = ("\n".join(lines) + "\n").encode()
+    convert = pacsv.ConvertOptions(column_types={name: pa.int64() for name in TACTILE_HEADER})
+    read = pacsv.ReadOptions(column_names=TACTILE_HEADER)
+    try:
+        return pacsv.read_csv(io.BytesIO(data), read_options=read, convert_options=convert)
+    except pa.ArrowInvalid as error:  # pre-filtered, so only overflowing integers get here
+        raise TactileFormatError(f"{path}: unreadable rows ({error}); check the recorder output") from error
+
+
+def _columns(table: pa.Table):
+    host = table.column("host_time_ns").to_numpy()  # (N,)
+    dev = table.column("device_time_us").to_numpy()
+    seq = table.column("seq").to_numpy()
+    vals = np.stack([table.column(c).to_numpy() for c in VALUE_COLUMNS], axis=1) if len(table) else np.zeros((0, TAXELS), np.int64)  # (N, 384)
+    return host, dev, seq, vals
+
+
+def _drop_duplicates_and_disorder(host, dev, seq, vals, report: TactileReadReport):
+    """Remove exact repeats of (device_time_us, seq) and rows whose arrival time goes backwards."""
+    keys = dev * (1 << 20) + seq
+    _, first = np.unique(keys, return_index=True)
+    unique = np.zeros(len(host), bool)
+    unique[first] = True
+    report.duplicate_rows = int((~unique).sum())
+    host, dev, seq, vals = host[unique], dev[unique], seq[unique], vals[unique]
+    in_order = np.ones(len(host), bool)
+    if len(host):
+        in_order[1:] = host[1:] >= np.maximum.accumulate(host)[:-1]
+    report.out_of_order_rows = int((~in_order).sum())
+    return host[in_order], dev[in_order], seq[in_order], vals[in_order]
