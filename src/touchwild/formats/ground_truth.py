@@ -7,8 +7,9 @@ Unix epoch ns, int64):
   frames.parquet    one row per video frame: demo_id, frame_index, camera_time_s (container
                     time), host_time_ns (mid-exposure), exposure_start_ns, exposure_end_ns,
                     qr_in_view (the whole code is inside the frame), qr_payload / qr_weight (the
-                    code lit longest during the exposure and its share of it; "" and 0 when
-                    none), qr_second_payload / qr_second_weight (the other code of a blend)
+                    code lit longest during the exposure and its share of it, whenever any part
+                    of the code is in the frame; "" and 0 when none), qr_second_payload /
+                    qr_second_weight (the other code of a blend; "" and 0 when none)
   codes.parquet     one row per QR code drawn: code_index, payload, drawn_ns (= the time it
                     encodes), lit_ns (first lit on the screen), unlit_ns (replaced)
   pad_<side>.parquet  one row per pad sample, dropped ones included: csv_row (data row index in

@@ -1,0 +1,216 @@
+"""Record a simulated session in the raw format, with `ground_truth/` beside it.
+
+The recorder owns time. It lays out the session (pre-roll, demos, gaps), draws the clocks,
+then walks each demo's events in true-time order: a video frame (mid-exposure) or a pad sample.
+Frames are rendered, given the QR lead-in and streamed to the MP4; pad samples get ADC noise
+and are streamed to the CSVs (dropped ones are not written). Pads stream between demos too,
+reading the nearest demo's resting state. The whole folder appears at once (atomic rename).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from contextlib import ExitStack
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+
+from touchwild.formats import ground_truth as gt
+from touchwild.formats.atomic import atomic_dir
+from touchwild.formats.qr_payload import encode_payload
+from touchwild.formats.session import PAD_FILES, TRAJECTORY_FILE, SessionMeta, write_session_meta
+from touchwild.formats.tactile_csv import ADC_MAX, TACTILE_HEADER, format_tactile_row
+from touchwild.formats.trajectory import write_trajectory
+from touchwild.formats.video import VideoWriter
+from touchwild.sim.clocks import NS_PER_S, ClockConfig, PadSchedule, QrSchedule, SessionClocks, draw_clocks, pad_schedule
+from touchwild.sim.qr_screen import LeadInConfig, QrScreen
+from touchwild.sim.source import DemoSource, DemoSpec, SourceFactory
+
+EPOCH_NS = 1_767_225_600 * NS_PER_S  # 2026-01-01T00:00:00Z; sessions start within a year after
+SIDES = ("left", "right")
+SLAM_TRACKING, SLAM_LOST = 2, 1
+
+
+@dataclass(frozen=True)
+class RecorderConfig:
+    clocks: ClockConfig = ClockConfig()
+    lead_in: LeadInConfig = LeadInConfig()
+    preroll_s: float = 1.0  # pads stream before the first video
+    gap_s_range: tuple[float, float] = (2.0, 4.0)  # between videos
+    postroll_s: float = 1.0
+    adc_noise_counts: float = 1.5  # std of pad read noise
+    no_qr_demos: tuple[int, ...] = field(default=())  # demo indices recorded without a lead-in
+
+
+@dataclass(frozen=True)
+class _DemoPlan:
+    demo_id: str
+    spec: DemoSpec
+    frame_ns: np.ndarray  # (F,) int64 mid-exposure host times
+
+    @property
+    def start_ns(self) -> int:
+        return int(self.frame_ns[0])
+
+    @property
+    def end_ns(self) -> int:
+        return int(self.frame_ns[-1])
+
+
+class _PadWriter:
+    """Streams one pad's received samples to its CSV; keeps the truth rows."""
+
+    def __init__(self, path: Path, schedule: PadSchedule, noise_counts: float, rng: np.random.Generator):
+        self.schedule, self.noise, self.rng = schedule, noise_counts, rng
+        self.file = path.open("w", newline="")
+        self.file.write(",".join(TACTILE_HEADER) + "\n")
+        self.next = 0  # next sample index
+        self.csv_row = np.full(len(schedule.sample_ns), -1, np.int64)
+        self.true_counts = np.zeros((len(schedule.sample_ns), 12, 32), np.uint16)
+        self.rows = 0
+
+    def sample(self, counts: np.ndarray) -> None:
+        """Sample `next` reads (12, 32) noise-free `counts`."""
+        i, s = self.next, self.schedule
+        self.true_counts[i] = counts
+        if not s.dropped[i]:
+            noisy = np.clip(np.rint(counts + self.rng.normal(0.0, self.noise, counts.shape)), 0, ADC_MAX).astype(np.int64)
+            self.file.write(format_tactile_row(s.arrival_ns[i], s.device_time_us[i], s.seq[i], noisy))
+            self.csv_row[i] = self.rows
+            self.rows += 1
+        self.next += 1
+
+    def truth(self) -> dict:
+        s = self.schedule
+        return {"csv_row": self.csv_row, "seq": s.seq, "device_time_us": s.device_time_us, "boot": s.boot,
+                "sample_ns": s.sample_ns, "arrival_ns": s.arrival_ns, "true_counts": self.true_counts}
+
+
+def _plan(meta: SessionMeta, specs: list[DemoSpec], config: RecorderConfig, rng: np.random.Generator):
+    """Session start, demo plans and end (host ns), with the clocks drawn."""
+    start = EPOCH_NS + int(rng.integers(0, 365 * 86_400)) * NS_PER_S + int(rng.integers(0, NS_PER_S))
+    sensor_ids = (meta.sensors.left, meta.sensors.right)
+    total = config.preroll_s + sum(s.duration_s for s in specs) + config.gap_s_range[1] * len(specs) + config.postroll_s
+    clocks = draw_clocks(config.clocks, start, start + int((total + 5) * NS_PER_S), rng)
+    plans, t = [], start + int(config.preroll_s * NS_PER_S)
+    for index, spec in enumerate(specs):
+        n_frames = int(np.floor(spec.duration_s * clocks.camera.fps))
+        if n_frames < 2:
+            raise ValueError(f"demo {index}: duration_s={spec.duration_s} gives fewer than 2 video frames")
+        frame_ns = clocks.camera.frame_host_ns(t, n_frames)
+        plans.append(_DemoPlan(f"demo_{index:02d}", dataclasses.replace(spec, sensor_ids=sensor_ids), frame_ns))
+        t = int(frame_ns[-1]) + int(rng.uniform(*config.gap_s_range) * NS_PER_S)
+    end = plans[-1].end_ns + int(config.postroll_s * NS_PER_S)
+    return start, plans, end, clocks
+
+
+def _record_demo(session_dir: Path, plan: _DemoPlan, source: DemoSource, pads: dict[str, _PadWriter],
+                 screen: QrScreen | None, qr: QrSchedule, clocks: SessionClocks, truth: dict[str, list]) -> None:
+    """Walk one demo's frames and the pad samples up to its last frame, in true-time order."""
+    camera = clocks.camera
+    exp_start, exp_end = camera.exposure_ns(plan.frame_ns)
+    with ExitStack() as stack:
+        writer = None
+        for k, host_ns in enumerate(plan.frame_ns):
+            _sample_pads(pads, source, plan, int(host_ns))
+            t_s = (int(host_ns) - plan.start_ns) / NS_PER_S
+            source.advance(min(t_s, plan.spec.duration_s))
+            image = source.render()  # (H, W, 3) uint8
+            lit = [(j, int(qr.drawn_ns[j]), share) for j, share in qr.lit_during(int(exp_start[k]), int(exp_end[k]))]
+            shown, in_view = screen.code_visibility(t_s) if screen is not None else (False, False)
+            if screen is not None:
+                image = screen.composite(image, t_s, lit)
+            if writer is None:
+                size_wh = (image.shape[1], image.shape[0])
+                writer = stack.enter_context(VideoWriter(session_dir / f"{plan.demo_id}.MP4", camera.fps, size_wh))
+            writer.write(image)
+            shown = lit if shown else []
+            pose = source.pose()
+            truth["frames"].append((plan.demo_id, k, k / camera.fps, int(host_ns), int(exp_start[k]), int(exp_end[k]), in_view,
+                                    *_payload_and_share(shown, 0), *_payload_and_share(shown, 1)))
+            tracking = screen is None or screen.corners(t_s) is None
+            truth["trajectory"].append((plan.demo_id, k, k / camera.fps, SLAM_TRACKING if tracking else SLAM_LOST,
+                                        not tracking, k % 10 == 0, *pose.tolist(), source.gripper_width()))
+            truth["state"].append({"demo_id": plan.demo_id, "frame_index": k, "host_time_ns": int(host_ns), **source.state()})
+
+
+def _payload_and_share(lit: list[tuple[int, int, float]], rank: int) -> tuple[str, float]:
+    return (encode_payload(lit[rank][1]), float(lit[rank][2])) if len(lit) > rank else ("", 0.0)
+
+
+def _sample_pads(pads: dict[str, _PadWriter], source: DemoSource, plan: _DemoPlan, until_ns: int) -> None:
+    """Take every pad sample due before `until_ns`, in time order, advancing the source to each."""
+    while True:
+        due = [(p.schedule.sample_ns[p.next], side) for side, p in pads.items() if p.next < len(p.schedule.sample_ns)]
+        due = [d for d in due if d[0] < until_ns]
+        if not due:
+            return
+        sample_ns, side = min(due)
+        t_s = (int(sample_ns) - plan.start_ns) / NS_PER_S
+        source.advance(min(max(t_s, 0.0), plan.spec.duration_s))
+        pads[side].sample(source.tactile_counts()[SIDES.index(side)])  # (12, 32)
+
+
+def record_session(out_dir: Path, meta: SessionMeta, demo_specs: list[DemoSpec], source_factory: SourceFactory,
+                   config: RecorderConfig = RecorderConfig(), seed: int = 0) -> Path:
+    """Write `out_dir/<session_id>/` (raw format + ground_truth/) and return its path."""
+    if not demo_specs:
+        raise ValueError("record_session needs at least one DemoSpec")
+    rng = np.random.default_rng([seed, 0])
+    start, plans, end, clocks = _plan(meta, demo_specs, config, rng)
+    qr = clocks.display.schedule(start - NS_PER_S, end, np.random.default_rng([seed, 1]))
+    target = Path(out_dir) / meta.session_id
+    with atomic_dir(target) as tmp:
+        pads = {side: _PadWriter(tmp / PAD_FILES[side], pad_schedule(clocks.pads[side], start, end, np.random.default_rng([seed, 2, i])),
+                                 config.adc_noise_counts, np.random.default_rng([seed, 3, i])) for i, side in enumerate(SIDES)}
+        truth: dict[str, list] = {"frames": [], "trajectory": [], "state": []}
+        source = None
+        try:
+            for index, plan in enumerate(plans):
+                source = source_factory(plan.spec)
+                lead_in = index not in config.no_qr_demos
+                screen = QrScreen(config.lead_in, _frame_wh(source), np.random.default_rng([seed, 4, index])) if lead_in else None
+                _record_demo(tmp, plan, source, pads, screen, qr, clocks, truth)
+            _sample_pads(pads, source, plans[-1], end + 1)  # post-roll: the last demo's final state
+        finally:
+            for pad in pads.values():
+                pad.file.close()
+        _write_outputs(tmp, meta, plans, clocks, qr, pads, truth, seed, config)
+    return target
+
+
+def _frame_wh(source: DemoSource) -> tuple[int, int]:
+    image = source.render()
+    return image.shape[1], image.shape[0]
+
+
+def _write_outputs(tmp: Path, meta: SessionMeta, plans: list[_DemoPlan], clocks: SessionClocks, qr: QrSchedule,
+                   pads: dict[str, _PadWriter], truth: dict[str, list], seed: int, config: RecorderConfig) -> None:
+    overrides = {p.demo_id: p.spec.task for p in plans if p.spec.task != meta.task}
+    meta = meta.model_copy(update={"qr_display_latency_ms": round(clocks.display.mean_delay_ms, 3),
+                                   "demo_tasks": {**meta.demo_tasks, **overrides}})
+    write_session_meta(meta, tmp)
+    traj_columns = list(zip(*truth["trajectory"]))
+    names = ["demo_id", "frame_idx", "timestamp", "state", "is_lost", "is_keyframe", "x", "y", "z", "q_x", "q_y", "q_z", "q_w", "gripper_width"]
+    write_trajectory(tmp / TRAJECTORY_FILE, pa.table(dict(zip(names, traj_columns))))
+    gt_dir = gt.ground_truth_dir(tmp)
+    gt.write_frames(gt_dir, dict(zip(gt.FRAMES_SCHEMA.names, map(list, zip(*truth["frames"])))))
+    gt.write_codes(gt_dir, {"code_index": np.arange(len(qr.drawn_ns)), "payload": [encode_payload(d) for d in qr.drawn_ns],
+                            "drawn_ns": qr.drawn_ns, "lit_ns": qr.lit_ns, "unlit_ns": qr.unlit_ns})
+    for side, pad in pads.items():
+        gt.write_pad(gt_dir, side, pad.truth())
+    gt.write_state(gt_dir, truth["state"])
+    gt.write_truth_meta(gt_dir, {
+        "session_id": meta.session_id, "seed": seed,
+        "camera": dataclasses.asdict(clocks.camera),
+        "display": {**dataclasses.asdict(clocks.display), "mean_delay_ms": clocks.display.mean_delay_ms},
+        "pads": {side: {"sensor_id": sid, "drift_ppm": clocks.pads[side].drift_ppm, "device_offset_us": clocks.pads[side].device_offset_us,
+                        "reset_ns": clocks.pads[side].reset_ns, "received": pads[side].rows,
+                        "dropped": int(pads[side].schedule.dropped.sum())}
+                 for side, sid in zip(SIDES, (meta.sensors.left, meta.sensors.right))},
+        "demos": [{"demo_id": p.demo_id, "task": p.spec.task, "environment": p.spec.environment, "seed": p.spec.seed,
+                   "video_start_ns": p.start_ns, "frames": len(p.frame_ns), "qr_lead_in": i not in config.no_qr_demos}
+                  for i, p in enumerate(plans)],
+    })
