@@ -5,7 +5,11 @@ DVC sees one stage with the raw root as its dependency; inside it, each session'
 stage's params and the content of the session's inputs). A session whose fingerprint matches is
 not recomputed, so adding one session re-runs only that session's work. A session's folder is
 written into a temp folder and renamed when complete, so an interrupted stage never leaves a
-folder that looks finished. Sessions run in parallel, one process each.
+folder that looks finished.
+
+Work runs in a process pool. A plain `work(session_dir, tmp) -> metrics` runs one process per
+session; a :class:`SplitWork` (``units`` / ``unit`` / ``finish``) runs one process per unit
+(a demo), so a session with many demos keeps every core busy.
 """
 
 from __future__ import annotations
@@ -14,10 +18,10 @@ import hashlib
 import json
 import os
 import shutil
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Iterable
+from typing import Callable, Iterable, Protocol, runtime_checkable
 
 from tqdm import tqdm
 
@@ -29,6 +33,22 @@ _CHUNK = 1 << 20
 SessionWork = Callable[[Path, Path], dict]  # (session input dir, temp output dir) -> metrics
 
 
+@runtime_checkable
+class SplitWork(Protocol):
+    """A session's work split into units (its demos), each run in its own process.
+
+    `units` runs first (in a worker; it may write shared files into `tmp`, e.g. a calibration),
+    then `unit` once per unit in parallel, then `finish` with each unit's metrics, or its error
+    text for units that raised, and returns the session's metrics. All three must be picklable.
+    """
+
+    def units(self, session_dir: Path, tmp: Path) -> list[str]: ...
+
+    def unit(self, session_dir: Path, tmp: Path, unit: str) -> dict: ...
+
+    def finish(self, session_dir: Path, tmp: Path, results: dict[str, dict], errors: dict[str, str]) -> dict: ...
+
+
 @dataclass
 class StageReport:
     """What a per-session stage did: metrics per session, and which ran or came from cache."""
@@ -38,6 +58,7 @@ class StageReport:
     cached: list[str] = field(default_factory=list)
     removed: list[str] = field(default_factory=list)
     failed: dict[str, str] = field(default_factory=dict)
+    fingerprints: dict[str, str] = field(default_factory=dict)  # session id -> input fingerprint
 
 
 def fingerprint(paths: Iterable[Path], params: dict) -> str:
@@ -61,13 +82,13 @@ def run_sessions(
     jobs: dict[str, tuple[Path, list[Path]]],
     out_dir: Path,
     params: dict,
-    work: SessionWork,
+    work: SessionWork | SplitWork,
     workers: int | None = None,
 ) -> StageReport:
     """Run `work` for every session in `jobs` (id -> (input dir, files it reads)) not cached yet.
 
     Output folders of sessions no longer in `jobs` are removed (and listed in the report). A
-    session whose `work` raises is reported in `failed` with the reason; the others go on.
+    session whose work raises is reported in `failed` with the reason; the others go on.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -79,22 +100,106 @@ def run_sessions(
     todo: dict[str, tuple[Path, str]] = {}
     for session_id, (session_dir, files) in sorted(jobs.items()):
         key = fingerprint(files, params)
+        report.fingerprints[session_id] = key
         done = _read_done(out_dir / session_id)
         if done is not None and done["fingerprint"] == key:
             report.cached.append(session_id)
             report.metrics[session_id] = done["metrics"]
         else:
             todo[session_id] = (session_dir, key)
-    workers = workers or min(len(todo), os.cpu_count() or 1) or 1
+    workers = workers or min(max(len(todo), 1), os.cpu_count() or 1)
+    if not todo:
+        return report
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = {sid: pool.submit(_run_one, work, d, out_dir / sid, key) for sid, (d, key) in todo.items()}
-        for session_id, future in tqdm(futures.items(), desc=name, unit="session", disable=not futures):
-            try:
-                report.metrics[session_id] = future.result()
-                report.computed.append(session_id)
-            except Exception as error:  # one bad session must not stop the others; it is reported
-                report.failed[session_id] = f"{type(error).__name__}: {error}"
+        if isinstance(work, SplitWork):
+            _run_split(name, pool, work, todo, out_dir, report)
+        else:
+            _run_whole(name, pool, work, todo, out_dir, report)
     return report
+
+
+def _run_whole(name, pool, work, todo, out_dir, report) -> None:
+    futures = {sid: pool.submit(_run_one, work, d, out_dir / sid, key) for sid, (d, key) in todo.items()}
+    for session_id, future in tqdm(futures.items(), desc=name, unit="session"):
+        try:
+            report.metrics[session_id] = future.result()
+            report.computed.append(session_id)
+        except Exception as error:  # one bad session must not stop the others; it is reported
+            report.failed[session_id] = f"{type(error).__name__}: {error}"
+
+
+@dataclass
+class _Pending:
+    """One session in flight: its temp folder (an open atomic_dir) and what its units returned."""
+
+    session_dir: Path
+    key: str
+    folder: object  # the atomic_dir context manager, entered
+    tmp: Path
+    waiting: int = 0
+    results: dict[str, dict] = field(default_factory=dict)
+    errors: dict[str, str] = field(default_factory=dict)
+
+
+def _run_split(name, pool, work: SplitWork, todo, out_dir: Path, report: StageReport) -> None:
+    """Plan every session, run all their units on one pool, finish each session as it completes."""
+    pending: dict[str, _Pending] = {}
+    running: dict[Future, tuple[str, str | None]] = {}  # future -> (session id, unit or None for planning)
+    for session_id, (session_dir, key) in todo.items():
+        folder = atomic_dir(out_dir / session_id)
+        tmp = folder.__enter__()
+        pending[session_id] = _Pending(session_dir, key, folder, tmp)
+        running[pool.submit(work.units, session_dir, tmp)] = (session_id, None)
+    progress = tqdm(desc=name, unit="unit", total=0)
+    while running:
+        finished, _ = wait(running, return_when=FIRST_COMPLETED)
+        for future in finished:
+            session_id, unit = running.pop(future)
+            state = pending.get(session_id)
+            if state is None:
+                continue
+            try:
+                value = future.result()
+            except Exception as error:
+                if unit is None:
+                    _abandon(session_id, state, error, pending, report)
+                    continue
+                state.errors[unit] = f"{type(error).__name__}: {error}"
+                value = None
+            if unit is None:
+                units = list(value)
+                state.waiting = len(units)
+                progress.total += len(units)
+                progress.refresh()
+                for name_ in units:
+                    running[pool.submit(work.unit, state.session_dir, state.tmp, name_)] = (session_id, name_)
+            else:
+                progress.update(1)
+                state.waiting -= 1
+                if value is not None:
+                    state.results[unit] = value
+            if state.waiting == 0:
+                _finish(session_id, state, work, pending, report)
+    progress.close()
+
+
+def _finish(session_id: str, state: _Pending, work: SplitWork, pending: dict, report: StageReport) -> None:
+    try:
+        metrics = work.finish(state.session_dir, state.tmp, state.results, state.errors)
+        (state.tmp / DONE_FILE).write_text(json.dumps({"fingerprint": state.key, "metrics": metrics}, indent=1, sort_keys=True))
+    except Exception as error:
+        _abandon(session_id, state, error, pending, report)
+        return
+    state.folder.__exit__(None, None, None)  # renames the temp folder into place
+    del pending[session_id]
+    report.metrics[session_id] = metrics
+    report.computed.append(session_id)
+
+
+def _abandon(session_id: str, state: _Pending, error: Exception, pending: dict, report: StageReport) -> None:
+    state.folder.__exit__(type(error), error, error.__traceback__)  # removes the temp folder
+    del pending[session_id]
+    report.failed[session_id] = f"{type(error).__name__}: {error}"
 
 
 def _run_one(work: SessionWork, session_dir: Path, target: Path, key: str) -> dict:

@@ -1,0 +1,1 @@
+"""The dataset stage's pieces: params, upstream outputs, calibration, the samples writer, tables, card."""

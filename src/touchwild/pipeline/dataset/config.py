@@ -1,0 +1,48 @@
+"""The `dataset:` section of params.yaml, typed and validated at load."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+
+class CalibrationParams(BaseModel):
+    """One fixed scale per sensor; a per-taxel baseline fitted per session from contact-free frames."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    scale_counts: float = Field(300.0, gt=0, description="counts above baseline that read 1.0 (saturation)")
+    deadband_counts: float = Field(15.0, ge=0, description="counts above baseline still read as no contact")
+    quiet_share: float = Field(0.2, gt=0, le=1, description="share of a session's quietest pad frames taken as contact-free")
+    sensor_scale_counts: dict[str, float] = Field(default_factory=dict, description="per-sensor scale overrides, by id")
+
+
+class DatasetParams(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    image_size_px: int = Field(224, gt=0)
+    crop_fraction: float = Field(1.0, gt=0, le=1)
+    jpeg_quality: int = Field(90, ge=1, le=100)
+    row_group_rows: int = Field(256, gt=0, description="samples per Parquet row group (the shuffle unit)")
+    calibration: CalibrationParams = CalibrationParams()
+    contact_sheet_frames: int = Field(8, ge=1, description="frames per demo on the contact sheet")
+    workers: int = Field(0, ge=0, description="processes (one per demo); 0 = every core")
+
+
+def load_section(params_file: Path | None, section: str) -> dict:
+    """One section of params.yaml as a dict ({} when the file or section is absent)."""
+    if params_file is None:
+        return {}
+    path = Path(params_file)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: params file not found; pass --params params.yaml from the repo root")
+    data = yaml.safe_load(path.read_text()) or {}
+    return data.get(section) or {}
+
+
+def load_dataset_params(params_file: Path | None) -> DatasetParams:
+    try:
+        return DatasetParams.model_validate(load_section(params_file, "dataset"))
+    except ValidationError as error:
+        problems = "; ".join(f"dataset.{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in error.errors())
+        raise ValueError(f"{params_file}: {problems}; fix the `dataset:` section") from error

@@ -1,0 +1,139 @@
+"""The dataset stage's work for one session, split per demo (see session_cache.SplitWork).
+
+`units` reads both pad logs once, fits the session's calibration and writes the calibrated pad
+frames for the demos to share; `unit` writes one demo's samples; `finish` collects the episode
+rows and every quarantine entry (qr_decode's, align's and its own) and checks that each video
+of the session is either an episode or quarantined.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from touchwild.formats.preprocess import ImagePrep
+from touchwild.formats.session import PAD_FILES, TRAJECTORY_FILE, demo_videos, read_session_meta
+from touchwild.formats.tactile_csv import read_tactile_csv
+from touchwild.formats.trajectory import demo_poses, read_trajectory
+from touchwild.pipeline.dataset.calibration import fit_pad, sensor_scale
+from touchwild.pipeline.dataset.config import DatasetParams
+from touchwild.pipeline.dataset.samples import DemoLabels, PoseTrack, write_demo_samples
+from touchwild.pipeline.dataset.upstream import (
+    CLOCK_SUFFIX, PADS_FILE, PAIRS_SUFFIX, clock_summary, pad_summary, read_json, read_pairs, read_quarantine,
+)
+
+EPISODES_FILE = "episodes.json"
+QUARANTINE_FILE = "quarantine.json"
+CALIBRATION_FILE = "calibration.json"
+_PADS = {"left": "_left.npy", "right": "_right.npy"}  # calibrated (N, 12, 32) frames shared by demos
+
+
+def samples_file(demo_id: str) -> str:
+    return f"{demo_id}.parquet"
+
+
+@dataclass(frozen=True)
+class DatasetSessionWork:
+    """Picklable work object; the session's outputs of qr_decode and align are read by session id."""
+
+    raw_root: Path
+    qr_dir: Path
+    align_dir: Path
+    params: DatasetParams
+
+    def units(self, session_dir: Path, tmp: Path) -> list[str]:
+        meta = read_session_meta(session_dir)
+        records = []
+        for side, sensor_id in (("left", meta.sensors.left), ("right", meta.sensors.right)):
+            log = read_tactile_csv(session_dir / PAD_FILES[side])
+            calibration = fit_pad(self.raw_root, sensor_id, log.values, self.params.calibration)
+            np.save(tmp / _PADS[side], calibration.apply(log.values))  # (N, 12, 32) float32 in [0, 1]
+            records.append({
+                **calibration.to_dict(), "session_id": session_dir.name, "side": side,
+                "scale_source": sensor_scale(self.raw_root, sensor_id, self.params.calibration).source,
+                "rows_kept": log.report.rows_kept, "rows_removed": log.report.rows_removed,
+            })
+        (tmp / CALIBRATION_FILE).write_text(json.dumps(records))
+        align = self.align_dir / session_dir.name
+        return [v.stem for v in demo_videos(session_dir) if (align / f"{v.stem}{PAIRS_SUFFIX}").is_file()]
+
+    def unit(self, session_dir: Path, tmp: Path, demo_id: str) -> dict:
+        meta = read_session_meta(session_dir)
+        session_id = session_dir.name
+        labels = DemoLabels(session_id, demo_id, meta.task_of(demo_id), meta.environment)
+        video = next(v for v in demo_videos(session_dir) if v.stem == demo_id)
+        pairs = read_pairs(self.align_dir / session_id / f"{demo_id}{PAIRS_SUFFIX}")
+        left, right = (np.load(tmp / _PADS[side], mmap_mode="r") for side in ("left", "right"))
+        out = tmp / samples_file(demo_id)
+        counts = write_demo_samples(
+            out, labels, video, pairs, left, right, self._poses(session_dir, demo_id),
+            ImagePrep(self.params.image_size_px, self.params.crop_fraction), self.params.jpeg_quality, self.params.row_group_rows,
+        )
+        reason = counts.video_error or (None if counts.samples else f"none of align's {counts.pair_rows} pair rows gave a sample")
+        if reason:
+            out.unlink(missing_ok=True)
+            return {"quarantine": {"demo_id": demo_id, "stage": "dataset", "path": str(video), "reason": reason}, "counts": vars(counts)}
+        return {"episode": self._episode_row(labels, counts, pairs), "counts": vars(counts)}
+
+    def finish(self, session_dir: Path, tmp: Path, results: dict[str, dict], errors: dict[str, str]) -> dict:
+        session_id = session_dir.name
+        for path in _PADS.values():
+            (tmp / path).unlink(missing_ok=True)
+        quarantine = read_quarantine(self.qr_dir / session_id, "qr_decode") + read_quarantine(self.align_dir / session_id, "align")
+        if not (self.align_dir / session_id).is_dir():
+            quarantine.append(_entry("", "align", self.align_dir / session_id, "align wrote no output for this session; see its log"))
+        episodes = [r["episode"] for r in results.values() if "episode" in r]
+        quarantine += [r["quarantine"] for r in results.values() if "quarantine" in r]
+        quarantine += [_entry(demo, "dataset", session_dir, error) for demo, error in errors.items()]
+        covered = {e["demo_id"] for e in quarantine} | {e["demo_id"] for e in episodes}
+        whole_session = "" in covered
+        for video in demo_videos(session_dir):
+            if video.stem not in covered and not whole_session:
+                quarantine.append(_entry(video.stem, "dataset", video, "align wrote no pairs for this demo and gave no reason"))
+        for entry in quarantine:
+            entry["session_id"] = session_id
+        (tmp / EPISODES_FILE).write_text(json.dumps(episodes))
+        (tmp / QUARANTINE_FILE).write_text(json.dumps(quarantine))
+        demos = len(demo_videos(session_dir))
+        quarantined = demos if whole_session else len({e["demo_id"] for e in quarantine} - {e["demo_id"] for e in episodes})
+        return {
+            "demos": demos, "episodes": len(episodes), "demos_quarantined": quarantined,
+            "samples": sum(e["samples"] for e in episodes),
+            "rows_dropped": sum(r["counts"]["rows_without_frame"] + r["counts"]["rows_without_tactile"] for r in results.values()),
+        }
+
+    def _poses(self, session_dir: Path, demo_id: str) -> PoseTrack | None:
+        path = session_dir / TRAJECTORY_FILE
+        if not path.is_file():
+            return None
+        frames, pose, width, valid = demo_poses(read_trajectory(path), demo_id)
+        return PoseTrack(frames, pose, width, valid) if len(frames) else None
+
+    def _episode_row(self, labels: DemoLabels, counts, pairs) -> dict:
+        clock = clock_summary(read_json(self.qr_dir / labels.session_id / f"{labels.demo_id}{CLOCK_SUFFIX}"))
+        pads = read_json(self.align_dir / labels.session_id / PADS_FILE)
+        left, right = pad_summary(pads, "left"), pad_summary(pads, "right")
+        flags = [name for name, on in (
+            ("tactile_gap", counts.tactile_gap_samples > 0),
+            ("pad_drops", left["drops"] + right["drops"] > 0),
+            ("rows_dropped", counts.rows_without_frame + counts.rows_without_tactile > 0),
+            ("pose_partial", 0 < counts.samples_without_pose < counts.samples),
+        ) if on]
+        return {
+            **vars(labels), "samples": counts.samples, "video_frames": counts.video_frames,
+            "qr_codes": clock["qr_codes"], "qr_residual_p99_ms": clock["qr_residual_p99_ms"],
+            "qr_uncertainty_ms": clock["qr_uncertainty_ms"], "qr_drift_ppm": clock["qr_drift_ppm"],
+            "pad_drops_left": left["drops"], "pad_drops_right": right["drops"],
+            "pad_residual_p99_ms_left": left["residual_p99_ms"], "pad_residual_p99_ms_right": right["residual_p99_ms"],
+            "tactile_gap_samples": counts.tactile_gap_samples, "has_pose": counts.samples_without_pose < counts.samples,
+            "flags": flags, "pair_rows": counts.pair_rows, "rows_without_frame": counts.rows_without_frame,
+            "rows_without_tactile": counts.rows_without_tactile, "samples_without_pose": counts.samples_without_pose,
+            "duration_s": float(pairs.image_time_ns[-1] - pairs.image_time_ns[0]) / 1e9 if len(pairs) else 0.0,
+        }
+
+
+def _entry(demo_id: str, stage: str, path: Path, reason: str) -> dict:
+    return {"demo_id": demo_id, "stage": stage, "path": str(path), "reason": reason}

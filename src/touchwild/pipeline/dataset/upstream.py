@@ -1,0 +1,123 @@
+"""What qr_decode and align wrote for one session, read in one place.
+
+qr_decode: `<qr>/<session>/<demo>.clock.json` (the camera -> host clock fit) and `quarantine.json`.
+align: `<align>/<session>/pads.json` (per-pad clock fits and drops), `<demo>.pairs.parquet`
+(one row per sample: frame_index, image_time_ns, tactile_time_ns, left_row, right_row,
+left_dt_ms, right_dt_ms, tactile_gap) and `quarantine.json`.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+QUARANTINE_FILE = "quarantine.json"
+PADS_FILE = "pads.json"
+CLOCK_SUFFIX = ".clock.json"
+PAIRS_SUFFIX = ".pairs.parquet"
+
+PAIRS_SCHEMA = pa.schema([
+    ("frame_index", pa.int32()),
+    ("image_time_ns", pa.int64()),
+    ("tactile_time_ns", pa.int64()),
+    ("left_row", pa.int32()),
+    ("right_row", pa.int32()),
+    ("left_dt_ms", pa.float32()),
+    ("right_dt_ms", pa.float32()),
+    ("tactile_gap", pa.bool_()),
+])
+
+
+class UpstreamError(ValueError):
+    """An upstream stage's output that does not follow its contract."""
+
+
+@dataclass(frozen=True)
+class Pairs:
+    """One demo's samples as align paired them, sorted by frame index."""
+
+    frame_index: np.ndarray  # (N,) int32
+    image_time_ns: np.ndarray  # (N,) int64
+    tactile_time_ns: np.ndarray  # (N,) int64
+    left_row: np.ndarray  # (N,) int32 rows of read_tactile_csv(tactile_left.csv)
+    right_row: np.ndarray  # (N,) int32
+    tactile_gap: np.ndarray  # (N,) bool
+
+    def __len__(self) -> int:
+        return len(self.frame_index)
+
+
+def read_pairs(path: Path) -> Pairs:
+    table = pq.read_table(path)
+    missing = [f.name for f in PAIRS_SCHEMA if f.name not in table.column_names]
+    if missing:
+        raise UpstreamError(f"{path}: pairs table lacks {missing}; re-run `touchwild stage align`")
+    table = table.sort_by("frame_index")
+    column = lambda name, dtype: table.column(name).to_numpy(zero_copy_only=False).astype(dtype)  # noqa: E731
+    return Pairs(
+        column("frame_index", np.int32), column("image_time_ns", np.int64), column("tactile_time_ns", np.int64),
+        column("left_row", np.int32), column("right_row", np.int32), column("tactile_gap", bool),
+    )
+
+
+def read_json(path: Path) -> dict | list | None:
+    """A JSON file's content, or None when it is absent."""
+    try:
+        return json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        return None
+    except ValueError as error:
+        raise UpstreamError(f"{path}: not valid JSON ({error}); re-run the stage that wrote it") from error
+
+
+def read_quarantine(folder: Path, default_stage: str) -> list[dict]:
+    """Entries of `<folder>/quarantine.json` as dicts with demo_id, stage, path, reason."""
+    data = read_json(Path(folder) / QUARANTINE_FILE)
+    if data is None:
+        return []
+    entries = data.get("entries", []) if isinstance(data, dict) else data
+    return [
+        {
+            "demo_id": str(e.get("demo_id") or ""),
+            "stage": str(e.get("stage") or default_stage),
+            "path": str(e.get("path") or ""),
+            "reason": str(e.get("reason") or "no reason given"),
+        }
+        for e in entries
+    ]
+
+
+def clock_summary(clock: dict | None) -> dict:
+    """Sync quality of one demo's QR clock fit: codes read, residual p99, uncertainty, drift."""
+    clock = clock or {}
+    return {
+        "qr_codes": int(_first(clock, "codes_read", "n_codes", "codes", default=0) or 0),
+        "qr_residual_p99_ms": _float(_first(clock, "residual_p99_ms", "residuals_p99_ms")),
+        "qr_uncertainty_ms": _float(_first(clock, "uncertainty_ms", "offset_uncertainty_ms")),
+        "qr_drift_ppm": _float(_first(clock, "drift_ppm")),
+    }
+
+
+def pad_summary(pads: dict | None, side: str) -> dict:
+    """One pad's drops and clock fit residual from pads.json."""
+    pad = (pads or {}).get(side) or (pads or {}).get("pads", {}).get(side) or {}
+    return {
+        "drops": int(_first(pad, "drops", "dropped_frames", "seq_gaps", default=0) or 0),
+        "residual_p99_ms": _float(_first(pad, "residual_p99_ms", "fit_residual_p99_ms")),
+    }
+
+
+def _first(data: dict, *keys: str, default=None):
+    for key in keys:
+        if isinstance(data, dict) and data.get(key) is not None:
+            return data[key]
+    return default
+
+
+def _float(value) -> float:
+    return float(value) if value is not None else float("nan")
