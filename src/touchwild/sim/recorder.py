@@ -154,8 +154,11 @@ def _sample_pads(pads: dict[str, _PadWriter], source: DemoSource, plan: _DemoPla
 
 
 def record_session(out_dir: Path, meta: SessionMeta, demo_specs: list[DemoSpec], source_factory: SourceFactory,
-                   config: RecorderConfig = RecorderConfig(), seed: int = 0) -> Path:
-    """Write `out_dir/<session_id>/` (raw format + ground_truth/) and return its path."""
+                   config: RecorderConfig = RecorderConfig(), seed: int = 0, extra_truth: dict | None = None) -> Path:
+    """Write `out_dir/<session_id>/` (raw format + ground_truth/) and return its path.
+
+    `extra_truth`: more keys for ground_truth/truth.yaml (e.g. the batch's cache fingerprint).
+    """
     if not demo_specs:
         raise ValueError("record_session needs at least one DemoSpec")
     rng = np.random.default_rng([seed, 0])
@@ -177,7 +180,7 @@ def record_session(out_dir: Path, meta: SessionMeta, demo_specs: list[DemoSpec],
         finally:
             for pad in pads.values():
                 pad.file.close()
-        _write_outputs(tmp, meta, plans, clocks, qr, pads, truth, seed, config)
+        _write_outputs(tmp, meta, plans, clocks, qr, pads, truth, seed, config, extra_truth or {})
     return target
 
 
@@ -187,7 +190,8 @@ def _frame_wh(source: DemoSource) -> tuple[int, int]:
 
 
 def _write_outputs(tmp: Path, meta: SessionMeta, plans: list[_DemoPlan], clocks: SessionClocks, qr: QrSchedule,
-                   pads: dict[str, _PadWriter], truth: dict[str, list], seed: int, config: RecorderConfig) -> None:
+                   pads: dict[str, _PadWriter], truth: dict[str, list], seed: int, config: RecorderConfig,
+                   extra_truth: dict) -> None:
     overrides = {p.demo_id: p.spec.task for p in plans if p.spec.task != meta.task}
     meta = meta.model_copy(update={"qr_display_latency_ms": round(clocks.display.mean_delay_ms, 3),
                                    "demo_tasks": {**meta.demo_tasks, **overrides}})
@@ -213,4 +217,5 @@ def _write_outputs(tmp: Path, meta: SessionMeta, plans: list[_DemoPlan], clocks:
         "demos": [{"demo_id": p.demo_id, "task": p.spec.task, "environment": p.spec.environment, "seed": p.spec.seed,
                    "video_start_ns": p.start_ns, "frames": len(p.frame_ns), "qr_lead_in": i not in config.no_qr_demos}
                   for i, p in enumerate(plans)],
+        **extra_truth,
     })

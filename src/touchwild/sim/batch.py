@@ -1,0 +1,140 @@
+"""Many simulated sessions from the `sim:` section of params.yaml, cached one by one.
+
+Each planned session has a fingerprint (its job, the recorder config, the generator version);
+it is stored in the session's `ground_truth/truth.yaml`. A session whose fingerprint is
+unchanged is not regenerated; a generated session that is no longer planned is removed.
+Folders without simulator ground truth (real recordings) are never touched.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import shutil
+import zlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field
+
+from touchwild.formats.ground_truth import TRUTH_FILE, ground_truth_dir
+from touchwild.formats.session import SessionMeta, Sensors
+from touchwild.sim.clocks import ClockConfig
+from touchwild.sim.qr_screen import LeadInConfig
+from touchwild.sim.recorder import RecorderConfig, record_session
+from touchwild.sim.source import DemoSpec
+from touchwild.sim.sources import get_source_factory
+
+GENERATOR_VERSION = 1  # bump when the recorder's output changes for the same config
+
+
+class SimParams(BaseModel):
+    """The `sim:` section of params.yaml."""
+
+    model_config = ConfigDict(extra="forbid")
+    source: str = "procedural"
+    tasks: list[str] = Field(default_factory=lambda: ["cube_pick", "test_tube_collection"])
+    environments: list[str] = Field(default_factory=lambda: ["lab", "kitchen"])
+    sessions_per_combination: int = Field(1, ge=1, description="sessions per (task, environment)")
+    demos_per_session: int = Field(2, ge=1)
+    demo_duration_s: float = Field(6.0, gt=0.1)
+    display_refresh_hz: list[float] = Field(default_factory=lambda: [60.0, 144.0], description="cycled over sessions")
+    pad_reset_every: int = Field(0, ge=0, description="every n-th session has a pad reset (0: never)")
+    gripper: str = "tw-sim"
+    seed: int = 0
+    workers: int = Field(2, ge=1)
+    clocks: ClockConfig = ClockConfig()
+    lead_in: LeadInConfig = LeadInConfig()
+    preroll_s: float = 1.0
+    gap_s_range: tuple[float, float] = (2.0, 4.0)
+    postroll_s: float = 1.0
+    adc_noise_counts: float = 1.5
+
+
+@dataclass(frozen=True)
+class SessionJob:
+    session_id: str
+    task: str
+    environment: str
+    display_refresh_hz: float
+    pad_reset: bool
+    seed: int
+
+
+def load_sim_params(params_path: Path) -> SimParams:
+    path = Path(params_path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: params file not found; pass --params with the project's params.yaml")
+    section = (yaml.safe_load(path.read_text()) or {}).get("sim")
+    if section is None:
+        raise KeyError(f"{path}: no `sim:` section; add one (see docs/sim_sessions.md)")
+    return SimParams.model_validate(section)
+
+
+def plan_jobs(params: SimParams) -> list[SessionJob]:
+    """Every session the params ask for, in a fixed order; seeds depend on the id, not the order."""
+    jobs = []
+    for task in params.tasks:
+        for env in params.environments:
+            for i in range(params.sessions_per_combination):
+                n = len(jobs)
+                session_id = f"sim-{task}-{env}-{i:02d}"
+                seed = zlib.crc32(f"{params.seed}/{session_id}".encode())
+                hz = params.display_refresh_hz[n % len(params.display_refresh_hz)]
+                reset = params.pad_reset_every > 0 and n % params.pad_reset_every == params.pad_reset_every - 1
+                jobs.append(SessionJob(session_id, task, env, hz, reset, seed))
+    return jobs
+
+
+def recorder_config(params: SimParams, job: SessionJob) -> RecorderConfig:
+    clocks = params.clocks
+    pad = dataclasses.replace(clocks.pad, reset_probability=1.0 if job.pad_reset else 0.0)
+    display = dataclasses.replace(clocks.display, refresh_hz=job.display_refresh_hz)
+    return RecorderConfig(ClockConfig(clocks.camera, display, pad), params.lead_in, params.preroll_s,
+                          tuple(params.gap_s_range), params.postroll_s, params.adc_noise_counts)
+
+
+def fingerprint(params: SimParams, job: SessionJob) -> str:
+    content = {"version": GENERATOR_VERSION, "job": dataclasses.asdict(job), "source": params.source,
+               "demos": params.demos_per_session, "duration_s": params.demo_duration_s, "gripper": params.gripper,
+               "recorder": dataclasses.asdict(recorder_config(params, job))}
+    return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def stored_fingerprint(session_dir: Path) -> str | None:
+    """The fingerprint a generated session was made with; None for other folders."""
+    path = ground_truth_dir(session_dir) / TRUTH_FILE
+    if not path.is_file():
+        return None
+    try:
+        return (yaml.safe_load(path.read_text()) or {}).get("fingerprint")
+    except yaml.YAMLError:
+        return None
+
+
+def run_job(params: SimParams, job: SessionJob, out_dir: Path) -> Path:
+    """Record one planned session (the process-pool worker)."""
+    meta = SessionMeta(session_id=job.session_id, task=job.task, environment=job.environment, gripper=params.gripper,
+                       sensors=Sensors(left=f"pad-L{job.seed % 97:02d}", right=f"pad-R{job.seed % 89:02d}"),
+                       notes=f"simulated ({params.source} source), display {job.display_refresh_hz:g} Hz")
+    specs = [DemoSpec(job.task, job.environment, (job.seed + 7919 * i) % 2**31, params.demo_duration_s)
+             for i in range(params.demos_per_session)]
+    return record_session(out_dir, meta, specs, get_source_factory(params.source), recorder_config(params, job),
+                          seed=job.seed, extra_truth={"fingerprint": fingerprint(params, job)})
+
+
+def stale_sessions(params: SimParams, out_dir: Path) -> tuple[list[SessionJob], list[Path]]:
+    """(jobs to (re)generate, generated folders no longer planned)."""
+    jobs = plan_jobs(params)
+    todo = [j for j in jobs if stored_fingerprint(Path(out_dir) / j.session_id) != fingerprint(params, j)]
+    planned = {j.session_id for j in jobs}
+    out_dir = Path(out_dir)
+    orphans = [] if not out_dir.is_dir() else sorted(
+        p for p in out_dir.iterdir() if p.is_dir() and p.name not in planned and stored_fingerprint(p) is not None)
+    return todo, orphans
+
+
+def remove_session(session_dir: Path) -> None:
+    shutil.rmtree(session_dir)
