@@ -29,3 +29,16 @@ sim:  # simulated raw sessions (touchwild sim record); see docs/sim_sessions.md
   gap_s_range: [2.0, 4.0]
   postroll_s: 1.0
   adc_noise_counts: 1.5
+
+dataset:  # touchwild stage dataset; see docs/dataset.md
+  image_size_px: 224
+  crop_fraction: 1.0  # square centre crop, share of the shorter side
+  jpeg_quality: 90
+  row_group_rows: 256  # samples per Parquet row group: the unit stage-1 training shuffles
+  calibration:
+    scale_counts: 600.0  # counts above baseline that read 1.0 (saturation); one fixed scale per sensor
+    deadband_counts: 15.0
+    quiet_share: 0.2  # share of a session's quietest pad frames taken as contact-free (baseline)
+    sensor_scale_counts: {}  # per-sensor overrides by id; <raw root>/calibration/<id>.json wins over both
+  contact_sheet_frames: 8
+  workers: 0  # processes, one per demo; 0 = every core
