@@ -1,0 +1,233 @@
+"""The one reader of the processed dataset (DESIGN.md, "Training reads the dataset two ways").
+
+- :func:`open_dataset`: schema-checked open of `<out>/dataset/` (episodes, quarantine, every
+  samples file's footer), with episode selection (by task, by key) and a seeded split.
+- :class:`PairDataset`: random (image, tactile) pairs for stage 1. An iterable dataset over the
+  row groups: each epoch permutes them (seeded), splits them over DDP ranks and DataLoader
+  workers, reads a few at a time into a shuffle buffer and decodes the JPEGs in the worker.
+- :class:`EpisodeWindowDataset`: windows inside one episode for stage 2, `obs_horizon` rows up
+  to an anchor and `action_horizon` rows from it, edge rows repeated at episode ends (as
+  diffusion_policy's SequenceSampler pads), with masks saying which rows are padding.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator, Sequence
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+import torch
+from torch.utils.data import Dataset, IterableDataset, get_worker_info
+
+from touchwild.formats.preprocess import decode_jpeg
+from touchwild.formats.schema import EPISODES_SCHEMA, QUARANTINE_SCHEMA, SAMPLES_SCHEMA, SchemaError, check_schema
+
+EPISODES_TABLE = "episodes.parquet"
+QUARANTINE_TABLE = "quarantine.parquet"
+TACTILE_SHAPE = (1, 24, 32)
+
+
+def episode_key(session_id: str, demo_id: str) -> str:
+    return f"{session_id}/{demo_id}"
+
+
+@dataclass(frozen=True)
+class DatasetHandle:
+    """An opened, schema-checked dataset folder."""
+
+    root: Path
+    episodes: pa.Table  # EPISODES_SCHEMA (+ file, ...), one row per demo
+    quarantine: pa.Table  # QUARANTINE_SCHEMA
+
+    @property
+    def keys(self) -> list[str]:
+        return [episode_key(s, d) for s, d in zip(self.episodes["session_id"].to_pylist(), self.episodes["demo_id"].to_pylist())]
+
+    def select(self, tasks: Sequence[str] | None = None, exclude_tasks: Sequence[str] = (), keys: Sequence[str] | None = None) -> list[str]:
+        """Episode keys ("session/demo") with a task in `tasks` (all when None), not in `exclude_tasks`, within `keys`."""
+        wanted = set(keys) if keys is not None else None
+        return [
+            key for key, task in zip(self.keys, self.episodes["task"].to_pylist())
+            if (tasks is None or task in tasks) and task not in exclude_tasks and (wanted is None or key in wanted)
+        ]
+
+    def split(self, keys: Sequence[str], val_fraction: float, seed: int = 42) -> tuple[list[str], list[str]]:
+        """(train, val) by episode, so no demo's frames land on both sides."""
+        order = np.random.default_rng(seed).permutation(len(keys))
+        n_val = int(round(len(keys) * val_fraction)) if len(keys) > 1 else 0
+        val = sorted(keys[i] for i in order[:n_val])
+        return sorted(set(keys) - set(val)), val
+
+    def files(self, keys: Sequence[str] | None = None) -> list[Path]:
+        """Samples files of the episodes `keys` (all when None), in key order."""
+        by_key = dict(zip(self.keys, self.episodes["file"].to_pylist()))
+        return [self.root / by_key[k] for k in (keys if keys is not None else self.keys)]
+
+    def episode(self, key: str, columns: Sequence[str] | None = None) -> pa.Table:
+        """One episode's rows in frame order."""
+        (path,) = self.files([key])
+        return pq.read_table(path, columns=list(columns) if columns else None).sort_by("frame_index")
+
+
+def open_dataset(root: Path) -> DatasetHandle:
+    """Open `<out>/dataset/` (or `<out>/` holding it); raise naming the file if anything is off."""
+    root = Path(root)
+    if not (root / EPISODES_TABLE).is_file() and (root / "dataset" / EPISODES_TABLE).is_file():
+        root = root / "dataset"
+    if not (root / EPISODES_TABLE).is_file():
+        raise FileNotFoundError(f"{root / EPISODES_TABLE}: not found; build the dataset with `touchwild ingest` or `dvc repro dataset`")
+    episodes = check_schema(pq.read_table(root / EPISODES_TABLE), EPISODES_SCHEMA, root / EPISODES_TABLE)
+    quarantine = check_schema(pq.read_table(root / QUARANTINE_TABLE), QUARANTINE_SCHEMA, root / QUARANTINE_TABLE)
+    if "file" not in episodes.column_names:
+        raise SchemaError(f"{root / EPISODES_TABLE}: no `file` column; rebuild it with `touchwild ingest` or `dvc repro`")
+    for path, rows in zip(episodes["file"].to_pylist(), episodes["samples"].to_pylist()):
+        full = root / path
+        if not full.is_file():
+            raise FileNotFoundError(f"{full}: listed in {root / EPISODES_TABLE} but missing; rebuild the dataset")
+        meta = pq.ParquetFile(full).metadata
+        check_schema(meta.schema.to_arrow_schema().empty_table(), SAMPLES_SCHEMA, full)
+        if meta.num_rows != rows:
+            raise SchemaError(f"{full}: {meta.num_rows} rows, episodes.parquet says {rows}; rebuild the dataset")
+    return DatasetHandle(root, episodes, quarantine)
+
+
+def _image_tensor(jpeg: bytes) -> torch.Tensor:
+    """JPEG bytes -> (3, H, W) float32 in [0, 1]."""
+    rgb = decode_jpeg(jpeg)  # (H, W, 3) uint8
+    return torch.from_numpy(rgb.transpose(2, 0, 1).astype(np.float32) * np.float32(1 / 255))  # numpy: far cheaper than torch for one image
+
+
+def _tactile_array(column: pa.FixedSizeListArray | pa.ChunkedArray) -> np.ndarray:
+    """A tactile column (N rows of 768) -> (N, 1, 24, 32) float32."""
+    flat = pc.list_flatten(column).to_numpy(zero_copy_only=False)  # (N * 768,)
+    return flat.astype(np.float32, copy=False).reshape(-1, *TACTILE_SHAPE)
+
+
+class PairDataset(IterableDataset):
+    """Shuffled (image (3, 224, 224) float32 [0, 1], tactile (1, 24, 32) float32) pairs for stage 1.
+
+    Call `set_epoch(e)` before each epoch for a new order; `rank`/`world_size` split the row
+    groups between DDP processes, DataLoader workers split each rank's share again.
+    """
+
+    def __init__(self, dataset: DatasetHandle, keys: Sequence[str] | None = None, shuffle: bool = True, seed: int = 42,
+                 buffer_row_groups: int = 4, rank: int = 0, world_size: int = 1):
+        self.files = dataset.files(keys)
+        self.groups = [(path, g, pq.ParquetFile(path).metadata.row_group(g).num_rows)
+                       for path in self.files for g in range(pq.ParquetFile(path).metadata.num_row_groups)]
+        self.shuffle, self.seed, self.buffer_row_groups = shuffle, seed, buffer_row_groups
+        self.rank, self.world_size = rank, world_size
+        self.epoch = 0
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = epoch
+
+    def _rank_groups(self) -> list[tuple[Path, int, int]]:
+        order = np.random.default_rng([self.seed, self.epoch]).permutation(len(self.groups)) if self.shuffle else np.arange(len(self.groups))
+        return [self.groups[i] for i in order[self.rank :: self.world_size]]
+
+    def __len__(self) -> int:
+        return sum(rows for _, _, rows in self._rank_groups())
+
+    def __iter__(self) -> Iterator[dict[str, torch.Tensor]]:
+        worker = get_worker_info()
+        worker_id, workers = (worker.id, worker.num_workers) if worker else (0, 1)
+        mine = self._rank_groups()[worker_id::workers]
+        rng = np.random.default_rng([self.seed, self.epoch, self.rank, worker_id])
+        for start in range(0, len(mine), self.buffer_row_groups):
+            tables = [pq.ParquetFile(path).read_row_group(g, columns=["image_jpeg", "tactile"]) for path, g, _ in mine[start : start + self.buffer_row_groups]]
+            buffer = pa.concat_tables(tables)
+            tactile = _tactile_array(buffer.column("tactile"))  # (B, 1, 24, 32)
+            jpegs = buffer.column("image_jpeg")
+            for i in (rng.permutation(len(buffer)) if self.shuffle else range(len(buffer))):
+                yield {"image": _image_tensor(jpegs[int(i)].as_py()), "tactile": torch.from_numpy(tactile[i].copy())}
+
+
+@dataclass(frozen=True)
+class WindowSpec:
+    """Rows t-obs_horizon+1..t are observations, t..t+action_horizon-1 actions, for each anchor t."""
+
+    obs_horizon: int = 2
+    action_horizon: int = 16
+
+
+def window_rows(length: int, anchor: int, spec: WindowSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(obs rows (To,), obs is_pad (To,), action rows (Ta,), action is_pad (Ta,)) in an episode of `length`.
+
+    Rows outside the episode repeat its first or last row and are marked as padding.
+    """
+    obs = np.arange(anchor - spec.obs_horizon + 1, anchor + 1)
+    act = np.arange(anchor, anchor + spec.action_horizon)
+    return np.clip(obs, 0, length - 1), obs < 0, np.clip(act, 0, length - 1), act >= length
+
+
+@dataclass
+class _Episode:
+    jpeg: pa.ChunkedArray | None  # (L,) JPEG bytes, None without images
+    tactile: np.ndarray  # (L, 1, 24, 32) float32
+    pose: np.ndarray  # (L, 7) float32, lost rows filled from the nearest valid one
+    pose_valid: np.ndarray  # (L,) bool
+    gripper_width: np.ndarray  # (L, 1) float32
+
+
+def _fill_nearest(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Rows where `valid` is False take the nearest earlier valid row (or the first valid one)."""
+    index = np.where(valid, np.arange(len(valid)), -1)
+    index = np.maximum.accumulate(index)
+    index[index < 0] = np.flatnonzero(valid)[0]
+    return values[index]
+
+
+class EpisodeWindowDataset(Dataset):
+    """Windows inside one episode for stage 2 (one per anchor row); episodes are loaded once.
+
+    Item: {"obs": {"image" (To, 3, 224, 224), "tactile" (To, 1, 24, 32), "pose" (To, 7),
+    "gripper_width" (To, 1)}, "action": {"pose" (Ta, 7), "gripper_width" (Ta, 1)},
+    "obs_is_pad" (To,), "action_is_pad" (Ta,), "pose_valid" (Ta,)}. Episodes without any pose
+    are left out (counted in `skipped`).
+    """
+
+    def __init__(self, dataset: DatasetHandle, keys: Sequence[str] | None = None, spec: WindowSpec = WindowSpec(), with_images: bool = True):
+        self.spec, self.with_images = spec, with_images
+        self.episodes: list[_Episode] = []
+        self.skipped: list[str] = []
+        columns = ["frame_index", "tactile", "pose", "gripper_width"] + (["image_jpeg"] if with_images else [])
+        for key in keys if keys is not None else dataset.keys:
+            table = dataset.episode(key, columns)
+            valid = pc.is_valid(table.column("pose")).to_numpy(zero_copy_only=False)
+            if not valid.any():
+                self.skipped.append(key)
+                continue
+            pose = pc.list_flatten(pc.fill_null(table.column("pose"), pa.scalar([0.0] * 7, table.schema.field("pose").type)))
+            pose = pose.to_numpy(zero_copy_only=False).astype(np.float32).reshape(-1, 7)  # (L, 7)
+            width = pc.fill_null(table.column("gripper_width"), 0.0).to_numpy(zero_copy_only=False).astype(np.float32)[:, None]  # (L, 1)
+            self.episodes.append(_Episode(
+                table.column("image_jpeg") if with_images else None, _tactile_array(table.column("tactile")),
+                _fill_nearest(pose, valid), valid, _fill_nearest(width, valid),
+            ))
+        self.index = [(e, t) for e, episode in enumerate(self.episodes) for t in range(len(episode.tactile))]
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def __getitem__(self, item: int) -> dict:
+        e, anchor = self.index[item]
+        episode = self.episodes[e]
+        obs_rows, obs_pad, act_rows, act_pad = window_rows(len(episode.tactile), anchor, self.spec)
+        obs = {
+            "tactile": torch.from_numpy(episode.tactile[obs_rows]),  # (To, 1, 24, 32)
+            "pose": torch.from_numpy(episode.pose[obs_rows]),  # (To, 7)
+            "gripper_width": torch.from_numpy(episode.gripper_width[obs_rows]),  # (To, 1)
+        }
+        if episode.jpeg is not None:
+            obs["image"] = torch.stack([_image_tensor(episode.jpeg[int(r)].as_py()) for r in obs_rows])  # (To, 3, 224, 224)
+        return {
+            "obs": obs,
+            "action": {"pose": torch.from_numpy(episode.pose[act_rows]), "gripper_width": torch.from_numpy(episode.gripper_width[act_rows])},
+            "obs_is_pad": torch.from_numpy(obs_pad), "action_is_pad": torch.from_numpy(act_pad),
+            "pose_valid": torch.from_numpy(episode.pose_valid[act_rows]),
+        }
