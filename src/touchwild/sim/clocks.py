@@ -188,9 +188,10 @@ def _boot_samples(clock: PadClock, boot_ns: int, device_at_boot_us: float, end_n
 def pad_schedule(clock: PadClock, start_ns: int, end_ns: int, rng: np.random.Generator) -> PadSchedule:
     """All samples of one pad between `start_ns` and `end_ns` (host ns)."""
     cfg = clock.config
-    boots = [(start_ns, clock.device_offset_us, clock.reset_ns or end_ns)]
-    if clock.reset_ns is not None:
-        boots.append((clock.reset_ns + int(cfg.reboot_s * NS_PER_S), 300_000.0, end_ns))  # setup() takes ~0.3 s
+    reset = clock.reset_ns if clock.reset_ns is not None and clock.reset_ns < end_ns else None
+    boots = [(start_ns, clock.device_offset_us, reset or end_ns)]
+    if reset is not None and reset + cfg.reboot_s * NS_PER_S < end_ns:
+        boots.append((reset + int(cfg.reboot_s * NS_PER_S), 300_000.0, end_ns))  # setup() takes ~0.3 s
     parts = [_boot_samples(clock, b, dev, stop, rng) for b, dev, stop in boots]
     sample_ns = np.concatenate([p[0] for p in parts])
     device_us = np.concatenate([p[1] for p in parts])

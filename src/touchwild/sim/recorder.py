@@ -92,16 +92,18 @@ def _plan(meta: SessionMeta, specs: list[DemoSpec], config: RecorderConfig, rng:
     """Session start, demo plans and end (host ns), with the clocks drawn."""
     start = EPOCH_NS + int(rng.integers(0, 365 * 86_400)) * NS_PER_S + int(rng.integers(0, NS_PER_S))
     sensor_ids = (meta.sensors.left, meta.sensors.right)
-    total = config.preroll_s + sum(s.duration_s for s in specs) + config.gap_s_range[1] * len(specs) + config.postroll_s
-    clocks = draw_clocks(config.clocks, start, start + int((total + 5) * NS_PER_S), rng)
+    fps = config.clocks.camera.fps
+    n_frames = [int(np.floor(spec.duration_s * fps)) for spec in specs]
+    if min(n_frames) < 2:
+        raise ValueError(f"demo durations {[s.duration_s for s in specs]} s: each needs at least 2 video frames")
+    gaps_s = rng.uniform(*config.gap_s_range, len(specs))  # (D,) the last one is unused
+    total_s = config.preroll_s + sum(n / fps for n in n_frames) + gaps_s[:-1].sum() + config.postroll_s
+    clocks = draw_clocks(config.clocks, start, start + int(total_s * NS_PER_S), rng)
     plans, t = [], start + int(config.preroll_s * NS_PER_S)
-    for index, spec in enumerate(specs):
-        n_frames = int(np.floor(spec.duration_s * clocks.camera.fps))
-        if n_frames < 2:
-            raise ValueError(f"demo {index}: duration_s={spec.duration_s} gives fewer than 2 video frames")
-        frame_ns = clocks.camera.frame_host_ns(t, n_frames)
+    for index, (spec, n) in enumerate(zip(specs, n_frames)):
+        frame_ns = clocks.camera.frame_host_ns(t, n)
         plans.append(_DemoPlan(f"demo_{index:02d}", dataclasses.replace(spec, sensor_ids=sensor_ids), frame_ns))
-        t = int(frame_ns[-1]) + int(rng.uniform(*config.gap_s_range) * NS_PER_S)
+        t = int(frame_ns[-1]) + int(gaps_s[index] * NS_PER_S)
     end = plans[-1].end_ns + int(config.postroll_s * NS_PER_S)
     return start, plans, end, clocks
 
