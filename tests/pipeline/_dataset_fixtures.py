@@ -52,7 +52,7 @@ def oracle_sync(raw: Path, qr: Path, align: Path, skip_demos: dict[str, str] | N
                 "tactile_gap": np.abs(picks["left"][1]) > 100,
             }, schema=PAIRS_SCHEMA)
             pq.write_table(table, align_out / f"{demo_id}.pairs.parquet")
-            (qr_out / f"{demo_id}.clock.json").write_text(json.dumps({"codes_used": 40, "uncertainty_ms": 0.5, "drift_ppm": 10.0, "violation_ms_p99": 0.8}))
-        (align_out / "pads.json").write_text(json.dumps({"left": {"drops": 1}, "right": {"drops": 0}}))
+            (qr_out / f"{demo_id}.clock.json").write_text(json.dumps({"status": "ok", "codes_read": 40, "uncertainty_ms": 0.5, "drift_ppm": 10.0, "residual_p99_ms": 0.8}))
+        (align_out / "pads.json").write_text(json.dumps({"left": {"drops": 1, "residual_p99_ms": 2.0}, "right": {"drops": 0, "residual_p99_ms": 2.5}}))
         (align_out / "quarantine.json").write_text(json.dumps(quarantine))
         (qr_out / "quarantine.json").write_text("[]")

@@ -21,6 +21,7 @@ from touchwild.formats.trajectory import demo_poses, read_trajectory
 from touchwild.pipeline.dataset.calibration import fit_pad, sensor_scale
 from touchwild.pipeline.dataset.config import DatasetParams
 from touchwild.pipeline.dataset.samples import DemoLabels, PoseTrack, write_demo_samples
+from touchwild.pipeline.session_cache import DONE_FILE
 from touchwild.pipeline.dataset.upstream import (
     CLOCK_SUFFIX, PADS_FILE, PAIRS_SUFFIX, clock_summary, pad_summary, read_json, read_pairs, read_quarantine,
 )
@@ -115,7 +116,8 @@ class DatasetSessionWork:
     def _episode_row(self, labels: DemoLabels, counts, pairs) -> dict:
         clock = clock_summary(read_json(self.qr_dir / labels.session_id / f"{labels.demo_id}{CLOCK_SUFFIX}"))
         pads = read_json(self.align_dir / labels.session_id / PADS_FILE)
-        left, right = pad_summary(pads, "left"), pad_summary(pads, "right")
+        done = read_json(self.align_dir / labels.session_id / DONE_FILE)
+        left, right = (pad_summary(pads, done, labels.demo_id, side) for side in ("left", "right"))
         flags = [name for name, on in (
             ("tactile_gap", counts.tactile_gap_samples > 0),
             ("pad_drops", left["drops"] + right["drops"] > 0),

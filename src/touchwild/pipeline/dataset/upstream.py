@@ -93,30 +93,22 @@ def read_quarantine(folder: Path, default_stage: str) -> list[dict]:
 
 
 def clock_summary(clock: dict | None) -> dict:
-    """Sync quality of one demo's QR clock fit: codes read, residual p99, uncertainty, drift."""
+    """Sync quality of one demo's QR clock fit (qr_decode's clock.json): codes read, residual p99, uncertainty, drift."""
     clock = clock or {}
     return {
-        "qr_codes": int(_first(clock, "codes_read", "n_codes", "codes", default=0) or 0),
-        "qr_residual_p99_ms": _float(_first(clock, "residual_p99_ms", "residuals_p99_ms")),
-        "qr_uncertainty_ms": _float(_first(clock, "uncertainty_ms", "offset_uncertainty_ms")),
-        "qr_drift_ppm": _float(_first(clock, "drift_ppm")),
+        "qr_codes": int(clock.get("codes_read") or 0),
+        "qr_residual_p99_ms": _float(clock.get("residual_p99_ms")),
+        "qr_uncertainty_ms": _float(clock.get("uncertainty_ms")),
+        "qr_drift_ppm": _float(clock.get("drift_ppm")),
     }
 
 
-def pad_summary(pads: dict | None, side: str) -> dict:
-    """One pad's drops and clock fit residual from pads.json."""
-    pad = (pads or {}).get(side) or (pads or {}).get("pads", {}).get(side) or {}
-    return {
-        "drops": int(_first(pad, "drops", "dropped_frames", "seq_gaps", default=0) or 0),
-        "residual_p99_ms": _float(_first(pad, "residual_p99_ms", "fit_residual_p99_ms")),
-    }
-
-
-def _first(data: dict, *keys: str, default=None):
-    for key in keys:
-        if isinstance(data, dict) and data.get(key) is not None:
-            return data[key]
-    return default
+def pad_summary(pads: dict | None, align_done: dict | None, demo_id: str, side: str) -> dict:
+    """One pad's drops during the demo (align's per-demo metrics; else the session's) and clock fit residual."""
+    pad = (pads or {}).get(side) or {}
+    per_demo = ((align_done or {}).get("metrics") or {}).get("per_demo", {}).get(demo_id, {})
+    drops = per_demo.get(f"drops_{side}", pad.get("drops"))
+    return {"drops": int(drops or 0), "residual_p99_ms": _float(pad.get("residual_p99_ms"))}
 
 
 def _float(value) -> float:

@@ -1,8 +1,8 @@
 """sync_report stage: per session figures in `reports/sync/<session>/`.
 
 - `contact_sheet.png`: frames with their colormapped tactile beside them (this module's);
-- the QR clock fit residuals and the tactile clock fit, drawn by `pipeline.sync.figures`
-  from qr_decode's and align's outputs.
+- `sync.png`: the QR clock fit residuals and the tactile clock fit, drawn by
+  `pipeline.sync.figures.plot_sync` from qr_decode's and align's outputs.
 Cached per session like the other stages (a session's figures are redrawn only when its
 samples or sync outputs change).
 """
@@ -18,6 +18,7 @@ from touchwild.pipeline.reader import open_dataset
 from touchwild.pipeline.session_cache import StageReport, run_sessions, session_files
 
 CONTACT_SHEET = "contact_sheet.png"
+SYNC_FIGURE = "sync.png"  # QR fit per demo (sightings inside lit intervals) and both pads' clock fits
 
 
 @dataclass(frozen=True)
@@ -30,10 +31,10 @@ class SyncFigureWork:
     frames_per_demo: int
 
     def __call__(self, session_dir: Path, tmp: Path) -> dict:
-        from touchwild.pipeline.sync import figures  # the clock-fit figures live with the sync code
+        from touchwild.pipeline.sync.figures import plot_sync  # the clock-fit figure lives with the sync code
 
         session_id = session_dir.name
-        written = list(figures.write_session_figures(session_dir, self.qr_dir / session_id, self.align_dir / session_id, tmp))
+        written = [plot_sync(self.qr_dir / session_id, self.align_dir / session_id, tmp / SYNC_FIGURE)]
         demos = self.samples.get(session_id, [])
         if demos:
             write_contact_sheet(demos, self.frames_per_demo, tmp / CONTACT_SHEET)
