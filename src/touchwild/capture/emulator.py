@@ -1,0 +1,189 @@
+"""Pad emulator: streams frames as the firmware does over a pseudo-terminal.
+
+The slave side of a pty plays the pad's serial port, reached through a stable symlink
+(``link``), as a udev name would be. Like the firmware, the emulator scans on a fixed
+schedule whether or not anyone listens, and only sends while a host holds the port open
+(the pty master's hang-up flag stands in for USB DTR), so frames made meanwhile are seq gaps.
+Faults are drawn from one seeded generator: noise bursts between frames, a flipped payload
+bit, dropped frames, and disconnects (the pty is destroyed and a new one linked after a pause).
+"""
+
+from __future__ import annotations
+
+import os
+import select
+import threading
+import time
+import tty
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from touchwild.capture import protocol as p
+from touchwild.capture.patterns import PATTERNS
+
+QUIET_BEFORE_DISCONNECT_S = 0.3  # let the reader drain what is in flight before the pty goes
+
+
+@dataclass(frozen=True)
+class EmulatorConfig:
+    pad_id: int = 0
+    rate_hz: float = 23.0  # 0: as fast as the wire (baud) allows
+    pattern: str = "press"
+    drift_ppm: float = 0.0  # the pad clock runs this much fast (+) or slow (-)
+    start_device_us: int = 0  # e.g. 2**32 - 10**6 to exercise the 32-bit wrap
+    baud: int = 0  # 0: no wire pacing; else bytes leave at baud / 10 per second (8N1)
+    noise_prob: float = 0.0  # chance of a burst of random bytes before a frame
+    noise_max_bytes: int = 64
+    corrupt_prob: float = 0.0  # chance of one flipped payload bit
+    drop_prob: float = 0.0  # chance a frame is made but never sent
+    disconnect_every_s: float = 0.0  # 0: never
+    disconnect_for_s: float = 1.0
+    reset_on_reconnect: bool = False  # a USB-powered pad restarts (seq and clock from 0)
+    host_ready_s: float = 0.05  # after the host opens the port, before frames flow
+    seed: int = 0
+    duration_s: float | None = None
+    max_frames: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.pattern not in PATTERNS:
+            raise ValueError(f"unknown pattern {self.pattern!r}; choose one of {sorted(PATTERNS)}")
+        if self.rate_hz <= 0 and self.baud <= 0:
+            raise ValueError("rate_hz 0 (as fast as possible) needs a baud to pace the wire")
+
+
+@dataclass
+class EmulatorCounts:
+    made: int = 0
+    sent_good: int = 0
+    corrupted: int = 0
+    dropped: int = 0
+    unsent_no_host: int = 0  # port closed, or the link down (as a pad whose USB is unplugged)
+    torn: int = 0  # a frame cut short because the host stopped reading
+    noise_bytes: int = 0
+    disconnects: int = 0
+    good: list[tuple[int, int]] = field(default_factory=list)  # (seq, device_time_us) sent intact
+
+
+class PadEmulator:
+    def __init__(self, config: EmulatorConfig, link: Path) -> None:
+        self.config, self.link = config, Path(link)
+        self.counts = EmulatorCounts()
+        self.linked = threading.Event()  # set while a pty is linked
+        self._fd = -1
+        self._ready_since: float | None = None
+
+    def run(self, stop: threading.Event) -> EmulatorCounts:
+        cfg, c = self.config, self.counts
+        rng = np.random.default_rng(cfg.seed)
+        self._open_link()
+        began = clock0 = sched0 = wire_free = time.monotonic()
+        k, seq, start_us = 0, 0, cfg.start_device_us
+        every = cfg.disconnect_every_s if cfg.disconnect_every_s > 0 else float("inf")
+        next_disconnect, down_until = began + every, None
+        try:
+            while not stop.is_set():
+                now = time.monotonic()
+                if (cfg.duration_s is not None and now - began >= cfg.duration_s) or (
+                        cfg.max_frames is not None and c.made >= cfg.max_frames):
+                    time.sleep(QUIET_BEFORE_DISCONNECT_S)  # the host reads what is in flight
+                    break
+                if down_until is None and now >= next_disconnect:
+                    self._close_link()
+                    c.disconnects += 1
+                    down_until = now + cfg.disconnect_for_s
+                elif down_until is not None and now >= down_until:
+                    self._open_link()
+                    down_until, next_disconnect = None, now + every
+                    if cfg.reset_on_reconnect:
+                        clock0 = sched0 = now
+                        k, seq, start_us = 0, 0, 0
+                due = sched0 + k / cfg.rate_hz if cfg.rate_hz > 0 else now
+                t = max(due, wire_free)
+                if t > now:
+                    stop.wait(min(t - now, 0.05))
+                    continue
+                if cfg.rate_hz > 0 and now - due > 1.0 / cfg.rate_hz:  # fell behind: resync, as the firmware
+                    sched0, k = now, 0
+                k += 1
+                frame_seq, seq = seq, seq + 1
+                c.made += 1
+                device_us = start_us + round((now - clock0) * 1e6 * (1 + cfg.drift_ppm * 1e-6))
+                values = PATTERNS[cfg.pattern](frame_seq, now - clock0, rng)  # (12, 32)
+                draw = rng.random(4)
+                noise = rng.integers(0, 256, int(rng.integers(1, cfg.noise_max_bytes + 1)), dtype=np.uint8)
+                flip_at = int(rng.integers(p.HEADER_LEN, p.HEADER_LEN + p.PAYLOAD_LEN))
+                quiet = down_until is not None or now >= next_disconnect - QUIET_BEFORE_DISCONNECT_S
+                if quiet or not self._host_ready(now):
+                    c.unsent_no_host += 1
+                    continue
+                if draw[0] < cfg.drop_prob:
+                    c.dropped += 1
+                    continue
+                data = bytearray(p.encode_frame(cfg.pad_id, frame_seq, device_us, values))
+                corrupt = draw[1] < cfg.corrupt_prob
+                if corrupt:
+                    data[flip_at] ^= 1 << int(draw[3] * 8)
+                if draw[2] < cfg.noise_prob:
+                    data[:0] = noise.tobytes()
+                    c.noise_bytes += len(noise)
+                if self._send(bytes(data)):
+                    if corrupt:
+                        c.corrupted += 1
+                    else:
+                        c.sent_good += 1
+                        c.good.append((frame_seq, device_us & 0xFFFFFFFF))
+                if cfg.baud > 0:
+                    wire_free = max(wire_free, now) + len(data) * p.WIRE_BITS_PER_BYTE / cfg.baud
+        finally:
+            self._close_link()
+        return c
+
+    def _open_link(self) -> None:
+        master, slave = os.openpty()
+        tty.setraw(slave)
+        name = os.ttyname(slave)
+        os.close(slave)  # nobody holds the port now: the master reports a hang-up until a host opens it
+        os.set_blocking(master, False)
+        self._fd, self._ready_since = master, None
+        tmp = self.link.with_name(f".{self.link.name}.tmp")
+        tmp.unlink(missing_ok=True)
+        os.symlink(name, tmp)
+        os.replace(tmp, self.link)
+        self.linked.set()
+
+    def _close_link(self) -> None:
+        if self._fd >= 0:
+            self.linked.clear()
+            self.link.unlink(missing_ok=True)
+            os.close(self._fd)
+            self._fd = -1
+
+    def _host_ready(self, now: float) -> bool:
+        poller = select.poll()
+        poller.register(self._fd, select.POLLOUT)
+        events = poller.poll(0)
+        if not events or events[0][1] & select.POLLHUP:
+            self._ready_since = None
+            return False
+        if self._ready_since is None:
+            self._ready_since = now
+        return now - self._ready_since >= self.config.host_ready_s
+
+    def _send(self, data: bytes, timeout_s: float = 0.5) -> bool:
+        """Write a whole frame; False (and counted) if the host stopped reading part way."""
+        view = memoryview(data)
+        deadline = time.monotonic() + timeout_s
+        while view:
+            try:
+                view = view[os.write(self._fd, view):]
+            except BlockingIOError:
+                if time.monotonic() > deadline:
+                    self.counts.torn += 1
+                    return False
+                select.select([], [self._fd], [], 0.01)
+            except OSError:  # the host side went away mid-frame
+                self.counts.torn += 1
+                return False
+        return True

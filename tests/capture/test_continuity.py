@@ -1,0 +1,45 @@
+"""Sequence gaps, duplicates, resets and the 32-bit device clock unwrap, on closed-form cases."""
+
+from touchwild.capture.continuity import WRAP_US, PadContinuity, Verdict
+
+PERIOD_US = 43_478  # 23 Hz
+
+
+def test_unwrap_across_the_32_bit_wrap_is_exact():
+    tracker = PadContinuity()
+    start = WRAP_US - 2 * PERIOD_US
+    times = [(start + k * PERIOD_US) % WRAP_US for k in range(5)]  # wraps between k=1 and k=2
+    steps = [tracker.step(k, t, host_time_ns=k * PERIOD_US * 1000) for k, t in enumerate(times)]
+    assert [s.device_time_us for s in steps] == [start + k * PERIOD_US for k in range(5)]
+    assert all(s.verdict is Verdict.OK for s in steps)
+
+
+def test_gap_counts_missing_frames():
+    tracker = PadContinuity()
+    tracker.step(10, 0, 0)
+    step = tracker.step(14, 4 * PERIOD_US, 4 * PERIOD_US * 1000)
+    assert (step.verdict, step.missing, tracker.stats.drops, tracker.stats.gaps) == (Verdict.GAP, 3, 3, 1)
+
+
+def test_duplicate_is_flagged_not_counted_as_drop():
+    tracker = PadContinuity()
+    tracker.step(5, 100, 0)
+    assert tracker.step(5, 100, 1000).verdict is Verdict.DUPLICATE
+    assert (tracker.stats.duplicates, tracker.stats.drops) == (1, 0)
+
+
+def test_long_unplug_adds_whole_wraps_from_the_host_clock():
+    tracker = PadContinuity()
+    tracker.step(0, 1000, 0)
+    away_us = 3 * WRAP_US + 5000  # about 3.6 hours unplugged, pad kept running on its battery
+    step = tracker.step(1, (1000 + away_us) % WRAP_US, away_us * 1000)
+    assert step.device_time_us == 1000 + away_us
+
+
+def test_reset_keeps_the_timeline_going_forward():
+    tracker = PadContinuity()
+    tracker.step(100, 5_000_000, 0)
+    step = tracker.step(0, 7, 2_000_000_000)  # board restarted; 2 s of host time later
+    assert step.verdict is Verdict.RESET and tracker.stats.resets == 1
+    assert step.device_time_us == 5_000_000 + 2_000_000
+    assert tracker.step(1, 7 + PERIOD_US, 2_000_000_000 + PERIOD_US * 1000).device_time_us == 7_000_000 + PERIOD_US

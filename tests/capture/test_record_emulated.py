@@ -1,0 +1,101 @@
+"""Record two emulated pads over ptys with noise, corrupt frames, drops and replugs.
+
+Oracle: the emulators' own account of what they sent intact; every such frame must be in
+the CSVs with its values, nothing else may be, and every bad frame must be counted.
+"""
+
+import io
+import threading
+
+import numpy as np
+import pytest
+
+from touchwild.capture import protocol as p
+from touchwild.capture.capture_log import LOG_FILE, read_capture_log
+from touchwild.capture.emulator import EmulatorConfig, PadEmulator
+from touchwild.capture.patterns import ramp
+from touchwild.capture.recorder import RecordConfig, record
+from touchwild.formats.tactile_csv import read_tactile_csv
+
+FAULTS = dict(rate_hz=150.0, pattern="ramp", noise_prob=0.15, corrupt_prob=0.05, drop_prob=0.05,
+              disconnect_every_s=1.4, disconnect_for_s=0.4, duration_s=4.2)
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    root = tmp_path_factory.mktemp("rec")
+    configs = {
+        "left": EmulatorConfig(pad_id=0, seed=1, start_device_us=2**32 - 1_500_000, **FAULTS),  # wraps at 1.5 s
+        "right": EmulatorConfig(pad_id=1, seed=2, drift_ppm=500.0, reset_on_reconnect=True, **FAULTS),
+    }
+    emulators = {side: PadEmulator(cfg, root / f"pad-{side}") for side, cfg in configs.items()}
+    stop = threading.Event()
+    threads = [threading.Thread(target=e.run, args=(stop,)) for e in emulators.values()]
+    for t in threads:
+        t.start()
+    status = io.StringIO()
+    try:
+        final = record(RecordConfig(root / "session", {s: str(e.link) for s, e in emulators.items()},
+                                    duration_s=5.0, status_interval_s=0.1), status_stream=status)
+    finally:
+        stop.set()
+        for t in threads:
+            t.join()
+    return root / "session", emulators, final, status.getvalue()
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_every_good_frame_is_recorded_with_its_values(recording, side):
+    session, emulators, final, _ = recording
+    sent = emulators[side].counts
+    log = read_tactile_csv(session / f"tactile_{side}.csv")
+    assert log.report.rows_removed == 0
+    sent_seq, sent_us = (np.array(column, dtype=np.int64) for column in zip(*sent.good))
+    assert log.seq.tolist() == sent_seq.tolist()  # the same frames, in the same order, nothing extra
+    same_life = np.diff(sent_seq) > 0  # no pad reset in between: device clock steps must match exactly
+    assert np.array_equal(np.diff(log.device_time_us)[same_life], (np.diff(sent_us) % 2**32)[same_life])
+    if not emulators[side].config.reset_on_reconnect:
+        assert ((log.device_time_us % 2**32) == sent_us).all()
+    for row in (0, len(log) // 2, len(log) - 1):
+        assert np.array_equal(log.values[row], ramp(int(log.seq[row]), 0.0, None))
+    assert final[side]["rows_written"] == sent.sent_good > 300
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_every_bad_frame_is_counted(recording, side):
+    session, emulators, final, _ = recording
+    sent, c = emulators[side].counts, final[side]
+    assert sent.corrupted > 0 and sent.dropped > 0 and sent.noise_bytes > 0 and sent.disconnects >= 2
+    assert sent.torn == 0
+    assert c["crc_errors"] == sent.corrupted and c["version_errors"] == 0
+    assert c["skipped_bytes"] == sent.noise_bytes + sent.corrupted * p.FRAME_LEN + c["partial_bytes_at_disconnect"]
+    unplugs = sent.disconnects + 1  # the emulator's exit unplugs the pad once more
+    assert c["disconnects"] == unplugs and c["connects"] == sent.disconnects + 1
+    seq = read_tactile_csv(session / f"tactile_{side}.csv").seq
+    step = np.diff(seq)
+    assert c["drops"] == int((step[step > 0] - 1).sum())
+    if not emulators[side].config.reset_on_reconnect:
+        assert c["drops"] == int(seq[-1] - seq[0] + 1) - len(seq) >= sent.disconnects
+    events = read_capture_log(session / LOG_FILE)
+    mine = [e for e in events if e.get("pad") == side]
+    assert sum(e["crc_errors"] for e in mine if e["event"] == "rejected") == sent.corrupted
+    assert sum(e["missing"] for e in mine if e["event"] == "gap") == c["drops"]
+    assert sum(e["event"] == "disconnect" for e in mine) == unplugs
+
+
+def test_device_clock_unwrapped_monotonic(recording):
+    session, emulators, final, _ = recording
+    left = read_tactile_csv(session / "tactile_left.csv").device_time_us
+    right = read_tactile_csv(session / "tactile_right.csv").device_time_us
+    assert (np.diff(left) > 0).all() and left.max() > 2**32  # crossed the 32-bit wrap
+    assert (np.diff(right) > 0).all()
+    assert final["left"]["resets"] == 0
+    assert final["right"]["resets"] == emulators["right"].counts.disconnects  # each replug restarted it
+
+
+def test_status_line_and_log_bracket_the_run(recording):
+    session, _, final, status = recording
+    assert "L up" in status and "R " in status and "crc" in status and "DOWN" in status
+    events = read_capture_log(session / LOG_FILE)
+    assert events[0]["event"] == "start" and events[-1]["event"] == "stop"
+    assert events[-1]["counters"] == final
