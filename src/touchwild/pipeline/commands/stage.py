@@ -1,7 +1,4 @@
-"""`touchwild stage <name>`: one command per DVC stage (what each `dvc.yaml` stage runs).
-
-Lazily loaded like the top-level CLI: add a stage with one line in STAGES.
-"""
+"""`touchwild stage <name>`: one subcommand per pipeline stage, each defined in its own module."""
 
 from __future__ import annotations
 
@@ -9,12 +6,13 @@ import click
 
 from touchwild.pipeline.cli import LazyGroup
 
-STAGES: dict[str, str] = {  # qr-decode and align: added by the sync code's owner
+STAGES: dict[str, str] = {
+    "qr-decode": "touchwild.pipeline.commands.qr_decode:qr_decode",
+    "align": "touchwild.pipeline.commands.align:align",
     "dataset": "touchwild.pipeline.commands.dataset:dataset",
-    "sync-report": "touchwild.pipeline.commands.sync_report:sync_report",
 }
 
 
 @click.group(cls=LazyGroup, lazy=STAGES)
 def stage() -> None:
-    """Run one pipeline stage (as `dvc repro` does)."""
+    """Run one pipeline stage (what each dvc.yaml stage calls)."""

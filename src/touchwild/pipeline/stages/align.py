@@ -1,0 +1,158 @@
+"""align stage: both pads on the host clock, and each demo's (video frame, left, right) pairs.
+
+Reads the raw session (session.yaml, tactile CSVs) and qr_decode's clock fits; writes
+`<out>/<session>/pads.json` (pad clock fits, drops, resets, and what reading the CSVs removed),
+`<out>/<session>/<demo>.pairs.parquet`, `quarantine.json` and, with `figures`, `sync.png`.
+A missing or unreadable pad file or a broken session.yaml quarantines the whole session; a
+demo without a clock fit is skipped (qr_decode already quarantined it) or quarantined here.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from touchwild.formats.atomic import atomic_path, atomic_write_text
+from touchwild.formats.session import PAD_FILES, SESSION_FILE, SessionFormatError, demo_videos, find_sessions, read_session_meta
+from touchwild.formats.tactile_csv import TactileFormatError, TactileLog, read_tactile_csv
+from touchwild.pipeline.session_cache import StageReport, run_sessions
+from touchwild.pipeline.stages.qr_decode import CLOCK_SUFFIX
+from touchwild.pipeline.stages.quarantine import QuarantineEntry, whole_session, write_quarantine
+from touchwild.pipeline.stages.sync_params import AlignParams
+from touchwild.pipeline.sync.pad_clock import PadClockFit, fit_pad_clock
+from touchwild.pipeline.sync.pairing import Pairs, pair_frames
+from touchwild.pipeline.sync.video_clock import clock_host_time_ns
+
+STAGE = "align"
+PADS_FILE = "pads.json"
+PAIRS_SUFFIX = ".pairs.parquet"
+FIGURE_FILE = "sync.png"
+PAIRS_SCHEMA = pa.schema([
+    ("frame_index", pa.int32()), ("image_time_ns", pa.int64()), ("tactile_time_ns", pa.int64()),
+    ("left_row", pa.int32()), ("right_row", pa.int32()), ("left_dt_ms", pa.float32()), ("right_dt_ms", pa.float32()),
+    ("tactile_gap", pa.bool_()),
+])
+_FIGURE_POINTS = 1500
+
+
+def frame_host_times(clock: dict) -> np.ndarray:
+    """(F,) int64 host time of every frame the container claims, from a clock.json (constant rate)."""
+    times_s = np.arange(int(clock["frame_count"]), dtype=np.float64) / float(clock["fps"])
+    return clock_host_time_ns(clock["offset_ns"], clock["drift_ppm"], times_s)
+
+
+def write_pairs(path: Path, pairs: Pairs) -> None:
+    table = pa.table({name: getattr(pairs, name) for name in PAIRS_SCHEMA.names}, schema=PAIRS_SCHEMA)
+    with atomic_path(path) as tmp:
+        pq.write_table(table, tmp, compression="zstd")
+
+
+def pad_record(log: TactileLog, fit: PadClockFit) -> dict:
+    """pads.json entry of one pad: clock fit, drops, resets, read report, and a sample for figures."""
+    step = max(1, len(log) // _FIGURE_POINTS)
+    summary = fit.summary()
+    return {
+        **summary,
+        "residual_median_ms": summary["latency_ms_median"], "residual_p99_ms": summary["latency_ms_p99"],
+        "read_report": {**asdict(log.report), "rows_removed": log.report.rows_removed},
+        "figure": {"host_ns": log.host_time_ns[::step].tolist(), "latency_ms": fit.latency_ms[::step].round(3).tolist()},
+    }
+
+
+class AlignWork:
+    """The stage's per-session work (a plain session_cache.SessionWork)."""
+
+    def __init__(self, qr_dir: Path, params: AlignParams):
+        self.qr_dir = Path(qr_dir)
+        self.params = params
+
+    def __call__(self, session_dir: Path, tmp: Path) -> dict:
+        session_dir, tmp = Path(session_dir), Path(tmp)
+        clocks = self._clocks(session_dir)
+        skipped = {d for d, c in clocks.items() if c is not None and c.get("status") != "ok"}
+        try:
+            read_session_meta(session_dir)
+            logs = {side: read_tactile_csv(session_dir / name) for side, name in PAD_FILES.items()}
+        except (SessionFormatError, TactileFormatError) as error:
+            path = session_dir / (SESSION_FILE if isinstance(error, SessionFormatError) else "")
+            write_quarantine(tmp, whole_session(session_dir, STAGE, path, str(error), skip=skipped))
+            return {"session_quarantined": True, "reason": str(error), "demos": 0}
+        fits = {side: fit_pad_clock(log, side, self.params.pad_clock) for side, log in logs.items()}
+        times = {side: fit.sample_time_ns for side, fit in fits.items()}
+        pads = {side: pad_record(logs[side], fits[side]) for side in PAD_FILES}
+        atomic_write_text(tmp / PADS_FILE, json.dumps(pads, indent=1) + "\n")
+        entries, per_demo = [], {}
+        for demo_id, clock in sorted(clocks.items()):
+            if demo_id in skipped:
+                continue
+            video = session_dir / next(v.name for v in demo_videos(session_dir) if v.stem == demo_id)
+            reason, metrics = self._demo(session_dir.name, demo_id, clock, times, logs, tmp)
+            if reason is not None:
+                entries.append(QuarantineEntry(demo_id, STAGE, str(video), reason))
+            else:
+                per_demo[demo_id] = metrics
+        write_quarantine(tmp, entries)
+        if self.params.figures:
+            from touchwild.pipeline.sync.figures import plot_sync
+
+            plot_sync(self.qr_dir / session_dir.name, tmp, tmp / FIGURE_FILE)
+        return {"session_quarantined": False, "demos": len(per_demo), "quarantined": len(entries),
+                "skipped_by_qr_decode": len(skipped), "per_demo": per_demo,
+                "pads": {side: {k: pads[side][k] for k in ("drops", "resets", "spikes", "residual_p99_ms")}
+                         | {"rows_removed": pads[side]["read_report"]["rows_removed"]} for side in PAD_FILES}}
+
+    def _clocks(self, session_dir: Path) -> dict[str, dict | None]:
+        out = {}
+        for video in demo_videos(session_dir):
+            path = self.qr_dir / session_dir.name / f"{video.stem}{CLOCK_SUFFIX}"
+            try:
+                out[video.stem] = json.loads(path.read_text())
+            except (OSError, ValueError):
+                out[video.stem] = None
+        return out
+
+    def _demo(self, session_id: str, demo_id: str, clock: dict | None, times: dict, logs: dict, tmp: Path) -> tuple[str | None, dict]:
+        if clock is None:
+            return f"no {demo_id}{CLOCK_SUFFIX} in {self.qr_dir / session_id}; run `touchwild stage qr-decode` first", {}
+        image_ns = frame_host_times(clock)  # (F,)
+        inside = [(t >= image_ns[0]) & (t <= image_ns[-1]) for t in times.values()]
+        if len(image_ns) == 0 or not all(m.any() for m in inside):
+            return "no tactile frames of both pads during the video; check the pad logs cover the demo", {}
+        pairs = pair_frames(image_ns, times["left"], times["right"], self.params.pairing)
+        write_pairs(tmp / f"{demo_id}{PAIRS_SUFFIX}", pairs)
+        drops = {side: _drops_between(logs[side], times[side], image_ns[0], image_ns[-1]) for side in logs}
+        dt = np.abs(np.concatenate([pairs.left_dt_ms, pairs.right_dt_ms]))
+        return None, {"pairs": len(pairs), "gaps": int(pairs.tactile_gap.sum()), "dt_ms_median": float(np.median(dt)),
+                      "dt_ms_max": float(dt.max()), "drops_left": drops["left"], "drops_right": drops["right"],
+                      "qr_uncertainty_ms": clock.get("uncertainty_ms"), "qr_codes": clock.get("codes_read")}
+
+
+def _drops_between(log: TactileLog, times: np.ndarray, start_ns: int, end_ns: int) -> int:
+    """Frames a pad dropped (seq gaps, resets excluded) between host times start and end."""
+    seq = log.seq[(times >= start_ns) & (times <= end_ns)]
+    step = np.diff(seq)
+    return int((step[step > 1] - 1).sum())
+
+
+def session_jobs(raw: Path, qr: Path) -> dict[str, tuple[Path, list[Path]]]:
+    """Session id -> (folder, the files align reads: session.yaml, pad CSVs, qr_decode's outputs)."""
+    jobs: dict[str, tuple[Path, list[Path]]] = {}
+    for session_dir in find_sessions(raw):
+        if session_dir.name in jobs:
+            raise ValueError(f"{session_dir}: a second session folder named {session_dir.name!r}; rename one")
+        inputs = [session_dir / SESSION_FILE] + [session_dir / n for n in PAD_FILES.values() if (session_dir / n).is_file()]
+        qr_folder = Path(qr) / session_dir.name
+        inputs += sorted(qr_folder.glob(f"*{CLOCK_SUFFIX}")) if qr_folder.is_dir() else []
+        jobs[session_dir.name] = (session_dir, inputs)
+    return jobs
+
+
+def run_align(raw: Path, qr: Path, out: Path, params: AlignParams) -> StageReport:
+    """Run the stage on every session under `raw`, writing `<out>/<session>/`."""
+    return run_sessions(STAGE, session_jobs(Path(raw), Path(qr)), Path(out), asdict(params), AlignWork(Path(qr), params),
+                        workers=params.workers or None)

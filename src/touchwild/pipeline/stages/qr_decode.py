@@ -1,0 +1,125 @@
+"""qr_decode stage: per demo, scan the QR lead-in and fit the camera clock to the host clock.
+
+Writes `<out>/<session>/<demo>.clock.json` (the fit and its quality, or why there is none) and
+`<out>/<session>/quarantine.json`. One process per demo; sessions are cached by fingerprint
+(session.yaml and the videos). A broken session.yaml quarantines the session's demos.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from pathlib import Path
+
+from touchwild.formats.atomic import atomic_write_text
+from touchwild.formats.session import SESSION_FILE, SessionFormatError, demo_videos, find_sessions, read_session_meta
+from touchwild.formats.video import VideoFormatError
+from touchwild.pipeline.session_cache import StageReport, run_sessions
+from touchwild.pipeline.stages.quarantine import QuarantineEntry, whole_session, write_quarantine
+from touchwild.pipeline.stages.sync_params import QrDecodeParams
+from touchwild.pipeline.sync.qr_scan import QrScan, check_tail, scan_lead_in
+from touchwild.pipeline.sync.video_clock import ClockFitError, fit_video_clock
+
+STAGE = "qr_decode"
+CLOCK_SUFFIX = ".clock.json"
+
+
+def decode_demo(video: Path, display_latency_ms: float, params: QrDecodeParams) -> dict:
+    """The clock.json content of one demo: status "ok" with the fit, or "quarantined" with a reason."""
+    record: dict = {"demo_id": video.stem, "video": video.name, "display_latency_ms": display_latency_ms}
+    try:
+        scan = scan_lead_in(video, params.scan)
+    except VideoFormatError as error:
+        return {**record, "status": "quarantined", "reason": f"unreadable video: {error}"}
+    record.update(_scan_record(scan))
+    reason = _video_problem(video, scan, params)
+    if reason is None and not scan.sightings:
+        reason = (f"no QR clock code in the first {scan.frames_scanned} frames; record the lead-in with the QR clock "
+                  "page held before the lens" + (f" ({scan.foreign_codes} other QR codes seen)" if scan.foreign_codes else ""))
+    if reason is None:
+        try:
+            fit = fit_video_clock(scan.sightings, display_latency_ms, params.clock)
+        except ClockFitError as error:
+            reason = f"clock fit failed: {error}; the lead-in is too short or the codes too blurred"
+    if reason is not None:
+        return {**record, "status": "quarantined", "reason": reason}
+    fit_fields = asdict(fit)
+    codes = fit_fields.pop("codes")
+    return {**record, "status": "ok", "reason": None, **fit_fields,
+            "residual_median_ms": fit.violation_ms_median, "residual_p99_ms": fit.violation_ms_p99, "codes": codes}
+
+
+def _scan_record(scan: QrScan) -> dict:
+    return {
+        "fps": scan.fps, "frame_count": scan.frame_count, "frame_times": "cfr", "frames_scanned": scan.frames_scanned,
+        "lead_in_end_frame": scan.lead_in_end_frame, "codes_read": len(scan.sightings), "decoded_frames": scan.decoded_frames,
+        "fallback_decodes": scan.fallback_decodes, "foreign_codes": scan.foreign_codes,
+        "sightings": [asdict(s) for s in scan.sightings],
+    }
+
+
+def _video_problem(video: Path, scan: QrScan, params: QrDecodeParams) -> str | None:
+    """Why the video's frames cannot be timed as frame_index / fps (truncated, variable rate), or None."""
+    if scan.error:
+        return f"truncated video: {scan.error}; re-copy it from the camera"
+    last_s, error = check_tail(video, scan.frame_count)
+    if error:
+        return f"truncated video: {error}; re-copy it from the camera"
+    tol_s = params.frame_time_tolerance_ms / 1000.0
+    checks = [(s.first_frame, s.first_time_s) for s in scan.sightings] + [(scan.frame_count - 1, last_s)]
+    worst = max(abs(t - i / scan.fps) for i, t in checks)
+    if worst > tol_s:
+        return (f"container timestamps differ from frame_index / fps by {worst * 1000:.1f} ms (variable frame rate?); "
+                "re-encode at a constant frame rate")
+    return None
+
+
+class QrDecodeWork:
+    """The stage's per-session work, one unit per demo video (see session_cache.SplitWork)."""
+
+    def __init__(self, params: QrDecodeParams):
+        self.params = params
+
+    def units(self, session_dir: Path, tmp: Path) -> list[str]:
+        try:
+            read_session_meta(session_dir)
+        except SessionFormatError as error:
+            write_quarantine(tmp, whole_session(session_dir, STAGE, session_dir / SESSION_FILE, str(error)))
+            return []
+        return [v.name for v in demo_videos(session_dir)]
+
+    def unit(self, session_dir: Path, tmp: Path, unit: str) -> dict:
+        meta = read_session_meta(session_dir)
+        record = decode_demo(Path(session_dir) / unit, meta.qr_display_latency_ms, self.params)
+        atomic_write_text(Path(tmp) / f"{Path(unit).stem}{CLOCK_SUFFIX}", json.dumps(record, indent=1) + "\n")
+        return {k: record.get(k) for k in ("status", "reason", "codes_read", "uncertainty_ms", "residual_p99_ms",
+                                           "drift_ppm", "display_model", "lead_in_end_frame")}
+
+    def finish(self, session_dir: Path, tmp: Path, results: dict[str, dict], errors: dict[str, str]) -> dict:
+        if (Path(tmp) / "quarantine.json").is_file():  # written by units(): the whole session
+            return {"demos": 0, "quarantined": len(demo_videos(session_dir)), "session_quarantined": True, "per_demo": {}}
+        entries = [QuarantineEntry(Path(u).stem, STAGE, str(Path(session_dir) / u), f"qr_decode crashed: {e}") for u, e in errors.items()]
+        entries += [QuarantineEntry(Path(u).stem, STAGE, str(Path(session_dir) / u), r["reason"])
+                    for u, r in results.items() if r["status"] != "ok"]
+        write_quarantine(tmp, entries)
+        per_demo = {Path(u).stem: r for u, r in sorted(results.items())}
+        ok = [r for r in per_demo.values() if r["status"] == "ok"]
+        return {"demos": len(results) + len(errors), "quarantined": len(entries), "session_quarantined": False,
+                "uncertainty_ms_max": max((r["uncertainty_ms"] for r in ok), default=None),
+                "codes_read_min": min((r["codes_read"] for r in ok), default=None), "per_demo": per_demo}
+
+
+def session_jobs(raw: Path) -> dict[str, tuple[Path, list[Path]]]:
+    """Session id (folder name) -> (folder, the files qr_decode reads: session.yaml and videos)."""
+    jobs: dict[str, tuple[Path, list[Path]]] = {}
+    for session_dir in find_sessions(raw):
+        if session_dir.name in jobs:
+            raise ValueError(f"{session_dir}: a second session folder named {session_dir.name!r}; rename one")
+        jobs[session_dir.name] = (session_dir, [session_dir / SESSION_FILE, *demo_videos(session_dir)])
+    return jobs
+
+
+def run_qr_decode(raw: Path, out: Path, params: QrDecodeParams) -> StageReport:
+    """Run the stage on every session under `raw`, writing `<out>/<session>/`."""
+    return run_sessions(STAGE, session_jobs(Path(raw)), Path(out), asdict(params), QrDecodeWork(params),
+                        workers=params.workers or None)

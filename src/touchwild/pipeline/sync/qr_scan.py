@@ -1,0 +1,131 @@
+"""Scan a demo's QR lead-in: which clock code each frame shows, and the first/last frame of each.
+
+Only the lead-in is read: frames stream one at a time and the scan stops once codes stop
+(`stop_after_missing_frames` consecutive frames without a clock code after at least one was
+read) or after `max_lead_in_s`. Each frame is decoded with pyzbar on a downscaled grayscale
+copy, with OpenCV's `QRCodeDetector` as the fallback; both payload formats are read
+(`formats.qr_payload`). QR codes whose text is not a clock payload are counted, not used.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+from pyzbar import pyzbar
+
+from touchwild.formats.qr_payload import decode_payload
+from touchwild.formats.video import VideoStream, probe_video
+
+
+@dataclass(frozen=True)
+class QrScanParams:
+    decode_width_px: int = 640  # frames wider than this are downscaled before decoding
+    stop_after_missing_frames: int = 30  # codes have stopped after this many frames without one
+    max_lead_in_s: float = 30.0  # give up looking for codes after this much video
+    opencv_fallback: bool = True
+
+
+@dataclass
+class CodeSighting:
+    """One clock code: its payload time and the frames (first..last) where it was read."""
+
+    encoded_ns: int
+    first_frame: int
+    last_frame: int
+    first_time_s: float
+    last_time_s: float
+    frames_seen: int = 1
+
+
+@dataclass
+class QrScan:
+    path: str
+    fps: float
+    frame_count: int  # as the container claims it
+    frames_scanned: int
+    lead_in_end_frame: int  # first frame after the last one that showed a code (0: none)
+    sightings: list[CodeSighting] = field(default_factory=list)  # sorted by encoded time
+    decoded_frames: int = 0  # frames where at least one clock code was read
+    fallback_decodes: int = 0  # of those, read by OpenCV after pyzbar found nothing
+    foreign_codes: int = 0  # QR texts that are not clock payloads
+    error: str | None = None  # the stream ended early (truncated file)
+
+
+def decode_frame(image_bgr: np.ndarray, params: QrScanParams) -> tuple[list[str], bool]:
+    """QR texts in one (H, W, 3) BGR frame, and whether the OpenCV fallback found them."""
+    gray = cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY) if image_bgr.ndim == 3 else image_bgr  # (H, W)
+    if gray.shape[1] > params.decode_width_px:
+        scale = params.decode_width_px / gray.shape[1]
+        gray = cv2.resize(gray, (params.decode_width_px, max(1, round(gray.shape[0] * scale))), interpolation=cv2.INTER_AREA)
+    texts = [s.data.decode("utf-8", "replace") for s in pyzbar.decode(gray, symbols=[pyzbar.ZBarSymbol.QRCODE])]
+    if texts or not params.opencv_fallback:
+        return texts, False
+    text, _, _ = _detector().detectAndDecode(gray)
+    return ([text], True) if text else ([], False)
+
+
+_DETECTOR: list[cv2.QRCodeDetector] = []
+
+
+def _detector() -> cv2.QRCodeDetector:
+    if not _DETECTOR:
+        _DETECTOR.append(cv2.QRCodeDetector())
+    return _DETECTOR[0]
+
+
+def scan_lead_in(path: Path, params: QrScanParams = QrScanParams()) -> QrScan:
+    """Read the lead-in of one video; raises `VideoFormatError` when it cannot be opened."""
+    info = probe_video(path)
+    fps = info.fps if info.fps > 0 else 59.94
+    stream = VideoStream(path, stop=max(1, int(np.ceil(params.max_lead_in_s * fps))))
+    scan = QrScan(str(path), fps, info.frame_count, 0, 0)
+    codes: dict[int, CodeSighting] = {}
+    missing, stopped = 0, False
+    for frame in stream:
+        scan.frames_scanned = frame.index + 1
+        texts, by_fallback = decode_frame(frame.image, params)
+        clock = [t for t in (decode_payload(x) for x in texts) if t is not None]
+        scan.foreign_codes += len(texts) - len(clock)
+        if not clock:
+            missing += 1
+            if codes and missing >= params.stop_after_missing_frames:
+                stopped = True
+                break
+            continue
+        missing = 0
+        scan.decoded_frames += 1
+        scan.fallback_decodes += by_fallback
+        scan.lead_in_end_frame = frame.index + 1
+        for encoded in clock:
+            seen = codes.get(encoded)
+            if seen is None:
+                codes[encoded] = CodeSighting(encoded, frame.index, frame.index, frame.time_s, frame.time_s)
+            else:
+                seen.last_frame, seen.last_time_s = frame.index, frame.time_s
+                seen.frames_seen += 1
+    if not stopped and scan.frames_scanned < min(stream.stop, info.frame_count) - 1:
+        scan.error = f"video ended after {scan.frames_scanned} of {info.frame_count} frames (truncated?)"
+    scan.sightings = sorted(codes.values(), key=lambda s: s.encoded_ns)
+    return scan
+
+
+def check_tail(path: Path, frame_count: int) -> tuple[float | None, str | None]:
+    """Seek to the last frame the container claims: (its container time s, None) or (None, why not).
+
+    A file cut short after its index was written (or with a damaged end) claims frames it cannot
+    deliver; seeking there is cheap, unlike decoding the whole video.
+    """
+    if frame_count <= 0:
+        return None, "container reports no frames"
+    capture = cv2.VideoCapture(str(path), cv2.CAP_FFMPEG)
+    try:
+        capture.set(cv2.CAP_PROP_POS_FRAMES, frame_count - 1)
+        ok, _ = capture.read()
+        if not ok:
+            return None, f"frame {frame_count - 1} of {frame_count} cannot be decoded (truncated or damaged end)"
+        return capture.get(cv2.CAP_PROP_POS_MSEC) / 1000.0, None
+    finally:
+        capture.release()
