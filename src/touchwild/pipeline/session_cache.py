@@ -72,6 +72,27 @@ def fingerprint(paths: Iterable[Path], params: dict) -> str:
     return digest.hexdigest()
 
 
+def source_fingerprint(*modules: str) -> str:
+    """sha256 of the source of the named modules or packages (every .py below a package).
+
+    Put it in a stage's fingerprint params, so that changed code recomputes cached sessions
+    (DVC reruns the stage because its code is a dependency; this makes the cache follow).
+    """
+    import importlib.util
+
+    files: list[Path] = []
+    for name in modules:
+        spec = importlib.util.find_spec(name)
+        if spec is None or spec.origin is None:
+            raise ModuleNotFoundError(f"{name}: no such module to fingerprint")
+        origin = Path(spec.origin)
+        files += sorted(origin.parent.rglob("*.py")) if origin.name == "__init__.py" else [origin]
+    digest = hashlib.sha256()
+    for path in files:
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
 def session_files(session_dir: Path) -> list[Path]:
     """Every file a session stage may read: the session folder's files, ground truth excluded."""
     return sorted(p for p in Path(session_dir).iterdir() if p.is_file())

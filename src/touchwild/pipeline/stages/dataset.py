@@ -18,10 +18,11 @@ from touchwild.pipeline.dataset.config import DatasetParams
 from touchwild.pipeline.dataset.session import DatasetSessionWork
 from touchwild.pipeline.dataset.tables import assemble, collect
 from touchwild.pipeline.dataset.upstream import read_quarantine
-from touchwild.pipeline.session_cache import StageReport, run_sessions, session_files
+from touchwild.pipeline.session_cache import StageReport, run_sessions, session_files, source_fingerprint
 
 DATASET_DIR = "dataset"
 CACHE_DIR = "dataset_cache"
+CODE = ("touchwild.pipeline.dataset", "touchwild.pipeline.stages.dataset", "touchwild.formats")  # what makes a session's output
 
 
 @dataclass(frozen=True)
@@ -57,7 +58,8 @@ def run_dataset(raw: Path, qr: Path, align: Path, out: Path, params: DatasetPara
     jobs = session_jobs(raw, qr, align)
     cache = out / CACHE_DIR
     work = DatasetSessionWork(raw, qr, align, params)
-    report = run_sessions("dataset", jobs, cache, params.model_dump(), work, workers=params.workers or None)
+    key = {**params.model_dump(), "code": source_fingerprint(*CODE)}
+    report = run_sessions("dataset", jobs, cache, key, work, workers=params.workers or None)
 
     def upstream_quarantine(session_id: str) -> list[dict]:
         return read_quarantine(qr / session_id, "qr_decode") + read_quarantine(align / session_id, "align")

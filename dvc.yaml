@@ -1,0 +1,113 @@
+# The one declaration of the pipeline graph (DESIGN.md "One graph, three doors").
+# Each stage runs one `touchwild` command; Dagster builds its assets from this file
+# (pipeline/dvc_graph.py). Per-session stages say so in `meta` and keep their outputs
+# (`persist: true`) so their own per-session cache decides what to recompute: adding a
+# session under data/raw/ re-runs only that session's work. Real sessions placed under
+# data/raw/<name>/ join the simulated ones in data/raw/sim/ with no change here.
+stages:
+  sim_record:
+    cmd: touchwild sim record --params params.yaml --out data/raw/sim
+    deps:
+      - src/touchwild/sim
+    params:
+      - sim
+    outs:
+      - data/raw/sim:
+          persist: true
+
+  qr_decode:
+    cmd: >-
+      touchwild stage qr-decode --raw data/raw --out out/qr
+      --params params.yaml --metrics out/metrics/qr_decode.json
+    deps:
+      - data/raw
+      - src/touchwild/pipeline/stages/qr_decode.py
+      - src/touchwild/pipeline/sync
+    params:
+      - qr_decode
+    outs:
+      - out/qr:
+          persist: true
+    metrics:
+      - out/metrics/qr_decode.json:
+          cache: false
+    meta:
+      partitioned_by: session
+      sessions_root: data/raw
+
+  align:
+    cmd: >-
+      touchwild stage align --raw data/raw --qr out/qr --out out/align
+      --params params.yaml --metrics out/metrics/align.json
+    deps:
+      - data/raw
+      - out/qr
+      - src/touchwild/pipeline/stages/align.py
+      - src/touchwild/pipeline/sync
+    params:
+      - align
+    outs:
+      - out/align:
+          persist: true
+    metrics:
+      - out/metrics/align.json:
+          cache: false
+    meta:
+      partitioned_by: session
+      sessions_root: data/raw
+
+  dataset:
+    cmd: >-
+      touchwild stage dataset --raw data/raw --align out/align --qr out/qr --out out
+      --params params.yaml --metrics out/metrics/dataset.json --plots out/metrics/dataset_episodes.csv
+    deps:
+      - data/raw
+      - out/qr
+      - out/align
+      - src/touchwild/pipeline/stages/dataset.py
+      - src/touchwild/pipeline/dataset
+      - src/touchwild/formats
+    params:
+      - dataset
+    outs:
+      - out/dataset
+      - out/dataset_cache:
+          persist: true
+          cache: false
+    metrics:
+      - out/metrics/dataset.json:
+          cache: false
+    plots:
+      - out/metrics/dataset_episodes.csv:
+          cache: false
+          template: bar_horizontal
+          x: qr_uncertainty_ms
+          y: episode
+          title: QR clock fit uncertainty per demo (ms)
+    meta:
+      partitioned_by: session
+      sessions_root: data/raw
+
+  sync_report:
+    cmd: >-
+      touchwild stage sync-report --raw data/raw --qr out/qr --align out/align --dataset out/dataset
+      --out reports/sync --params params.yaml --metrics out/metrics/sync_report.json
+    deps:
+      - data/raw
+      - out/qr
+      - out/align
+      - out/dataset
+      - src/touchwild/pipeline/stages/sync_report.py
+      - src/touchwild/pipeline/sync/figures.py
+      - src/touchwild/pipeline/dataset/contact_sheet.py
+    params:
+      - dataset.contact_sheet_frames
+    metrics:
+      - out/metrics/sync_report.json:
+          cache: false
+    plots:
+      - reports/sync:
+          persist: true
+    meta:
+      partitioned_by: session
+      sessions_root: data/raw
