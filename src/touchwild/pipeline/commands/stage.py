@@ -10,6 +10,7 @@ STAGES: dict[str, str] = {
     "qr-decode": "touchwild.pipeline.commands.qr_decode:qr_decode",
     "align": "touchwild.pipeline.commands.align:align",
     "dataset": "touchwild.pipeline.commands.dataset:dataset",
+    "sync-report": "touchwild.pipeline.commands.sync_report:sync_report",
 }
 
 
