@@ -40,7 +40,7 @@ class GripperConfig:
     finger_kp_n_per_m: float = 1200.0
     finger_force_limit_n: float = 30.0
     finger_damping_ns_per_m: float = 12.0
-    weld_timeconst_s: float = 0.02
+    weld_timeconst_s: float = 0.03
     pad_friction: float = 1.4
     finger_rgba: tuple[float, float, float, float] = (0.92, 0.92, 0.88, 1.0)
     pad_rgba: tuple[float, float, float, float] = (0.12, 0.14, 0.18, 1.0)
@@ -60,7 +60,8 @@ def _finger_xml(name: str, pad: str, quat: str, cfg: GripperConfig) -> str:
           quat="0.985 0 0.174 0" rgba="{vec(cfg.finger_rgba)}" contype="0" conaffinity="0"/>
     <geom name="{pad}" type="box" pos="{-PAD_HALF_THICKNESS_M} 0 {PAD_CENTER_Z_M}"
           size="{vec(half_pad)}" rgba="{vec(cfg.pad_rgba)}" condim="4"
-          friction="{cfg.pad_friction} 0.02 0.001" solref="0.006 1" solimp="0.9 0.97 0.002"/>
+          friction="{cfg.pad_friction} 0.02 0.001" priority="2" solref="0.006 1"
+          solimp="0.9 0.97 0.002"/>
   </body>"""
 
 

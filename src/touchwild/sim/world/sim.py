@@ -57,6 +57,7 @@ class World:
         self._start_z: dict[str, float] = {}
         self._force6 = np.zeros(6)
         self._vel6 = np.zeros(6)
+        self._loads: dict[int, PadLoad] = {}  # per pad, valid until the next step
         self.command(start)
         mujoco.mj_forward(self.model, self.data)
 
@@ -79,6 +80,7 @@ class World:
 
     def step(self, n: int = 1) -> None:
         mujoco.mj_step(self.model, self.data, nstep=n)
+        self._loads.clear()
 
     def body_id(self, name: str) -> int:
         return self._id(mujoco.mjtObj.mjOBJ_BODY, name)
@@ -130,7 +132,12 @@ class World:
         return np.concatenate([self.data.cam_xpos[self.camera_id], to_xyzw(quat)])
 
     def pad_load(self, pad: int) -> PadLoad:
-        """Every contact on pad 0 (left) or 1 (right), in that pad's frame."""
+        """Every contact on pad 0 (left) or 1 (right), in that pad's frame (cached per step)."""
+        if pad not in self._loads:
+            self._loads[pad] = self._pad_load(pad)
+        return self._loads[pad]
+
+    def _pad_load(self, pad: int) -> PadLoad:
         geom = self.pad_geoms[pad]
         ncon = self.data.ncon
         contacts = self.data.contact

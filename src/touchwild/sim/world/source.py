@@ -33,6 +33,7 @@ class SourceConfig:
     camera: FisheyeConfig = FisheyeConfig()
     physics: PhysicsConfig = PhysicsConfig()
     tactile: TactileConfig = TactileConfig()
+    read_noise: bool = False  # the session recorder adds ADC noise itself
 
 
 def demo_rngs(spec: DemoSpec, n: int) -> list[np.random.Generator]:
@@ -69,7 +70,8 @@ class MujocoDemoSource:
 
     def _control(self) -> None:
         t = self._steps * self._dt
-        self.world.command(self.plan.command(t))
+        command = self.task.refine(self.world, self.scene, self.plan.command(t), self.plan.phase(t))
+        self.world.command(command)
         self.task.update(self.world, self.scene, t)
 
     def advance(self, t_s: float) -> None:
@@ -94,8 +96,14 @@ class MujocoDemoSource:
                          for load in (self.world.pad_load(0), self.world.pad_load(1))])
 
     def tactile_counts(self) -> np.ndarray:
+        """Noise-free ADC counts (2, 12, 32) uint16: the recorder adds the read noise.
+
+        With ``SourceConfig.read_noise`` on (closed-loop use without a recorder), the pads'
+        own noise is drawn from this demo's generators instead.
+        """
         forces = self.pad_forces()  # (2, 12, 32)
-        return np.stack([s.read(f, rng) for s, f, rng in zip(self.sensors, forces, self.noise_rngs)])
+        rngs = self.noise_rngs if self.cfg.read_noise else (None, None)
+        return np.stack([s.read(f, rng) for s, f, rng in zip(self.sensors, forces, rngs)])
 
     def pose(self) -> np.ndarray:
         return self.world.camera_pose()

@@ -8,7 +8,8 @@ Chain, per pad frame:
    ``f^n / (f^n + f50^n)`` of the taxel force, scaled by the taxel's own gain.
 3. crosstalk: a passive matrix leaks into its 4-neighbours and, through the shared row and
    column electrodes, faintly into whole rows and columns.
-4. ADC: the unloaded baseline offset is added, Gaussian read noise, rounding to 0..1023.
+4. ADC: the unloaded baseline offset is added, Gaussian read noise, rounding to 0..1023
+   (``read(forces, rng=None)`` leaves the noise to the caller, as the recorder does).
 
 Gain and offset maps are drawn from a hash of the sensor id, so one id always gives the same
 pad and two ids differ as two manufactured pads do; noise comes from the demo's generator.
@@ -100,8 +101,13 @@ class TactileSensor:
         electrode = (signal.mean(axis=1, keepdims=True) + signal.mean(axis=0, keepdims=True))
         return signal + c.neighbour_crosstalk * neighbours + c.electrode_crosstalk * electrode
 
-    def read(self, forces_n: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """One ADC frame: (12, 32) newtons -> (12, 32) uint16 counts in 0..1023."""
-        noisy = self.baseline + self.response(forces_n) + rng.normal(0, self.cfg.noise_counts,
-                                                                     forces_n.shape)
-        return np.clip(np.rint(noisy), 0, ADC_MAX).astype(np.uint16)
+    def read(self, forces_n: np.ndarray, rng: np.random.Generator | None) -> np.ndarray:
+        """One ADC frame: (12, 32) newtons -> (12, 32) uint16 counts in 0..1023.
+
+        ``rng=None`` gives the noise-free reading (the session recorder adds the read noise
+        itself, as it owns every per-sample random draw of a recording).
+        """
+        level = self.baseline + self.response(forces_n)
+        if rng is not None:
+            level = level + rng.normal(0, self.cfg.noise_counts, forces_n.shape)
+        return np.clip(np.rint(level), 0, ADC_MAX).astype(np.uint16)

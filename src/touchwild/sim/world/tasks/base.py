@@ -50,6 +50,10 @@ class Task(ABC):
     def expert(self, world: "World", scene: Scene, rng: np.random.Generator) -> Plan:
         """A plan from the privileged state of the world just after reset."""
 
+    def refine(self, world: "World", scene: Scene, command: Command, phase: str) -> Command:
+        """Let the expert correct its planned command from privileged state (default: none)."""
+        return command
+
     def update(self, world: "World", scene: Scene, t_s: float) -> None:
         """Drive scripted scene actors (a second hand, ...); most tasks have none."""
 

@@ -78,22 +78,26 @@ class WipeTask(Task):
     def build(self, rng: np.random.Generator) -> Scene:
         hx, hy, hz = rng.uniform(0.014, 0.022), rng.uniform(0.02, 0.035), 0.032
         start = start_command(rng)
-        force = rng.uniform(3, 7)
+        force = rng.uniform(7, 11)
         centre = start.pos_m + rotate(start.quat_wxyz, (0, 0, PAD_CENTER_Z_M - 0.012))
         geom = (f'<geom type="box" size="{hx:.4f} {hy:.4f} {hz:.4f}" rgba="{_rgba(rng)}" '
-                f'density="250" friction="0.6 0.02 0.001" {RIGID}/>')
+                f'density="250" friction="0.25 0.02 0.001" priority="1" solref="0.01 1"/>')  # felt slides
         body = free_body("object", centre, 0.0, geom).replace(
             f'quat="{vec(yaw(0.0))}"', f'quat="{vec(start.quat_wxyz)}"')
         grip = Command(start.pos_m, start.quat_wxyz, squeeze_width(2 * hx, force))
         return Scene(Part(bodies=[body]), grip, "object", start_width_m=2 * hx,
-                     sizes={"width": 2 * hx, "bottom_below_wrist": -PAD_CENTER_Z_M + 0.012 + hz},
+                     sizes={"width": 2 * hx, "half_height": hz,
+                            "bottom_below_wrist": -PAD_CENTER_Z_M + 0.012 + hz},
                      extras={"wiped_m": 0.0, "last_xy": None})
 
     def expert(self, world, scene: Scene, rng: np.random.Generator) -> Plan:
         touch_z = scene.sizes["bottom_below_wrist"]
-        press_z = touch_z - rng.uniform(0.006, 0.015)
+        scene.extras["press_depth_m"] = rng.uniform(0.001, 0.004)  # a few newtons via the wrist
+        press_z = touch_z - scene.extras["press_depth_m"]
         centre = np.array([rng.uniform(-0.08, 0.08), rng.uniform(0.0, 0.1)])
-        heading = rng.uniform(0, np.pi)
+        # strokes run roughly along the finger opening axis: the pads, not torsional friction,
+        # take the drag
+        heading = 2 * np.arctan2(scene.start.quat_wxyz[3], scene.start.quat_wxyz[0]) + rng.uniform(-0.3, 0.3)
         half_len = rng.uniform(0.04, 0.07)
         axis = np.array([np.cos(heading), np.sin(heading)])
         a, b = centre - half_len * axis, centre + half_len * axis
@@ -105,10 +109,20 @@ class WipeTask(Task):
             plan.to(rng.uniform(0.7, 1.1), "wipe", pos_m=[*end, press_z + rng.uniform(-0.003, 0.003)])
         return plan.to(0.7, "lift", pos_m=[*plan.last.pos_m[:2], touch_z + 0.06])
 
+    def refine(self, world, scene: Scene, command: Command, phase: str) -> Command:
+        """While pressing, hold the eraser's bottom (seen privileged) a set depth into the table."""
+        if phase not in ("press", "wipe"):
+            return command
+        in_hand_m = world.body_pos("wrist")[2] - world.body_pos("object")[2] + scene.sizes["half_height"]
+        # bounded: a tilting eraser must not wind the correction up
+        z = float(np.clip(in_hand_m - scene.extras["press_depth_m"], command.pos_m[2] - 0.003,
+                          command.pos_m[2] + 0.003))
+        return Command(np.array([*command.pos_m[:2], z]), command.quat_wxyz, command.width_m)
+
     def update(self, world, scene: Scene, t_s: float) -> None:
         xy = world.body_pos("object")[:2]
         last = scene.extras["last_xy"]
-        if last is not None and world.contact_force("object", "table") > 1.0:
+        if last is not None and world.contact_force("object", "table") > 0.5:
             scene.extras["wiped_m"] += float(np.linalg.norm(xy - last))
         scene.extras["last_xy"] = xy
 
