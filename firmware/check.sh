@@ -6,7 +6,7 @@
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 board=leonardo
-boards_txt="${ARDUINO_DIR:-/usr/share/arduino}/hardware/arduino/avr/boards.txt"
+boards_txt="${TW_BOARDS_TXT:-${ARDUINO_DIR:-/usr/share/arduino}/hardware/arduino/avr/boards.txt}"  # override: tests
 
 echo "== host tests (g++)"
 mkdir -p "$here/host_tests/build"

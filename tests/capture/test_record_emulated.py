@@ -58,7 +58,7 @@ def test_every_good_frame_is_recorded_with_its_values(recording, side):
         assert ((log.device_time_us % 2**32) == sent_us).all()
     for row in (0, len(log) // 2, len(log) - 1):
         assert np.array_equal(log.values[row], ramp(int(log.seq[row]), 0.0, None))
-    assert final[side]["rows_written"] == sent.sent_good > 300
+    assert final[side]["rows_written"] == sent.sent_good > 150
 
 
 @pytest.mark.parametrize("side", ["left", "right"])

@@ -22,6 +22,11 @@ class CaptureLog:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file = open(self.path, "a", encoding="utf-8")
         self._lock = threading.Lock()
+        if self._file.tell() > 0:
+            with open(self.path, "rb") as f:
+                f.seek(-1, os.SEEK_END)
+                if f.read(1) != b"\n":
+                    self._file.write("\n")
 
     def event(self, event: str, pad: str | None = None, **fields) -> None:
         record = {"host_time_ns": time.time_ns(), "event": event, **({"pad": pad} if pad else {}), **fields}
@@ -37,13 +42,12 @@ class CaptureLog:
 
 
 def read_capture_log(path: Path) -> list[dict]:
-    """All complete events of a capture log, in order (a torn last line is skipped)."""
-    lines = Path(path).read_text(encoding="utf-8").splitlines()
+    """The events of a capture log, in order; a line that is not JSON (torn by a power cut)
+    becomes an ``unreadable_line`` event with its line number."""
     events = []
-    for number, line in enumerate(lines, 1):
+    for number, line in enumerate(Path(path).read_text(encoding="utf-8", errors="replace").splitlines(), 1):
         try:
             events.append(json.loads(line))
-        except json.JSONDecodeError as error:
-            if number < len(lines):
-                raise ValueError(f"{path}:{number}: not a JSON event ({error}); the log is damaged") from error
+        except json.JSONDecodeError:
+            events.append({"event": "unreadable_line", "line": number})
     return events
