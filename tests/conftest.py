@@ -77,6 +77,18 @@ class Damage:
         Path(video).write_bytes(data[: int(len(data) * keep_fraction)])
 
     @staticmethod
+    def corrupt_video_tail(video: Path, fraction: float = 0.3) -> None:
+        """Zero the last `fraction` of the frame data but keep the index (moov): the file opens,
+        claims all its frames, and decoding stops early, like a card error at the end."""
+        data = bytearray(Path(video).read_bytes())
+        index, frames = data.rfind(b"moov") - 4, data.find(b"mdat") + 4
+        if index < 0 or frames < 4 or index < frames:
+            raise ValueError(f"{video}: not an MP4 with its index at the end")
+        cut = int(index - (index - frames) * fraction)
+        data[cut:index] = bytes(index - cut)
+        Path(video).write_bytes(bytes(data))
+
+    @staticmethod
     def tear_last_line(csv: Path, keep_chars: int = 40) -> None:
         """Cut the last row mid-line (no final newline), as a power cut during a write does."""
         text = Path(csv).read_text().rstrip("\n")

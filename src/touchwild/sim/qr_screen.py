@@ -112,26 +112,40 @@ class QrScreen:
             self._cache[code_index] = cv2.GaussianBlur(code_image(drawn_ns), (0, 0), sigma) if sigma > 0 else code_image(drawn_ns)
         return self._cache[code_index]
 
-    def composite(self, frame: np.ndarray, t_s: float, lit: list[tuple[int, int, float]]) -> np.ndarray:
-        """Draw the screen into (H, W, 3) uint8 `frame` at demo time `t_s`.
+    def composite(self, frame: np.ndarray, t_s: float, lit: list[tuple[int, int, float]], exposure_s: float = 0.0) -> np.ndarray:
+        """Draw the screen into (H, W, 3) uint8 `frame`, exposed for `exposure_s` around demo time `t_s`.
 
-        `lit`: (code_index, drawn_ns, share of the exposure) of each code lit during it.
+        `lit`: (code_index, drawn_ns, share of the exposure) of each code lit during it; they are
+        blended by share (ghosting). A screen that moves more than a pixel during the exposure is
+        averaged over sub-exposures (motion blur); one leaving the view fades out with it.
         """
-        corners = self.corners(t_s)
-        if corners is None or not lit:
+        if not lit or self.corners(t_s - exposure_s / 2) is None and self.corners(t_s) is None:
             return frame
         total = sum(share for *_, share in lit)
         screen = sum(self._screen(j, drawn) * (share / total) for j, drawn, share in lit)  # (h, w)
-        width, height = SCREEN_WH
+        ends = [c for c in (self.corners(t_s - exposure_s / 2), self.corners(t_s + exposure_s / 2)) if c is not None]
+        motion_px = float(np.abs(ends[0] - ends[-1]).max())
+        times = t_s + np.linspace(-exposure_s / 2, exposure_s / 2, int(np.clip(np.ceil(motion_px), 1, 8)))
+        if len(times) == 1:
+            times = np.array([t_s])
+        poses = [self.corners(t) for t in times]
+        present = [c for c in poses if c is not None]
+        if not present:
+            return frame
         frame_w, frame_h = self.frame_wh
-        x0, y0 = np.clip(np.floor(corners.min(axis=0)).astype(int), 0, [frame_w, frame_h])
-        x1, y1 = np.clip(np.ceil(corners.max(axis=0)).astype(int) + 1, 0, [frame_w, frame_h])
+        every = np.concatenate(present)  # (4 n, 2)
+        x0, y0 = np.clip(np.floor(every.min(axis=0)).astype(int), 0, [frame_w, frame_h])
+        x1, y1 = np.clip(np.ceil(every.max(axis=0)).astype(int) + 1, 0, [frame_w, frame_h])
         if x1 <= x0 or y1 <= y0:
             return frame
+        width, height = SCREEN_WH
         src = np.float32([[0, 0], [width, 0], [width, height], [0, height]])
-        homography = cv2.getPerspectiveTransform(src, (corners - [x0, y0]).astype(np.float32))  # into the bounding box
         layers = np.dstack([screen * (255.0 * self.brightness), np.ones_like(screen)])  # (h, w, 2) light, coverage
-        warped = cv2.warpPerspective(layers, homography, (int(x1 - x0), int(y1 - y0)), flags=cv2.INTER_LINEAR)
+        warped = np.zeros((int(y1 - y0), int(x1 - x0), 2), np.float32)
+        for corners in present:
+            homography = cv2.getPerspectiveTransform(src, (corners - [x0, y0]).astype(np.float32))  # into the box
+            warped += cv2.warpPerspective(layers, homography, (int(x1 - x0), int(y1 - y0)), flags=cv2.INTER_LINEAR)
+        warped /= len(poses)
         light, mask = warped[..., :1], warped[..., 1:]  # (bh, bw, 1)
         tint = np.float32([1.0, 0.98, 0.95])  # a slightly warm screen, BGR
         out = frame.copy()

@@ -123,7 +123,7 @@ def _record_demo(session_dir: Path, plan: _DemoPlan, source: DemoSource, pads: d
             lit = [(j, int(qr.drawn_ns[j]), share) for j, share in qr.lit_during(int(exp_start[k]), int(exp_end[k]))]
             shown, in_view = screen.code_visibility(t_s) if screen is not None else (False, False)
             if screen is not None:
-                image = screen.composite(image, t_s, lit)
+                image = screen.composite(image, t_s, lit, camera.exposure_ms / 1000)
             if writer is None:
                 size_wh = (image.shape[1], image.shape[0])
                 writer = stack.enter_context(VideoWriter(session_dir / f"{plan.demo_id}.MP4", camera.fps, size_wh))

@@ -1,0 +1,51 @@
+"""read_tactile_csv on damaged pad logs: every removed row is counted under its reason."""
+
+import numpy as np
+import pytest
+
+from touchwild.formats.tactile_csv import TactileFormatError, read_tactile_csv
+
+
+@pytest.fixture
+def pad_csv(make_sessions, damage, tmp_path):
+    session = damage.copy(make_sessions(1, demos=1, duration_s=1.5)[0], tmp_path)
+    return session / "tactile_left.csv"
+
+
+def test_clean_log_keeps_everything(pad_csv):
+    log = read_tactile_csv(pad_csv)
+    assert log.report.rows_removed == 0 and len(log) == log.report.rows_in_file > 30
+
+
+def test_torn_last_line(pad_csv, damage):
+    clean = read_tactile_csv(pad_csv)
+    damage.tear_last_line(pad_csv)
+    log = read_tactile_csv(pad_csv)
+    assert log.report.torn_last_line and len(log) == len(clean) - 1
+    np.testing.assert_array_equal(log.host_time_ns, clean.host_time_ns[:-1])
+
+
+def test_garbage_duplicates_and_disorder(pad_csv, damage):
+    clean = read_tactile_csv(pad_csv)
+    damage.duplicate_rows(pad_csv, [3, 10])
+    damage.insert_garbage_rows(pad_csv, n=4, seed=1)
+    log = read_tactile_csv(pad_csv)
+    report = log.report
+    assert (report.garbage_rows, report.duplicate_rows, report.out_of_order_rows) == (4, 2, 0)
+    assert report.rows_kept + report.rows_removed == report.rows_in_file == len(clean) + 6
+    np.testing.assert_array_equal(log.seq, clean.seq)
+
+
+def test_swapped_rows_are_counted(pad_csv, damage):
+    clean = read_tactile_csv(pad_csv)
+    damage.swap_rows(pad_csv, [5, 20])
+    log = read_tactile_csv(pad_csv)
+    assert log.report.out_of_order_rows == 2 and len(log) == len(clean) - 2
+    assert np.all(np.diff(log.host_time_ns) >= 0)
+
+
+def test_missing_pad_file_names_the_file(make_sessions, damage, tmp_path):
+    session = damage.copy(make_sessions(1, demos=1, duration_s=1.5)[0], tmp_path)
+    damage.delete_pad_file(session, "right")
+    with pytest.raises(TactileFormatError, match="tactile_right.csv"):
+        read_tactile_csv(session / "tactile_right.csv")
