@@ -30,6 +30,36 @@ sim:  # simulated raw sessions (touchwild sim record); see docs/sim_sessions.md
   postroll_s: 1.0
   adc_noise_counts: 1.5
 
+qr_decode:  # touchwild stage qr-decode; see docs/sync.md
+  scan:
+    decode_width_px: 640  # frames are downscaled to this width before pyzbar
+    stop_after_missing_frames: 30  # the lead-in has ended after this many frames without a code
+    max_lead_in_s: 30.0  # no code in this much video: quarantined as "no QR clock code"
+    opencv_fallback: true  # cv2.QRCodeDetector where pyzbar finds nothing
+  clock:
+    code_period_ms: 33.333  # the QR page's timer period
+    trim_fraction: 0.03  # tightest bounds ignored on each side (misreads)
+    drift_prior_ppm: 50.0  # camera drift prior (a 1-2 s lead-in cannot measure ppm)
+    refresh_hz_candidates: [60.0, 75.0, 90.0, 120.0, 144.0, 165.0, 240.0]
+    phase_step_ms: 0.05
+    consistency_tol_ms: 0.3
+    lattice_max_arc: 0.2
+    lattice_min_gain: 0.6
+    min_codes: 2
+  frame_time_tolerance_ms: 2.0  # container times must equal frame_index / fps within this
+  workers: 0  # processes, one per demo; 0 = every core
+
+align:  # touchwild stage align; see docs/sync.md
+  pad_clock:
+    min_latency_ms: 2.0  # fixed USB + transfer delay of one pad frame (not observable; measure per rig)
+    spike_ms: 5.0  # arrival this far above the envelope counts as a spike
+    nominal_rate_hz: 23.0  # slope guess for a one-frame segment
+  pairing:
+    rate: video  # video: one pair per video frame; tactile: one per left-pad frame
+    gap_pad_periods: 1.0  # nearest pad frame farther than this: tactile_gap
+  figures: true  # sync.png per session
+  workers: 0
+
 dataset:  # touchwild stage dataset; see docs/dataset.md
   image_size_px: 224
   crop_fraction: 1.0  # square centre crop, share of the shorter side
