@@ -105,3 +105,14 @@ def test_draw_clocks_is_seeded():
     b = draw_clocks(ClockConfig(), START, START + NS_PER_S * 60, np.random.default_rng(7))
     assert a == b
     assert -50 <= a.camera.drift_ppm <= 50 and 4 <= a.camera.exposure_ms <= 12
+
+
+def test_device_clock_wraps_like_micros():
+    near_wrap_us = 2**32 - 2_000_000.0  # 2 s before micros() wraps
+    clock = PadClock(_quiet_pad(), 0.0, near_wrap_us, reset_ns=None)
+    s = pad_schedule(clock, START, START + 5 * NS_PER_S, np.random.default_rng(5))
+    steps = np.diff(s.device_time_us)
+    assert (steps < 0).sum() == 1 and s.device_time_us.max() < 2**32
+    assert np.all(np.diff(s.sample_ns) > 0)  # true time goes on
+    wrapped = steps[steps < 0][0]
+    assert wrapped + 2**32 == pytest.approx(1e6 / 23, abs=1)  # one period, modulo 2**32

@@ -11,7 +11,8 @@ parameters are drawn from per session; drawn clocks are plain frozen dataclasses
   display latency, until the next code is lit. Mean delay drawn -> lit = latency + period / 2.
 - Pads: sampled at 23 Hz on the pad's clock (µs, drift, offset, loop jitter); arrive at the host
   after USB latency + jitter + rare spikes, in order (FIFO); some frames are dropped (seq gaps);
-  optionally one reset per pad (device clock and seq restart after a reboot gap).
+  optionally one reset per pad (device clock and seq restart after a reboot gap); the device clock
+  wraps like Arduino's micros() (32 bits) for pads up longer than 71.6 min.
 """
 
 from __future__ import annotations
@@ -116,6 +117,7 @@ class PadClockConfig:
     drop_probability: float = 0.005
     reset_probability: float = 0.0  # chance per pad per session of one reset
     reboot_s: float = 1.5
+    device_clock_bits: int = 32  # micros() wraps at 2**32 µs (71.6 min of pad uptime)
 
 
 @dataclass(frozen=True)
@@ -182,7 +184,7 @@ def _boot_samples(clock: PadClock, boot_ns: int, device_at_boot_us: float, end_n
     jitter = np.clip(rng.normal(0.0, clock.config.loop_jitter_us, len(device_us)), -period_us / 4, period_us / 4)
     device_us = device_us + jitter
     sample_ns = boot_ns + np.rint((device_us - device_at_boot_us) * 1e3 / rate).astype(np.int64)
-    return sample_ns, np.floor(device_us).astype(np.int64)
+    return sample_ns, np.floor(device_us).astype(np.int64) % (1 << clock.config.device_clock_bits)
 
 
 def pad_schedule(clock: PadClock, start_ns: int, end_ns: int, rng: np.random.Generator) -> PadSchedule:

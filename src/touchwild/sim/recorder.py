@@ -109,9 +109,14 @@ def _plan(meta: SessionMeta, specs: list[DemoSpec], config: RecorderConfig, rng:
 
 
 def _record_demo(session_dir: Path, plan: _DemoPlan, source: DemoSource, pads: dict[str, _PadWriter],
-                 screen: QrScreen | None, qr: QrSchedule, clocks: SessionClocks, truth: dict[str, list]) -> None:
-    """Walk one demo's frames and the pad samples up to its last frame, in true-time order."""
+                 lead_in: tuple[LeadInConfig, np.random.Generator] | None, qr: QrSchedule, clocks: SessionClocks,
+                 truth: dict[str, list]) -> None:
+    """Walk one demo's frames and the pad samples up to its last frame, in true-time order.
+
+    `lead_in`: how to draw this demo's QR screen (None: the demo has no lead-in).
+    """
     camera = clocks.camera
+    screen = None
     exp_start, exp_end = camera.exposure_ns(plan.frame_ns)
     with ExitStack() as stack:
         writer = None
@@ -120,6 +125,8 @@ def _record_demo(session_dir: Path, plan: _DemoPlan, source: DemoSource, pads: d
             t_s = (int(host_ns) - plan.start_ns) / NS_PER_S
             source.advance(min(t_s, plan.spec.duration_s))
             image = source.render()  # (H, W, 3) uint8
+            if k == 0 and lead_in is not None:
+                screen = QrScreen(lead_in[0], (image.shape[1], image.shape[0]), lead_in[1])
             lit = [(j, int(qr.drawn_ns[j]), share) for j, share in qr.lit_during(int(exp_start[k]), int(exp_end[k]))]
             shown, in_view = screen.code_visibility(t_s) if screen is not None else (False, False)
             if screen is not None:
@@ -175,20 +182,14 @@ def record_session(out_dir: Path, meta: SessionMeta, demo_specs: list[DemoSpec],
         try:
             for index, plan in enumerate(plans):
                 source = source_factory(plan.spec)
-                lead_in = index not in config.no_qr_demos
-                screen = QrScreen(config.lead_in, _frame_wh(source), np.random.default_rng([seed, 4, index])) if lead_in else None
-                _record_demo(tmp, plan, source, pads, screen, qr, clocks, truth)
+                lead_in = None if index in config.no_qr_demos else (config.lead_in, np.random.default_rng([seed, 4, index]))
+                _record_demo(tmp, plan, source, pads, lead_in, qr, clocks, truth)
             _sample_pads(pads, source, plans[-1], end + 1)  # post-roll: the last demo's final state
         finally:
             for pad in pads.values():
                 pad.file.close()
         _write_outputs(tmp, meta, plans, clocks, qr, pads, truth, seed, config, extra_truth or {})
     return target
-
-
-def _frame_wh(source: DemoSource) -> tuple[int, int]:
-    image = source.render()
-    return image.shape[1], image.shape[0]
 
 
 def _write_outputs(tmp: Path, meta: SessionMeta, plans: list[_DemoPlan], clocks: SessionClocks, qr: QrSchedule,
