@@ -5,7 +5,7 @@ Chain, per pad frame:
    Gaussian whose width grows with the force (a soft skin's contact patch grows as it is pressed);
    the grid sums the force each taxel carries, newtons.
 2. response: the film's conductance rises nonlinearly and saturates, a Hill curve
-   ``f^n / (f^n + f50^n)`` of the taxel force, scaled by the taxel's own gain.
+   ``f^n / (f^n + f50^n)`` of the taxel force, scaled by the taxel's own gain and the span.
 3. crosstalk: a passive matrix leaks into its 4-neighbours and, through the shared row and
    column electrodes, faintly into whole rows and columns.
 4. ADC: the unloaded baseline offset is added, Gaussian read noise, rounding to 0..1023
@@ -33,10 +33,11 @@ _erf = np.vectorize(erf)  # 44 values per contact: no need for scipy
 class TactileConfig:
     footprint_sigma_m: float = 0.0012  # contact patch spread at vanishing force
     footprint_growth_m2_per_n: float = 4e-7  # sigma^2 grows by this per newton
-    half_response_n: float = 0.35  # taxel force that gives half of full scale
-    hill_exponent: float = 1.4
-    gain_sigma: float = 0.18  # log-normal spread of taxel gain
-    electrode_sigma: float = 0.08  # shared per-row and per-column gain factors
+    half_response_n: float = 0.5  # taxel force (on 4 mm^2) that gives half of the span
+    hill_exponent: float = 1.3
+    span_fraction: float = 0.9  # a unit-gain taxel tops out here: the ADC clips only hot taxels
+    gain_sigma: float = 0.12  # log-normal spread of taxel gain
+    electrode_sigma: float = 0.06  # shared per-row and per-column gain factors
     baseline_counts: float = 28.0
     baseline_sigma_counts: float = 6.0
     neighbour_crosstalk: float = 0.06
@@ -95,7 +96,7 @@ class TactileSensor:
         c = self.cfg
         f = np.maximum(forces_n, 0.0) ** c.hill_exponent
         hill = f / (f + c.half_response_n ** c.hill_exponent)
-        signal = self.gain * hill * (ADC_MAX - self.baseline)
+        signal = self.gain * hill * c.span_fraction * (ADC_MAX - self.baseline)
         padded = np.pad(signal, 1)
         neighbours = padded[:-2, 1:-1] + padded[2:, 1:-1] + padded[1:-1, :-2] + padded[1:-1, 2:]
         electrode = (signal.mean(axis=1, keepdims=True) + signal.mean(axis=0, keepdims=True))
