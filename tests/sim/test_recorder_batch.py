@@ -68,3 +68,9 @@ def test_bad_params_are_named(tmp_path):
     path.write_text(yaml.safe_dump({"dataset": {}}))
     result = CliRunner().invoke(sim, ["record", "--params", str(path), "--out", str(tmp_path / "raw")])
     assert result.exit_code != 0 and "sim:" in result.output
+
+
+def test_session_count_cycles_over_combinations():
+    jobs = plan_jobs(SimParams(tasks=["cube_pick"], environments=["lab", "office"], sessions=3))
+    assert [j.session_id for j in jobs] == ["sim-cube_pick-lab-00", "sim-cube_pick-office-00", "sim-cube_pick-lab-01"]
+    assert [j.display_refresh_hz for j in jobs] == [60.0, 144.0, 60.0]

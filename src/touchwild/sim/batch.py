@@ -38,6 +38,7 @@ class SimParams(BaseModel):
     tasks: list[str] = Field(default_factory=lambda: ["cube_pick", "test_tube_collection"])
     environments: list[str] = Field(default_factory=lambda: ["lab", "kitchen"])
     sessions_per_combination: int = Field(1, ge=1, description="sessions per (task, environment)")
+    sessions: int | None = Field(None, ge=1, description="instead: this many sessions, cycling over the combinations")
     demos_per_session: int = Field(2, ge=1)
     demo_duration_s: float = Field(6.0, gt=0.1)
     display_refresh_hz: list[float] = Field(default_factory=lambda: [60.0, 144.0], description="cycled over sessions")
@@ -75,16 +76,18 @@ def load_sim_params(params_path: Path) -> SimParams:
 
 def plan_jobs(params: SimParams) -> list[SessionJob]:
     """Every session the params ask for, in a fixed order; seeds depend on the id, not the order."""
+    combos = [(task, env) for task in params.tasks for env in params.environments]
+    if params.sessions is None:
+        picks = [(task, env, i) for task, env in combos for i in range(params.sessions_per_combination)]
+    else:
+        picks = [(*combos[n % len(combos)], n // len(combos)) for n in range(params.sessions)]
     jobs = []
-    for task in params.tasks:
-        for env in params.environments:
-            for i in range(params.sessions_per_combination):
-                n = len(jobs)
-                session_id = f"sim-{task}-{env}-{i:02d}"
-                seed = zlib.crc32(f"{params.seed}/{session_id}".encode())
-                hz = params.display_refresh_hz[n % len(params.display_refresh_hz)]
-                reset = params.pad_reset_every > 0 and n % params.pad_reset_every == params.pad_reset_every - 1
-                jobs.append(SessionJob(session_id, task, env, hz, reset, seed))
+    for n, (task, env, i) in enumerate(picks):
+        session_id = f"sim-{task}-{env}-{i:02d}"
+        seed = zlib.crc32(f"{params.seed}/{session_id}".encode())
+        hz = params.display_refresh_hz[n % len(params.display_refresh_hz)]
+        reset = params.pad_reset_every > 0 and n % params.pad_reset_every == params.pad_reset_every - 1
+        jobs.append(SessionJob(session_id, task, env, hz, reset, seed))
     return jobs
 
 
