@@ -1,0 +1,125 @@
+"""`touchwild ui`: the Dagster webserver (with its daemon) and the MLflow UI, on 127.0.0.1.
+
+Dagster keeps its state in `<repo>/.dagster_home/` (created, with a dagster.yaml, on first use),
+so a fresh clone needs no setup. Both servers start in their own process groups with default
+signal handlers and stop together on Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+import urllib.error
+import urllib.request
+from pathlib import Path
+
+import click
+
+from touchwild.pipeline.dvc_run import child_env, reset_signals, stop_group
+
+HOST = "127.0.0.1"
+DAGSTER_YAML = """\
+# Written by `touchwild ui` (see docs/dagster.md); edit freely, it is not overwritten.
+concurrency:
+  pools:
+    default_limit: 1  # the "dvc" pool: DVC runs one stage per repository at a time
+  runs:
+    max_concurrent_runs: 4
+telemetry:
+  enabled: false
+"""
+
+
+def ensure_dagster_home(home: Path) -> Path:
+    """`home` with a dagster.yaml (written only when missing)."""
+    home.mkdir(parents=True, exist_ok=True)
+    config = home / "dagster.yaml"
+    if not config.exists():
+        tmp = config.with_suffix(".tmp")
+        tmp.write_text(DAGSTER_YAML)
+        os.replace(tmp, config)
+    return home
+
+
+def dagster_argv(port: int, webserver_only: bool = False) -> list[str]:
+    """`dagster dev` (webserver + daemon), or only `dagster-webserver`, for the repo's code location."""
+    bin_dir = Path(sys.executable).parent
+    if webserver_only:
+        return [str(bin_dir / "dagster-webserver"), "-h", HOST, "-p", str(port), "-m", "touchwild.pipeline.definitions"]
+    return [str(bin_dir / "dagster"), "dev", "-h", HOST, "-p", str(port)]
+
+
+def mlflow_argv(root: Path, port: int) -> list[str]:
+    from touchwild.pipeline.tracking import tracking_uri
+
+    return [str(Path(sys.executable).parent / "mlflow"), "ui", "--host", HOST, "--port", str(port),
+            "--backend-store-uri", tracking_uri(root), "--default-artifact-root", (root / "mlruns").as_uri()]
+
+
+def server_env(root: Path, dagster_home: Path, mlflow_port: int) -> dict[str, str]:
+    env = child_env()
+    env.update(DAGSTER_HOME=str(dagster_home), TOUCHWILD_DVC_ROOT=str(root),
+               TOUCHWILD_MLFLOW_UI=f"http://{HOST}:{mlflow_port}")
+    return env
+
+
+def start(argv: list[str], cwd: Path, env: dict[str, str], log: Path | None = None) -> subprocess.Popen:
+    """Start a server in its own process group, default signal handlers, output to `log` if given."""
+    out = open(log, "ab") if log else None
+    try:
+        return subprocess.Popen(argv, cwd=cwd, env=env, stdin=subprocess.DEVNULL, stdout=out,
+                                stderr=subprocess.STDOUT if out else None,
+                                start_new_session=True, preexec_fn=reset_signals)
+    finally:
+        if out:
+            out.close()
+
+
+def wait_http(url: str, proc: subprocess.Popen, timeout_s: float) -> None:
+    """Wait until `url` answers; raise if `proc` exits or `timeout_s` passes first."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise click.ClickException(f"{' '.join(proc.args[:2])} exited with {proc.returncode} before {url} answered")
+        try:
+            urllib.request.urlopen(url, timeout=2).close()
+            return
+        except (urllib.error.URLError, OSError):
+            time.sleep(0.5)
+    raise click.ClickException(f"{url} did not answer within {timeout_s:.0f} s; see the server's output above")
+
+
+@click.command("ui")
+@click.option("--root", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="The DVC project (default: the repository around the current folder).")
+@click.option("--dagster-port", default=3000, show_default=True)
+@click.option("--mlflow-port", default=5000, show_default=True)
+@click.option("--startup-timeout-s", default=180.0, show_default=True)
+def ui(root: Path | None, dagster_port: int, mlflow_port: int, startup_timeout_s: float) -> None:
+    """Start the Dagster UI and the MLflow UI on 127.0.0.1 and print their addresses."""
+    from touchwild.pipeline.tracking import repo_root
+
+    root = (root or repo_root()).resolve()
+    home = ensure_dagster_home(root / ".dagster_home")
+    env = server_env(root, home, mlflow_port)
+    servers = {
+        "Dagster": (start(dagster_argv(dagster_port), root, env), f"http://{HOST}:{dagster_port}"),
+        "MLflow": (start(mlflow_argv(root, mlflow_port), root, env), f"http://{HOST}:{mlflow_port}"),
+    }
+    try:
+        for name, (proc, url) in servers.items():
+            click.echo(f"{name}: {url}  (starting)")
+        for name, (proc, url) in servers.items():
+            wait_http(url, proc, startup_timeout_s)
+            click.echo(f"{name} ready: {url}")
+        click.echo(f"DAGSTER_HOME={home}; Ctrl-C stops both")
+        while all(proc.poll() is None for proc, _ in servers.values()):
+            time.sleep(1)
+        raise click.ClickException("a server exited; see its output above")
+    except KeyboardInterrupt:
+        click.echo("stopping")
+    finally:
+        for proc, _ in servers.values():
+            stop_group(proc)

@@ -1,0 +1,185 @@
+"""Dagster assets built from DVC's stage graph, as dagster-dbt builds them from a dbt manifest.
+
+One asset per `dvc.yaml` stage, upstream edges from DVC's deps and outs, a dynamic partition per
+session for stages whose `meta` says `partitioned_by: session`. Materializing an asset (or any
+set of its partitions) runs `dvc repro --single-item <stage>`, so dvc.lock, the DVC cache and
+MLflow stay true; the stage's per-session cache makes that cost only the new sessions' work, so a
+partition's output is by construction what `dvc repro` writes. All stages share one pool ("dvc"),
+since DVC runs one stage per repository at a time; lock contention with other DVC processes is
+retried (see dvc_run). The dataset checks run in the same step, right after the stage.
+"""
+
+import os
+from pathlib import Path
+
+import dagster as dg
+
+from touchwild.pipeline import dataset_checks, stage_outputs
+from touchwild.pipeline.dvc_graph import DvcGraph, DvcStage, read_graph, session_ids
+from touchwild.pipeline.dvc_run import repro_stage
+
+SESSIONS = dg.DynamicPartitionsDefinition(name="sessions")
+POOL = "dvc"
+GROUP = "dvc"
+ROOT_ENV = "TOUCHWILD_DVC_ROOT"
+MAX_METRICS = 60
+CHECKS = {
+    "schema_valid": "samples, episodes and quarantine tables match touchwild.formats.schema",
+    "sync_quality": "each demo's QR clock fit and tactile gaps within params.yaml checks.sync",
+    "quarantine_budget": "share of quarantined demos within params.yaml checks.quarantine_share_max",
+}
+
+
+def _paths_md(paths, root: Path) -> dg.MetadataValue:
+    return dg.MetadataValue.md("\n".join(f"- `{Path(p).relative_to(root).as_posix()}`" for p in paths) or "(none)")
+
+
+def stage_spec(stage: DvcStage, graph: DvcGraph) -> dg.AssetSpec:
+    """The asset of one stage: its DVC declaration as metadata, its upstream stages as deps."""
+    root = graph.root
+    return dg.AssetSpec(
+        key=stage.asset_name,
+        deps=[graph.stages[name].asset_name for name in graph.upstream(stage.name)],
+        description=f"DVC stage `{stage.name}`: `{stage.cmd}`",
+        group_name=GROUP,
+        kinds={"dvc"},
+        partitions_def=SESSIONS if stage.per_session else None,
+        tags={"touchwild/per_session": str(stage.per_session).lower()},
+        metadata={
+            "dvc/stage": stage.name,
+            "dvc/cmd": stage.cmd,
+            "dvc/deps": _paths_md(stage.deps, root),
+            "dvc/outs": _paths_md(stage.outs, root),
+            "dvc/params": dg.MetadataValue.md("\n".join(f"- `{p}`" for p in stage.params) or "(none)"),
+        },
+    )
+
+
+def _figures_md(paths: list[Path], root: Path) -> dg.MetadataValue:
+    """Thumbnails (data-URI JPEGs) of the first figures, then every figure's path."""
+    lines = []
+    for path in paths[:4]:
+        uri = stage_outputs.thumbnail_data_uri(path)
+        if uri:
+            lines.append(f"![{path.name}]({uri})")
+    lines += [f"- `{p.relative_to(root).as_posix()}`" for p in paths]
+    return dg.MetadataValue.md("\n\n".join(lines))
+
+
+def _scalar(value):
+    return value if isinstance(value, (int, float, str, bool)) else str(value)
+
+
+def require_sessions(stage: DvcStage, sessions: list[str]) -> None:
+    """Fail naming each session the stage wrote no finished output for."""
+    missing = [sid for sid in sessions if stage_outputs.session_dir(stage, sid) is None]
+    if missing:
+        outs = ", ".join(p.relative_to(stage.wdir).as_posix() for p in stage.data_outs)
+        raise dg.Failure(
+            description=f"dvc repro {stage.name} succeeded but wrote no finished output for session(s) "
+            f"{', '.join(missing)} under {outs}; the stage's log above and its quarantine table say why",
+        )
+
+
+def materialization_metadata(stage: DvcStage, sessions: list[str], root: Path, run) -> dict:
+    """Metrics, row counts, MLflow link and figure previews of one finished stage run."""
+    metadata: dict = {"dvc/attempts": run.attempts, "dvc/duration_s": round(run.duration_s, 2)}
+    metrics = stage_outputs.read_metrics(stage)
+    if len(sessions) == 1:
+        metrics.update({f"session.{k}": v for k, v in stage_outputs.session_metrics(stage, sessions[0]).items()})
+    for key, value in list(metrics.items())[:MAX_METRICS]:
+        metadata[f"metrics/{key}"] = _scalar(value)
+    counts = stage_outputs.row_counts(list(stage.data_outs), set(sessions) if sessions else None)
+    for table, rows in counts.items():
+        metadata[f"rows/{table}"] = rows
+    if counts:
+        metadata["dagster/row_count"] = counts.get("samples", sum(counts.values()))
+    link = stage_outputs.mlflow_run_link(root, stage.name)
+    if link:
+        metadata["mlflow_run"] = dg.MetadataValue.url(link)
+    session_figures = [f for sid in sessions for f in stage_outputs.figures(stage, sid)]
+    shown = session_figures or stage_outputs.figures(stage)
+    if shown:
+        metadata["figures"] = _figures_md(shown, root)
+    return metadata
+
+
+def check_results(stage: DvcStage, sessions: list[str], params_file: Path):
+    """The dataset checks on what this run wrote (only its sessions' rows where partitioned)."""
+    params = dataset_checks.load_check_params(params_file)
+    only = set(sessions) if sessions else None
+    tables = dataset_checks.find_tables(list(stage.data_outs), only)
+    outcomes = {
+        "schema_valid": dataset_checks.check_tables_schema(tables, only),
+        "sync_quality": dataset_checks.check_sync_quality(tables["episodes"], params.sync, only),
+        "quarantine_budget": dataset_checks.check_quarantine_share(
+            tables["episodes"], tables["quarantine"], params.quarantine_share_max, only),
+    }
+    for name, outcome in outcomes.items():
+        yield dg.AssetCheckResult(
+            check_name=name, passed=outcome.passed, description=outcome.description,
+            metadata={**outcome.stats, "sessions": ", ".join(sessions) or "all",
+                      "failures": dg.MetadataValue.md("\n".join(f"- {f}" for f in outcome.failures) or "none")},
+        )
+
+
+def stage_asset(stage: DvcStage, graph: DvcGraph, checked: bool) -> dg.AssetsDefinition:
+    """The asset whose materialization is `dvc repro --single-item <stage>`."""
+    spec = stage_spec(stage, graph)
+    check_specs = [dg.AssetCheckSpec(n, asset=spec.key, description=d) for n, d in CHECKS.items()] if checked else None
+
+    @dg.multi_asset(
+        name=f"dvc_{stage.asset_name}", specs=[spec], check_specs=check_specs, pool=POOL,
+        backfill_policy=dg.BackfillPolicy.single_run() if stage.per_session else None,
+    )
+    def _materialize(context: dg.AssetExecutionContext):
+        sessions = sorted(context.partition_keys) if stage.per_session else []
+        run = repro_stage(graph.root, stage.name, log=context.log.info)
+        require_sessions(stage, sessions)
+        yield dg.MaterializeResult(metadata=materialization_metadata(stage, sessions, graph.root, run))
+        if checked:
+            yield from check_results(stage, sessions, graph.root / "params.yaml")
+
+    return _materialize
+
+
+def sessions_sensor(graph: DvcGraph) -> dg.SensorDefinition:
+    """Adds a `sessions` partition for each new session folder under the per-session stages' roots."""
+
+    @dg.sensor(name="new_sessions", minimum_interval_seconds=15, default_status=dg.DefaultSensorStatus.RUNNING)
+    def new_sessions(context: dg.SensorEvaluationContext):
+        known = set(context.instance.get_dynamic_partitions(SESSIONS.name))
+        new = sorted(session_ids(graph) - known)
+        if not new:
+            return dg.SkipReason(f"no new session folders ({len(known)} known)")
+        context.log.info(f"adding {len(new)} session partition(s): {', '.join(new)}")
+        return dg.SensorResult(dynamic_partitions_requests=[SESSIONS.build_add_request(new)])
+
+    return new_sessions
+
+
+def build_definitions(root: Path) -> dg.Definitions:
+    """Every stage of the DVC project at `root` as an asset, plus the dataset checks and the sensor."""
+    graph = read_graph(root)
+    checked_stage = _checked_stage(graph)
+    assets = [stage_asset(s, graph, s.name == checked_stage) for s in graph.stages.values()]
+    return dg.Definitions(assets=assets, sensors=[sessions_sensor(graph)])
+
+
+def _checked_stage(graph: DvcGraph) -> str | None:
+    """The stage named by params.yaml `checks.stage`, if the project has that section and stage."""
+    params = dataset_checks.load_check_params(graph.root / "params.yaml")
+    return params.stage if params is not None and params.stage in graph.stages else None
+
+
+class DvcProjectComponent(dg.Component, dg.Model, dg.Resolvable):
+    """A DVC project's stages as assets (`defs.yaml`: `type: touchwild.pipeline.dagster_dvc.DvcProjectComponent`).
+
+    `project_dir` is relative to the dg project root; the environment variable TOUCHWILD_DVC_ROOT,
+    where set, points at another checkout (a temporary copy in tests, say).
+    """
+
+    project_dir: str = "."
+
+    def build_defs(self, context: dg.ComponentLoadContext) -> dg.Definitions:
+        return build_definitions(Path(os.environ.get(ROOT_ENV) or context.project_root / self.project_dir))

@@ -1,0 +1,159 @@
+"""Quality checks on the processed dataset: schema, per-session sync quality, quarantine budget.
+
+Thresholds live in `params.yaml` under `checks:`. Each check returns an outcome whose failures name
+the session (and demo) and the reason, so an orchestrator can show them as they are. Tables are
+found by their columns, not by file names: samples, episodes and quarantine tables (DESIGN.md).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pyarrow as pa
+import yaml
+from pydantic import BaseModel, ConfigDict, Field
+
+from touchwild.formats.schema import EPISODES_SCHEMA, QUARANTINE_SCHEMA, SAMPLES_SCHEMA, SchemaError, check_schema
+from touchwild.pipeline.stage_outputs import TableFile, table_files
+
+TABLES = {"samples": SAMPLES_SCHEMA, "episodes": EPISODES_SCHEMA, "quarantine": QUARANTINE_SCHEMA}
+_SIGNATURE = {"samples": "image_jpeg", "episodes": "qr_residual_p99_ms", "quarantine": "reason"}
+MAX_LISTED = 20
+
+
+class SyncThresholds(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    min_qr_codes: int = Field(3, description="fewest QR codes decoded per demo")
+    qr_residual_p99_ms_max: float = Field(description="largest p99 residual of the QR clock fit")
+    qr_uncertainty_ms_max: float = Field(description="largest uncertainty of a demo's frame times")
+    tactile_gap_share_max: float = Field(description="largest share of samples near a missing pad frame")
+
+
+class CheckParams(BaseModel):
+    """The `checks:` section of params.yaml."""
+
+    model_config = ConfigDict(extra="forbid")
+    stage: str = Field("dataset", description="the DVC stage whose outputs these checks read")
+    sync: SyncThresholds
+    quarantine_share_max: float = Field(description="largest share of demos quarantined")
+
+
+def load_check_params(params_file: Path) -> CheckParams | None:
+    """The `checks:` section of `params_file` (None without one); a bad section raises naming the file."""
+    params_file = Path(params_file)
+    data = (yaml.safe_load(params_file.read_text()) if params_file.is_file() else None) or {}
+    if "checks" not in data:
+        return None
+    try:
+        return CheckParams.model_validate(data["checks"])
+    except ValueError as error:
+        raise ValueError(f"{params_file}: bad `checks:` section ({error}); see docs/dagster.md") from error
+
+
+@dataclass
+class CheckOutcome:
+    passed: bool
+    failures: list[str] = field(default_factory=list)  # "session s1, demo d2: reason"
+    stats: dict[str, float | int] = field(default_factory=dict)
+
+    @property
+    def description(self) -> str:
+        if self.passed:
+            return "passed"
+        listed = self.failures[:MAX_LISTED]
+        more = len(self.failures) - len(listed)
+        return "; ".join(listed) + (f"; and {more} more" if more > 0 else "")
+
+
+def find_tables(folders: list[Path], sessions: set[str] | None = None) -> dict[str, list[TableFile]]:
+    """The Parquet files under `folders`, sorted by their columns into samples, episodes, quarantine."""
+    import pyarrow.parquet as pq
+
+    found: dict[str, list[TableFile]] = {name: [] for name in TABLES}
+    for file in table_files(folders, sessions):
+        names = pq.read_schema(file.path).names
+        kind = next((k for k, column in _SIGNATURE.items() if column in names), None)
+        if kind is not None:
+            found[kind].append(file)
+    return found
+
+
+def _file_sessions(file: TableFile) -> set[str]:
+    """The sessions whose rows a file holds (its cache folder's, else its session_id column's)."""
+    import pyarrow.parquet as pq
+
+    if file.session is not None:
+        return {file.session}
+    if "session_id" not in pq.read_schema(file.path).names:
+        return set()
+    return set(pq.read_table(file.path, columns=["session_id"]).column("session_id").to_pylist())
+
+
+def check_tables_schema(tables: dict[str, list[TableFile]], sessions: set[str] | None = None) -> CheckOutcome:
+    """Each file of each table (samples: only `sessions`' files) matches its schema in
+    `touchwild.formats.schema`; a missing table fails too."""
+    import pyarrow.parquet as pq
+
+    outcome = CheckOutcome(passed=True)
+    for kind, expected in TABLES.items():
+        if not tables[kind]:
+            outcome.failures.append(f"no {kind} table found")
+        files = [f for f in tables[kind] if sessions is None or kind != "samples" or _file_sessions(f) & sessions]
+        for file in files:
+            schema = pq.read_schema(file.path)
+            for key in file.partition:  # hive keys are columns of the table, typed as the contract says
+                schema = schema.append(expected.field(key) if key in expected.names else pa.field(key, pa.string()))
+            try:
+                check_schema(schema.empty_table(), expected, file.path)
+            except SchemaError as error:
+                outcome.failures.append(f"session {', '.join(sorted(_file_sessions(file))) or '?'}: {error}")
+        outcome.stats[f"{kind}_files"] = len(files)
+    outcome.passed = not outcome.failures
+    return outcome
+
+
+def _rows(files: list[TableFile], columns: list[str], sessions: set[str] | None) -> list[dict]:
+    return [row for file in files for row in file.read(columns, sessions).to_pylist()]
+
+
+def check_sync_quality(episodes: list[TableFile], limits: SyncThresholds, sessions: set[str] | None = None) -> CheckOutcome:
+    """Every demo's QR clock fit and tactile gaps are within `limits`; failures name session and demo."""
+    rows = _rows(episodes, ["session_id", "demo_id", "samples", "qr_codes", "qr_residual_p99_ms",
+                            "qr_uncertainty_ms", "tactile_gap_samples"], sessions)
+    outcome = CheckOutcome(passed=True, stats={"demos": len(rows), "sessions": len({r["session_id"] for r in rows})})
+    for row in rows:
+        where = f"session {row['session_id']}, demo {row['demo_id']}"
+        gap_share = row["tactile_gap_samples"] / max(row["samples"], 1)
+        tests = [
+            (row["qr_codes"] >= limits.min_qr_codes, f"{row['qr_codes']} QR codes < {limits.min_qr_codes}"),
+            (row["qr_residual_p99_ms"] <= limits.qr_residual_p99_ms_max,
+             f"QR residual p99 {row['qr_residual_p99_ms']:.2f} ms > {limits.qr_residual_p99_ms_max} ms"),
+            (row["qr_uncertainty_ms"] <= limits.qr_uncertainty_ms_max,
+             f"QR uncertainty {row['qr_uncertainty_ms']:.2f} ms > {limits.qr_uncertainty_ms_max} ms"),
+            (gap_share <= limits.tactile_gap_share_max,
+             f"tactile gap share {gap_share:.3f} > {limits.tactile_gap_share_max}"),
+        ]
+        outcome.failures += [f"{where}: {reason}" for ok, reason in tests if not ok]
+    if rows:
+        outcome.stats["qr_residual_p99_ms_worst"] = max(r["qr_residual_p99_ms"] for r in rows)
+    outcome.passed = not outcome.failures
+    return outcome
+
+
+def check_quarantine_share(episodes: list[TableFile], quarantine: list[TableFile], share_max: float,
+                           sessions: set[str] | None = None) -> CheckOutcome:
+    """Quarantined demos / all demos <= `share_max`; a failure lists each quarantined demo's reason."""
+    kept = {(r["session_id"], r["demo_id"]) for r in _rows(episodes, ["session_id", "demo_id"], sessions)}
+    reasons: dict[tuple[str, str], str] = {}
+    for row in _rows(quarantine, ["session_id", "demo_id", "stage", "reason"], sessions):
+        reasons.setdefault((row["session_id"], row["demo_id"]), f"{row['stage']}: {row['reason']}")
+    total = len(kept | set(reasons))
+    share = len(reasons) / total if total else 0.0
+    outcome = CheckOutcome(passed=share <= share_max,
+                           stats={"demos": total, "quarantined": len(reasons), "quarantined_share": share})
+    if not outcome.passed:
+        outcome.failures.append(f"{share:.1%} of demos quarantined > budget {share_max:.1%}")
+        outcome.failures += [f"session {s}" + (f", demo {d}" if d else " (whole session)") + f": {reason}"
+                             for (s, d), reason in sorted(reasons.items())]
+    return outcome

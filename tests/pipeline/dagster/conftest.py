@@ -1,0 +1,76 @@
+"""A toy DVC project (real DVC, real per-session cache, dataset tables) for the Dagster tests."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+HERE = Path(__file__).parent
+
+DVC_YAML = {
+    "stages": {
+        "decode": {
+            "cmd": "python toy_stages.py decode raw out/decode",
+            "deps": ["toy_stages.py", "raw"],
+            "outs": ["out/decode"],
+            "metrics": [{"metrics/decode.json": {"cache": False}}],
+            "plots": ["reports/toy"],
+            "meta": {"partitioned_by": "session", "sessions_root": "raw"},
+        },
+        "dataset": {
+            "cmd": "python toy_stages.py dataset raw out/decode out/processed",
+            "deps": ["toy_stages.py", "raw", "out/decode"],
+            "params": ["checks"],
+            "outs": ["out/processed"],
+            "metrics": [{"metrics/dataset.json": {"cache": False}}],
+            "meta": {"partitioned_by": "session"},
+        },
+        "summary": {
+            "cmd": "python toy_stages.py summary out/processed/dataset out/summary.json",
+            "deps": ["toy_stages.py", "out/processed/dataset"],
+            "outs": ["out/summary.json"],
+        },
+    }
+}
+PARAMS = {
+    "checks": {
+        "stage": "dataset",
+        "sync": {"min_qr_codes": 3, "qr_residual_p99_ms_max": 5.0, "qr_uncertainty_ms_max": 2.0,
+                 "tactile_gap_share_max": 0.05},
+        "quarantine_share_max": 0.3,
+    }
+}
+
+
+def add_session(root: Path, session_id: str, residual_ms: float = 1.0, bad_demos: tuple[str, ...] = ()) -> Path:
+    folder = root / "raw" / session_id
+    folder.mkdir(parents=True)
+    (folder / "session.yaml").write_text(yaml.safe_dump({"session_id": session_id, "task": "cup"}))
+    (folder / "sync.yaml").write_text(yaml.safe_dump({"residual_ms": residual_ms, "bad_demos": list(bad_demos)}))
+    return folder
+
+
+def make_toy_project(root: Path, sessions: tuple[str, ...] = ("s01", "s02")) -> Path:
+    """A git + DVC project at `root` with the toy stages and `sessions` under raw/."""
+    root.mkdir(parents=True, exist_ok=True)
+    shutil.copy(HERE / "toy_stages.py", root / "toy_stages.py")
+    (root / "dvc.yaml").write_text(yaml.safe_dump(DVC_YAML, sort_keys=False))
+    (root / "params.yaml").write_text(yaml.safe_dump(PARAMS, sort_keys=False))
+    for session_id in sessions:
+        add_session(root, session_id)
+    subprocess.run(["git", "init", "-q"], cwd=root, check=True)
+    subprocess.run([sys.executable, "-m", "dvc", "init", "-q"], cwd=root, check=True)
+    subprocess.run([sys.executable, "-m", "dvc", "config", "core.analytics", "false"], cwd=root, check=True)
+    return root
+
+
+@pytest.fixture
+def toy_project(tmp_path, monkeypatch) -> Path:
+    monkeypatch.setenv("TOUCHWILD_MLFLOW", "0")
+    monkeypatch.setenv("DVC_NO_ANALYTICS", "1")
+    return make_toy_project(tmp_path / "toy")
