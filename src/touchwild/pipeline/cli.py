@@ -16,6 +16,7 @@ COMMANDS: dict[str, str] = {
     "stage": "touchwild.pipeline.commands.stage:stage",
     "capture": "touchwild.pipeline.commands.capture:capture",
     "sim": "touchwild.pipeline.commands.sim:sim",
+    "ui": "touchwild.pipeline.commands.ui:ui",
 }
 
 BENCHMARKS: dict[str, str] = {
