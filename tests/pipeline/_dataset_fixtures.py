@@ -56,3 +56,64 @@ def oracle_sync(raw: Path, qr: Path, align: Path, skip_demos: dict[str, str] | N
         (align_out / "pads.json").write_text(json.dumps({"left": {"drops": 1, "residual_p99_ms": 2.0}, "right": {"drops": 0, "residual_p99_ms": 2.5}}))
         (align_out / "quarantine.json").write_text(json.dumps(quarantine))
         (qr_out / "quarantine.json").write_text("[]")
+
+
+HANDMADE_FRAMES = 10
+
+
+def write_handmade_session(raw: Path, qr: Path, align: Path, session_id: str = "hand-00", trajectory: bool = True) -> Path:
+    """A session whose every sample has a closed-form expected value.
+
+    Video: frame i is flat gray 20 * i. Left pad: rows 0-19 read 100 everywhere (no contact),
+    row 20 + k reads 100 + 15 + 60 k at taxel (3, 4). Right pad: 200 everywhere, 1023 at (0, 0)
+    from row 5 on. Pairs: frame i with left row 20 + i and right row i. Trajectory: frame i at
+    x = i, frame 5 lost. With scale 600 and deadband 15, sample i has left (3, 4) = 0.1 i, right
+    (0, 0) = 1 (saturated) for i >= 5, and every other taxel 0.
+    """
+    from touchwild.formats.session import SessionMeta, Sensors, write_session_meta
+    from touchwild.formats.tactile_csv import write_tactile_csv
+    from touchwild.formats.trajectory import write_trajectory
+    from touchwild.formats.video import VideoWriter
+
+    session = Path(raw) / session_id
+    session.mkdir(parents=True)
+    write_session_meta(SessionMeta(session_id=session_id, task="hand task", environment="bench", gripper="g",
+                                   sensors=Sensors(left="hand-L", right="hand-R")), session)
+    with VideoWriter(session / "demo_00.MP4", 30.0, (64, 48)) as writer:
+        for i in range(HANDMADE_FRAMES):
+            writer.write(np.full((48, 64, 3), 20 * i, np.uint8))
+    n_left, n_right = 20 + HANDMADE_FRAMES, HANDMADE_FRAMES
+    left = np.full((n_left, 12, 32), 100, np.int64)
+    for k in range(HANDMADE_FRAMES):
+        left[20 + k, 3, 4] = 100 + 15 + 60 * k
+    right = np.full((n_right, 12, 32), 200, np.int64)
+    right[5:, 0, 0] = 1023
+    t0 = 1_800_000_000_000_000_000
+    for side, values in (("left", left), ("right", right)):
+        n = len(values)
+        times = t0 + np.arange(n) * 43_000_000
+        write_tactile_csv(session / f"tactile_{side}.csv", times, np.arange(n) * 43_000, np.arange(n), values)
+    if trajectory:
+        frames = np.arange(HANDMADE_FRAMES)
+        write_trajectory(session / "trajectory.csv", pa.table({
+            "demo_id": ["demo_00"] * HANDMADE_FRAMES, "frame_idx": frames.astype(np.int32), "timestamp": frames / 30.0,
+            "state": np.full(HANDMADE_FRAMES, 2, np.int32), "is_lost": frames == 5, "is_keyframe": np.zeros(HANDMADE_FRAMES, bool),
+            "x": frames.astype(float), "y": np.zeros(HANDMADE_FRAMES), "z": np.zeros(HANDMADE_FRAMES), "q_x": np.zeros(HANDMADE_FRAMES),
+            "q_y": np.zeros(HANDMADE_FRAMES), "q_z": np.zeros(HANDMADE_FRAMES), "q_w": np.ones(HANDMADE_FRAMES),
+            "gripper_width": (0.08 - 0.001 * frames).astype(np.float32),
+        }))
+    image_ns = t0 + 20 * 43_000_000 + np.arange(HANDMADE_FRAMES) * 33_333_333
+    for folder in (Path(qr) / session_id, Path(align) / session_id):
+        folder.mkdir(parents=True, exist_ok=True)
+    pq.write_table(pa.table({
+        "frame_index": np.arange(HANDMADE_FRAMES, dtype=np.int32), "image_time_ns": image_ns.astype(np.int64),
+        "tactile_time_ns": image_ns.astype(np.int64), "left_row": (20 + np.arange(HANDMADE_FRAMES)).astype(np.int32),
+        "right_row": np.arange(HANDMADE_FRAMES, dtype=np.int32), "left_dt_ms": np.zeros(HANDMADE_FRAMES, np.float32),
+        "right_dt_ms": np.zeros(HANDMADE_FRAMES, np.float32), "tactile_gap": np.arange(HANDMADE_FRAMES) == 7,
+    }, schema=PAIRS_SCHEMA), Path(align) / session_id / "demo_00.pairs.parquet")
+    (Path(qr) / session_id / "demo_00.clock.json").write_text(json.dumps(
+        {"status": "ok", "codes_read": 12, "uncertainty_ms": 0.25, "drift_ppm": 3.0, "residual_p99_ms": 0.5}))
+    (Path(align) / session_id / "pads.json").write_text(json.dumps({"left": {"drops": 0, "residual_p99_ms": 1.0}, "right": {"drops": 2, "residual_p99_ms": 1.5}}))
+    for folder in (Path(qr) / session_id, Path(align) / session_id):
+        (folder / "quarantine.json").write_text(json.dumps({"entries": []}))
+    return session

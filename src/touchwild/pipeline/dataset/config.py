@@ -12,7 +12,7 @@ class CalibrationParams(BaseModel):
     """One fixed scale per sensor; a per-taxel baseline fitted per session from contact-free frames."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
-    scale_counts: float = Field(300.0, gt=0, description="counts above baseline that read 1.0 (saturation)")
+    scale_counts: float = Field(600.0, gt=0, description="counts above baseline that read 1.0 (saturation)")
     deadband_counts: float = Field(15.0, ge=0, description="counts above baseline still read as no contact")
     quiet_share: float = Field(0.2, gt=0, le=1, description="share of a session's quietest pad frames taken as contact-free")
     sensor_scale_counts: dict[str, float] = Field(default_factory=dict, description="per-sensor scale overrides, by id")

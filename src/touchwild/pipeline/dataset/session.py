@@ -18,6 +18,7 @@ from touchwild.formats.preprocess import ImagePrep
 from touchwild.formats.session import PAD_FILES, TRAJECTORY_FILE, demo_videos, read_session_meta
 from touchwild.formats.tactile_csv import read_tactile_csv
 from touchwild.formats.trajectory import demo_poses, read_trajectory
+from touchwild.formats.video import VideoFormatError
 from touchwild.pipeline.dataset.calibration import fit_pad, sensor_scale
 from touchwild.pipeline.dataset.config import DatasetParams
 from touchwild.pipeline.dataset.samples import DemoLabels, PoseTrack, write_demo_samples
@@ -69,15 +70,19 @@ class DatasetSessionWork:
         pairs = read_pairs(self.align_dir / session_id / f"{demo_id}{PAIRS_SUFFIX}")
         left, right = (np.load(tmp / _PADS[side], mmap_mode="r") for side in ("left", "right"))
         out = tmp / samples_file(demo_id)
-        counts = write_demo_samples(
-            out, labels, video, pairs, left, right, self._poses(session_dir, demo_id),
-            ImagePrep(self.params.image_size_px, self.params.crop_fraction), self.params.jpeg_quality, self.params.row_group_rows,
-        )
+        try:
+            counts = write_demo_samples(
+                out, labels, video, pairs, left, right, self._poses(session_dir, demo_id),
+                ImagePrep(self.params.image_size_px, self.params.crop_fraction), self.params.jpeg_quality, self.params.row_group_rows,
+            )
+        except VideoFormatError as error:
+            out.unlink(missing_ok=True)
+            return {"quarantine": _entry(demo_id, "dataset", video, str(error))}
         reason = counts.video_error or (None if counts.samples else f"none of align's {counts.pair_rows} pair rows gave a sample")
         if reason:
             out.unlink(missing_ok=True)
-            return {"quarantine": {"demo_id": demo_id, "stage": "dataset", "path": str(video), "reason": reason}, "counts": vars(counts)}
-        return {"episode": self._episode_row(labels, counts, pairs), "counts": vars(counts)}
+            return {"quarantine": _entry(demo_id, "dataset", video, reason)}
+        return {"episode": self._episode_row(labels, counts, pairs)}
 
     def finish(self, session_dir: Path, tmp: Path, results: dict[str, dict], errors: dict[str, str]) -> dict:
         session_id = session_dir.name
@@ -103,7 +108,7 @@ class DatasetSessionWork:
         return {
             "demos": demos, "episodes": len(episodes), "demos_quarantined": quarantined,
             "samples": sum(e["samples"] for e in episodes),
-            "rows_dropped": sum(r["counts"]["rows_without_frame"] + r["counts"]["rows_without_tactile"] for r in results.values()),
+            "rows_dropped": sum(e["rows_without_frame"] + e["rows_without_tactile"] for e in episodes),
         }
 
     def _poses(self, session_dir: Path, demo_id: str) -> PoseTrack | None:

@@ -1,0 +1,81 @@
+"""run_sessions: fingerprint cache, split (per-demo) work, failures reported, no half-written folders."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from touchwild.pipeline.session_cache import DONE_FILE, run_sessions, source_fingerprint
+
+
+@dataclass(frozen=True)
+class CountingWork:
+    """Per-unit work: each unit writes a file; `bad_unit` raises, `bad_session` fails in planning."""
+
+    bad_unit: str = ""
+    bad_session: str = ""
+
+    def units(self, session_dir: Path, tmp: Path) -> list[str]:
+        if session_dir.name == self.bad_session:
+            raise ValueError(f"{session_dir}: cannot plan")
+        return sorted(p.stem for p in session_dir.glob("*.txt"))
+
+    def unit(self, session_dir: Path, tmp: Path, unit: str) -> dict:
+        if unit == self.bad_unit:
+            raise RuntimeError("unit broke")
+        text = (session_dir / f"{unit}.txt").read_text()
+        (tmp / f"{unit}.out").write_text(text.upper())
+        return {"chars": len(text)}
+
+    def finish(self, session_dir: Path, tmp: Path, results: dict, errors: dict) -> dict:
+        return {"chars": sum(r["chars"] for r in results.values()), "errors": errors}
+
+
+def _sessions(root: Path, spec: dict[str, dict[str, str]]) -> dict:
+    jobs = {}
+    for sid, files in spec.items():
+        folder = root / sid
+        folder.mkdir(parents=True, exist_ok=True)
+        for name, text in files.items():
+            (folder / f"{name}.txt").write_text(text)
+        jobs[sid] = (folder, sorted(folder.glob("*.txt")))
+    return jobs
+
+
+def test_split_work_runs_every_unit_and_caches_by_fingerprint(tmp_path):
+    jobs = _sessions(tmp_path / "raw", {"a": {"d0": "xy", "d1": "zzz"}, "b": {"d0": "q"}})
+    out = tmp_path / "out"
+    report = run_sessions("t", jobs, out, {"p": 1}, CountingWork(), workers=2)
+    assert sorted(report.computed) == ["a", "b"] and report.metrics["a"]["chars"] == 5
+    assert (out / "a" / "d1.out").read_text() == "ZZZ"
+    again = run_sessions("t", jobs, out, {"p": 1}, CountingWork(), workers=2)
+    assert again.computed == [] and sorted(again.cached) == ["a", "b"] and again.metrics == report.metrics
+    (tmp_path / "raw" / "b" / "d0.txt").write_text("changed")
+    third = run_sessions("t", jobs, out, {"p": 1}, CountingWork(), workers=2)
+    assert third.computed == ["b"] and third.cached == ["a"]
+    assert run_sessions("t", jobs, out, {"p": 2}, CountingWork(), workers=2).computed.__len__() == 2  # params count
+
+
+def test_unit_errors_reach_finish_and_planning_errors_fail_the_session_without_a_folder(tmp_path):
+    jobs = _sessions(tmp_path / "raw", {"a": {"d0": "xy", "d1": "zzz"}, "b": {"d0": "q"}})
+    out = tmp_path / "out"
+    report = run_sessions("t", jobs, out, {}, CountingWork(bad_unit="d1", bad_session="b"), workers=2)
+    assert report.computed == ["a"] and "cannot plan" in report.failed["b"]
+    assert report.metrics["a"] == {"chars": 2, "errors": {"d1": "RuntimeError: unit broke"}}
+    assert not (out / "b").exists()  # nothing that looks finished
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # temp folders removed
+    assert json.loads((out / "a" / DONE_FILE).read_text())["metrics"]["chars"] == 2
+
+
+def test_removed_sessions_lose_their_folders(tmp_path):
+    jobs = _sessions(tmp_path / "raw", {"a": {"d0": "x"}, "b": {"d0": "y"}})
+    out = tmp_path / "out"
+    run_sessions("t", jobs, out, {}, CountingWork(), workers=1)
+    report = run_sessions("t", {"a": jobs["a"]}, out, {}, CountingWork(), workers=1)
+    assert report.removed == ["b"] and not (out / "b").exists()
+
+
+def test_source_fingerprint_covers_a_package():
+    assert source_fingerprint("touchwild.pipeline.dataset") != source_fingerprint("touchwild.pipeline.dataset.card")
+    assert source_fingerprint("touchwild.pipeline.dataset") == source_fingerprint("touchwild.pipeline.dataset")
