@@ -4,7 +4,7 @@ The recorder owns time. It lays out the session (pre-roll, demos, gaps), draws t
 then walks each demo's events in true-time order: a video frame (mid-exposure) or a pad sample.
 Frames are rendered, given the QR lead-in and streamed to the MP4; pad samples get ADC noise
 and are streamed to the CSVs (dropped ones are not written). Pads stream between demos too,
-reading the nearest demo's resting state. The whole folder appears at once (atomic rename).
+reading the next demo's start state (after the last demo: its end state). The whole folder appears at once (atomic rename).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from touchwild.formats.atomic import atomic_dir
 from touchwild.formats.qr_payload import encode_payload
 from touchwild.formats.session import PAD_FILES, TRAJECTORY_FILE, SessionMeta, write_session_meta
 from touchwild.formats.tactile_csv import ADC_MAX, TACTILE_HEADER, format_tactile_row
-from touchwild.formats.trajectory import write_trajectory
+from touchwild.formats.trajectory import TRAJECTORY_COLUMNS, write_trajectory
 from touchwild.formats.video import VideoWriter
 from touchwild.sim.clocks import NS_PER_S, ClockConfig, PadSchedule, QrSchedule, SessionClocks, draw_clocks, pad_schedule
 from touchwild.sim.qr_screen import LeadInConfig, QrScreen
@@ -200,8 +200,7 @@ def _write_outputs(tmp: Path, meta: SessionMeta, plans: list[_DemoPlan], clocks:
                                    "demo_tasks": {**meta.demo_tasks, **overrides}})
     write_session_meta(meta, tmp)
     traj_columns = list(zip(*truth["trajectory"]))
-    names = ["demo_id", "frame_idx", "timestamp", "state", "is_lost", "is_keyframe", "x", "y", "z", "q_x", "q_y", "q_z", "q_w", "gripper_width"]
-    write_trajectory(tmp / TRAJECTORY_FILE, pa.table(dict(zip(names, traj_columns))))
+    write_trajectory(tmp / TRAJECTORY_FILE, pa.table(dict(zip(TRAJECTORY_COLUMNS, traj_columns))))
     gt_dir = gt.ground_truth_dir(tmp)
     gt.write_frames(gt_dir, dict(zip(gt.FRAMES_SCHEMA.names, map(list, zip(*truth["frames"])))))
     gt.write_codes(gt_dir, {"code_index": np.arange(len(qr.drawn_ns)), "payload": [encode_payload(d) for d in qr.drawn_ns],
