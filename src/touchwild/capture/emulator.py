@@ -34,6 +34,7 @@ class EmulatorConfig:
     drift_ppm: float = 0.0  # the pad clock runs this much fast (+) or slow (-)
     start_device_us: int = 0  # e.g. 2**32 - 10**6 to exercise the 32-bit wrap
     baud: int = 0  # 0: no wire pacing; else bytes leave at baud / 10 per second (8N1)
+    tx_queue_frames: int = 4  # frames the link buffers (~2 KB, as a USB-serial bridge), absorbing our jitter
     noise_prob: float = 0.0  # chance of a burst of random bytes before a frame
     noise_max_bytes: int = 64
     corrupt_prob: float = 0.0  # chance of one flipped payload bit
@@ -111,34 +112,44 @@ class PadEmulator:
                 c.made += 1
                 device_us = start_us + round((now - clock0) * 1e6 * (1 + cfg.drift_ppm * 1e-6))
                 values = PATTERNS[cfg.pattern](frame_seq, now - clock0, rng)  # (12, 32)
-                draw = rng.random(4)
-                noise = rng.integers(0, 256, int(rng.integers(1, cfg.noise_max_bytes + 1)), dtype=np.uint8)
-                flip_at = int(rng.integers(p.HEADER_LEN, p.HEADER_LEN + p.PAYLOAD_LEN))
+                if cfg.baud > 0:  # the wire idles only when the transmit queue ran dry
+                    wire_s = p.FRAME_LEN * p.WIRE_BITS_PER_BYTE / cfg.baud  # made frames pace the pad, sent or not
+                    wire_free = max(wire_free, now - cfg.tx_queue_frames * wire_s) + wire_s
                 quiet = down_until is not None or now >= next_disconnect - QUIET_BEFORE_DISCONNECT_S
-                if quiet or not self._host_ready(now):
-                    c.unsent_no_host += 1
-                    continue
-                if draw[0] < cfg.drop_prob:
-                    c.dropped += 1
-                    continue
-                data = bytearray(p.encode_frame(cfg.pad_id, frame_seq, device_us, values))
-                corrupt = draw[1] < cfg.corrupt_prob
-                if corrupt:
-                    data[flip_at] ^= 1 << int(draw[3] * 8)
-                if draw[2] < cfg.noise_prob:
-                    data[:0] = noise.tobytes()
-                    c.noise_bytes += len(noise)
-                if self._send(bytes(data)):
-                    if corrupt:
-                        c.corrupted += 1
-                    else:
-                        c.sent_good += 1
-                        c.good.append((frame_seq, device_us & 0xFFFFFFFF))
+                sent = self._emit(frame_seq, device_us, values, rng, ready=not quiet and self._host_ready(now))
                 if cfg.baud > 0:
-                    wire_free = max(wire_free, now) + len(data) * p.WIRE_BITS_PER_BYTE / cfg.baud
+                    wire_free += (sent - p.FRAME_LEN) * p.WIRE_BITS_PER_BYTE / cfg.baud if sent else 0.0
         finally:
             self._close_link()
         return c
+
+    def _emit(self, seq: int, device_us: int, values: np.ndarray, rng: np.random.Generator, ready: bool) -> int:
+        """Apply the drawn faults to one frame and send it; returns the bytes sent (0: none)."""
+        cfg, c = self.config, self.counts
+        draw = rng.random(4)  # the same draws whatever happens, so a seed fixes the whole run
+        noise = rng.integers(0, 256, int(rng.integers(1, cfg.noise_max_bytes + 1)), dtype=np.uint8)
+        flip_at = int(rng.integers(p.HEADER_LEN, p.HEADER_LEN + p.PAYLOAD_LEN))
+        if not ready:
+            c.unsent_no_host += 1
+            return 0
+        if draw[0] < cfg.drop_prob:
+            c.dropped += 1
+            return 0
+        data = bytearray(p.encode_frame(cfg.pad_id, seq, device_us, values))
+        corrupt = draw[1] < cfg.corrupt_prob
+        if corrupt:
+            data[flip_at] ^= 1 << int(draw[3] * 8)
+        if draw[2] < cfg.noise_prob:
+            data[:0] = noise.tobytes()
+            c.noise_bytes += len(noise)
+        if not self._send(bytes(data)):
+            return 0
+        if corrupt:
+            c.corrupted += 1
+        else:
+            c.sent_good += 1
+            c.good.append((seq, device_us & 0xFFFFFFFF))
+        return len(data)
 
     def _open_link(self) -> None:
         master, slave = os.openpty()
