@@ -1,6 +1,7 @@
 """Many simulated sessions from the `sim:` section of params.yaml, cached one by one.
 
-Each planned session has a fingerprint (its job, the recorder config, the generator version);
+Each planned session has a fingerprint (its job, the recorder config, the code of the sim and
+formats packages);
 it is stored in the session's `ground_truth/truth.yaml`. A session whose fingerprint is
 unchanged is not regenerated; a generated session that is no longer planned is removed.
 Folders without simulator ground truth (real recordings) are never touched.
@@ -9,6 +10,7 @@ Folders without simulator ground truth (real recordings) are never touched.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import shutil
@@ -27,7 +29,17 @@ from touchwild.sim.recorder import RecorderConfig, record_session
 from touchwild.sim.source import DemoSpec
 from touchwild.sim.sources import get_source_factory
 
-GENERATOR_VERSION = 1  # bump when the recorder's output changes for the same config
+GENERATOR_VERSION = 1  # bump when the recorder's output format changes
+
+
+@functools.lru_cache(maxsize=1)
+def code_fingerprint() -> str:
+    """Hash of the code that shapes a session: the sim and formats packages' sources."""
+    digest = hashlib.sha256()
+    for package in (Path(__file__).parent, Path(__file__).parent.parent / "formats"):
+        for path in sorted(package.rglob("*.py")):
+            digest.update(path.relative_to(package.parent).as_posix().encode() + b"\0" + path.read_bytes())
+    return digest.hexdigest()[:16]
 
 
 class SimParams(BaseModel):
@@ -100,7 +112,7 @@ def recorder_config(params: SimParams, job: SessionJob) -> RecorderConfig:
 
 
 def fingerprint(params: SimParams, job: SessionJob) -> str:
-    content = {"version": GENERATOR_VERSION, "job": dataclasses.asdict(job), "source": params.source,
+    content = {"version": GENERATOR_VERSION, "code": code_fingerprint(), "job": dataclasses.asdict(job), "source": params.source,
                "demos": params.demos_per_session, "duration_s": params.demo_duration_s, "gripper": params.gripper,
                "recorder": dataclasses.asdict(recorder_config(params, job))}
     return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()[:16]
