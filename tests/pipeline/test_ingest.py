@@ -1,0 +1,42 @@
+"""`touchwild ingest` on damaged sessions: quarantine entries with reasons, and counts that add up."""
+
+from __future__ import annotations
+
+import pyarrow.parquet as pq
+from click.testing import CliRunner
+
+from touchwild.pipeline.cli import main
+from touchwild.pipeline.reader import open_dataset
+
+
+def test_ingest_quarantines_damaged_demos_and_accounts_for_every_row(tmp_path, make_sessions, damage, monkeypatch):
+    monkeypatch.setenv("TOUCHWILD_MLFLOW", "0")
+    raw, out = tmp_path / "raw", tmp_path / "out"
+    (good,) = (damage.copy(s, raw) for s in make_sessions(n_sessions=1, demos=3, duration_s=2.0, no_qr_demos=(1,), seed=7))
+    damage.truncate_video(good / "demo_02.MP4", keep_fraction=0.5)
+    damage.tear_last_line(good / "tactile_left.csv")
+    (broken,) = make_sessions(n_sessions=1, demos=1, duration_s=2.0, seed=8)
+    broken = damage.copy(broken, raw / "field")  # a nested folder: sessions anywhere under the raw root
+    broken = broken.rename(broken.with_name("sim-broken"))
+    damage.delete_pad_file(broken, "right")
+
+    result = CliRunner().invoke(main, ["ingest", "--raw", str(raw), "--out", str(out)], catch_exceptions=False)
+    assert result.exit_code == 0, result.output
+
+    handle = open_dataset(out / "dataset")
+    entries = {(q["session_id"], q["demo_id"]): (q["stage"], q["reason"]) for q in handle.quarantine.to_pylist()}
+    assert entries[(good.name, "demo_01")][0] == "qr_decode" and "no QR clock code" in entries[(good.name, "demo_01")][1]
+    assert "cannot be decoded" in entries[(good.name, "demo_02")][1]  # the cut MP4 lost its index atom
+    assert entries[("sim-broken", "demo_00")][0] == "align" and "tactile_right.csv" in entries[("sim-broken", "demo_00")][1]
+    assert handle.episodes.column("demo_id").to_pylist() == ["demo_00"]
+    (episode,) = handle.episodes.to_pylist()
+    pairs = pq.read_table(out / "align" / good.name / "demo_00.pairs.parquet")
+    assert episode["pair_rows"] == pairs.num_rows
+    assert episode["samples"] + episode["rows_without_frame"] + episode["rows_without_tactile"] == episode["pair_rows"]
+    assert "demos: 4 = 1 in the dataset + 3 quarantined" in result.output
+    assert "[qr_decode]" in result.output and "[align]" in result.output
+    assert (out / "reports" / "sync" / good.name / "contact_sheet.png").is_file()
+    assert (out / "reports" / "sync" / good.name / "sync.png").is_file()
+
+    again = CliRunner().invoke(main, ["ingest", "--raw", str(raw), "--out", str(out), "--no-figures"], catch_exceptions=False)
+    assert "0 sessions computed, 2 cached" in again.output
