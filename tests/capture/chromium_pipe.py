@@ -86,8 +86,14 @@ class Chromium:
         return result["result"].get("value")
 
     def close(self) -> None:
-        self.proc.kill()
-        self.proc.wait(timeout=10)
+        """Ask the browser to quit (so its helper processes go too); kill it if it does not."""
+        try:
+            self.session_id = None
+            self.call("Browser.close", timeout_s=5.0)
+            self.proc.wait(timeout=10)
+        except (OSError, RuntimeError, TimeoutError, subprocess.TimeoutExpired):
+            self.proc.kill()
+            self.proc.wait(timeout=10)
         os.close(self._to_browser)
         os.close(self._from_browser)
         shutil.rmtree(self.profile, ignore_errors=True)

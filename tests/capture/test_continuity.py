@@ -36,10 +36,10 @@ def test_long_unplug_adds_whole_wraps_from_the_host_clock():
     assert step.device_time_us == 1000 + away_us
 
 
-def test_reset_keeps_the_timeline_going_forward():
+def test_reset_restarts_on_the_pads_own_clock():
     tracker = PadContinuity()
     tracker.step(100, 5_000_000, 0)
-    step = tracker.step(0, 7, 2_000_000_000)  # board restarted; 2 s of host time later
-    assert step.verdict is Verdict.RESET and tracker.stats.resets == 1
-    assert step.device_time_us == 5_000_000 + 2_000_000
-    assert tracker.step(1, 7 + PERIOD_US, 2_000_000_000 + PERIOD_US * 1000).device_time_us == 7_000_000 + PERIOD_US
+    step = tracker.step(0, 300_000, 2_000_000_000)  # board restarted; setup() took 0.3 s
+    assert step.verdict is Verdict.RESET and tracker.stats.resets == 1 and tracker.stats.drops == 0
+    assert step.device_time_us == 300_000
+    assert tracker.step(1, 300_000 + PERIOD_US, 2_000_000_000 + PERIOD_US * 1000).device_time_us == 300_000 + PERIOD_US

@@ -50,12 +50,8 @@ def test_every_good_frame_is_recorded_with_its_values(recording, side):
     sent = emulators[side].counts
     log = read_tactile_csv(session / f"tactile_{side}.csv")
     assert log.report.rows_removed == 0
-    sent_seq, sent_us = (np.array(column, dtype=np.int64) for column in zip(*sent.good))
-    assert log.seq.tolist() == sent_seq.tolist()  # the same frames, in the same order, nothing extra
-    same_life = np.diff(sent_seq) > 0  # no pad reset in between: device clock steps must match exactly
-    assert np.array_equal(np.diff(log.device_time_us)[same_life], (np.diff(sent_us) % 2**32)[same_life])
-    if not emulators[side].config.reset_on_reconnect:
-        assert ((log.device_time_us % 2**32) == sent_us).all()
+    got = list(zip(log.seq.tolist(), (log.device_time_us % 2**32).tolist()))
+    assert got == sent.good  # the same frames, in the same order, on the pad's clock, nothing extra
     for row in (0, len(log) // 2, len(log) - 1):
         assert np.array_equal(log.values[row], ramp(int(log.seq[row]), 0.0, None))
     assert final[side]["rows_written"] == sent.sent_good > 150
@@ -83,14 +79,16 @@ def test_every_bad_frame_is_counted(recording, side):
     assert sum(e["event"] == "disconnect" for e in mine) == unplugs
 
 
-def test_device_clock_unwrapped_monotonic(recording):
+def test_device_clock_unwrapped_per_power_cycle(recording):
     session, emulators, final, _ = recording
     left = read_tactile_csv(session / "tactile_left.csv").device_time_us
-    right = read_tactile_csv(session / "tactile_right.csv").device_time_us
-    assert (np.diff(left) > 0).all() and left.max() > 2**32  # crossed the 32-bit wrap
-    assert (np.diff(right) > 0).all()
+    right = read_tactile_csv(session / "tactile_right.csv")
+    assert (np.diff(left) > 0).all() and left.max() > 2**32  # crossed the 32-bit wrap, over replugs
     assert final["left"]["resets"] == 0
-    assert final["right"]["resets"] == emulators["right"].counts.disconnects  # each replug restarted it
+    resets = emulators["right"].counts.disconnects  # each replug restarted the right pad
+    assert final["right"]["resets"] == resets
+    back = np.diff(right.device_time_us) < 0
+    assert back.sum() == resets and np.array_equal(back, np.diff(right.seq) < 0)
 
 
 def test_status_line_and_log_bracket_the_run(recording):
@@ -99,3 +97,19 @@ def test_status_line_and_log_bracket_the_run(recording):
     events = read_capture_log(session / LOG_FILE)
     assert events[0]["event"] == "start" and events[-1]["event"] == "stop"
     assert events[-1]["counters"] == final
+
+
+def test_swapped_pad_is_flagged_and_still_recorded(tmp_path):
+    emulator = PadEmulator(EmulatorConfig(pad_id=1, rate_hz=100.0, pattern="zeros", duration_s=1.0), tmp_path / "pad")
+    stop = threading.Event()
+    thread = threading.Thread(target=emulator.run, args=(stop,))
+    thread.start()
+    try:
+        final = record(RecordConfig(tmp_path / "s", {"left": str(emulator.link)}, duration_s=1.6,
+                                    status_interval_s=0.1), status_stream=None)
+    finally:
+        stop.set()
+        thread.join()
+    assert final["left"]["pad_id_mismatches"] == final["left"]["rows_written"] == emulator.counts.sent_good > 0
+    events = read_capture_log(tmp_path / "s" / LOG_FILE)
+    assert [e["expected"] for e in events if e["event"] == "pad_id_mismatch"] == [0]  # logged once

@@ -1,11 +1,12 @@
 """Per-pad continuity: sequence gaps (drops), duplicates, pad resets, device clock unwrap.
 
 The pad sends a 32-bit microsecond clock that wraps every 71.6 minutes; the tracker turns it
-into an int64 that only goes forward over the whole file. Between two frames it adds the
-forward difference of the 32-bit values, plus whole wraps when the host clock says more
-than one wrap passed (a long unplug). After a pad reset (the sequence number goes back:
-the board restarted), the device clock restarts too; the tracker then continues the
-timeline by the host-clock time elapsed, and reports the reset so alignment can split there.
+into an int64 that goes forward for as long as the pad stays powered, across reconnects.
+Between two frames it adds the forward difference of the 32-bit values, plus whole wraps when
+the host clock says more than one wrap passed (a long unplug). After a pad reset (the sequence
+number goes back: the board restarted) the pad's clock restarts too, and so does the
+unwrapped value: the CSV keeps the pad's own clock, and seq and device time both going back
+mark the new power cycle for the clock fit (as the simulator writes it).
 """
 
 from __future__ import annotations
@@ -57,11 +58,10 @@ class PadContinuity:
         if seq == self._seq:
             self.stats.duplicates += 1
             return Step(Verdict.DUPLICATE, self._unwrapped_us)
-        elapsed_us = max(0, (host_time_ns - self._host_ns) // 1000)
         if seq < self._seq:
             self.stats.resets += 1
-            return self._accept(Verdict.RESET, seq, device_time_us, host_time_ns,
-                                self._unwrapped_us + max(1, elapsed_us))
+            return self._accept(Verdict.RESET, seq, device_time_us, host_time_ns, device_time_us)
+        elapsed_us = max(0, (host_time_ns - self._host_ns) // 1000)
         delta = (device_time_us - self._raw_us) % WRAP_US
         wraps = max(0, round((elapsed_us - delta) / WRAP_US))
         unwrapped = self._unwrapped_us + delta + wraps * WRAP_US

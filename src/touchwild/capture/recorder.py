@@ -10,7 +10,7 @@ from __future__ import annotations
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TextIO
 
@@ -34,7 +34,6 @@ class RecordConfig:
     status_interval_s: float = 1.0
     log_interval_s: float = 10.0
     reconnect_interval_s: float = 0.2
-    extra_log: dict = field(default_factory=dict)
 
 
 def record(config: RecordConfig, stop: threading.Event | None = None,
@@ -46,8 +45,7 @@ def record(config: RecordConfig, stop: threading.Event | None = None,
     session.mkdir(parents=True, exist_ok=True)
     stop = stop or threading.Event()
     log = CaptureLog(session / LOG_FILE)
-    log.event("start", ports=config.ports, baud=config.baud, has_session_yaml=(session / SESSION_FILE).is_file(),
-              **config.extra_log)
+    log.event("start", ports=config.ports, baud=config.baud, has_session_yaml=(session / SESSION_FILE).is_file())
     writers, readers = {}, {}
     try:
         for side, port in config.ports.items():

@@ -35,6 +35,7 @@ def capture() -> None:
 @click.option("--no-pad-id-check", is_flag=True, help="do not warn when a pad's id does not match its side")
 def record(left_port, right_port, session_dir, baud, duration_s, no_fsync, no_pad_id_check) -> None:
     """Record tactile_left.csv / tactile_right.csv until Ctrl-C; reconnects replugged pads."""
+    from touchwild.capture.csv_appender import CsvAppendError
     from touchwild.capture.recorder import RecordConfig, record as run_record
 
     ports = {side: port for side, port in (("left", left_port), ("right", right_port)) if port}
@@ -46,7 +47,10 @@ def record(left_port, right_port, session_dir, baud, duration_s, no_fsync, no_pa
     _stop_on_sigterm()
     config = RecordConfig(session_dir, ports, baud, fsync_every_batch=not no_fsync,
                           check_pad_ids=not no_pad_id_check, duration_s=duration_s)
-    final = run_record(config)
+    try:
+        final = run_record(config)
+    except (CsvAppendError, RuntimeError, ValueError) as error:
+        raise click.ClickException(str(error)) from error
     for side, c in final.items():
         click.echo(f"{side}: {c['rows_written']} rows, {c['drops']} dropped, {c['crc_errors']} CRC errors, "
                    f"{c['version_errors']} version errors, {c['skipped_bytes']} bytes skipped, "
@@ -111,8 +115,11 @@ def emulate(left_link, right_link, summary, seed, **options) -> None:
     if not links:
         raise click.UsageError("give --left and/or --right symlink paths")
     stop = threading.Event()
-    emulators = {side: PadEmulator(EmulatorConfig(pad_id=i, seed=seed + i, **options), links[side])
-                 for i, side in enumerate(("left", "right")) if side in links}
+    try:
+        emulators = {side: PadEmulator(EmulatorConfig(pad_id=i, seed=seed + i, **options), links[side])
+                     for i, side in enumerate(("left", "right")) if side in links}
+    except ValueError as error:
+        raise click.UsageError(str(error)) from error
     threads = [threading.Thread(target=e.run, args=(stop,), daemon=True) for e in emulators.values()]
     _stop_on_sigterm()
     for thread in threads:
