@@ -40,11 +40,7 @@ qr_decode:  # touchwild stage qr-decode; see docs/sync.md
     code_period_ms: 33.333  # the QR page's timer period
     trim_fraction: 0.03  # tightest bounds ignored on each side (misreads)
     drift_prior_ppm: 50.0  # camera drift prior (a 1-2 s lead-in cannot measure ppm)
-    refresh_hz_candidates: [60.0, 75.0, 90.0, 120.0, 144.0, 165.0, 240.0]
-    phase_step_ms: 0.05
-    consistency_tol_ms: 0.3
-    lattice_max_arc: 0.2
-    lattice_min_gain: 0.6
+    consistency_tol_ms: 0.3  # feasible interval narrower than -tol: flagged inconsistent
     min_codes: 2
   frame_time_tolerance_ms: 2.0  # container times must equal frame_index / fps within this
   workers: 0  # processes, one per demo; 0 = every core

@@ -23,7 +23,7 @@ from touchwild.formats.tactile_csv import TactileFormatError, TactileLog, read_t
 from touchwild.pipeline.session_cache import StageReport, run_sessions
 from touchwild.pipeline.stages.qr_decode import CLOCK_SUFFIX
 from touchwild.pipeline.stages.quarantine import QuarantineEntry, whole_session, write_quarantine
-from touchwild.pipeline.stages.sync_params import AlignParams
+from touchwild.pipeline.stages.sync_params import AlignParams, cache_key
 from touchwild.pipeline.sync.pad_clock import PadClockFit, fit_pad_clock
 from touchwild.pipeline.sync.pairing import Pairs, pair_frames
 from touchwild.pipeline.sync.video_clock import clock_host_time_ns
@@ -154,5 +154,6 @@ def session_jobs(raw: Path, qr: Path) -> dict[str, tuple[Path, list[Path]]]:
 
 def run_align(raw: Path, qr: Path, out: Path, params: AlignParams) -> StageReport:
     """Run the stage on every session under `raw`, writing `<out>/<session>/`."""
-    return run_sessions(STAGE, session_jobs(Path(raw), Path(qr)), Path(out), asdict(params), AlignWork(Path(qr), params),
+    return run_sessions(STAGE, session_jobs(Path(raw), Path(qr)), Path(out), cache_key(params), AlignWork(Path(qr), params),
                         workers=params.workers or None)
+

@@ -16,7 +16,7 @@ from touchwild.formats.session import SESSION_FILE, SessionFormatError, demo_vid
 from touchwild.formats.video import VideoFormatError
 from touchwild.pipeline.session_cache import StageReport, run_sessions
 from touchwild.pipeline.stages.quarantine import QuarantineEntry, whole_session, write_quarantine
-from touchwild.pipeline.stages.sync_params import QrDecodeParams
+from touchwild.pipeline.stages.sync_params import QrDecodeParams, cache_key
 from touchwild.pipeline.sync.qr_scan import QrScan, check_tail, scan_lead_in
 from touchwild.pipeline.sync.video_clock import ClockFitError, fit_video_clock
 
@@ -93,7 +93,7 @@ class QrDecodeWork:
         record = decode_demo(Path(session_dir) / unit, meta.qr_display_latency_ms, self.params)
         atomic_write_text(Path(tmp) / f"{Path(unit).stem}{CLOCK_SUFFIX}", json.dumps(record, indent=1) + "\n")
         return {k: record.get(k) for k in ("status", "reason", "codes_read", "uncertainty_ms", "residual_p99_ms",
-                                           "drift_ppm", "display_model", "lead_in_end_frame")}
+                                           "drift_ppm", "consistent", "lead_in_end_frame")}
 
     def finish(self, session_dir: Path, tmp: Path, results: dict[str, dict], errors: dict[str, str]) -> dict:
         if (Path(tmp) / "quarantine.json").is_file():  # written by units(): the whole session
@@ -121,5 +121,6 @@ def session_jobs(raw: Path) -> dict[str, tuple[Path, list[Path]]]:
 
 def run_qr_decode(raw: Path, out: Path, params: QrDecodeParams) -> StageReport:
     """Run the stage on every session under `raw`, writing `<out>/<session>/`."""
-    return run_sessions(STAGE, session_jobs(Path(raw)), Path(out), asdict(params), QrDecodeWork(params),
+    return run_sessions(STAGE, session_jobs(Path(raw)), Path(out), cache_key(params), QrDecodeWork(params),
                         workers=params.workers or None)
+

@@ -31,6 +31,11 @@ class AlignParams:
     workers: int = 0
 
 
+def cache_key(params) -> dict:
+    """The params that change a stage's outputs, for its fingerprint (the process count does not)."""
+    return {k: v for k, v in dataclasses.asdict(params).items() if k != "workers"}
+
+
 def from_dict(cls, data: dict | None, where: str):
     """Build dataclass `cls` from a mapping; unknown keys are errors naming `where`."""
     data = dict(data or {})

@@ -1,0 +1,124 @@
+"""qr_decode and align stages on generated sessions: accuracy against ground truth, damaged inputs."""
+
+import json
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from touchwild.formats.ground_truth import read_ground_truth
+from touchwild.pipeline.stages.align import PAIRS_SCHEMA, run_align
+from touchwild.pipeline.stages.qr_decode import run_qr_decode
+from touchwild.pipeline.stages.sync_params import AlignParams, QrDecodeParams, load_section
+from touchwild.pipeline.sync.pad_clock import PadClockParams
+
+ALIGN = AlignParams(pad_clock=PadClockParams(min_latency_ms=2.0))  # the generator's fixed USB latency
+HALF_FRAME_MS = 500 / 59.94
+
+
+def _run(raw, tmp_path, align=ALIGN):
+    qr, out = tmp_path / "qr", tmp_path / "align"
+    qr_report = run_qr_decode(raw, qr, QrDecodeParams(workers=2))
+    align_report = run_align(raw, qr, out, align)
+    return qr, out, qr_report, align_report
+
+
+def _quarantine(folder):
+    return {e["demo_id"]: e for e in json.loads((folder / "quarantine.json").read_text())["entries"]}
+
+
+@pytest.mark.parametrize("display_hz", [144.0, 60.0])
+def test_generated_session_through_both_stages(make_sessions, tmp_path, display_hz):
+    (session,) = make_sessions(n_sessions=1, demos=2, duration_s=3.0, display_hz=display_hz, seed=5, pad_reset=True)
+    qr, out, qr_report, align_report = _run(session.parent, tmp_path)
+    assert not qr_report.failed and not align_report.failed
+    truth = read_ground_truth(session)
+    refresh_half_ms = 500 / display_hz
+    for demo_id, demo in truth.demos.items():
+        clock = json.loads((qr / session.name / f"{demo_id}.clock.json").read_text())
+        assert clock["status"] == "ok" and clock["codes_read"] >= 20
+        table = pq.read_table(out / session.name / f"{demo_id}.pairs.parquet")
+        assert table.schema.equals(PAIRS_SCHEMA) and table.num_rows == len(demo.host_time_ns)
+        pairs = table.to_pydict()
+        err_ms = (np.array(pairs["image_time_ns"]) - demo.host_time_ns[pairs["frame_index"]]) / 1e6
+        assert np.abs(err_ms).max() <= clock["uncertainty_ms"] + refresh_half_ms + 0.5
+        assert np.abs(err_ms).max() <= 2 * HALF_FRAME_MS
+        for side in ("left", "right"):  # the chosen pad frame is the truly nearest one (bar near-ties)
+            true_ns = truth.pads[side].sample_ns_by_csv_row()  # (R,)
+            frame_ns = demo.host_time_ns[pairs["frame_index"]]
+            best = np.abs(true_ns[None, :] - frame_ns[:, None]).min(axis=1)
+            chosen = np.abs(true_ns[pairs[f"{side}_row"]] - frame_ns)
+            assert np.mean(chosen - best <= 0.1e6 + 2 * np.abs(err_ms) * 1e6) > 0.99
+    pads = json.loads((out / session.name / "pads.json").read_text())
+    for side in ("left", "right"):
+        assert pads[side]["resets"] == 1
+        pad_truth = truth.pads[side]
+        assert pads[side]["drops"] == int((~pad_truth.received).sum())
+    assert (out / session.name / "sync.png").stat().st_size > 10_000
+
+
+def test_tactile_times_meet_target(make_sessions):
+    from touchwild.formats.tactile_csv import read_tactile_csv
+    from touchwild.pipeline.sync.pad_clock import fit_pad_clock
+
+    (session,) = make_sessions(n_sessions=1, demos=2, duration_s=3.0, display_hz=144.0, seed=5, pad_reset=True)
+    truth = read_ground_truth(session)
+    errors = []
+    for side in ("left", "right"):
+        fit = fit_pad_clock(read_tactile_csv(session / f"tactile_{side}.csv"), side, ALIGN.pad_clock)
+        errors.append((fit.sample_time_ns - truth.pads[side].sample_ns_by_csv_row()) / 1e6)
+    assert np.median(np.abs(np.concatenate(errors))) <= 1.0
+
+
+def test_damaged_demos_are_quarantined_and_the_rest_goes_on(make_sessions, damage, tmp_path):
+    (shared,) = make_sessions(n_sessions=1, demos=3, duration_s=2.0, display_hz=144.0, seed=7, no_qr_demos=(1,))
+    session = damage.copy(shared, tmp_path / "raw")
+    damage.truncate_video(session / "demo_02.MP4", 0.5)
+    left = session / "tactile_left.csv"
+    damage.duplicate_rows(left, [10, 20])
+    damage.swap_rows(left, [30])
+    damage.insert_garbage_rows(left, n=3)
+    damage.tear_last_line(left)
+    qr, out, qr_report, align_report = _run(session.parent, tmp_path)
+    q = _quarantine(qr / session.name)
+    assert sorted(q) == ["demo_01", "demo_02"]
+    assert "no QR clock code" in q["demo_01"]["reason"] and "unreadable video" in q["demo_02"]["reason"]
+    assert q["demo_02"]["path"].endswith("demo_02.MP4") and q["demo_01"]["stage"] == "qr_decode"
+    assert (out / session.name / "demo_00.pairs.parquet").is_file()
+    assert not (out / session.name / "demo_01.pairs.parquet").exists()
+    assert _quarantine(out / session.name) == {}  # qr_decode's quarantine is not repeated
+    report = json.loads((out / session.name / "pads.json").read_text())["left"]["read_report"]
+    assert report["torn_last_line"] and report["garbage_rows"] == 3
+    assert report["duplicate_rows"] == 2 and report["out_of_order_rows"] == 1
+    assert run_qr_decode(session.parent, qr, QrDecodeParams()).cached == [session.name]
+
+
+@pytest.mark.parametrize("breakage", ["missing_pad", "missing_field"])
+def test_broken_session_is_quarantined_whole(make_sessions, damage, tmp_path, breakage):
+    (shared,) = make_sessions(n_sessions=1, demos=1, duration_s=2.0, display_hz=144.0, seed=8)
+    good = damage.copy(shared, tmp_path / "raw")
+    broken = damage.copy(shared, tmp_path / "raw2")
+    broken = broken.rename(tmp_path / "raw" / "broken")
+    if breakage == "missing_pad":
+        damage.delete_pad_file(broken, "right")
+    else:
+        damage.remove_yaml_field(broken, "task")
+    qr, out, qr_report, align_report = _run(tmp_path / "raw", tmp_path)
+    assert not qr_report.failed and not align_report.failed
+    assert (out / good.name / "demo_00.pairs.parquet").is_file()
+    stage_dir = out if breakage == "missing_pad" else qr
+    entry = _quarantine(stage_dir / "broken")["demo_00"]
+    assert ("tactile_right.csv" if breakage == "missing_pad" else "task") in entry["reason"]
+    assert not (out / "broken" / "demo_00.pairs.parquet").exists()
+
+
+def test_params_yaml_sections_load():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    assert load_section(QrDecodeParams, root / "params.yaml", "qr_decode").scan.decode_width_px > 0
+    assert load_section(AlignParams, root / "params.yaml", "align").pairing.rate in ("video", "tactile")
+    with pytest.raises(ValueError, match="unknown key"):
+        from touchwild.pipeline.stages.sync_params import from_dict
+
+        from_dict(AlignParams, {"pairing": {"rat": "video"}}, "params.yaml:align")
