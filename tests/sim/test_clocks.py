@@ -116,3 +116,13 @@ def test_device_clock_wraps_like_micros():
     assert np.all(np.diff(s.sample_ns) > 0)  # true time goes on
     wrapped = steps[steps < 0][0]
     assert wrapped + 2**32 == pytest.approx(1e6 / 23, abs=1)  # one period, modulo 2**32
+
+
+def test_timer_ticks_keep_their_phase():
+    phase = START + 12_345_678
+    display = DisplayClock(60.0, 30.0, 0.0, 8.0, drift_ppm=0.0, phase_ns=START, timer_phase_ns=phase)
+    qr = display.schedule(START + 5 * NS_PER_S, START + 6 * NS_PER_S, np.random.default_rng(0))
+    ticks = (qr.drawn_ns - phase) / (NS_PER_S / 30.0)
+    np.testing.assert_allclose(ticks, np.rint(ticks), atol=1e-6)
+    assert qr.drawn_ns[0] <= START + 5 * NS_PER_S < qr.drawn_ns[1]  # covers the start
+    assert qr.drawn_ns[-1] >= START + 6 * NS_PER_S

@@ -64,6 +64,7 @@ class DisplayClock:
     latency_ms: float
     drift_ppm: float
     phase_ns: int  # host time of one refresh
+    timer_phase_ns: int = 0  # host time of one timer tick (the page was opened at a random moment)
 
     @property
     def mean_delay_ms(self) -> float:
@@ -72,8 +73,10 @@ class DisplayClock:
 
     def schedule(self, start_ns: int, end_ns: int, rng: np.random.Generator) -> "QrSchedule":
         """Every code drawn between `start_ns` and `end_ns`."""
-        n = int(np.ceil((end_ns - start_ns) / NS_PER_S * self.timer_hz)) + 1
-        ticks = start_ns + np.rint(np.arange(n) * NS_PER_S / self.timer_hz).astype(np.int64)
+        tick_ns = NS_PER_S / self.timer_hz
+        first = self.timer_phase_ns + int(np.floor((start_ns - self.timer_phase_ns) / tick_ns)) * tick_ns
+        n = int(np.ceil((end_ns - first) / tick_ns)) + 1
+        ticks = np.rint(first + np.arange(n) * tick_ns).astype(np.int64)
         drawn = ticks + np.rint(rng.exponential(self.timer_late_ms * 1e6, n)).astype(np.int64)  # (n,)
         period = NS_PER_S / self.refresh_hz * (1.0 + self.drift_ppm * 1e-6)
         refresh = np.ceil((drawn - self.phase_ns) / period)
@@ -163,7 +166,8 @@ def draw_clocks(config: ClockConfig, start_ns: int, end_ns: int, rng: np.random.
     cam = CameraClock(config.camera.fps, _uniform(rng, config.camera.drift_ppm_range), _uniform(rng, config.camera.exposure_ms_range))
     disp = config.display
     display = DisplayClock(disp.refresh_hz, disp.timer_hz, disp.timer_late_ms, disp.latency_ms,
-                           _uniform(rng, disp.drift_ppm_range), start_ns + int(rng.integers(0, NS_PER_S)))
+                           _uniform(rng, disp.drift_ppm_range), start_ns + int(rng.integers(0, NS_PER_S)),
+                           start_ns + int(rng.integers(0, NS_PER_S)))
     pads = {}
     for side in ("left", "right"):
         pad = config.pad
