@@ -41,7 +41,10 @@ def test_generate_cache_and_prune(tmp_path):
     assert "0 session(s) to generate" in _record(params, out)
     assert {s.name: (s / "tactile_left.csv").stat().st_mtime_ns for s in find_sessions(out) if s != real} == stamps
 
+    killed = out / ".sim-cube_pick-office-00.abc123.tmp"  # a run killed mid-write leaves its temp folder
+    (killed / "ground_truth").mkdir(parents=True)
     output = _record(_params(tmp_path, tasks=["cube_pick"]), out)
+    assert "interrupted" in output and not killed.exists()
     assert "removed" in output and "sim-fluid_transfer-office-00" in output
     assert sorted(p.name for p in out.iterdir()) == ["my-real-session", "sim-cube_pick-office-00"]
     assert (out / "sim-cube_pick-office-00" / "tactile_left.csv").stat().st_mtime_ns == stamps["sim-cube_pick-office-00"]

@@ -13,6 +13,7 @@ import dataclasses
 import functools
 import hashlib
 import json
+import re
 import shutil
 import zlib
 from dataclasses import dataclass
@@ -29,6 +30,7 @@ from touchwild.sim.recorder import RecorderConfig, record_session
 from touchwild.sim.source import DemoSpec
 from touchwild.sim.sources import get_source_factory
 
+_LEFTOVER = re.compile(r"^\..+\.(tmp|old)$")  # formats.atomic.atomic_dir's temp names
 GENERATOR_VERSION = 1  # bump when the recorder's output format changes
 
 
@@ -141,14 +143,18 @@ def run_job(params: SimParams, job: SessionJob, out_dir: Path) -> Path:
 
 
 def stale_sessions(params: SimParams, out_dir: Path) -> tuple[list[SessionJob], list[Path]]:
-    """(jobs to (re)generate, generated folders no longer planned)."""
+    """(jobs to (re)generate, folders to remove: generated sessions no longer planned and the
+    temp folders a killed run left behind)."""
     jobs = plan_jobs(params)
-    todo = [j for j in jobs if stored_fingerprint(Path(out_dir) / j.session_id) != fingerprint(params, j)]
-    planned = {j.session_id for j in jobs}
     out_dir = Path(out_dir)
-    orphans = [] if not out_dir.is_dir() else sorted(
-        p for p in out_dir.iterdir() if p.is_dir() and p.name not in planned and stored_fingerprint(p) is not None)
-    return todo, orphans
+    todo = [j for j in jobs if stored_fingerprint(out_dir / j.session_id) != fingerprint(params, j)]
+    planned = {j.session_id for j in jobs}
+    if not out_dir.is_dir():
+        return todo, []
+    folders = [p for p in out_dir.iterdir() if p.is_dir()]
+    leftovers = [p for p in folders if _LEFTOVER.match(p.name)]
+    unplanned = [p for p in folders if p.name not in planned and p not in leftovers and stored_fingerprint(p) is not None]
+    return todo, sorted(leftovers + unplanned)
 
 
 def remove_session(session_dir: Path) -> None:

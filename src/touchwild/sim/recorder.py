@@ -195,10 +195,8 @@ def record_session(out_dir: Path, meta: SessionMeta, demo_specs: list[DemoSpec],
 def _write_outputs(tmp: Path, meta: SessionMeta, plans: list[_DemoPlan], clocks: SessionClocks, qr: QrSchedule,
                    pads: dict[str, _PadWriter], truth: dict[str, list], seed: int, config: RecorderConfig,
                    extra_truth: dict) -> None:
-    overrides = {p.demo_id: p.spec.task for p in plans if p.spec.task != meta.task}
-    meta = meta.model_copy(update={"qr_display_latency_ms": round(clocks.display.mean_delay_ms, 3),
-                                   "demo_tasks": {**meta.demo_tasks, **overrides}})
-    write_session_meta(meta, tmp)
+    """Trajectory, ground truth, then session.yaml last: a folder left half-written by a kill
+    has no session.yaml, so no reader takes it for a session."""
     traj_columns = list(zip(*truth["trajectory"]))
     write_trajectory(tmp / TRAJECTORY_FILE, pa.table(dict(zip(TRAJECTORY_COLUMNS, traj_columns))))
     gt_dir = gt.ground_truth_dir(tmp)
@@ -221,3 +219,7 @@ def _write_outputs(tmp: Path, meta: SessionMeta, plans: list[_DemoPlan], clocks:
                   for i, p in enumerate(plans)],
         **extra_truth,
     })
+    overrides = {p.demo_id: p.spec.task for p in plans if p.spec.task != meta.task}
+    meta = meta.model_copy(update={"qr_display_latency_ms": round(clocks.display.mean_delay_ms, 3),
+                                   "demo_tasks": {**meta.demo_tasks, **overrides}})
+    write_session_meta(meta, tmp)

@@ -32,7 +32,8 @@ def record(params_path: Path, out_dir: Path, workers: int | None) -> None:
     todo, orphans = stale_sessions(params, out_dir)
     for orphan in orphans:
         remove_session(orphan)
-        click.echo(f"removed {orphan} (no longer in {params_path})")
+        why = "left by an interrupted run" if orphan.name.startswith(".") else f"no longer in {params_path}"
+        click.echo(f"removed {orphan} ({why})")
     click.echo(f"sim: {len(todo)} session(s) to generate in {out_dir}, the others are up to date")
     failures = []
     with ProcessPoolExecutor(max_workers=min(workers or params.workers, max(len(todo), 1))) as pool:
