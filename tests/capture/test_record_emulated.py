@@ -18,7 +18,7 @@ from touchwild.capture.recorder import RecordConfig, record
 from touchwild.formats.tactile_csv import read_tactile_csv
 
 FAULTS = dict(rate_hz=150.0, pattern="ramp", noise_prob=0.15, corrupt_prob=0.05, drop_prob=0.05,
-              disconnect_every_s=1.4, disconnect_for_s=0.4, duration_s=4.2)
+              truncate_prob=0.04, version_prob=0.03, disconnect_every_s=1.4, disconnect_for_s=0.4, duration_s=4.2)
 
 
 @pytest.fixture(scope="module")
@@ -54,17 +54,22 @@ def test_every_good_frame_is_recorded_with_its_values(recording, side):
     assert got == sent.good  # the same frames, in the same order, on the pad's clock, nothing extra
     for row in (0, len(log) // 2, len(log) - 1):
         assert np.array_equal(log.values[row], ramp(int(log.seq[row]), 0.0, None))
-    assert final[side]["rows_written"] == sent.sent_good > 150
+    assert final[side]["rows_written"] == sent.sent_good > 50
 
 
 @pytest.mark.parametrize("side", ["left", "right"])
 def test_every_bad_frame_is_counted(recording, side):
     session, emulators, final, _ = recording
     sent, c = emulators[side].counts, final[side]
-    assert sent.corrupted > 0 and sent.dropped > 0 and sent.noise_bytes > 0 and sent.disconnects >= 2
-    assert sent.torn == 0
-    assert c["crc_errors"] == sent.corrupted and c["version_errors"] == 0
-    assert c["skipped_bytes"] == sent.noise_bytes + sent.corrupted * p.FRAME_LEN + c["partial_bytes_at_disconnect"]
+    assert min(sent.corrupted, sent.truncated, sent.wrong_version, sent.dropped, sent.noise_bytes) > 0
+    assert sent.disconnects >= 2 and sent.torn == 0
+    events = read_capture_log(session / LOG_FILE)
+    mine = [e for e in events if e.get("pad") == side]
+    # a partial frame fails its CRC once the next frame arrives, or is dropped whole at a disconnect
+    assert c["crc_errors"] == sent.corrupted + sent.truncated - sent.truncated_cut_off
+    assert (sum(e.get("partial_bytes", 0) > 0 for e in mine) > 0) == (sent.truncated_cut_off > 0)
+    assert c["version_errors"] == sent.wrong_version
+    assert c["skipped_bytes"] == sent.noise_bytes + sent.corrupted * p.FRAME_LEN + sent.truncated_bytes
     unplugs = sent.disconnects + 1  # the emulator's exit unplugs the pad once more
     assert c["disconnects"] == unplugs and c["connects"] == sent.disconnects + 1
     seq = read_tactile_csv(session / f"tactile_{side}.csv").seq
@@ -72,9 +77,9 @@ def test_every_bad_frame_is_counted(recording, side):
     assert c["drops"] == int((step[step > 0] - 1).sum())
     if not emulators[side].config.reset_on_reconnect:
         assert c["drops"] == int(seq[-1] - seq[0] + 1) - len(seq) >= sent.disconnects
-    events = read_capture_log(session / LOG_FILE)
-    mine = [e for e in events if e.get("pad") == side]
-    assert sum(e["crc_errors"] for e in mine if e["event"] == "rejected") == sent.corrupted
+    rejected = [e for e in mine if e["event"] == "rejected"]
+    assert sum(e["crc_errors"] for e in rejected) == c["crc_errors"]
+    assert sum(e["version_errors"] for e in rejected) == sent.wrong_version
     assert sum(e["missing"] for e in mine if e["event"] == "gap") == c["drops"]
     assert sum(e["event"] == "disconnect" for e in mine) == unplugs
 

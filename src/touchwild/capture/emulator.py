@@ -5,7 +5,8 @@ The slave side of a pty plays the pad's serial port, reached through a stable sy
 schedule whether or not anyone listens, and only sends while a host holds the port open
 (the pty master's hang-up flag stands in for USB DTR), so frames made meanwhile are seq gaps.
 Faults are drawn from one seeded generator: noise bursts between frames, a flipped payload
-bit, dropped frames, and disconnects (the pty is destroyed and a new one linked after a pause).
+bit, partial frames, frames of a newer protocol version, dropped frames, and disconnects (the
+pty is destroyed and a new one linked after a pause).
 """
 
 from __future__ import annotations
@@ -39,6 +40,8 @@ class EmulatorConfig:
     noise_max_bytes: int = 64
     corrupt_prob: float = 0.0  # chance of one flipped payload bit
     drop_prob: float = 0.0  # chance a frame is made but never sent
+    truncate_prob: float = 0.0  # chance only the first part of a frame goes out (a partial frame)
+    version_prob: float = 0.0  # chance a frame goes out as protocol version 2 (a newer firmware)
     disconnect_every_s: float = 0.0  # 0: never
     disconnect_for_s: float = 1.0
     reset_on_reconnect: bool = False  # a USB-powered pad restarts (seq and clock from 0)
@@ -59,6 +62,10 @@ class EmulatorCounts:
     made: int = 0
     sent_good: int = 0
     corrupted: int = 0
+    truncated: int = 0
+    truncated_bytes: int = 0  # what the partial frames did send
+    truncated_cut_off: int = 0  # partial frames with no frame after them before the link went
+    wrong_version: int = 0
     dropped: int = 0
     unsent_no_host: int = 0  # port closed, or the link down (as a pad whose USB is unplugged)
     torn: int = 0  # a frame cut short because the host stopped reading
@@ -74,6 +81,7 @@ class PadEmulator:
         self.linked = threading.Event()  # set while a pty is linked
         self._fd = -1
         self._ready_since: float | None = None
+        self._trailing_truncated = 0
 
     def run(self, stop: threading.Event) -> EmulatorCounts:
         cfg, c = self.config, self.counts
@@ -126,29 +134,44 @@ class PadEmulator:
     def _emit(self, seq: int, device_us: int, values: np.ndarray, rng: np.random.Generator, ready: bool) -> int:
         """Apply the drawn faults to one frame and send it; returns the bytes sent (0: none)."""
         cfg, c = self.config, self.counts
-        draw = rng.random(4)  # the same draws whatever happens, so a seed fixes the whole run
+        draw = rng.random(6)  # the same draws whatever happens, so a seed fixes the whole run
         noise = rng.integers(0, 256, int(rng.integers(1, cfg.noise_max_bytes + 1)), dtype=np.uint8)
         flip_at = int(rng.integers(p.HEADER_LEN, p.HEADER_LEN + p.PAYLOAD_LEN))
+        cut_at = int(rng.integers(p.HEADER_LEN, p.FRAME_LEN))  # a partial frame keeps its whole header
         if not ready:
             c.unsent_no_host += 1
             return 0
         if draw[0] < cfg.drop_prob:
             c.dropped += 1
             return 0
-        data = bytearray(p.encode_frame(cfg.pad_id, seq, device_us, values))
-        corrupt = draw[1] < cfg.corrupt_prob
-        if corrupt:
-            data[flip_at] ^= 1 << int(draw[3] * 8)
+        kind = "good"
+        if draw[4] < cfg.version_prob:
+            kind = "version"
+            data = bytearray(p.encode_frame(cfg.pad_id, seq, device_us, values, version=2))
+        else:
+            data = bytearray(p.encode_frame(cfg.pad_id, seq, device_us, values))
+            if draw[1] < cfg.corrupt_prob:
+                kind = "corrupt"
+                data[flip_at] ^= 1 << int(draw[3] * 8)
+            elif draw[5] < cfg.truncate_prob:
+                kind = "truncated"
+                del data[cut_at:]
         if draw[2] < cfg.noise_prob:
             data[:0] = noise.tobytes()
             c.noise_bytes += len(noise)
         if not self._send(bytes(data)):
             return 0
-        if corrupt:
-            c.corrupted += 1
-        else:
+        self._trailing_truncated = self._trailing_truncated + 1 if kind == "truncated" else 0
+        if kind == "good":
             c.sent_good += 1
             c.good.append((seq, device_us & 0xFFFFFFFF))
+        elif kind == "corrupt":
+            c.corrupted += 1
+        elif kind == "truncated":
+            c.truncated += 1
+            c.truncated_bytes += cut_at
+        else:
+            c.wrong_version += 1
         return len(data)
 
     def _open_link(self) -> None:
@@ -166,6 +189,8 @@ class PadEmulator:
 
     def _close_link(self) -> None:
         if self._fd >= 0:
+            self.counts.truncated_cut_off += self._trailing_truncated
+            self._trailing_truncated = 0
             self.linked.clear()
             self.link.unlink(missing_ok=True)
             os.close(self._fd)

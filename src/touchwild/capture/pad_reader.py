@@ -35,7 +35,7 @@ class LinkStats:
     connects: int = 0
     disconnects: int = 0
     pad_id_mismatches: int = 0
-    partial_bytes_at_disconnect: int = 0
+    partial_bytes: int = 0  # of unfinished frames, dropped at a disconnect or at the stop
 
 
 class PadReader(threading.Thread):
@@ -79,6 +79,7 @@ class PadReader(threading.Thread):
         return port
 
     def _read(self, port: serial.Serial) -> None:
+        error = None
         try:
             while not self.stop.is_set():
                 data = port.read(port.in_waiting or 1)
@@ -86,14 +87,18 @@ class PadReader(threading.Thread):
                     before = self._rejections()
                     self._handle(self.decoder.feed(data, time.time_ns()))
                     self._log_rejections(before)
-        except (serial.SerialException, OSError) as error:
-            self.link.disconnects += 1
-            partial = self.decoder.flush()
-            self.link.partial_bytes_at_disconnect += partial
-            self.log.event("disconnect", self.config.side, error=str(error), partial_bytes=partial)
+        except (serial.SerialException, OSError) as exc:
+            error = exc
         finally:
             self.connected = False
             port.close()
+        partial = self.decoder.flush()  # an unfinished frame cannot complete on a new connection
+        self.link.partial_bytes += partial
+        if error is not None:
+            self.link.disconnects += 1
+            self.log.event("disconnect", self.config.side, error=str(error), partial_bytes=partial)
+        elif partial:
+            self.log.event("partial_frame_at_stop", self.config.side, partial_bytes=partial)
 
     def _handle(self, received: list[Received]) -> None:
         rows = []

@@ -101,6 +101,8 @@ def session_new(root, session_id, task, environment, gripper, left_sensor, right
 @click.option("--noise-prob", default=0.0, show_default=True)
 @click.option("--corrupt-prob", default=0.0, show_default=True)
 @click.option("--drop-prob", default=0.0, show_default=True)
+@click.option("--truncate-prob", default=0.0, show_default=True, help="partial frames")
+@click.option("--version-prob", default=0.0, show_default=True, help="frames of protocol version 2")
 @click.option("--disconnect-every-s", default=0.0, show_default=True)
 @click.option("--disconnect-for-s", default=1.0, show_default=True)
 @click.option("--reset-on-reconnect", is_flag=True, help="seq and clock restart after a disconnect")
