@@ -119,19 +119,18 @@ class QrScreen:
         blended by share (ghosting). A screen that moves more than a pixel during the exposure is
         averaged over sub-exposures (motion blur); one leaving the view fades out with it.
         """
-        if not lit or self.corners(t_s - exposure_s / 2) is None and self.corners(t_s) is None:
+        if not lit:
             return frame
-        total = sum(share for *_, share in lit)
-        screen = sum(self._screen(j, drawn) * (share / total) for j, drawn, share in lit)  # (h, w)
         ends = [c for c in (self.corners(t_s - exposure_s / 2), self.corners(t_s + exposure_s / 2)) if c is not None]
-        motion_px = float(np.abs(ends[0] - ends[-1]).max())
-        times = t_s + np.linspace(-exposure_s / 2, exposure_s / 2, int(np.clip(np.ceil(motion_px), 1, 8)))
-        if len(times) == 1:
-            times = np.array([t_s])
+        motion_px = float(np.abs(ends[0] - ends[-1]).max()) if ends else 0.0
+        n_sub = int(np.clip(np.ceil(motion_px), 1, 8))
+        times = t_s + np.linspace(-exposure_s / 2, exposure_s / 2, n_sub) if n_sub > 1 else [t_s]
         poses = [self.corners(t) for t in times]
         present = [c for c in poses if c is not None]
         if not present:
             return frame
+        total = sum(share for *_, share in lit)
+        screen = sum(self._screen(j, drawn) * (share / total) for j, drawn, share in lit)  # (h, w)
         frame_w, frame_h = self.frame_wh
         every = np.concatenate(present)  # (4 n, 2)
         x0, y0 = np.clip(np.floor(every.min(axis=0)).astype(int), 0, [frame_w, frame_h])
