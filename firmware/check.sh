@@ -10,8 +10,8 @@ boards_txt="${TW_BOARDS_TXT:-${ARDUINO_DIR:-/usr/share/arduino}/hardware/arduino
 
 echo "== host tests (g++)"
 mkdir -p "$here/host_tests/build"
-g++ -std=c++17 -Wall -Wextra -Werror -O1 -o "$here/host_tests/build/test_twproto" "$here/host_tests/test_twproto.cpp"
-"$here/host_tests/build/test_twproto" "$here/test_vectors.json"
+g++ -std=c++17 -Wall -Wextra -Werror -O1 -fsanitize=address,undefined -fno-sanitize-recover=all -o "$here/host_tests/build/test_twproto" "$here/host_tests/test_twproto.cpp"
+ASAN_OPTIONS="${ASAN_OPTIONS:-detect_leaks=0}" "$here/host_tests/build/test_twproto" "$here/test_vectors.json"
 [[ "${1:-}" == "--host-only" ]] && exit 0
 
 echo "== AVR build ($board)"

@@ -67,15 +67,15 @@ inline void set_value(uint8_t* payload, uint16_t index, uint16_t value) {
     uint16_t bit = index * 10;
     uint16_t byte = bit >> 3;
     uint8_t shift = bit & 7;
-    uint16_t mask = (uint16_t)(0x3FF << shift);
+    uint16_t mask = (uint16_t)(0x3FFu << shift);  // unsigned: 16-bit int on AVR
     uint16_t window = get_u16(payload + byte);
-    window = (uint16_t)((window & ~mask) | (((value & 0x3FF) << shift) & mask));
+    window = (uint16_t)((window & ~mask) | (((value & 0x3FFu) << shift) & mask));
     put_u16(payload + byte, window);
 }
 
 inline uint16_t get_value(const uint8_t* payload, uint16_t index) {
     uint16_t bit = index * 10;
-    return (uint16_t)((get_u16(payload + (bit >> 3)) >> (bit & 7)) & 0x3FF);
+    return (uint16_t)((get_u16(payload + (bit >> 3)) >> (bit & 7)) & 0x3FFu);
 }
 
 // Writes sync, header and CRC around a payload already filled with set_value().

@@ -41,7 +41,8 @@ def test_host_tests_fail_on_a_changed_vector(host_tests, tmp_path):
     case["hex"] = case["hex"][:40] + ("0" if case["hex"][40] != "0" else "1") + case["hex"][41:]
     changed = tmp_path / "vectors.json"
     changed.write_text(json.dumps(vectors))
-    run = subprocess.run([str(HOST_BINARY), str(changed)], capture_output=True, text=True)
+    run = subprocess.run([str(HOST_BINARY), str(changed)], capture_output=True, text=True,
+                         env={**os.environ, "ASAN_OPTIONS": "detect_leaks=0"})
     assert run.returncode == 1 and f"{case['name']}: encoded bytes differ" in run.stdout
 
 
