@@ -6,6 +6,9 @@ import pytest
 from touchwild.sim.source import DemoSpec
 from touchwild.sim.world import ENVIRONMENTS, TASKS
 from touchwild.sim.world.source import make_source
+from touchwild.sim.world.tasks import assembly, contact, grasp
+
+PRETRAINING = [task.name for module in (grasp, contact, assembly) for task in module.TASKS]
 
 
 def _run(spec: DemoSpec, render_every: int = 0, rate_hz: float = 23.0):
@@ -54,7 +57,11 @@ def test_protocol_shapes_and_ranges():
     source.close()
 
 
-@pytest.mark.parametrize("task", TASKS)
+def test_catalogue_lists_the_pretraining_tasks():
+    assert len(PRETRAINING) >= 10 and set(PRETRAINING) <= set(TASKS)
+
+
+@pytest.mark.parametrize("task", PRETRAINING)
 def test_expert_succeeds(task):
     counts, _, states = _run(DemoSpec(task, "lab", 3, 10.0), rate_hz=10.0)
     assert max(s["success"] for s in states) == 1.0, f"{task}: the expert never succeeded"

@@ -16,11 +16,11 @@ import numpy as np
 
 @dataclass(frozen=True)
 class FisheyeConfig:
-    width_px: int = 320
-    height_px: int = 240
+    width_px: int = 288  # the dataset crops and resizes to 224
+    height_px: int = 216
     hfov_deg: float = 120.0  # fisheye horizontal field of view (a GoPro 9 "wide" is ~118)
-    render_width_px: int = 400  # pinhole render, before the warp
-    render_height_px: int = 300
+    render_width_px: int = 352  # pinhole render, before the warp: its pixel count is the cost
+    render_height_px: int = 264
     render_vfov_deg: float = 105.0  # pinhole vertical field of view (MuJoCo's fovy)
     multisamples: int = 0  # MSAA off: it doubles the software renderer's time
 
@@ -57,7 +57,11 @@ class FisheyeCamera:
         model.vis.quality.shadowsize = 0
         model.vis.quality.offsamples = cfg.multisamples
         self.camera = camera
-        self.renderer = mujoco.Renderer(model, cfg.render_height_px, cfg.render_width_px)
+        try:
+            self.renderer = mujoco.Renderer(model, cfg.render_height_px, cfg.render_width_px)
+        except Exception as err:  # MuJoCo raises FatalError/RuntimeError without a GL backend
+            raise RuntimeError(f"no offscreen OpenGL for the wrist camera ({err}); set MUJOCO_GL=egl "
+                               "(libegl1) or MUJOCO_GL=osmesa (libosmesa6) before mujoco is imported") from err
         self.scene_option = mujoco.MjvOption()
         self.scene_option.flags[mujoco.mjtVisFlag.mjVIS_STATIC] = True
         self.map_x, self.map_y, self.mask = fisheye_maps(cfg)

@@ -8,23 +8,20 @@ layout, environment look, expert and each pad's noise, so changing one never shi
 
 from __future__ import annotations
 
-import os
 import zlib
 from dataclasses import dataclass
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import numpy as np
 
-import numpy as np  # noqa: E402
-
-from touchwild.sim.source import DemoSpec  # noqa: E402
-from touchwild.sim.world.camera import FisheyeCamera, FisheyeConfig  # noqa: E402
-from touchwild.sim.world.experts import fit_to_duration  # noqa: E402
-from touchwild.sim.world.gripper import CAMERA_NAME  # noqa: E402
-from touchwild.sim.world.mjcf import PhysicsConfig  # noqa: E402
-from touchwild.sim.world.sim import World  # noqa: E402
-from touchwild.sim.world.state import privileged_state  # noqa: E402
-from touchwild.sim.world.tactile import TactileConfig, TactileSensor, force_map  # noqa: E402
-from touchwild.sim.world.tasks import get_task  # noqa: E402
+from touchwild.sim.source import DemoSpec
+from touchwild.sim.world.camera import FisheyeCamera, FisheyeConfig
+from touchwild.sim.world.experts import fit_to_duration
+from touchwild.sim.world.gripper import CAMERA_NAME
+from touchwild.sim.world.mjcf import PhysicsConfig
+from touchwild.sim.world.sim import World
+from touchwild.sim.world.state import privileged_state
+from touchwild.sim.world.tactile import TactileConfig, TactileSensor, force_map
+from touchwild.sim.world.tasks import get_task
 
 
 @dataclass(frozen=True)
@@ -66,6 +63,7 @@ class MujocoDemoSource:
         self._dt = float(self.world.model.opt.timestep)
         self._control_steps = max(int(round(1.0 / (cfg.control_rate_hz * self._dt))), 1)
         self._steps = 0
+        self._counts: tuple[int, np.ndarray | None] = (-1, None)  # (step, counts) of the last read
         self._control()
 
     def _control(self) -> None:
@@ -101,9 +99,12 @@ class MujocoDemoSource:
         With ``SourceConfig.read_noise`` on (closed-loop use without a recorder), the pads'
         own noise is drawn from this demo's generators instead.
         """
-        forces = self.pad_forces()  # (2, 12, 32)
-        rngs = self.noise_rngs if self.cfg.read_noise else (None, None)
-        return np.stack([s.read(f, rng) for s, f, rng in zip(self.sensors, forces, rngs)])
+        if self.cfg.read_noise or self._counts[0] != self._steps:  # both pads per sample time
+            forces = self.pad_forces()  # (2, 12, 32)
+            rngs = self.noise_rngs if self.cfg.read_noise else (None, None)
+            counts = np.stack([s.read(f, rng) for s, f, rng in zip(self.sensors, forces, rngs)])
+            self._counts = (self._steps, counts)
+        return self._counts[1].copy()
 
     def pose(self) -> np.ndarray:
         return self.world.camera_pose()

@@ -5,10 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from touchwild.sim.world.experts import Command, Plan
-from touchwild.sim.world.gripper import PAD_CENTER_Z_M
 from touchwild.sim.world.mjcf import Part, vec
-from touchwild.sim.world.poses import rotate, yaw
-from touchwild.sim.world.tasks.base import (Scene, Task, free_body, squeeze_width, start_command,
+from touchwild.sim.world.poses import yaw
+from touchwild.sim.world.tasks.base import (Scene, Task, free_body, start_command, top_down_pick,
                                             wrist_z_for)
 
 RIGID = 'solref="0.004 1" solimp="0.95 0.99 0.001"'
@@ -16,6 +15,10 @@ RIGID = 'solref="0.004 1" solimp="0.95 0.99 0.001"'
 
 def _rgba(rng: np.random.Generator) -> str:
     return vec((*rng.uniform(0.1, 0.95, 3), 1.0))
+
+
+def _yaw_of(quat_wxyz: np.ndarray) -> float:
+    return float(2 * np.arctan2(quat_wxyz[3], quat_wxyz[0]))
 
 
 class SqueezeTask(Task):
@@ -70,48 +73,46 @@ class SqueezeTask(Task):
 
 
 class WipeTask(Task):
-    """Hold an eraser, press it onto the table and wipe back and forth along a drawn line."""
+    """Pick up an eraser, press it onto the table and wipe back and forth along a drawn line."""
 
     name = "wipe_table"
-    description = "press an eraser on the table and wipe"
+    description = "pick up an eraser, press it on the table and wipe"
 
     def build(self, rng: np.random.Generator) -> Scene:
         hx, hy, hz = rng.uniform(0.014, 0.022), rng.uniform(0.02, 0.035), 0.032
-        start = start_command(rng)
-        force = rng.uniform(7, 11)
-        centre = start.pos_m + rotate(start.quat_wxyz, (0, 0, PAD_CENTER_Z_M - 0.012))
+        pos = (rng.uniform(-0.08, 0.08), rng.uniform(0.0, 0.1), hz + 0.001)
         geom = (f'<geom type="box" size="{hx:.4f} {hy:.4f} {hz:.4f}" rgba="{_rgba(rng)}" '
                 f'density="250" friction="0.25 0.02 0.001" priority="1" solref="0.01 1"/>')  # felt slides
-        body = free_body("object", centre, 0.0, geom).replace(
-            f'quat="{vec(yaw(0.0))}"', f'quat="{vec(start.quat_wxyz)}"')
-        grip = Command(start.pos_m, start.quat_wxyz, squeeze_width(2 * hx, force))
-        return Scene(Part(bodies=[body]), grip, "object", start_width_m=2 * hx,
-                     sizes={"width": 2 * hx, "half_height": hz,
-                            "bottom_below_wrist": -PAD_CENTER_Z_M + 0.012 + hz},
+        return Scene(Part(bodies=[free_body("object", pos, rng.uniform(-0.6, 0.6), geom)]),
+                     start_command(rng), "object", sizes={"width": 2 * hx, "half_height": hz},
                      extras={"wiped_m": 0.0, "last_xy": None})
 
     def expert(self, world, scene: Scene, rng: np.random.Generator) -> Plan:
-        touch_z = scene.sizes["bottom_below_wrist"]
+        hz = scene.sizes["half_height"]
+        grasp_h = 2 * hz - rng.uniform(0.018, 0.024)  # near the top: the eraser sticks out below
+        yaw_rad = _yaw_of(world.body_quat("object"))
+        plan = top_down_pick(world, scene, rng, "object", scene.sizes["width"], grasp_h, yaw_rad,
+                             rng.uniform(7, 11), rng.uniform(0.03, 0.05))
+        touch_z = wrist_z_for(grasp_h)  # the wrist height at which the eraser meets the table
         scene.extras["press_depth_m"] = rng.uniform(0.001, 0.004)  # a few newtons via the wrist
         press_z = touch_z - scene.extras["press_depth_m"]
-        centre = np.array([rng.uniform(-0.08, 0.08), rng.uniform(0.0, 0.1)])
+        start = world.body_pos("object")[:2]
         # strokes run roughly along the finger opening axis: the pads, not torsional friction,
         # take the drag
-        heading = 2 * np.arctan2(scene.start.quat_wxyz[3], scene.start.quat_wxyz[0]) + rng.uniform(-0.3, 0.3)
+        heading = yaw_rad + rng.uniform(-0.3, 0.3)
         half_len = rng.uniform(0.04, 0.07)
         axis = np.array([np.cos(heading), np.sin(heading)])
-        a, b = centre - half_len * axis, centre + half_len * axis
-        plan = (Plan(scene.start)
-                .to(rng.uniform(0.8, 1.2), "approach", pos_m=[*a, touch_z + 0.04])
-                .to(rng.uniform(0.5, 0.8), "press", pos_m=[*a, press_z]))
+        a, b = start - half_len * axis * rng.uniform(0, 0.5), start + half_len * axis
+        plan.to(rng.uniform(0.6, 0.9), "approach", pos_m=[*a, touch_z + 0.02])
+        plan.to(rng.uniform(0.4, 0.6), "press", pos_m=[*a, press_z])
         for k in range(int(rng.integers(2, 4))):
             end = b if k % 2 == 0 else a
-            plan.to(rng.uniform(0.7, 1.1), "wipe", pos_m=[*end, press_z + rng.uniform(-0.003, 0.003)])
-        return plan.to(0.7, "lift", pos_m=[*plan.last.pos_m[:2], touch_z + 0.06])
+            plan.to(rng.uniform(0.7, 1.1), "wipe", pos_m=[*end, press_z + rng.uniform(-0.002, 0.002)])
+        return plan.to(0.6, "lift", pos_m=[*plan.last.pos_m[:2], touch_z + 0.05])
 
     def refine(self, world, scene: Scene, command: Command, phase: str) -> Command:
         """While pressing, hold the eraser's bottom (seen privileged) a set depth into the table."""
-        if phase not in ("press", "wipe"):
+        if phase not in ("press", "wipe") or not world.in_grasp("object"):
             return command
         in_hand_m = world.body_pos("wrist")[2] - world.body_pos("object")[2] + scene.sizes["half_height"]
         # bounded: a tilting eraser must not wind the correction up
@@ -127,7 +128,7 @@ class WipeTask(Task):
         scene.extras["last_xy"] = xy
 
     def success(self, world, scene: Scene) -> bool:
-        return scene.extras["wiped_m"] > 0.06
+        return scene.extras["wiped_m"] > 0.05
 
     def state(self, world, scene: Scene) -> dict[str, float]:
         return {"table_force_n": world.contact_force("object", "table"),

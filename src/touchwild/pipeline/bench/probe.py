@@ -1,0 +1,214 @@
+"""`touchwild bench probe`: does touch tell something the camera does not?
+
+On recorded (image, tactile) pairs from simulated sessions, fit linear (ridge) probes to contact
+variables that only the ground truth knows, and score them on held-out demos (R^2):
+- targets: grip force (both pads' normal force, N), contact position along the left pad
+  (mm, frames in contact only), slip speed (m/s);
+- features: tactile (both pads' counts minus the session baseline, /1023: the dataset's
+  calibration), the image downsampled to 24x18 pixels, and a random-initialised 3-layer CNN's
+  pooled features of the image.
+Sessions are recorded through the session recorder (the MuJoCo source), or read from ``--raw``.
+Pairs follow the dataset's rule: each video frame takes the latest pad row sampled before it.
+``--task`` may be repeated; tasks of other modules work as long as their source writes the
+state keys named in ``TARGETS`` (or ``--target`` names others).
+"""
+
+from __future__ import annotations
+
+import tempfile
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import click
+import numpy as np
+
+TARGETS = {"grip force [N]": "force_total_n", "contact z, left pad [mm]": "contact_z_left_mm",
+           "slip speed [m/s]": "slip_m_s"}
+DEFAULT_TASKS = ("lift_box", "lift_ball", "squeeze_sponge", "wipe_table", "hand_over", "open_lid")
+SKIP_S = 2.0  # the QR lead-in and the expert's first hold
+FRAME_STRIDE = 3  # 20 Hz of the 59.94 Hz video
+ALPHAS = 10.0 ** np.arange(-4, 3)
+
+
+@dataclass
+class Pairs:
+    tactile: np.ndarray  # (N, 768) float32 calibrated, in [~0, 1]
+    images: np.ndarray  # (N, 72, 96, 3) uint8 BGR, downsampled once
+    state: dict[str, np.ndarray]  # name -> (N,) float64
+    demo: np.ndarray  # (N,) int64 group for the held-out split
+
+    @staticmethod
+    def concat(parts: list["Pairs"]) -> "Pairs":
+        keys = set.intersection(*(set(p.state) for p in parts))
+        offsets = np.cumsum([0] + [p.demo.max() + 1 for p in parts[:-1]])
+        return Pairs(np.concatenate([p.tactile for p in parts]), np.concatenate([p.images for p in parts]),
+                     {k: np.concatenate([p.state[k] for p in parts]) for k in keys},
+                     np.concatenate([p.demo + o for p, o in zip(parts, offsets)]))
+
+
+def record(task: str, index: int, demos: int, duration_s: float, seed: int, root: str) -> Path:
+    """One session of ``demos`` demos of ``task`` (environments cycle), via the recorder."""
+    from touchwild.formats.session import SessionMeta, Sensors
+    from touchwild.sim.recorder import RecorderConfig, record_session
+    from touchwild.sim.source import DemoSpec
+    from touchwild.sim.world import ENVIRONMENTS
+    from touchwild.sim.world.source import make_source
+
+    envs = [ENVIRONMENTS[(index + d) % len(ENVIRONMENTS)] for d in range(demos)]
+    meta = SessionMeta(session_id=f"probe-{task}", task=task, environment=envs[0], gripper="tw-sim",
+                       sensors=Sensors(left=f"pad-L{index}", right=f"pad-R{index}"))
+    specs = [DemoSpec(task, env, seed * 1000 + index * 50 + d, duration_s) for d, env in enumerate(envs)]
+    return record_session(Path(root), meta, specs, make_source, RecorderConfig(), seed=seed + index)
+
+
+def session_pairs(session: Path) -> Pairs:
+    """Every ``FRAME_STRIDE``-th frame after ``SKIP_S`` of each demo, with its pad rows and state."""
+    from touchwild.formats import ground_truth as gt
+    from touchwild.formats.session import demo_videos
+    from touchwild.formats.tactile_csv import read_tactile_csv
+    from touchwild.formats.video import VideoStream
+
+    truth = gt.read_ground_truth(session)
+    logs, times = {}, {}
+    for side in ("left", "right"):
+        log = read_tactile_csv(session / f"tactile_{side}.csv")
+        logs[side] = log.values.reshape(len(log), -1).astype(np.float32)  # (R, 384)
+        logs[side] -= np.median(logs[side][:20], axis=0)  # the dataset's per-taxel baseline
+        times[side] = truth.pads[side].sample_ns_by_csv_row()
+    tactile, images, states, groups = [], [], [], []
+    for group, video in enumerate(demo_videos(session)):
+        frames = truth.demos[video.stem]
+        table = truth.demo_state(video.stem).to_pydict()
+        for frame in VideoStream(video):
+            k = frame.index
+            if k % FRAME_STRIDE or frames.camera_time_s[k] < SKIP_S or frames.qr_in_view[k]:
+                continue
+            rows = [np.searchsorted(times[s], frames.host_time_ns[k], side="right") - 1 for s in logs]
+            if min(rows) < 0:
+                continue
+            tactile.append(np.concatenate([logs[s][r] for s, r in zip(logs, rows)]) / 1023.0)
+            images.append(_shrink(frame.image))
+            states.append({name: float(values[k]) for name, values in table.items()
+                           if name not in gt.STATE_KEYS})
+            groups.append(group)
+    if not tactile:
+        raise click.ClickException(f"{session}: no usable frames (demos shorter than {SKIP_S} s?)")
+    state = {key: np.array([s[key] for s in states]) for key in states[0]}
+    if "force_left_n" in state:
+        state["force_total_n"] = state["force_left_n"] + state["force_right_n"]
+    return Pairs(np.stack(tactile), np.stack(images), state, np.array(groups))
+
+
+def _shrink(image: np.ndarray) -> np.ndarray:
+    import cv2
+
+    return cv2.resize(image, (96, 72), interpolation=cv2.INTER_AREA)  # (72, 96, 3)
+
+
+def pixel_features(images: np.ndarray) -> np.ndarray:
+    """(N, 72, 96, 3) -> (N, 1296): a 24x18 thumbnail, the simplest image feature."""
+    small = images.reshape(len(images), 18, 4, 24, 4, 3).mean(axis=(2, 4))  # (N, 18, 24, 3)
+    return small.reshape(len(images), -1) / 255.0
+
+
+def cnn_features(images: np.ndarray, seed: int = 0) -> np.ndarray:
+    """(N, 72, 96, 3) -> (N, 512): a random-init 3-layer CNN, pooled to 2x4 cells."""
+    import torch
+    from torch import nn
+
+    torch.manual_seed(seed)
+    net = nn.Sequential(nn.Conv2d(3, 16, 5, 2, 2), nn.ReLU(), nn.Conv2d(16, 32, 3, 2, 1), nn.ReLU(),
+                        nn.Conv2d(32, 64, 3, 2, 1), nn.ReLU(), nn.AdaptiveAvgPool2d((2, 4)), nn.Flatten())
+    with torch.no_grad():
+        x = torch.from_numpy(images).permute(0, 3, 1, 2).float() / 255.0  # (N, 3, 72, 96)
+        return torch.cat([net(chunk) for chunk in x.split(256)]).numpy()  # (N, 512)
+
+
+def ridge_fit(x: np.ndarray, y: np.ndarray, alpha: float) -> tuple[np.ndarray, float, np.ndarray, float]:
+    """Closed-form ridge on centred features with one global scale (per-feature scaling would
+    blow up taxels that never moved in training): returns (weights, intercept, mean, scale)."""
+    mean = x.mean(axis=0)
+    scale = float(np.sqrt(((x - mean) ** 2).mean())) + 1e-9
+    z = (x - mean) / scale
+    weights = np.linalg.solve(z.T @ z + alpha * len(z) * np.eye(z.shape[1]), z.T @ (y - y.mean()))
+    return weights, float(y.mean()), mean, scale
+
+
+def ridge_predict(model, x: np.ndarray) -> np.ndarray:
+    weights, intercept, mean, scale = model
+    return ((x - mean) / scale) @ weights + intercept
+
+
+def r2(y: np.ndarray, prediction: np.ndarray) -> float:
+    return float(1.0 - np.sum((y - prediction) ** 2) / max(np.sum((y - y.mean()) ** 2), 1e-12))
+
+
+def probe_score(x: np.ndarray, y: np.ndarray, groups: np.ndarray, test: np.ndarray) -> float:
+    """Held-out R^2; alpha chosen by leave-one-demo-out R^2 inside the training demos."""
+    train = ~test
+    train_groups = np.unique(groups[train])
+
+    def inner(alpha: float) -> float:
+        scores = []
+        for g in train_groups:
+            fit, val = train & (groups != g), train & (groups == g)
+            if fit.sum() > 5 and val.sum() > 2:
+                scores.append(r2(y[val], ridge_predict(ridge_fit(x[fit], y[fit], alpha), x[val])))
+        return float(np.mean(scores)) if scores else -np.inf
+
+    alpha = max(ALPHAS, key=inner)
+    return r2(y[test], ridge_predict(ridge_fit(x[train], y[train], alpha), x[test]))
+
+
+def evaluate(pairs: Pairs, targets: dict[str, str], seed: int) -> list[tuple[str, int, dict[str, float]]]:
+    """R^2 per target and feature; a quarter of the demos (at least one) are held out."""
+    features = {"tactile": pairs.tactile, "image pixels": pixel_features(pairs.images),
+                "image CNN": cnn_features(pairs.images, seed)}
+    demos = np.unique(pairs.demo)
+    held = np.random.default_rng(seed).choice(demos, max(1, len(demos) // 4), replace=False)
+    results = []
+    for label, key in targets.items():
+        if key not in pairs.state:
+            raise click.ClickException(f"state key {key!r} not in the ground truth; known: {sorted(pairs.state)}")
+        y = pairs.state[key]
+        rows = pairs.state["contact_left"] > 0 if key.startswith("contact_") and "contact_left" in pairs.state \
+            else np.ones(len(y), bool)
+        test = np.isin(pairs.demo, held) & rows
+        scores = {name: probe_score(x[rows], y[rows], pairs.demo[rows], test[rows]) for name, x in features.items()}
+        results.append((label, int(rows.sum()), scores))
+    return results
+
+
+@click.command("probe")
+@click.option("--task", "tasks", multiple=True, help=f"Task to record (repeat). Default: {', '.join(DEFAULT_TASKS)}.")
+@click.option("--raw", type=click.Path(exists=True, file_okay=False, path_type=Path),
+              help="Use the sessions (with ground_truth/) in this folder instead of recording.")
+@click.option("--demos", default=4, show_default=True, help="Demos per task.")
+@click.option("--duration-s", default=8.0, show_default=True)
+@click.option("--seed", default=0, show_default=True)
+@click.option("--workers", default=2, show_default=True)
+@click.option("--target", "extra", multiple=True, metavar="LABEL=KEY", help="Another state key to probe.")
+def probe(tasks, raw, demos, duration_s, seed, workers, extra) -> None:
+    """Linear probes from tactile vs image features to ground-truth contact variables."""
+    targets = dict(TARGETS) | dict(item.split("=", 1) for item in extra)
+    with tempfile.TemporaryDirectory(prefix="touchwild-probe-") as tmp:
+        if raw is not None:
+            sessions = sorted(p for p in raw.iterdir() if (p / "ground_truth").is_dir())
+            if not sessions:
+                raise click.ClickException(f"{raw}: no session folders with ground_truth/ (record with `touchwild sim record`)")
+        else:
+            tasks = tasks or DEFAULT_TASKS
+            click.echo(f"recording {len(tasks)} tasks x {demos} demos x {duration_s:g} s ...")
+            with ProcessPoolExecutor(max_workers=workers) as pool:
+                sessions = list(pool.map(record, tasks, range(len(tasks)), [demos] * len(tasks),
+                                         [duration_s] * len(tasks), [seed] * len(tasks), [tmp] * len(tasks)))
+        pairs = Pairs.concat([session_pairs(s) for s in sessions])
+    click.echo(f"{len(pairs.demo)} pairs from {len(np.unique(pairs.demo))} demos in {len(sessions)} sessions; "
+               f"R^2 on held-out demos (1 = perfect, 0 = the mean)")
+    click.echo(f"{'target':28s}{'pairs':>7s}{'tactile':>10s}{'pixels':>10s}{'CNN':>10s}  verdict")
+    for label, n, scores in evaluate(pairs, targets, seed):
+        image = max(scores["image pixels"], scores["image CNN"])
+        verdict = "tactile better" if scores["tactile"] > image + 0.1 else "NOT clearly better"
+        click.echo(f"{label:28s}{n:7d}{scores['tactile']:10.3f}{scores['image pixels']:10.3f}"
+                   f"{scores['image CNN']:10.3f}  {verdict}")
