@@ -120,11 +120,11 @@ def capture(frames: int, baud: int, seconds: float) -> None:
         wall, cpu, n = _timed(fn, *args)
         assert n == frames, f"{name} decoded {n} of {frames} frames"
         rows.append((name, n / wall, cpu / n * 1e6, size / n))
-    click.echo(f"{'decoder':34s} {'frames/s':>10s} {'CPU us/frame':>13s} {'bytes/frame':>12s}")
+    click.echo(f"{'decoder':34s} {'frames/s':>10s} {'CPU us/frame':>13s} {'frames/CPU-s':>13s} {'bytes/frame':>12s}")
     for name, fps, cpu_us, bpf in rows:
-        click.echo(f"{name:34s} {fps:10.0f} {cpu_us:13.1f} {bpf:12.1f}")
-    click.echo(f"speed-up of the binary decoder over the ASCII baseline: {rows[0][1] / rows[2][1]:.1f}x "
-               f"(CPU per frame {rows[2][2] / rows[0][2]:.1f}x less)")
+        click.echo(f"{name:34s} {fps:10.0f} {cpu_us:13.1f} {1e6 / cpu_us:13.0f} {bpf:12.1f}")
+    click.echo(f"binary decoder vs the ASCII baseline: {rows[2][2] / rows[0][2]:.1f}x less CPU a frame "
+               f"({rows[0][1] / rows[2][1]:.1f}x the wall-clock rate; wall figures move with other load)")
 
     computed = max_frame_rate_hz(baud)
     ascii_rate = baud / (WIRE_BITS_PER_BYTE * rows[2][3])
