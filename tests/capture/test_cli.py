@@ -1,4 +1,5 @@
-"""The CLI end to end: session new, emulate + record as processes, SIGKILL, a torn tail, Ctrl-C."""
+"""The CLI end to end: session new, emulate + record as processes, SIGKILL, a torn tail, Ctrl-C;
+qr-clock and bench capture."""
 
 import json
 import os
@@ -6,6 +7,7 @@ import signal
 import subprocess
 import sys
 import time
+import urllib.request
 from pathlib import Path
 
 import pytest
@@ -85,3 +87,29 @@ def test_kill_torn_tail_and_clean_restart(tmp_path):
     events = [e["event"] for e in read_capture_log(session / LOG_FILE)]
     assert {"torn_tail_closed", "interrupted"} <= set(events) and events[-1] == "stop"
     assert events.count("start") == 2
+
+
+def test_qr_clock_command_serves_the_host_clock_and_stops_on_sigterm():
+    server = _start("qr-clock", "--port", "0")
+    try:
+        url = server.stdout.readline().strip()
+        assert url.startswith("http://127.0.0.1:")
+        before = time.time_ns()
+        with urllib.request.urlopen(url + "now", timeout=5) as reply:
+            now = int(json.loads(reply.read())["host_time_ns"])
+        assert before <= now <= time.time_ns()
+        with urllib.request.urlopen(url, timeout=5) as reply:
+            assert b"encodeQr" in reply.read()
+    finally:
+        os.kill(server.pid, signal.SIGTERM)
+        server.communicate(timeout=10)
+    assert server.returncode == 0
+
+
+@pytest.mark.slow
+def test_bench_capture_prints_computed_and_measured_rates():
+    out = subprocess.run([sys.executable, "-m", "touchwild.pipeline.cli", "bench", "capture", "--frames", "200",
+                          "--seconds", "1"], check=True, capture_output=True, text=True, timeout=120).stdout
+    assert "computed max pad rate           403.2 Hz" in out
+    measured = float(out.split("measured on the emulator")[1].split("Hz")[0])
+    assert 0 < measured <= 403.2 * 1.01  # the emulator cannot beat the wire it emulates
