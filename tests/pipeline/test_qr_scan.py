@@ -44,7 +44,7 @@ def test_codes_first_and_last_frames_and_stop_once_codes_stop(tmp_path, wh):
     assert [(s.first_frame, s.last_frame) for s in scan.sightings] == [(2 * i, 2 * i + 1) for i in range(8)]
     assert scan.sightings[3].first_time_s == pytest.approx(6 / 59.94, abs=1e-3)
     assert scan.lead_in_end_frame == 16 and scan.frames_scanned == 36  # stopped, not read to the end
-    assert scan.error is None and scan.frame_count == 76 and len(scan.frames) == 16
+    assert scan.error is None and scan.frame_count == 76 and scan.decoded_frames == 16
 
 
 def test_official_iso_payload_is_read(tmp_path):
@@ -71,3 +71,23 @@ def test_damaged_videos(tmp_path, damage):
     cut.write_bytes(path.read_bytes()[: len(path.read_bytes()) // 2])
     with pytest.raises(VideoFormatError, match="c.mp4"):
         scan_lead_in(cut)
+
+
+def test_h264_camera_file_is_read(tmp_path):
+    """OpenCV here cannot write H.264, so read one shipped with an installed package (GoPro files are H.264/HEVC)."""
+    import dagster_webserver
+    from pathlib import Path
+
+    from touchwild.pipeline.stages.qr_decode import decode_demo
+    from touchwild.pipeline.stages.sync_params import QrDecodeParams
+
+    video = Path(dagster_webserver.__file__).parent / "webapp" / "build" / "Dagster_world.mp4"
+    if not video.is_file():
+        pytest.skip(f"{video}: no H.264 sample in this dagster-webserver version")
+    params = QrDecodeParams(scan=QrScanParams(max_lead_in_s=1.0))
+    scan = scan_lead_in(video, params.scan)
+    assert scan.error is None and scan.frames_scanned == int(np.ceil(scan.fps)) and scan.frame_count > 100
+    last_s, error = check_tail(video, scan.frame_count)
+    assert error is None and last_s == pytest.approx((scan.frame_count - 1) / scan.fps, abs=2e-3)
+    record = decode_demo(video, 0.0, params)
+    assert record["status"] == "quarantined" and "no QR clock code" in record["reason"]
