@@ -142,8 +142,9 @@ def write_demo_samples(
         pose, width, has_pose = poses.lookup(pairs.frame_index[keep])
     else:
         pose, width, has_pose = np.zeros((len(keep), 7), np.float32), np.zeros(len(keep), np.float32), np.zeros(len(keep), bool)
+    last_needed = int(pairs.frame_index[keep].max()) if len(keep) else -1
     writer = SamplesWriter(out_path, labels, row_group_rows)
-    stream = VideoStream(video, stop=int(pairs.frame_index[keep].max()) + 1 if len(keep) else 0)
+    stream = VideoStream(video, stop=last_needed + 1)  # frames after the last paired one are not decoded
     cursor = 0
     try:
         for frame in stream:
@@ -165,7 +166,6 @@ def write_demo_samples(
     counts.rows_without_frame += len(keep) - cursor
     counts.samples = writer.rows_written
     counts.video_frames = stream.frames_read
-    last_needed = int(pairs.frame_index[keep].max()) if len(keep) else -1
     if stream.frames_read <= last_needed:
         counts.video_error = stream.error or (
             f"video ended after {stream.frames_read} frames but align paired frames up to {last_needed} (truncated MP4?)"
