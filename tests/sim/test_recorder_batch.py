@@ -77,3 +77,10 @@ def test_session_count_cycles_over_combinations():
     jobs = plan_jobs(SimParams(tasks=["cube_pick"], environments=["lab", "office"], sessions=3))
     assert [j.session_id for j in jobs] == ["sim-cube_pick-lab-00", "sim-cube_pick-office-00", "sim-cube_pick-lab-01"]
     assert [j.display_refresh_hz for j in jobs] == [60.0, 144.0, 60.0]
+
+
+def test_code_fingerprint_covers_only_the_sources_code():
+    from touchwild.sim.batch import code_fingerprint
+
+    assert code_fingerprint("procedural") != code_fingerprint("mujoco")  # the world's package counts for mujoco only
+    assert code_fingerprint("procedural") == code_fingerprint("procedural")

@@ -1,7 +1,7 @@
 """Many simulated sessions from the `sim:` section of params.yaml, cached one by one.
 
-Each planned session has a fingerprint (its job, the recorder config, the code of the sim and
-formats packages);
+Each planned session has a fingerprint (its job, the recorder config, the code of the recorder,
+the formats and the source);
 it is stored in the session's `ground_truth/truth.yaml`. A session whose fingerprint is
 unchanged is not regenerated; a generated session that is no longer planned is removed.
 Folders without simulator ground truth (real recordings) are never touched.
@@ -28,19 +28,24 @@ from touchwild.sim.clocks import ClockConfig
 from touchwild.sim.qr_screen import LeadInConfig
 from touchwild.sim.recorder import RecorderConfig, record_session
 from touchwild.sim.source import DemoSpec
-from touchwild.sim.sources import get_source_factory
+from touchwild.sim.sources import SOURCES, get_source_factory
 
 _LEFTOVER = re.compile(r"^\..+\.(tmp|old)$")  # formats.atomic.atomic_dir's temp names
 GENERATOR_VERSION = 1  # bump when the recorder's output format changes
 
 
-@functools.lru_cache(maxsize=1)
-def code_fingerprint() -> str:
-    """Hash of the code that shapes a session: the sim and formats packages' sources."""
+@functools.lru_cache(maxsize=4)
+def code_fingerprint(source: str) -> str:
+    """Hash of the code that shapes a session: `sim/*.py`, `formats/*.py` and, for a source that
+    lives in a subpackage of `sim` (the MuJoCo world), all of that subpackage."""
+    sim_dir = Path(__file__).parent
+    files = sorted(sim_dir.glob("*.py")) + sorted((sim_dir.parent / "formats").glob("*.py"))
+    module = SOURCES.get(source, "").split(":")[0].split(".")  # e.g. touchwild.sim.world.source
+    if len(module) > 3 and (sim_dir / module[2]).is_dir():
+        files += sorted((sim_dir / module[2]).rglob("*.py"))
     digest = hashlib.sha256()
-    for package in (Path(__file__).parent, Path(__file__).parent.parent / "formats"):
-        for path in sorted(package.rglob("*.py")):
-            digest.update(path.relative_to(package.parent).as_posix().encode() + b"\0" + path.read_bytes())
+    for path in files:
+        digest.update(path.relative_to(sim_dir.parent).as_posix().encode() + b"\0" + path.read_bytes())
     return digest.hexdigest()[:16]
 
 
@@ -114,7 +119,7 @@ def recorder_config(params: SimParams, job: SessionJob) -> RecorderConfig:
 
 
 def fingerprint(params: SimParams, job: SessionJob) -> str:
-    content = {"version": GENERATOR_VERSION, "code": code_fingerprint(), "job": dataclasses.asdict(job), "source": params.source,
+    content = {"version": GENERATOR_VERSION, "code": code_fingerprint(params.source), "job": dataclasses.asdict(job), "source": params.source,
                "demos": params.demos_per_session, "duration_s": params.demo_duration_s, "gripper": params.gripper,
                "recorder": dataclasses.asdict(recorder_config(params, job))}
     return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()[:16]
