@@ -35,8 +35,10 @@ def record(params_path: Path, out_dir: Path, workers: int | None) -> None:
         why = "left by an interrupted run" if orphan.name.startswith(".") else f"no longer in {params_path}"
         click.echo(f"removed {orphan} ({why})")
     click.echo(f"sim: {len(todo)} session(s) to generate in {out_dir}, the others are up to date")
+    if not todo:
+        return
     failures = []
-    with ProcessPoolExecutor(max_workers=min(workers or params.workers, max(len(todo), 1))) as pool:
+    with ProcessPoolExecutor(max_workers=min(workers or params.workers, len(todo))) as pool:
         futures = {pool.submit(run_job, params, job, out_dir): job for job in todo}
         for future in tqdm(as_completed(futures), total=len(futures), desc="sim sessions", unit="session"):
             job = futures[future]
