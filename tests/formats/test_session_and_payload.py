@@ -58,3 +58,9 @@ def test_check_schema_names_missing_and_mistyped_columns():
         check_schema(table, SAMPLES_SCHEMA, "samples.parquet")
     message = str(error.value)
     assert "samples.parquet" in message and "'session_id' is int64" in message and "missing column 'tactile'" in message
+
+
+def test_find_sessions_skips_folders_being_written(tmp_path):
+    write_session_meta(_meta(session_id="done"), tmp_path / "done")
+    write_session_meta(_meta(session_id="tmp"), tmp_path / ".done.abc.tmp")
+    assert find_sessions(tmp_path) == [tmp_path / "done"]

@@ -77,8 +77,15 @@ def demo_videos(session_dir: Path) -> list[Path]:
 
 
 def find_sessions(raw_root: Path) -> list[Path]:
-    """Every folder under `raw_root` that holds a `session.yaml`, sorted; ground truth is skipped."""
+    """Every folder under `raw_root` that holds a `session.yaml`, sorted.
+
+    Ground truth and hidden folders (temp folders of a write in progress) are skipped.
+    """
     raw_root = Path(raw_root)
     if not raw_root.is_dir():
         raise SessionFormatError(f"{raw_root}: raw root not found; record or generate sessions there first")
-    return sorted(p.parent for p in raw_root.rglob(SESSION_FILE) if GROUND_TRUTH_DIR not in p.parts)
+    found = (p.relative_to(raw_root) for p in raw_root.rglob(SESSION_FILE))
+    return sorted(
+        raw_root / p.parent for p in found
+        if GROUND_TRUTH_DIR not in p.parts and not any(part.startswith(".") for part in p.parts)
+    )
