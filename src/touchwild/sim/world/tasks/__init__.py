@@ -6,8 +6,9 @@ from touchwild.sim.world.tasks.base import Scene, Task
 from touchwild.sim.world.tasks.assembly import TASKS as _ASSEMBLY
 from touchwild.sim.world.tasks.contact import TASKS as _CONTACT
 from touchwild.sim.world.tasks.grasp import TASKS as _GRASP
+from touchwild.sim.world.downstream.registry import TASKS as _DOWNSTREAM  # noqa: E402  (issue 6)
 
-REGISTRY: dict[str, Task] = {task.name: task for task in (*_GRASP, *_CONTACT, *_ASSEMBLY)}
+REGISTRY: dict[str, Task] = {task.name: task for task in (*_GRASP, *_CONTACT, *_ASSEMBLY, *_DOWNSTREAM)}
 
 
 def get_task(name: str) -> Task:

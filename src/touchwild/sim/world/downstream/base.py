@@ -1,0 +1,90 @@
+"""The downstream tasks' common frame: stages scored as the paper's columns, episode end.
+
+A downstream task is a world ``Task`` (scene builder, scripted expert, privileged state) plus
+``stages``: the paper's per-stage columns, in order, each decided once (latched True or False)
+by the task's own physics checks while the episode runs; "Whole Task" is True only when every
+stage is. Stages are scored independently, as the paper's table does (a pencil can be inserted
+after a reorientation that needed two attempts: Insert 1, Reorient 0, Whole Task 0). A stage
+still undecided when the episode ends counts as failed.
+
+All per-episode progress lives in ``scene.extras`` (tasks stay stateless, as the world's are).
+"""
+
+from __future__ import annotations
+
+from touchwild.sim.world.tasks.base import Scene, Task
+
+WHOLE_TASK = "Whole Task"
+
+
+class DownstreamTask(Task):
+    """A paper task with staged success; subclasses set the class attributes and ``track``."""
+
+    stages: tuple[str, ...] = ()
+    hidden_variable: str = ""  # the state key the expert decides on (bench probe's target)
+    demo_duration_s: float = 16.0  # recording length that fits the expert with its lead-in
+    max_duration_s: float = 30.0  # closed-loop episode limit
+
+    def track(self, world, scene: Scene, t_s: float) -> None:
+        """Advance the task's own physics (locks, pivots, liquid, ink) and decide stages."""
+
+    # -- the world's Task hooks -------------------------------------------------------------
+    def update(self, world, scene: Scene, t_s: float) -> None:
+        if scene.extras.get("end_reason") is None:
+            self.track(world, scene, t_s)
+
+    def success(self, world, scene: Scene) -> bool:
+        return self.results(scene)[WHOLE_TASK]
+
+    def state(self, world, scene: Scene) -> dict[str, float]:
+        out = {f"stage_{i}": _code(scene.extras.get("stages", {}).get(name))
+               for i, name in enumerate(self.stages)}
+        out["ended"] = float(scene.extras.get("end_reason") is not None)
+        out.update(self.task_state(world, scene))
+        return out
+
+    def task_state(self, world, scene: Scene) -> dict[str, float]:
+        """The hidden variable and other privileged values (floats)."""
+        return {}
+
+    # -- stages ----------------------------------------------------------------------------
+    @staticmethod
+    def decide(scene: Scene, stage: str, ok: bool) -> None:
+        """Latch a stage's outcome (the first decision stands)."""
+        stages = scene.extras.setdefault("stages", {})
+        if stages.get(stage) is None:
+            stages[stage] = bool(ok)
+
+    @staticmethod
+    def decided(scene: Scene, stage: str) -> bool | None:
+        return scene.extras.get("stages", {}).get(stage)
+
+    @staticmethod
+    def end(scene: Scene, reason: str) -> None:
+        """End the episode now (a safety stop, a drop, or every stage decided)."""
+        if scene.extras.get("end_reason") is None:
+            scene.extras["end_reason"] = reason
+
+    def results(self, scene: Scene) -> dict[str, bool]:
+        """Each stage's success as the paper's columns; undecided counts as failed."""
+        stages = scene.extras.get("stages", {})
+        out = {name: stages.get(name) is True for name in self.stages}
+        out[WHOLE_TASK] = all(out.values())
+        return out
+
+    def end_reason(self, scene: Scene) -> str | None:
+        return scene.extras.get("end_reason")
+
+    def fail_rest(self, scene: Scene, reason: str) -> None:
+        """Fail every undecided stage and end the episode."""
+        for name in self.stages:
+            self.decide(scene, name, False)
+        self.end(scene, reason)
+
+    def columns(self) -> tuple[str, ...]:
+        return (*self.stages, WHOLE_TASK)
+
+
+def _code(value: bool | None) -> float:
+    """Stage state for ground truth: -1 undecided, 0 failed, 1 succeeded."""
+    return -1.0 if value is None else float(value)
