@@ -5,7 +5,7 @@ variables that only the ground truth knows, and score them on held-out demos (R^
 - targets: grip force (both pads' normal force, N), contact position along the left pad
   (mm, frames in contact only), slip speed (m/s);
 - features: tactile (both pads' counts minus the session baseline, /1023: the dataset's
-  calibration), the image downsampled to 24x18 pixels, and a random-initialised 3-layer CNN's
+  calibration), the image downsampled to 16x12 pixels, and a random-initialised 3-layer CNN's
   pooled features of the image.
 Sessions are recorded through the session recorder (the MuJoCo source), or read from ``--raw``.
 Pairs follow the dataset's rule: each video frame takes the latest pad row sampled before it.
@@ -22,6 +22,7 @@ from pathlib import Path
 
 import click
 import numpy as np
+from tqdm import tqdm
 
 TARGETS = {"grip force [N]": "force_total_n", "contact z, left pad [mm]": "contact_z_left_mm",
            "slip speed [m/s]": "slip_m_s"}
@@ -107,8 +108,8 @@ def _shrink(image: np.ndarray) -> np.ndarray:
 
 
 def pixel_features(images: np.ndarray) -> np.ndarray:
-    """(N, 72, 96, 3) -> (N, 1296): a 24x18 thumbnail, the simplest image feature."""
-    small = images.reshape(len(images), 18, 4, 24, 4, 3).mean(axis=(2, 4))  # (N, 18, 24, 3)
+    """(N, 72, 96, 3) -> (N, 576): a 16x12 thumbnail, the simplest image feature."""
+    small = images.reshape(len(images), 12, 6, 16, 6, 3).mean(axis=(2, 4))  # (N, 12, 16, 3)
     return small.reshape(len(images), -1) / 255.0
 
 
@@ -125,14 +126,21 @@ def cnn_features(images: np.ndarray, seed: int = 0) -> np.ndarray:
         return torch.cat([net(chunk) for chunk in x.split(256)]).numpy()  # (N, 512)
 
 
-def ridge_fit(x: np.ndarray, y: np.ndarray, alpha: float) -> tuple[np.ndarray, float, np.ndarray, float]:
-    """Closed-form ridge on centred features with one global scale (per-feature scaling would
-    blow up taxels that never moved in training): returns (weights, intercept, mean, scale)."""
+def ridge_fits(x: np.ndarray, y: np.ndarray, alphas) -> list[tuple[np.ndarray, float, np.ndarray, float]]:
+    """Closed-form ridge for several alphas from one SVD: [(weights, intercept, mean, scale)].
+
+    Features are centred and divided by one global scale (per-feature scaling would blow up
+    taxels that never moved in training); the penalty is ``alpha * n * |w|^2``.
+    """
     mean = x.mean(axis=0)
     scale = float(np.sqrt(((x - mean) ** 2).mean())) + 1e-9
-    z = (x - mean) / scale
-    weights = np.linalg.solve(z.T @ z + alpha * len(z) * np.eye(z.shape[1]), z.T @ (y - y.mean()))
-    return weights, float(y.mean()), mean, scale
+    u, sv, vt = np.linalg.svd((x - mean) / scale, full_matrices=False)
+    uty = u.T @ (y - y.mean())
+    return [(vt.T @ (sv / (sv ** 2 + a * len(x)) * uty), float(y.mean()), mean, scale) for a in alphas]
+
+
+def ridge_fit(x: np.ndarray, y: np.ndarray, alpha: float) -> tuple[np.ndarray, float, np.ndarray, float]:
+    return ridge_fits(x, y, [alpha])[0]
 
 
 def ridge_predict(model, x: np.ndarray) -> np.ndarray:
@@ -147,17 +155,12 @@ def r2(y: np.ndarray, prediction: np.ndarray) -> float:
 def probe_score(x: np.ndarray, y: np.ndarray, groups: np.ndarray, test: np.ndarray) -> float:
     """Held-out R^2; alpha chosen by leave-one-demo-out R^2 inside the training demos."""
     train = ~test
-    train_groups = np.unique(groups[train])
-
-    def inner(alpha: float) -> float:
-        scores = []
-        for g in train_groups:
-            fit, val = train & (groups != g), train & (groups == g)
-            if fit.sum() > 5 and val.sum() > 2:
-                scores.append(r2(y[val], ridge_predict(ridge_fit(x[fit], y[fit], alpha), x[val])))
-        return float(np.mean(scores)) if scores else -np.inf
-
-    alpha = max(ALPHAS, key=inner)
+    scores = np.zeros(len(ALPHAS))
+    for g in np.unique(groups[train]):
+        fit, val = train & (groups != g), train & (groups == g)
+        if fit.sum() > 5 and val.sum() > 2:
+            scores += [r2(y[val], ridge_predict(m, x[val])) for m in ridge_fits(x[fit], y[fit], ALPHAS)]
+    alpha = ALPHAS[int(np.argmax(scores))]
     return r2(y[test], ridge_predict(ridge_fit(x[train], y[train], alpha), x[test]))
 
 
@@ -184,12 +187,14 @@ def evaluate(pairs: Pairs, targets: dict[str, str], seed: int) -> list[tuple[str
 @click.option("--task", "tasks", multiple=True, help=f"Task to record (repeat). Default: {', '.join(DEFAULT_TASKS)}.")
 @click.option("--raw", type=click.Path(exists=True, file_okay=False, path_type=Path),
               help="Use the sessions (with ground_truth/) in this folder instead of recording.")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path),
+              help="Keep the recorded sessions here (reuse them later with --raw).")
 @click.option("--demos", default=4, show_default=True, help="Demos per task.")
 @click.option("--duration-s", default=8.0, show_default=True)
 @click.option("--seed", default=0, show_default=True)
 @click.option("--workers", default=2, show_default=True)
 @click.option("--target", "extra", multiple=True, metavar="LABEL=KEY", help="Another state key to probe.")
-def probe(tasks, raw, demos, duration_s, seed, workers, extra) -> None:
+def probe(tasks, raw, out, demos, duration_s, seed, workers, extra) -> None:
     """Linear probes from tactile vs image features to ground-truth contact variables."""
     targets = dict(TARGETS) | dict(item.split("=", 1) for item in extra)
     with tempfile.TemporaryDirectory(prefix="touchwild-probe-") as tmp:
@@ -200,10 +205,13 @@ def probe(tasks, raw, demos, duration_s, seed, workers, extra) -> None:
         else:
             tasks = tasks or DEFAULT_TASKS
             click.echo(f"recording {len(tasks)} tasks x {demos} demos x {duration_s:g} s ...")
+            root = str(out or tmp)
+            Path(root).mkdir(parents=True, exist_ok=True)
             with ProcessPoolExecutor(max_workers=workers) as pool:
-                sessions = list(pool.map(record, tasks, range(len(tasks)), [demos] * len(tasks),
-                                         [duration_s] * len(tasks), [seed] * len(tasks), [tmp] * len(tasks)))
-        pairs = Pairs.concat([session_pairs(s) for s in sessions])
+                jobs = pool.map(record, tasks, range(len(tasks)), [demos] * len(tasks),
+                                [duration_s] * len(tasks), [seed] * len(tasks), [root] * len(tasks))
+                sessions = list(tqdm(jobs, total=len(tasks), desc="record", unit="session"))
+        pairs = Pairs.concat([session_pairs(s) for s in tqdm(sessions, desc="pairs", unit="session")])
     click.echo(f"{len(pairs.demo)} pairs from {len(np.unique(pairs.demo))} demos in {len(sessions)} sessions; "
                f"R^2 on held-out demos (1 = perfect, 0 = the mean)")
     click.echo(f"{'target':28s}{'pairs':>7s}{'tactile':>10s}{'pixels':>10s}{'CNN':>10s}  verdict")

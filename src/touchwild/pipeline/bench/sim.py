@@ -34,7 +34,7 @@ def _physics_only(spec) -> tuple[float, int]:
     source = MujocoDemoSource(spec)
     start = time.perf_counter()
     source.advance(spec.duration_s)
-    return time.perf_counter() - start, source._steps
+    return time.perf_counter() - start, source.physics_steps
 
 
 def _with_sensors(spec) -> tuple[float, int, int]:
@@ -58,7 +58,7 @@ def _with_sensors(spec) -> tuple[float, int, int]:
             source.tactile_counts()
     elapsed = time.perf_counter() - start
     source.close()
-    return elapsed, source._steps, len(frames)
+    return elapsed, source.physics_steps, len(frames)
 
 
 def _record(spec, out: Path) -> float:

@@ -66,6 +66,11 @@ class MujocoDemoSource:
         self._counts: tuple[int, np.ndarray | None] = (-1, None)  # (step, counts) of the last read
         self._control()
 
+    @property
+    def physics_steps(self) -> int:
+        """Physics steps taken so far."""
+        return self._steps
+
     def _control(self) -> None:
         t = self._steps * self._dt
         command = self.task.refine(self.world, self.scene, self.plan.command(t), self.plan.phase(t))

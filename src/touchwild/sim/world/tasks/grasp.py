@@ -109,32 +109,31 @@ class ClutterTask(Task):
     name = "pick_from_clutter"
     description = "pick the red object out of a cluttered tray and lift it"
 
+    TRAY_WALLS = (((0, 0.1), (0.14, 0.005)), ((0, -0.1), (0.14, 0.005)),
+                  ((0.14, 0), (0.005, 0.1)), ((-0.14, 0), (0.005, 0.1)))  # (x, y), half (x, y)
+    SLOTS = tuple((x, y) for x in (-0.09, -0.03, 0.03, 0.09) for y in (0.015, 0.105))
+
     def build(self, rng: np.random.Generator) -> Scene:
-        tray = ('<body name="tray" pos="0 0.06 0">'
-                + "".join(f'<geom type="box" pos="{vec(p)}" size="{vec(s)}" rgba="0.35 0.3 0.25 1"/>'
-                          for p, s in (((0, 0.1, 0.02), (0.14, 0.005, 0.02)), ((0, -0.1, 0.02), (0.14, 0.005, 0.02)),
-                                       ((0.14, 0, 0.02), (0.005, 0.1, 0.02)), ((-0.14, 0, 0.02), (0.005, 0.1, 0.02))))
-                + "</body>")
-        slots = [(x, y) for x in (-0.09, -0.03, 0.03, 0.09) for y in (0.015, 0.105)]
-        order = rng.permutation(len(slots))
-        bodies = [tray]
-        target_half = rng.uniform(0.016, 0.024)
-        for k, slot in enumerate(order[: int(rng.integers(4, 7))]):
-            x, y = slots[slot]
-            pos = (x + rng.uniform(-0.008, 0.008), y + rng.uniform(-0.008, 0.008))
-            if k == 0:
-                geom = (f'<geom type="box" size="{target_half:.4f} {target_half:.4f} {1.3 * target_half:.4f}" '
+        walls = "".join(f'<geom type="box" pos="{vec(p)} 0.02" size="{vec(s)} 0.02" rgba="0.35 0.3 0.25 1"/>'
+                        for p, s in self.TRAY_WALLS)
+        bodies = [f'<body name="tray" pos="0 0.06 0">{walls}</body>']
+        half = rng.uniform(0.016, 0.024)
+        slots = rng.permutation(len(self.SLOTS))[: int(rng.integers(4, 7))]
+        for k, slot in enumerate(slots):
+            xy = np.add(self.SLOTS[slot], rng.uniform(-0.008, 0.008, 2))
+            if k == 0:  # the target: a red block
+                geom = (f'<geom type="box" size="{half:.4f} {half:.4f} {1.3 * half:.4f}" '
                         f'rgba="0.9 0.1 0.08 1" density="500" {RIGID}/>')
-                bodies.append(free_body("object", (*pos, 1.3 * target_half + 0.001), rng.uniform(-0.5, 0.5), geom))
+                bodies.append(free_body("object", (*xy, 1.3 * half + 0.001), rng.uniform(-0.5, 0.5), geom))
                 continue
             r = rng.uniform(0.014, 0.024)
-            shape = rng.choice(["sphere", "cylinder", "box"])
-            size = f"{r:.4f}" if shape == "sphere" else f"{r:.4f} {r:.4f}" if shape == "cylinder" else f"{r:.4f} {r:.4f} {r:.4f}"
+            shape = str(rng.choice(["sphere", "cylinder", "box"]))
+            size = vec([r] * {"sphere": 1, "cylinder": 2, "box": 3}[shape])
             colour = vec((rng.uniform(0.1, 0.4), rng.uniform(0.3, 0.9), rng.uniform(0.3, 0.9), 1))
-            bodies.append(free_body(f"distractor{k}", (*pos, r + 0.001), rng.uniform(0, np.pi),
-                                    f'<geom type="{shape}" size="{size}" rgba="{colour}" density="400" {RIGID}/>'))
+            geom = f'<geom type="{shape}" size="{size}" rgba="{colour}" density="400" {RIGID}/>'
+            bodies.append(free_body(f"distractor{k}", (*xy, r + 0.001), rng.uniform(0, np.pi), geom))
         return Scene(Part(bodies=bodies), start_command(rng, (0, 0.06)), "object",
-                     sizes={"width": 2 * target_half, "half_height": 1.3 * target_half})
+                     sizes={"width": 2 * half, "half_height": 1.3 * half})
 
     def expert(self, world, scene: Scene, rng: np.random.Generator) -> Plan:
         return top_down_pick(world, scene, rng, "object", scene.sizes["width"],
