@@ -124,7 +124,7 @@ class Case:
 def run_case(root: Path, seconds: float, sessions: int, demos: int, workers: int, params: Path | None) -> Case:
     from touchwild.pipeline.commands.ingest import stage_commands
     from touchwild.pipeline.commands.stage import stage
-    from touchwild.pipeline.reader import open_dataset
+    from touchwild.pipeline.dataset.handle import open_dataset
 
     raw = root / f"raw_{seconds:g}s"
     videos = generate(raw, sessions, demos, seconds, workers)

@@ -42,7 +42,7 @@ def run_ingest(raw: Path, out: Path, params: Path | None, figures: bool = True) 
 
 def summary_lines(dataset_dir: Path) -> list[str]:
     """Demos in, samples out, quarantined with reasons, read back from the dataset itself."""
-    from touchwild.pipeline.reader import open_dataset
+    from touchwild.pipeline.dataset.handle import open_dataset
 
     handle = open_dataset(dataset_dir)
     episodes, quarantine = handle.episodes, handle.quarantine

@@ -19,11 +19,10 @@ import pyarrow.parquet as pq
 from touchwild.formats.atomic import atomic_dir
 from touchwild.formats.schema import EPISODES_SCHEMA, QUARANTINE_SCHEMA, SAMPLES_SCHEMA, check_schema
 from touchwild.pipeline.dataset.calibration import merge_sensor_records
+from touchwild.pipeline.dataset.handle import EPISODES_TABLE, QUARANTINE_TABLE
 from touchwild.pipeline.dataset.session import CALIBRATION_FILE, EPISODES_FILE, QUARANTINE_FILE, samples_file
 
 SAMPLES_DIR = "samples"
-EPISODES_TABLE = "episodes.parquet"
-QUARANTINE_TABLE = "quarantine.parquet"
 CALIBRATION_DIR = "calibration"
 
 EPISODES_EXTRA = pa.schema([

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from touchwild.formats.session import find_sessions
 from touchwild.pipeline.dataset.contact_sheet import write_contact_sheet
-from touchwild.pipeline.reader import open_dataset
+from touchwild.pipeline.dataset.handle import open_dataset
 from touchwild.pipeline.session_cache import StageReport, run_sessions, session_files
 
 CONTACT_SHEET = "contact_sheet.png"
