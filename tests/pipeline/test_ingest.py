@@ -19,6 +19,10 @@ def test_ingest_quarantines_damaged_demos_and_accounts_for_every_row(tmp_path, m
     broken = damage.copy(broken, raw / "field")  # a nested folder: sessions anywhere under the raw root
     broken = broken.rename(broken.with_name("sim-broken"))
     damage.delete_pad_file(broken, "right")
+    (nameless,) = make_sessions(n_sessions=1, demos=2, duration_s=2.0, seed=9)
+    nameless = damage.copy(nameless, raw / "other").rename(raw / "other" / "sim-no-task")
+    damage.remove_yaml_field(nameless, "task")
+    damage.insert_garbage_rows(good / "tactile_right.csv", n=3)
 
     result = CliRunner().invoke(main, ["ingest", "--raw", str(raw), "--out", str(out)], catch_exceptions=False)
     assert result.exit_code == 0, result.output
@@ -28,15 +32,18 @@ def test_ingest_quarantines_damaged_demos_and_accounts_for_every_row(tmp_path, m
     assert entries[(good.name, "demo_01")][0] == "qr_decode" and "no QR clock code" in entries[(good.name, "demo_01")][1]
     assert "cannot be decoded" in entries[(good.name, "demo_02")][1]  # the cut MP4 lost its index atom
     assert entries[("sim-broken", "demo_00")][0] == "align" and "tactile_right.csv" in entries[("sim-broken", "demo_00")][1]
+    for demo in ("demo_00", "demo_01"):
+        stage, reason = entries[("sim-no-task", demo)]
+        assert stage == "qr_decode" and "session.yaml" in reason and "task" in reason
     assert handle.episodes.column("demo_id").to_pylist() == ["demo_00"]
     (episode,) = handle.episodes.to_pylist()
     pairs = pq.read_table(out / "align" / good.name / "demo_00.pairs.parquet")
     assert episode["pair_rows"] == pairs.num_rows
     assert episode["samples"] + episode["rows_without_frame"] + episode["rows_without_tactile"] == episode["pair_rows"]
-    assert "demos: 4 = 1 in the dataset + 3 quarantined" in result.output
+    assert "demos: 6 = 1 in the dataset + 5 quarantined" in result.output
     assert "[qr_decode]" in result.output and "[align]" in result.output
     assert (out / "reports" / "sync" / good.name / "contact_sheet.png").is_file()
     assert (out / "reports" / "sync" / good.name / "sync.png").is_file()
 
     again = CliRunner().invoke(main, ["ingest", "--raw", str(raw), "--out", str(out), "--no-figures"], catch_exceptions=False)
-    assert "0 sessions computed, 2 cached" in again.output
+    assert "0 sessions computed, 3 cached" in again.output

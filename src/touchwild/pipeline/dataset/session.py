@@ -109,6 +109,10 @@ class DatasetSessionWork:
             "demos": demos, "episodes": len(episodes), "demos_quarantined": quarantined,
             "samples": sum(e["samples"] for e in episodes),
             "rows_dropped": sum(e["rows_without_frame"] + e["rows_without_tactile"] for e in episodes),
+            "qr_uncertainty_ms_max": max((e["qr_uncertainty_ms"] for e in episodes), default=None),
+            "qr_residual_p99_ms_max": max((e["qr_residual_p99_ms"] for e in episodes), default=None),
+            "pad_drops": sum(e["pad_drops_left"] + e["pad_drops_right"] for e in episodes),
+            "tactile_gap_samples": sum(e["tactile_gap_samples"] for e in episodes),
         }
 
     def _poses(self, session_dir: Path, demo_id: str) -> PoseTrack | None:
