@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 from touchwild.sim.world.downstream.base import DownstreamTask
+from touchwild.sim.world.downstream.fluid import FluidTask
 from touchwild.sim.world.downstream.pencil import PencilTask
 from touchwild.sim.world.downstream.test_tube import TestTubeTask
 
-TASKS: tuple[DownstreamTask, ...] = (TestTubeTask(), PencilTask())
+TASKS: tuple[DownstreamTask, ...] = (TestTubeTask(), PencilTask(), FluidTask())
 STAGES: dict[str, tuple[str, ...]] = {task.name: task.columns() for task in TASKS}
