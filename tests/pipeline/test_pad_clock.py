@@ -58,3 +58,15 @@ def test_reset_splits_segments_each_fitted_and_drops_counted():
 def test_single_frame_segment_uses_nominal_rate():
     fit = fit_pad_clock(_log([100], [5_000], [0]), "left")
     assert fit.sample_time_ns.tolist() == [5_000] and fit.segments[0].slope_ns_per_us == 1000.0
+
+
+def test_corrupted_device_time_does_not_drag_the_envelope():
+    n, period = 2000, 43478
+    device = 1_000_000 + np.arange(n) * period
+    host = 10**18 + (device - device[0]) * 1000 + 2_000_000 + (np.arange(n) % 5) * 300_000  # latency 2.0-3.2 ms
+    device[700] += 2_000_000  # one frame stamped 2 s late: as if it arrived 2 s early
+    fit = fit_pad_clock(_log(device, host, np.arange(n)), "left", PadClockParams(min_latency_ms=2.0))
+    assert fit.resets == 0 and fit.segments[0].glitches == 1  # a glitch, not a reset
+    good = np.arange(n) != 700
+    true_ns = 10**18 + (device[good] - device[0]) * 1000
+    assert np.abs(fit.sample_time_ns[good] - true_ns).max() < 1000  # within 1 µs

@@ -27,7 +27,7 @@ def _quarantine(folder):
     return {e["demo_id"]: e for e in json.loads((folder / "quarantine.json").read_text())["entries"]}
 
 
-@pytest.mark.parametrize("display_hz", [144.0, 60.0])
+@pytest.mark.parametrize("display_hz", [144.0, pytest.param(60.0, marks=pytest.mark.slow)])
 def test_generated_session_through_both_stages(make_sessions, tmp_path, display_hz):
     (session,) = make_sessions(n_sessions=1, demos=2, duration_s=3.0, display_hz=display_hz, seed=5, pad_reset=True)
     qr, out, qr_report, align_report = _run(session.parent, tmp_path)

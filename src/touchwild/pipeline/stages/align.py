@@ -22,7 +22,7 @@ from touchwild.formats.session import PAD_FILES, SESSION_FILE, SessionFormatErro
 from touchwild.formats.tactile_csv import TactileFormatError, TactileLog, read_tactile_csv
 from touchwild.pipeline.session_cache import StageReport, run_sessions
 from touchwild.pipeline.stages.qr_decode import CLOCK_SUFFIX
-from touchwild.pipeline.stages.quarantine import QuarantineEntry, whole_session, write_quarantine
+from touchwild.pipeline.stages.quarantine import QUARANTINE_FILE, QuarantineEntry, whole_session, write_quarantine
 from touchwild.pipeline.stages.sync_params import AlignParams, cache_key
 from touchwild.pipeline.sync.pad_clock import PadClockFit, fit_pad_clock
 from touchwild.pipeline.sync.pairing import Pairs, pair_frames
@@ -74,7 +74,7 @@ class AlignWork:
     def __call__(self, session_dir: Path, tmp: Path) -> dict:
         session_dir, tmp = Path(session_dir), Path(tmp)
         clocks = self._clocks(session_dir)
-        skipped = {d for d, c in clocks.items() if c is not None and c.get("status") != "ok"}
+        skipped = {d for d, c in clocks.items() if c is not None and c.get("status") != "ok"} | self._qr_quarantined(session_dir)
         try:
             read_session_meta(session_dir)
             logs = {side: read_tactile_csv(session_dir / name) for side, name in PAD_FILES.items()}
@@ -105,6 +105,14 @@ class AlignWork:
                 "skipped_by_qr_decode": len(skipped), "per_demo": per_demo,
                 "pads": {side: {k: pads[side][k] for k in ("drops", "resets", "spikes", "residual_p99_ms")}
                          | {"rows_removed": pads[side]["read_report"]["rows_removed"]} for side in PAD_FILES}}
+
+    def _qr_quarantined(self, session_dir: Path) -> set[str]:
+        """Demos qr_decode already quarantined (listed once, by the stage that found the problem)."""
+        try:
+            entries = json.loads((self.qr_dir / session_dir.name / QUARANTINE_FILE).read_text())["entries"]
+        except (OSError, ValueError, KeyError, TypeError):
+            return set()
+        return {str(e.get("demo_id", "")) for e in entries}
 
     def _clocks(self, session_dir: Path) -> dict[str, dict | None]:
         out = {}

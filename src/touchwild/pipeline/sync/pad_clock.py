@@ -24,6 +24,7 @@ class PadClockParams:
     min_latency_ms: float = 0.0  # fixed part of arrival - sample that the envelope cannot see
     spike_ms: float = 5.0  # a frame arriving this much above the envelope counts as a spike
     nominal_rate_hz: float = 23.0  # used only for a one-frame segment
+    glitch_ms: float = 20.0  # a frame this far below the robust line has a corrupted device time
 
 
 @dataclass
@@ -41,6 +42,7 @@ class PadSegment:
     latency_ms_max: float
     spikes: int
     drops: int  # seq gaps inside the segment
+    glitches: int  # frames left out of the envelope (device time implausible)
 
 
 @dataclass
@@ -76,11 +78,17 @@ class PadClockFit:
 
 
 def split_segments(device_time_us: np.ndarray, seq: np.ndarray) -> list[tuple[int, int]]:
-    """[start, stop) row ranges between pad resets (device time or seq going backwards)."""
+    """[start, stop) row ranges between pad resets: seq going backwards, or device time going
+    below both of the two frames before it (one frame with a corrupt, too large device time is
+    a glitch, not a reset)."""
     n = len(device_time_us)
     if n == 0:
         return []
-    back = (np.diff(device_time_us) <= 0) | (np.diff(seq) <= 0)  # (N-1,)
+    dev = np.asarray(device_time_us)
+    below_prev = dev[1:] <= dev[:-1]  # (N-1,)
+    below_two = below_prev.copy()
+    below_two[1:] &= dev[2:] <= dev[:-2]
+    back = (np.diff(seq) <= 0) | below_two
     cuts = np.flatnonzero(back) + 1
     edges = [0, *cuts.tolist(), n]
     return list(zip(edges[:-1], edges[1:]))
@@ -118,7 +126,9 @@ def fit_pad_clock(log: TactileLog, side: str, params: PadClockParams = PadClockP
         ref_us, ref_ns = int(dev[0]), int(arr[0])
         x = (dev - ref_us).astype(np.float64)  # (n,) µs
         y = (arr - ref_ns).astype(np.float64)  # (n,) ns
-        intercept, slope = lower_envelope(x, y)
+        usable = _plausible(x, y, params.glitch_ms * 1e6)  # (n,) bool
+        order = np.flatnonzero(usable)[np.argsort(x[usable], kind="stable")]
+        intercept, slope = lower_envelope(x[order], y[order])
         if not np.isfinite(slope):  # one frame: nominal rate, through the point
             slope = 1000.0
         line = intercept + slope * x  # (n,)
@@ -131,6 +141,17 @@ def fit_pad_clock(log: TactileLog, side: str, params: PadClockParams = PadClockP
             drift_ppm=(1000.0 / slope - 1.0) * 1e6,
             latency_ms_median=float(np.median(latency)), latency_ms_p99=float(np.percentile(latency, 99)),
             latency_ms_max=float(latency.max()), spikes=int((latency > params.spike_ms).sum()),
-            drops=int(gaps[gaps > 0].sum()),
+            drops=int(gaps[gaps > 0].sum()), glitches=int((~usable).sum()),
         ))
     return fit
+
+
+def _plausible(x: np.ndarray, y: np.ndarray, glitch_ns: float) -> np.ndarray:
+    """(n,) bool: not far below a robust line (through the medians of the first and last thirds)."""
+    third = len(x) // 3
+    if third < 2:
+        return np.ones(len(x), bool)
+    run = float(np.median(x[-third:]) - np.median(x[:third]))
+    slope = float(np.median(y[-third:]) - np.median(y[:third])) / run if run > 0 else 1000.0
+    residual = y - slope * x
+    return residual >= np.median(residual) - glitch_ns
