@@ -90,6 +90,17 @@ def test_session_without_trajectory_has_null_poses(tmp_path):
     assert handle.episodes.column("has_pose").to_pylist() == [False]
 
 
+def test_unreadable_trajectory_keeps_the_demo_without_poses_and_says_why(handmade):
+    raw = handmade[0]
+    (raw / "hand-00" / "trajectory.csv").write_text("demo_id,frame_idx\nnot,a number\n")
+    result = run_dataset(*handmade, PARAMS)
+    handle, table = _samples(result.dataset_dir)
+    assert table.num_rows == HANDMADE_FRAMES and table.column("pose").null_count == HANDMADE_FRAMES
+    assert "trajectory_unreadable" in handle.episodes.column("flags").to_pylist()[0]
+    card = (result.dataset_dir / "README.md").read_text()
+    assert "trajectory_unreadable: 1" in card and "trajectory.csv" in card
+
+
 def test_pair_rows_without_a_frame_quarantine_a_truncated_demo(handmade):
     raw, qr, align, out = handmade
     pairs_path = align / "hand-00" / "demo_00.pairs.parquet"

@@ -24,10 +24,13 @@ class DatasetSummary:
     sync: dict[str, float] = field(default_factory=dict)
     quarantine_by_stage: dict[str, int] = field(default_factory=dict)
     quarantine_reasons: list[tuple[str, str, int]] = field(default_factory=list)  # (stage, reason, count)
+    flags: dict[str, int] = field(default_factory=dict)  # episodes per flag
+    notes: list[str] = field(default_factory=list)  # problems of kept episodes, e.g. an unreadable trajectory
 
     def metrics(self) -> dict:
         data = asdict(self)
         data.pop("quarantine_reasons")
+        data.pop("notes")
         return data
 
 
@@ -44,6 +47,8 @@ def summarize(episodes: list[dict], quarantine: list[dict], demos_per_session: d
         by_task=_group(episodes, "task"), by_environment=_group(episodes, "environment"), sync=_sync(episodes),
         quarantine_by_stage=dict(Counter(q["stage"] for q in quarantine)),
         quarantine_reasons=[(stage, reason, n) for (stage, reason), n in Counter((q["stage"], _short(q["reason"])) for q in quarantine).most_common(20)],
+        flags=dict(sorted(Counter(flag for e in episodes for flag in e["flags"]).items())),
+        notes=[f"{e['session_id']}/{e['demo_id']}: {e['trajectory_problem']}" for e in episodes if e.get("trajectory_problem")],
     )
 
 
@@ -93,6 +98,9 @@ def render_card(summary: DatasetSummary) -> str:
         lines += [f"### Per {title}", "", f"| {title} | episodes | samples | duration (s) |", "| --- | ---: | ---: | ---: |"]
         lines += [f"| {name} | {g['episodes']} | {g['samples']} | {g['duration_s']:.1f} |" for name, g in groups.items()]
         lines.append("")
+    if summary.flags:
+        lines += ["### Flags on kept episodes", "", *[f"- {flag}: {n}" for flag, n in summary.flags.items()], ""]
+    lines += [f"- {note}" for note in summary.notes] + ([""] if summary.notes else [])
     lines += ["## Sync quality", "", "| figure | value |", "| --- | ---: |"]
     lines += [f"| {name} | {value} |" for name, value in summary.sync.items()]
     lines += ["", "## Quarantine", ""]

@@ -17,7 +17,7 @@ import numpy as np
 from touchwild.formats.preprocess import ImagePrep
 from touchwild.formats.session import PAD_FILES, TRAJECTORY_FILE, demo_videos, read_session_meta
 from touchwild.formats.tactile_csv import read_tactile_csv
-from touchwild.formats.trajectory import demo_poses, read_trajectory
+from touchwild.formats.trajectory import TrajectoryFormatError, demo_poses, read_trajectory
 from touchwild.formats.video import VideoFormatError
 from touchwild.pipeline.dataset.calibration import fit_pad, sensor_scale
 from touchwild.pipeline.dataset.config import DatasetParams
@@ -70,9 +70,10 @@ class DatasetSessionWork:
         pairs = read_pairs(self.align_dir / session_id / f"{demo_id}{PAIRS_SUFFIX}")
         left, right = (np.load(tmp / _PADS[side], mmap_mode="r") for side in ("left", "right"))
         out = tmp / samples_file(demo_id)
+        poses, trajectory_problem = self._poses(session_dir, demo_id)
         try:
             counts = write_demo_samples(
-                out, labels, video, pairs, left, right, self._poses(session_dir, demo_id),
+                out, labels, video, pairs, left, right, poses,
                 ImagePrep(self.params.image_size_px, self.params.crop_fraction), self.params.jpeg_quality, self.params.row_group_rows,
             )
         except VideoFormatError as error:
@@ -82,7 +83,11 @@ class DatasetSessionWork:
         if reason:
             out.unlink(missing_ok=True)
             return {"quarantine": _entry(demo_id, "dataset", video, reason)}
-        return {"episode": self._episode_row(labels, counts, pairs)}
+        episode = self._episode_row(labels, counts, pairs)
+        if trajectory_problem:
+            episode["flags"].append("trajectory_unreadable")
+            episode["trajectory_problem"] = trajectory_problem
+        return {"episode": episode}
 
     def finish(self, session_dir: Path, tmp: Path, results: dict[str, dict], errors: dict[str, str]) -> dict:
         session_id = session_dir.name
@@ -115,12 +120,16 @@ class DatasetSessionWork:
             "tactile_gap_samples": sum(e["tactile_gap_samples"] for e in episodes),
         }
 
-    def _poses(self, session_dir: Path, demo_id: str) -> PoseTrack | None:
+    def _poses(self, session_dir: Path, demo_id: str) -> tuple[PoseTrack | None, str | None]:
+        """The demo's trajectory (None without one) and, if trajectory.csv is unreadable, why."""
         path = session_dir / TRAJECTORY_FILE
         if not path.is_file():
-            return None
-        frames, pose, width, valid = demo_poses(read_trajectory(path), demo_id)
-        return PoseTrack(frames, pose, width, valid) if len(frames) else None
+            return None, None
+        try:
+            frames, pose, width, valid = demo_poses(read_trajectory(path), demo_id)
+        except TrajectoryFormatError as error:  # poses are optional: keep the demo, flag it
+            return None, str(error)
+        return (PoseTrack(frames, pose, width, valid) if len(frames) else None), None
 
     def _episode_row(self, labels: DemoLabels, counts, pairs) -> dict:
         clock = clock_summary(read_json(self.qr_dir / labels.session_id / f"{labels.demo_id}{CLOCK_SUFFIX}"))
