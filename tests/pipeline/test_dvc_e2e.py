@@ -71,6 +71,8 @@ def test_dvc_repro_end_to_end(tmp_path):
         assert (repo / "reports" / "sync" / sid / "contact_sheet.png").is_file()
     shown = subprocess.run(dvc + ["metrics", "show", "--json"], cwd=repo, env=env, capture_output=True, text=True).stdout
     assert "qr_uncertainty_ms_median" in shown
+    plots = _run(dvc + ["plots", "show", "--json"], repo, env)
+    assert "dataset_episodes.csv" in plots and "contact_sheet.png" in plots
     assert (repo / "mlflow.db").is_file() and (repo / "mlruns").is_dir()
 
     second = _run(dvc + ["repro"], repo, env)

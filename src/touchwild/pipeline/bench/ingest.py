@@ -38,6 +38,7 @@ class Usage:
     wall_s: float = 0.0
     cpu_s: float = 0.0  # user + system of this process and every child, during the block
     peak_mb: float = 0.0  # largest sum of PSS (proportional set size) over the process tree at one moment
+    peak_busy_processes: int = 0  # most processes of the tree on a CPU (state running) at one sample
 
     @property
     def cores(self) -> float:
@@ -62,13 +63,15 @@ def measure(period_s: float = 0.05) -> Iterator[Usage]:
 
     def sample() -> None:
         while not stop.is_set():
-            total = 0
+            total, busy = 0, 0
             for process in [me, *me.children(recursive=True)]:
                 try:
                     total += process.memory_full_info().pss  # shared pages split between sharers: sums to the truth
+                    busy += process.status() == psutil.STATUS_RUNNING
                 except psutil.Error:  # exited between listing and reading
                     pass
             usage.peak_mb = max(usage.peak_mb, total / 2**20)
+            usage.peak_busy_processes = max(usage.peak_busy_processes, busy)
             stop.wait(period_s)
 
     sampler = threading.Thread(target=sample, daemon=True)
@@ -149,7 +152,8 @@ def report(cases: list[Case], workers: int) -> dict:
     for c in cases:
         lines.append(f"{c.seconds:7g} {c.frames:7d} {c.frames / c.plain.wall_s:10.0f} {c.frames / c.ingest.wall_s:11.0f} "
                      f"{c.ratio:6.2f} {c.plain.cpu_s / c.ingest.cpu_s:9.2f} {c.plain.peak_mb:9.0f} {c.ingest.peak_mb:10.0f} {c.plain.cores:12.2f} {c.ingest.cores:13.2f}")
-        lines.append("        stages: " + ", ".join(f"{name} {u.wall_s:.1f} s ({u.cores:.2f} cores, {u.peak_mb:.0f} MB)" for name, u in c.stages.items()))
+        lines.append("        stages: " + ", ".join(f"{name} {u.wall_s:.1f} s ({u.cores:.2f} cores, {u.peak_busy_processes} processes "
+                                                   f"running at once, {u.peak_mb:.0f} MB)" for name, u in c.stages.items()))
     growth = cases[-1].ingest.peak_mb / cases[0].ingest.peak_mb
     longest = cases[-1]
     verdict = {
