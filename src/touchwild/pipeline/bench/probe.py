@@ -30,6 +30,7 @@ DEFAULT_TASKS = ("lift_box", "lift_ball", "squeeze_sponge", "wipe_table", "hand_
 SKIP_S = 2.0  # the QR lead-in and the expert's first hold
 FRAME_STRIDE = 3  # 20 Hz of the 59.94 Hz video
 ALPHAS = 10.0 ** np.arange(-4, 3)
+INNER_FOLDS = 4
 
 
 @dataclass
@@ -127,16 +128,19 @@ def cnn_features(images: np.ndarray, seed: int = 0) -> np.ndarray:
 
 
 def ridge_fits(x: np.ndarray, y: np.ndarray, alphas) -> list[tuple[np.ndarray, float, np.ndarray, float]]:
-    """Closed-form ridge for several alphas from one SVD: [(weights, intercept, mean, scale)].
+    """Closed-form ridge for several alphas from one eigendecomposition of the Gram matrix:
+    [(weights, intercept, mean, scale)].
 
     Features are centred and divided by one global scale (per-feature scaling would blow up
     taxels that never moved in training); the penalty is ``alpha * n * |w|^2``.
     """
     mean = x.mean(axis=0)
     scale = float(np.sqrt(((x - mean) ** 2).mean())) + 1e-9
-    u, sv, vt = np.linalg.svd((x - mean) / scale, full_matrices=False)
-    uty = u.T @ (y - y.mean())
-    return [(vt.T @ (sv / (sv ** 2 + a * len(x)) * uty), float(y.mean()), mean, scale) for a in alphas]
+    z = (x - mean) / scale
+    eigval, eigvec = np.linalg.eigh(z.T @ z)  # (d,), (d, d)
+    proj = eigvec.T @ (z.T @ (y - y.mean()))
+    return [(eigvec @ (proj / (np.maximum(eigval, 0) + a * len(x))), float(y.mean()), mean, scale)
+            for a in alphas]
 
 
 def ridge_fit(x: np.ndarray, y: np.ndarray, alpha: float) -> tuple[np.ndarray, float, np.ndarray, float]:
@@ -153,11 +157,12 @@ def r2(y: np.ndarray, prediction: np.ndarray) -> float:
 
 
 def probe_score(x: np.ndarray, y: np.ndarray, groups: np.ndarray, test: np.ndarray) -> float:
-    """Held-out R^2; alpha chosen by leave-one-demo-out R^2 inside the training demos."""
+    """Held-out R^2; alpha chosen by 4-fold (by demo) R^2 inside the training demos."""
     train = ~test
     scores = np.zeros(len(ALPHAS))
-    for g in np.unique(groups[train]):
-        fit, val = train & (groups != g), train & (groups == g)
+    demos = np.unique(groups[train])
+    for fold in np.array_split(demos, min(INNER_FOLDS, len(demos))):
+        fit, val = train & ~np.isin(groups, fold), train & np.isin(groups, fold)
         if fit.sum() > 5 and val.sum() > 2:
             scores += [r2(y[val], ridge_predict(m, x[val])) for m in ridge_fits(x[fit], y[fit], ALPHAS)]
     alpha = ALPHAS[int(np.argmax(scores))]
