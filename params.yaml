@@ -69,3 +69,12 @@ dataset:  # touchwild stage dataset; see docs/dataset.md
     sensor_scale_counts: {}  # per-sensor overrides by id; <raw root>/calibration/<id>.json wins over both
   contact_sheet_frames: 8
   workers: 0  # processes, one per demo; 0 = every core
+
+checks:  # Dagster asset checks on the dataset (pipeline/dataset_checks.py); see docs/dagster.md
+  stage: dataset  # the DVC stage whose outputs they read
+  sync:  # per demo; a failure names the session, the demo and the value
+    min_qr_codes: 10  # a 1-2 s lead-in at 30 Hz shows 30-60 codes
+    qr_residual_p99_ms_max: 5.0  # frame-time target of the 144 Hz case
+    qr_uncertainty_ms_max: 10.0  # above half a 60 Hz camera frame's worth of doubt, re-record the lead-in
+    tactile_gap_share_max: 0.25  # share of samples near a missing pad frame (a pad reset shows here)
+  quarantine_share_max: 0.2  # quarantined demos / all demos
