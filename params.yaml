@@ -75,6 +75,6 @@ checks:  # Dagster asset checks on the dataset (pipeline/dataset_checks.py); see
   sync:  # per demo; a failure names the session, the demo and the value
     min_qr_codes: 10  # a 1-2 s lead-in at 30 Hz shows 30-60 codes
     qr_residual_p99_ms_max: 5.0  # frame-time target of the 144 Hz case
-    qr_uncertainty_ms_max: 10.0  # above half a 60 Hz camera frame's worth of doubt, re-record the lead-in
+    qr_uncertainty_ms_max: 10.0  # a 60 Hz display gives ~7 ms; more means a lead-in to re-record
     tactile_gap_share_max: 0.25  # share of samples near a missing pad frame (a pad reset shows here)
   quarantine_share_max: 0.2  # quarantined demos / all demos
