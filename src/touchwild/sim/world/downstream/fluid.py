@@ -128,6 +128,8 @@ class FluidTask(DownstreamTask):
         ex, s = scene.extras, scene.sizes
         if not self.lock.engaged(world):
             return command
+        if phase not in ("grasp", "squeeze", "release"):  # carrying: hold the trim, do not chase jitter
+            return Command(command.pos_m, command.quat_wxyz, command.width_m + ex.get("width_trim_m", 0.0))
         d_right = s["bulb_w"] / 2 - s["offset_x"]
         target = max(d_right - command.width_m / 2, 0.0) * KP / (KP + s["k_bulb"])
         trim = ex.get("width_trim_m", 0.0) + 0.6 * (ex["compression_m"] - target)

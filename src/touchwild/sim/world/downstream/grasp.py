@@ -36,12 +36,17 @@ def descends(model: mujoco.MjModel, body: int, root: int) -> bool:
 
 def pad_forces_on(world, body: str) -> tuple[float, float]:
     """Normal force (N) each pad (left, right) exerts on ``body`` and its sub-bodies."""
+    model, data = world.model, world.data
     root = world.body_id(body)
-    out = []
-    for pad in (0, 1):
-        load = world.pad_load(pad)
-        mask = [descends(world.model, int(b), root) for b in load.bodies]
-        out.append(float(load.normal_n[mask].sum()) if len(mask) else 0.0)
+    force6 = np.zeros(6)
+    out = [0.0, 0.0]
+    for i in range(data.ncon):
+        g1, g2 = int(data.contact.geom1[i]), int(data.contact.geom2[i])
+        for pad, geom in enumerate(world.pad_geoms):
+            other = g2 if g1 == geom else g1 if g2 == geom else -1
+            if other >= 0 and descends(model, int(model.geom_bodyid[other]), root):
+                mujoco.mj_contactForce(model, data, i, force6)
+                out[pad] += max(float(force6[0]), 0.0)
     return out[0], out[1]
 
 

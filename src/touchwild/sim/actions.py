@@ -1,0 +1,74 @@
+"""UMI's relative action representation: target pose in the current pose's frame, plus width.
+
+An action is a (10,) float vector: the target's position in the reference frame (3, metres),
+the target's rotation in that frame as 6D (its matrix's first two columns, Zhou et al. 2019, as
+UMI and diffusion_policy use; decoded by Gram-Schmidt), and the gripper width command (metres).
+Poses are (7,) x, y, z, qx, qy, qz, qw, the dataset's ``pose`` column (the camera, OpenCV axes).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+ACTION_DIM = 10
+
+
+def quat_xyzw_to_mat(q: np.ndarray) -> np.ndarray:
+    x, y, z, w = np.asarray(q, dtype=float) / np.linalg.norm(q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def mat_to_quat_xyzw(m: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation -> (4,) x, y, z, w (w >= 0), Shepperd's method."""
+    t = np.trace(m)
+    if t > 0:
+        s = 2.0 * np.sqrt(t + 1.0)
+        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s]
+    else:
+        i = int(np.argmax(np.diag(m)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * np.sqrt(1.0 + m[i, i] - m[j, j] - m[k, k])
+        q = [0.0, 0.0, 0.0, (m[k, j] - m[j, k]) / s]
+        q[i], q[j], q[k] = 0.25 * s, (m[j, i] + m[i, j]) / s, (m[k, i] + m[i, k]) / s
+    q = np.array(q)
+    return q if q[3] >= 0 else -q
+
+
+def pose_to_mat(pose: np.ndarray) -> np.ndarray:
+    """(7,) pose -> (4, 4) homogeneous transform."""
+    out = np.eye(4)
+    out[:3, :3] = quat_xyzw_to_mat(pose[3:7])
+    out[:3, 3] = pose[:3]
+    return out
+
+
+def mat_to_pose(m: np.ndarray) -> np.ndarray:
+    return np.concatenate([m[:3, 3], mat_to_quat_xyzw(m[:3, :3])])
+
+
+def rot6d_to_mat(r6: np.ndarray) -> np.ndarray:
+    """(6,) first two columns -> (3, 3) rotation (Gram-Schmidt)."""
+    a, b = np.asarray(r6[:3], float), np.asarray(r6[3:6], float)
+    x = a / np.linalg.norm(a)
+    y = b - np.dot(x, b) * x
+    y /= np.linalg.norm(y)
+    return np.stack([x, y, np.cross(x, y)], axis=1)
+
+
+def relative_action(reference: np.ndarray, target: np.ndarray, width_m: float) -> np.ndarray:
+    """(7,) reference and target poses -> (10,) action that reaches ``target`` from ``reference``."""
+    rel = np.linalg.inv(pose_to_mat(reference)) @ pose_to_mat(target)
+    return np.concatenate([rel[:3, 3], rel[:3, 0], rel[:3, 1], [width_m]])
+
+
+def apply_action(reference: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, float]:
+    """(7,) reference pose and (10,) action -> target pose (7,) and width command."""
+    action = np.asarray(action, dtype=float)
+    if action.shape != (ACTION_DIM,) or not np.all(np.isfinite(action)):
+        raise ValueError(f"an action is {ACTION_DIM} finite floats (xyz, rot6d, width), got shape {action.shape}")
+    rel = np.eye(4)
+    rel[:3, :3] = rot6d_to_mat(action[3:9])
+    rel[:3, 3] = action[:3]
+    return mat_to_pose(pose_to_mat(reference) @ rel), float(action[9])

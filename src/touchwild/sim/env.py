@@ -1,0 +1,243 @@
+"""Closed-loop evaluation in the MuJoCo world: ``env = make(task, seed=0)``, ``reset()``, ``step()``.
+
+- Observations go through the dataset stage's own preprocessing (``touchwild.formats.preprocess``):
+  the fisheye frame is centre-cropped and resized (``prepare_image``) and JPEG-encoded and decoded
+  at the dataset's quality, as every training image was; each pad's counts are calibrated with a
+  ``PadCalibration`` (per-taxel baseline fitted by ``fit_baseline`` on unloaded readings taken at
+  reset, the sensor's fixed scale from params) and stacked left-over-right (``stack_pads``).
+  ``obs = {"image": (S, S, 3) uint8 RGB, "tactile": (24, 32) float32, "pose": (7,) float32 camera
+  pose (x, y, z, qx, qy, qz, qw, OpenCV axes, as the dataset's ``pose``), "gripper_width": float,
+  "time_s": float}``.
+- Actions (``touchwild.sim.actions``): (10,) target pose relative to the reference pose (xyz +
+  rotation 6D) and a width command. The reference is the last commanded target (``commanded``,
+  a robot controller's setpoint, the default) or the pose in the last observation (``observed``).
+  Each step lasts ``1 / control_rate_hz``; the command is interpolated linearly over it.
+- Latency: the image (``image_latency_ms``) and the pads (``tactile_latency_ms``) are sampled that
+  long before the step ends, at the 2 ms physics resolution.
+- ``info``: ``stages`` (each paper column: bool), ``done``, ``end_reason`` (``done``, ``dropped``,
+  ``safety_stop``, ``time_limit``), ``time_s``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from touchwild.formats.preprocess import ImagePrep, PadCalibration, decode_jpeg, encode_jpeg, fit_baseline, prepare_image, stack_pads
+from touchwild.sim.actions import apply_action, mat_to_pose, pose_to_mat, relative_action
+from touchwild.sim.source import DemoSpec
+from touchwild.sim.world.camera import FisheyeCamera, FisheyeConfig
+from touchwild.sim.world.experts import Command, fit_to_duration
+from touchwild.sim.world.gripper import CAMERA_NAME, WRIST_BODY
+from touchwild.sim.world.poses import slerp, to_xyzw
+from touchwild.sim.world.sim import World
+from touchwild.sim.world.source import demo_rngs
+from touchwild.sim.world.tactile import TactileSensor, force_map
+from touchwild.sim.world.tasks import get_task
+
+TICK_HZ = 100.0  # task physics bookkeeping (locks, liquid, ink) and expert refinement, as recorded
+TIME_LIMIT = "time_limit"
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    environment: str = "lab"
+    control_rate_hz: float = 10.0
+    image_latency_ms: float = 0.0
+    tactile_latency_ms: float = 0.0
+    image_size_px: int = 224
+    crop_fraction: float = 1.0
+    jpeg_quality: int = 90
+    scale_counts: float = 600.0  # the dataset's calibration: counts above baseline that read 1.0
+    deadband_counts: float = 15.0
+    quiet_share: float = 0.2
+    baseline_frames: int = 20  # unloaded readings at reset, for the per-taxel baseline
+    sensor_ids: tuple[str, str] = ("pad-L0", "pad-R0")
+    action_reference: str = "commanded"  # or "observed"
+    max_duration_s: float | None = None  # default: the task's own limit
+    camera: FisheyeConfig = field(default_factory=FisheyeConfig)
+
+    def __post_init__(self):
+        if self.control_rate_hz <= 0 or self.control_rate_hz > TICK_HZ:
+            raise ValueError(f"control_rate_hz must be in (0, {TICK_HZ:g}], got {self.control_rate_hz}")
+        if min(self.image_latency_ms, self.tactile_latency_ms) < 0:
+            raise ValueError("latencies are >= 0 ms")
+        if self.action_reference not in ("commanded", "observed"):
+            raise ValueError(f"action_reference is 'commanded' or 'observed', got {self.action_reference!r}")
+
+
+class Observer:
+    """The dataset's preprocessing applied to a live scene (anything with render/tactile_counts)."""
+
+    def __init__(self, cfg: EnvConfig, calibrations: tuple[PadCalibration, PadCalibration]):
+        self.cfg, self.calibrations = cfg, calibrations
+        self.prep = ImagePrep(cfg.image_size_px, cfg.crop_fraction)
+
+    def image(self, frame_bgr: np.ndarray) -> np.ndarray:
+        """(H, W, 3) BGR render -> (S, S, 3) RGB, through the dataset's JPEG round trip."""
+        return decode_jpeg(encode_jpeg(prepare_image(frame_bgr, self.prep), self.cfg.jpeg_quality))
+
+    def tactile(self, counts: np.ndarray) -> np.ndarray:
+        """(2, 12, 32) counts -> (24, 32) calibrated, left pad on top."""
+        left, right = (cal.apply(c) for cal, c in zip(self.calibrations, counts))
+        return stack_pads(left, right)
+
+
+def unloaded_calibration(sensor: TactileSensor, cfg: EnvConfig, rng: np.random.Generator) -> PadCalibration:
+    """A pad's calibration from unloaded readings, fitted as the dataset stage fits a session's."""
+    zeros = np.zeros_like(sensor.baseline)
+    frames = np.stack([sensor.read(zeros, rng) for _ in range(cfg.baseline_frames)])  # (N, 12, 32)
+    return PadCalibration(sensor.sensor_id, fit_baseline(frames, cfg.quiet_share), cfg.scale_counts, cfg.deadband_counts)
+
+
+class DownstreamEnv:
+    """One task in one environment; ``reset()`` starts an episode (seeded), ``step()`` acts."""
+
+    def __init__(self, task: str, seed: int = 0, config: EnvConfig = EnvConfig()):
+        self.task = get_task(task)
+        if not hasattr(self.task, "stages"):
+            raise ValueError(f"{task!r} has no staged success; closed-loop tasks: the downstream ones "
+                             "(touchwild.sim.world.downstream.STAGES)")
+        self.task_name, self.seed, self.cfg = task, int(seed), config
+        self.max_duration_s = config.max_duration_s or self.task.max_duration_s
+        self._episode = -1
+        self._camera: FisheyeCamera | None = None
+
+    # -- episode --------------------------------------------------------------------------
+    def reset(self, seed: int | None = None) -> dict:
+        """Start an episode: ``seed`` if given, else the env's seed, then seed + 1, + 2, ..."""
+        self.close()
+        self._episode += 1
+        self.episode_seed = int(seed) if seed is not None else self.seed + self._episode
+        spec = DemoSpec(self.task_name, self.cfg.environment, self.episode_seed, self.max_duration_s, self.cfg.sensor_ids)
+        layout_rng, env_rng, expert_rng, *noise = demo_rngs(spec, 5)  # the recorder source's streams
+        self.scene = self.task.build(layout_rng)
+        self.world = World([self.scene.part], spec.environment, self.scene.start, self.scene.start_width_m, env_rng)
+        self.world.lift_m(self.scene.target)
+        self.plan = fit_to_duration(self.task.expert(self.world, self.scene, expert_rng), self.max_duration_s, expert_rng)
+        self.sensors = [TactileSensor(sid) for sid in spec.sensor_ids]
+        self._noise = noise
+        calib_rng = np.random.default_rng([self.episode_seed, 77])
+        self.observer = Observer(self.cfg, tuple(unloaded_calibration(s, self.cfg, calib_rng) for s in self.sensors))
+        self._dt = float(self.world.model.opt.timestep)
+        self._tick_steps = int(round(1.0 / (TICK_HZ * self._dt)))
+        self._step_ticks = int(round(TICK_HZ / self.cfg.control_rate_hz))
+        self._steps, self.k = 0, 0
+        self._command = self.scene.start
+        wrist, camera = self._wrist_mat(), pose_to_mat(self.world.camera_pose())
+        self._cam_in_wrist = np.linalg.inv(wrist) @ camera  # (4, 4) fixed
+        self._captured: dict[str, dict[int, object]] = {"image": {}, "tactile": {}}
+        self._next_capture = {"image": 0, "tactile": 0}
+        self._tick()
+        self._capture_due()
+        self.last_obs = self._observation(0)
+        self.done, self.end_reason = False, None
+        return self.last_obs
+
+    def step(self, action) -> tuple[dict, dict]:
+        if self.done:
+            return self.last_obs, self._info()
+        reference = self.commanded_pose() if self.cfg.action_reference == "commanded" else self.last_obs["pose"].astype(float)
+        target_cam, width = apply_action(reference, action)
+        target = self._wrist_command(target_cam, width)
+        start = self._command
+        for j in range(1, self._step_ticks + 1):
+            s = j / self._step_ticks
+            self._command = Command(start.pos_m + s * (target.pos_m - start.pos_m), slerp(start.quat_wxyz, target.quat_wxyz, s),
+                                    start.width_m + s * (target.width_m - start.width_m))
+            self._advance_tick()
+        self.k += 1
+        self.last_obs = self._observation(self.k)
+        reason = self.task.end_reason(self.scene)
+        if reason is None and self.time_s >= self.max_duration_s - 1e-9:
+            reason = TIME_LIMIT
+        self.done, self.end_reason = reason is not None, reason
+        return self.last_obs, self._info()
+
+    @property
+    def time_s(self) -> float:
+        return self._steps * self._dt
+
+    def _info(self) -> dict:
+        return {"stages": self.task.results(self.scene), "done": self.done, "end_reason": self.end_reason,
+                "time_s": self.time_s}
+
+    # -- physics ----------------------------------------------------------------------------
+    def _tick(self) -> None:
+        self.world.command(self._command)
+        self.task.update(self.world, self.scene, self.time_s)
+
+    def _advance_tick(self) -> None:
+        self.world.command(self._command)
+        for _ in range(self._tick_steps):
+            self.world.step(1)
+            self._steps += 1
+            self._capture_due()
+        self.task.update(self.world, self.scene, self.time_s)
+
+    def _capture_due(self) -> None:
+        """Sample each channel for every future step whose (latency-shifted) time is now."""
+        period = 1.0 / self.cfg.control_rate_hz
+        for channel, latency_ms in (("image", self.cfg.image_latency_ms), ("tactile", self.cfg.tactile_latency_ms)):
+            lag = int(round(latency_ms / 1000 / self._dt))
+            step_for = lambda k: max(int(round(k * period / self._dt)) - lag, 0)  # noqa: E731
+            while step_for(self._next_capture[channel]) <= self._steps:
+                self._captured[channel][self._next_capture[channel]] = self._read(channel)
+                self._next_capture[channel] += 1
+
+    def _read(self, channel: str):
+        if channel == "image":
+            return self.observer.image(self.render())
+        return self.observer.tactile(self.tactile_counts())
+
+    def _observation(self, k: int) -> dict:
+        image, tactile = self._captured["image"].pop(k), self._captured["tactile"].pop(k)
+        return {"image": image, "tactile": tactile, "pose": self.world.camera_pose().astype(np.float32),
+                "gripper_width": float(self.world.gripper_width()), "time_s": self.time_s}
+
+    # -- the scene as the recorder's sources expose it ----------------------------------------
+    def render(self) -> np.ndarray:
+        if self._camera is None:
+            self._camera = FisheyeCamera(self.world.model, CAMERA_NAME, self.cfg.camera)
+        return self._camera.render(self.world.data)  # (H, W, 3) BGR
+
+    def tactile_counts(self) -> np.ndarray:
+        """(2, 12, 32) uint16 counts now, with each pad's read noise."""
+        loads = (self.world.pad_load(0), self.world.pad_load(1))
+        return np.stack([s.read(force_map(load.yz_m, load.normal_n), rng)
+                         for s, load, rng in zip(self.sensors, loads, self._noise)])
+
+    def close(self) -> None:
+        if self._camera is not None:
+            self._camera.close()
+            self._camera = None
+
+    # -- poses ------------------------------------------------------------------------------
+    def _wrist_mat(self) -> np.ndarray:
+        return pose_to_mat(np.concatenate([self.world.body_pos(WRIST_BODY), to_xyzw(self.world.body_quat(WRIST_BODY))]))
+
+    def _wrist_command(self, camera_pose: np.ndarray, width_m: float) -> Command:
+        wrist = mat_to_pose(pose_to_mat(camera_pose) @ np.linalg.inv(self._cam_in_wrist))
+        x, y, z, w = wrist[3:]
+        return Command(wrist[:3], np.array([w, x, y, z]), width_m)
+
+    def commanded_pose(self) -> np.ndarray:
+        """The current setpoint as a camera pose (7,)."""
+        c = self._command
+        wrist = np.concatenate([c.pos_m, to_xyzw(c.quat_wxyz)])
+        return mat_to_pose(pose_to_mat(wrist) @ self._cam_in_wrist)
+
+    def expert_action(self) -> np.ndarray:
+        """The scripted expert's next action (privileged: its plan and the task's refinement)."""
+        t_next = self.time_s + 1.0 / self.cfg.control_rate_hz
+        command = self.task.refine(self.world, self.scene, self.plan.command(t_next), self.plan.phase(t_next))
+        wrist = np.concatenate([command.pos_m, to_xyzw(command.quat_wxyz)])
+        target = mat_to_pose(pose_to_mat(wrist) @ self._cam_in_wrist)
+        reference = self.commanded_pose() if self.cfg.action_reference == "commanded" else self.last_obs["pose"].astype(float)
+        return relative_action(reference, target, command.width_m)
+
+
+def make(task: str, seed: int = 0, config: EnvConfig | None = None, **overrides) -> DownstreamEnv:
+    """A closed-loop env of a downstream task; ``overrides`` set ``EnvConfig`` fields."""
+    return DownstreamEnv(task, seed, replace(config or EnvConfig(), **overrides))
