@@ -14,12 +14,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from touchwild.formats.session import find_sessions
-
-PAIRS_SCHEMA = pa.schema([
-    ("frame_index", pa.int32()), ("image_time_ns", pa.int64()), ("tactile_time_ns", pa.int64()),
-    ("left_row", pa.int32()), ("right_row", pa.int32()), ("left_dt_ms", pa.float32()),
-    ("right_dt_ms", pa.float32()), ("tactile_gap", pa.bool_()),
-])
+from touchwild.pipeline.stages.align import PAIRS_SCHEMA
 
 
 def oracle_sync(raw: Path, qr: Path, align: Path, skip_demos: dict[str, str] | None = None) -> None:

@@ -13,24 +13,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pyarrow as pa
 import pyarrow.parquet as pq
 
-QUARANTINE_FILE = "quarantine.json"
-PADS_FILE = "pads.json"
-CLOCK_SUFFIX = ".clock.json"
-PAIRS_SUFFIX = ".pairs.parquet"
-
-PAIRS_SCHEMA = pa.schema([
-    ("frame_index", pa.int32()),
-    ("image_time_ns", pa.int64()),
-    ("tactile_time_ns", pa.int64()),
-    ("left_row", pa.int32()),
-    ("right_row", pa.int32()),
-    ("left_dt_ms", pa.float32()),
-    ("right_dt_ms", pa.float32()),
-    ("tactile_gap", pa.bool_()),
-])
+from touchwild.pipeline.stages.align import PADS_FILE, PAIRS_SCHEMA, PAIRS_SUFFIX  # noqa: F401  (the contract, one place)
+from touchwild.pipeline.stages.qr_decode import CLOCK_SUFFIX  # noqa: F401
+from touchwild.pipeline.stages.quarantine import QUARANTINE_FILE
 
 
 class UpstreamError(ValueError):
