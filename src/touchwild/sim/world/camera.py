@@ -64,15 +64,17 @@ class FisheyeCamera:
                                "(libegl1) or MUJOCO_GL=osmesa (libosmesa6) before mujoco is imported") from err
         self.scene_option = mujoco.MjvOption()
         self.scene_option.flags[mujoco.mjtVisFlag.mjVIS_STATIC] = True
-        self.map_x, self.map_y, self.mask = fisheye_maps(cfg)
+        map_x, map_y, mask = fisheye_maps(cfg)
+        map_x[~mask] = -1.0  # outside the image circle: the constant border, black
+        map_y[~mask] = -1.0
+        self.map_x, self.map_y = cv2.convertMaps(map_x, map_y, cv2.CV_16SC2)  # fixed-point: faster
 
     def render(self, data: mujoco.MjData) -> np.ndarray:
         """(H, W, 3) uint8 BGR fisheye view of the current state."""
         self.renderer.update_scene(data, camera=self.camera, scene_option=self.scene_option)
         rgb = self.renderer.render()  # (h, w, 3) RGB
         warped = cv2.remap(rgb, self.map_x, self.map_y, cv2.INTER_LINEAR,
-                           borderMode=cv2.BORDER_CONSTANT)
-        warped[~self.mask] = 0
+                           borderMode=cv2.BORDER_CONSTANT, borderValue=0)
         return cv2.cvtColor(warped, cv2.COLOR_RGB2BGR)
 
     def close(self) -> None:
