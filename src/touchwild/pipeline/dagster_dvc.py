@@ -23,10 +23,13 @@ POOL = "dvc"
 GROUP = "dvc"
 ROOT_ENV = "TOUCHWILD_DVC_ROOT"
 MAX_METRICS = 60
-CHECKS = {
-    "schema_valid": "samples, episodes and quarantine tables match touchwild.formats.schema",
-    "sync_quality": "each demo's QR clock fit and tactile gaps within params.yaml checks.sync",
-    "quarantine_budget": "share of quarantined demos within params.yaml checks.quarantine_share_max",
+CHECKS = {  # name -> (description, severity of a failure)
+    "schema_valid": ("samples, episodes and quarantine tables match touchwild.formats.schema",
+                     dg.AssetCheckSeverity.ERROR),
+    "sync_quality": ("each demo's QR clock fit and tactile gaps within params.yaml checks.sync",
+                     dg.AssetCheckSeverity.WARN),
+    "quarantine_budget": ("share of quarantined demos within params.yaml checks.quarantine_share_max",
+                          dg.AssetCheckSeverity.ERROR),
 }
 
 
@@ -66,6 +69,15 @@ def _figures_md(paths: list[Path], root: Path) -> dg.MetadataValue:
     return dg.MetadataValue.md("\n\n".join(lines))
 
 
+def _sessions_md(stage: DvcStage, sessions: list[str]) -> dg.MetadataValue:
+    """One row per session of a multi-partition run: what its `_done.json` recorded."""
+    rows = {sid: stage_outputs.session_metrics(stage, sid) for sid in sessions}
+    keys = sorted({k for metrics in rows.values() for k in metrics})[:12]
+    lines = ["| session | " + " | ".join(keys) + " |", "|" + " --- |" * (len(keys) + 1)]
+    lines += [f"| {sid} | " + " | ".join(str(m.get(k, "")) for k in keys) + " |" for sid, m in rows.items()]
+    return dg.MetadataValue.md("\n".join(lines))
+
+
 def _scalar(value):
     return value if isinstance(value, (int, float, str, bool)) else str(value)
 
@@ -89,6 +101,8 @@ def materialization_metadata(stage: DvcStage, sessions: list[str], root: Path, r
         metrics.update({f"session.{k}": v for k, v in stage_outputs.session_metrics(stage, sessions[0]).items()})
     for key, value in list(metrics.items())[:MAX_METRICS]:
         metadata[f"metrics/{key}"] = _scalar(value)
+    if len(sessions) > 1:
+        metadata["metrics/sessions"] = _sessions_md(stage, sessions)
     counts = stage_outputs.row_counts(list(stage.data_outs), set(sessions) if sessions else None)
     for table, rows in counts.items():
         metadata[f"rows/{table}"] = rows
@@ -117,7 +131,7 @@ def check_results(stage: DvcStage, sessions: list[str], params_file: Path):
     }
     for name, outcome in outcomes.items():
         yield dg.AssetCheckResult(
-            check_name=name, passed=outcome.passed, description=outcome.description,
+            check_name=name, passed=outcome.passed, description=outcome.description, severity=CHECKS[name][1],
             metadata={**outcome.stats, "sessions": ", ".join(sessions) or "all",
                       "failures": dg.MetadataValue.md("\n".join(f"- {f}" for f in outcome.failures) or "none")},
         )
@@ -126,7 +140,7 @@ def check_results(stage: DvcStage, sessions: list[str], params_file: Path):
 def stage_asset(stage: DvcStage, graph: DvcGraph, checked: bool) -> dg.AssetsDefinition:
     """The asset whose materialization is `dvc repro --single-item <stage>`."""
     spec = stage_spec(stage, graph)
-    check_specs = [dg.AssetCheckSpec(n, asset=spec.key, description=d) for n, d in CHECKS.items()] if checked else None
+    check_specs = [dg.AssetCheckSpec(n, asset=spec.key, description=d) for n, (d, _) in CHECKS.items()] if checked else None
 
     @dg.multi_asset(
         name=f"dvc_{stage.asset_name}", specs=[spec], check_specs=check_specs, pool=POOL,

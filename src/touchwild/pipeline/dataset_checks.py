@@ -102,7 +102,7 @@ def check_tables_schema(tables: dict[str, list[TableFile]], sessions: set[str] |
         files = [f for f in tables[kind] if sessions is None or kind != "samples" or _file_sessions(f) & sessions]
         for file in files:
             schema = pq.read_schema(file.path)
-            for key in file.partition:  # hive keys are columns of the table, typed as the contract says
+            for key in (k for k in file.partition if k not in schema.names):  # hive keys are columns too
                 schema = schema.append(expected.field(key) if key in expected.names else pa.field(key, pa.string()))
             try:
                 check_schema(schema.empty_table(), expected, file.path)

@@ -46,8 +46,9 @@ def read_metrics(stage: DvcStage) -> dict[str, object]:
 
 
 def session_dir(stage: DvcStage, session_id: str) -> Path | None:
-    """The finished output folder of one session (`<out>/<id>/` or `<out>/<cache>/<id>/`), if any."""
-    for out in stage.data_outs:
+    """The finished output folder of one session (`<out>/<id>/` or `<out>/<cache>/<id>/`), if any;
+    plot folders count (a figures stage caches its sessions there)."""
+    for out in stage.outs:
         children = [c for c in out.iterdir() if c.is_dir()] if out.is_dir() else []
         for folder in [out / session_id, *(c / session_id for c in children)]:
             if (folder / DONE_FILE).is_file():
@@ -76,8 +77,10 @@ class TableFile:
         """Its rows (partition columns added), only `sessions`' where it has a session_id column."""
         import pyarrow.parquet as pq
 
-        table = pq.read_table(self.path)
-        for key, value in self.partition.items():
+        names = pq.read_schema(self.path).names
+        wanted = None if columns is None else [c for c in names if c in columns or c == "session_id"]
+        table = pq.read_table(self.path, columns=wanted)  # only the columns asked for: samples hold images
+        for key, value in ((k, v) for k, v in self.partition.items() if k not in table.column_names):
             table = table.append_column(key, pa.array([value] * table.num_rows, pa.string()))
         if sessions is not None and "session_id" in table.column_names:
             table = table.filter(pa.compute.is_in(table["session_id"], pa.array(sorted(sessions), pa.string())))

@@ -8,6 +8,7 @@ signal handlers and stop together on Ctrl-C.
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -101,6 +102,7 @@ def ui(root: Path | None, dagster_port: int, mlflow_port: int, startup_timeout_s
     """Start the Dagster UI and the MLflow UI on 127.0.0.1 and print their addresses."""
     from touchwild.pipeline.tracking import repo_root
 
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))  # so `finally` stops the servers
     root = (root or repo_root()).resolve()
     home = ensure_dagster_home(root / ".dagster_home")
     env = server_env(root, home, mlflow_port)
@@ -120,6 +122,6 @@ def ui(root: Path | None, dagster_port: int, mlflow_port: int, startup_timeout_s
         raise click.ClickException("a server exited; see its output above")
     except KeyboardInterrupt:
         click.echo("stopping")
-    finally:
+    finally:  # also on SIGTERM (SystemExit)
         for proc, _ in servers.values():
             stop_group(proc)

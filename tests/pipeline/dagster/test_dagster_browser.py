@@ -1,0 +1,149 @@
+"""The Dagster UI in headless Chromium: stage assets, session partitions, a materialization
+launched by a click, run to success; screenshots under reports/dagster/."""
+
+import json
+import shutil
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+from touchwild.pipeline.commands.ui import dagster_argv, ensure_dagster_home, server_env, start, wait_http
+from touchwild.pipeline.dvc_run import stop_group
+from webdriver import CHROMEDRIVER, CHROMIUM, Browser, free_port
+
+REPO = Path(__file__).resolve().parents[3]
+SHOTS = REPO / "reports" / "dagster"
+
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(not (shutil.which(CHROMIUM) and shutil.which(CHROMEDRIVER)),
+                       reason="needs Debian's chromium and chromium-driver"),
+]
+
+
+def graphql(url: str, query: str, variables: dict | None = None) -> dict:
+    body = json.dumps({"query": query, "variables": variables or {}}).encode()
+    request = urllib.request.Request(f"{url}/graphql", data=body, headers={"Content-Type": "application/json"})
+    answer = json.loads(urllib.request.urlopen(request, timeout=30).read())
+    assert "errors" not in answer, answer["errors"]
+    return answer["data"]
+
+
+def wait_for(what: str, probe, timeout_s: float, every_s: float = 1.0):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = probe()
+        if value:
+            return value
+        time.sleep(every_s)
+    raise AssertionError(f"timed out after {timeout_s:.0f} s waiting for {what}")
+
+
+def partition_keys(url: str, asset: str) -> list[str]:
+    nodes = graphql(url, "{ assetNodes { assetKey { path } partitionKeys } }")["assetNodes"]
+    return next(n["partitionKeys"] for n in nodes if n["assetKey"]["path"] == [asset])
+
+
+def finished_runs(url: str) -> list[dict]:
+    data = graphql(url, "{ runsOrError { ... on Runs { results { runId status assetSelection { path } tags { key value } } } } }")
+    return [r for r in data["runsOrError"]["results"] if r["status"] in ("SUCCESS", "FAILURE", "CANCELED")]
+
+
+@pytest.fixture
+def dagster_ui(toy_project, tmp_path):
+    """`dagster dev` (webserver + daemon) on a free loopback port, a fresh DAGSTER_HOME, the toy project."""
+    port = free_port()
+    home = ensure_dagster_home(tmp_path / "dagster_home")
+    server = start(dagster_argv(port), REPO, server_env(toy_project, home, free_port()), log=tmp_path / "dagster.log")
+    url = f"http://127.0.0.1:{port}"
+    try:
+        wait_http(f"{url}/server_info", server, 240)
+        yield url
+    finally:
+        stop_group(server)
+        print((tmp_path / "dagster.log").read_text()[-3000:])
+
+
+def test_materialize_from_the_ui(dagster_ui, toy_project, tmp_path):
+    url = dagster_ui
+    assert wait_for("the sensor to add the session partitions", lambda: partition_keys(url, "decode"), 120) == ["s01", "s02"]
+    with Browser(tmp_path / "chromium_profile", tmp_path / "chromedriver.log") as browser:
+        browser.open(f"{url}/asset-groups")
+        browser.wait_text(["decode", "dataset", "summary", "2 partitions", "0% filled"])
+        try:
+            browser.click_text("Skip", timeout_s=5)  # the first-visit newsletter dialog
+        except AssertionError:
+            pass
+        browser.screenshot(SHOTS / "asset_graph.png")
+
+        browser.open(f"{url}/assets/decode?view=partitions")
+        browser.wait_text(["s01", "s02", "Missing (2)"])
+        browser.click_text("Materialize…")
+        browser.wait_text(["Launch runs to materialize decode", "Backfills all partitions in a single run."])
+        browser.click_text("All")
+        browser.click_text("Launch backfill")
+
+        (run,) = wait_for("the backfill's run to finish", lambda: finished_runs(url), 240, every_s=2)
+        assert run["status"] == "SUCCESS", run
+        assert run["assetSelection"] == [{"path": ["decode"]}]
+        browser.open(f"{url}/assets/decode?view=partitions")
+        browser.wait_text(["Materialized (2)"], timeout_s=60)
+        browser.click_text("s01", tag="*")
+        browser.wait_text(["metrics/decode.sessions", "metrics/sessions", "rows/decode", "figures"], timeout_s=60)
+        browser.screenshot(SHOTS / "decode_partition_s01.png")
+        browser.click_text("[Show Markdown]", tag="*")  # the figures' preview
+        browser.wait_text(["s01_fit.png"])
+        time.sleep(1)  # the dialog fades in
+        browser.screenshot(SHOTS / "decode_figures.png")
+        browser.open(f"{url}/runs/{run['runId']}")
+        browser.wait_text(["decode: computed"], timeout_s=60)  # the stage's own output in the run log
+        browser.screenshot(SHOTS / "decode_run.png")
+        browser.open(f"{url}/asset-groups")
+        browser.wait_text(["decode", "dataset", "summary", "100% filled"])
+        browser.screenshot(SHOTS / "asset_graph_materialized.png")
+    assert (toy_project / "out/decode/s01/codes.parquet").is_file() and (toy_project / "dvc.lock").is_file()
+    assert all((SHOTS / name).stat().st_size > 10_000 for name in ("asset_graph.png", "decode_partition_s01.png"))
+
+
+def test_touchwild_ui_serves_both_and_stops(toy_project, tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    from touchwild.pipeline.dvc_run import child_env, reset_signals
+
+    ports = {"Dagster": free_port(), "MLflow": free_port()}
+    ui = subprocess.Popen(
+        [str(Path(sys.executable).parent / "touchwild"), "ui", "--root", str(toy_project),
+         "--dagster-port", str(ports["Dagster"]), "--mlflow-port", str(ports["MLflow"])],
+        cwd=REPO, env=child_env(), stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+        start_new_session=True, preexec_fn=reset_signals)
+    try:
+        ready = set()
+        for line in ui.stdout:
+            name = line.split(" ready: ")[0] if " ready: " in line else None
+            if name:
+                assert line.strip().endswith(f"http://127.0.0.1:{ports[name]}")
+                ready.add(name)
+            if ready == set(ports):
+                break
+        assert ready == set(ports)
+        assert graphql(f"http://127.0.0.1:{ports['Dagster']}", "{ version }")["version"]
+        urllib.request.urlopen(f"http://127.0.0.1:{ports['MLflow']}/health", timeout=10).close()
+        assert (toy_project / ".dagster_home" / "dagster.yaml").is_file()
+    finally:
+        os.killpg(ui.pid, signal.SIGTERM)
+        ui.wait(timeout=60)
+    for port in ports.values():  # both servers went down with it
+        wait_for(f"port {port} to close", lambda: not _answers(port), 30)
+
+
+def _answers(port: int) -> bool:
+    try:
+        urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=2).close()
+        return True
+    except OSError:
+        return False
