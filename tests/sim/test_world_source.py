@@ -52,6 +52,9 @@ def test_protocol_shapes_and_ranges():
     assert pose.shape == (7,) and np.linalg.norm(pose[3:]) == pytest.approx(1.0)
     assert 0.0 <= source.gripper_width() <= 0.09
     assert all(isinstance(v, float) for v in source.state().values())
+    # nothing touches the pads yet: each reads exactly its own baseline (noise is the recorder's)
+    for pad, sensor in enumerate(source.sensors):
+        np.testing.assert_array_equal(counts[pad], np.rint(sensor.baseline))
     # the two pads come from two sensor ids: their unloaded readings differ
     assert not np.array_equal(counts[0], counts[1])
     source.close()
