@@ -22,6 +22,8 @@ def _run(spec: DemoSpec, render_every: int = 0, rate_hz: float = 23.0):
         if render_every and k % render_every == 0:
             frames.append(source.render())
     source.close()
+    warnings = sum(int(w.number) for w in source.world.data.warning)  # MuJoCo's instability counters
+    assert warnings == 0, f"{spec}: MuJoCo raised {warnings} warnings (unstable physics)"
     return np.stack(counts), (np.stack(frames) if frames else None), states
 
 
