@@ -62,6 +62,8 @@ dataset:  # touchwild stage dataset; see docs/dataset.md
   crop_fraction: 1.0  # square centre crop, share of the shorter side
   jpeg_quality: 90
   row_group_rows: 256  # samples per Parquet row group: the unit stage-1 training shuffles
+  skip_lead_in: true  # leave out the QR lead-in frames (counted per episode in rows_in_lead_in)
+  lead_in_margin_s: 0.5  # and this long after the last frame showing a code (the screen leaving the view)
   calibration:
     scale_counts: 600.0  # counts above baseline that read 1.0 (saturation); one fixed scale per sensor
     deadband_counts: 15.0

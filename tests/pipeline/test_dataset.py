@@ -69,6 +69,22 @@ def test_episode_row_and_calibration_files(handmade):
     assert "demos: 1 = 1 in the dataset + 0 quarantined" in card and "| hand task | 1 | 10 |" in card
 
 
+def test_lead_in_frames_are_left_out_and_counted(handmade):
+    raw, qr, align, out = handmade
+    clock_path = qr / "hand-00" / "demo_00.clock.json"
+    clock = json.loads(clock_path.read_text())
+    clock.update(lead_in_end_frame=3, fps=30.0)  # codes seen up to frame 2; margin 0.1 s = 3 frames
+    clock_path.write_text(json.dumps(clock))
+    result = run_dataset(raw, qr, align, out, PARAMS.model_copy(update={"lead_in_margin_s": 0.1}))
+    handle, table = _samples(result.dataset_dir)
+    assert table.column("frame_index").to_pylist() == [6, 7, 8, 9]
+    (episode,) = handle.episodes.to_pylist()
+    assert (episode["samples"], episode["rows_in_lead_in"], episode["pair_rows"]) == (4, 6, HANDMADE_FRAMES)
+    assert "6 in the QR lead-in" in (result.dataset_dir / "README.md").read_text()
+    kept = run_dataset(raw, qr, align, out, PARAMS.model_copy(update={"skip_lead_in": False}))
+    assert open_dataset(kept.dataset_dir).episodes.column("samples").to_pylist() == [HANDMADE_FRAMES]
+
+
 def test_sensor_calibration_file_sets_the_scale(handmade):
     raw = handmade[0]
     (raw / "calibration").mkdir()

@@ -39,7 +39,9 @@ def test_ingest_quarantines_damaged_demos_and_accounts_for_every_row(tmp_path, m
     (episode,) = handle.episodes.to_pylist()
     pairs = pq.read_table(out / "align" / good.name / "demo_00.pairs.parquet")
     assert episode["pair_rows"] == pairs.num_rows
-    assert episode["samples"] + episode["rows_without_frame"] + episode["rows_without_tactile"] == episode["pair_rows"]
+    assert episode["rows_in_lead_in"] > 0 and episode["samples"] > 0
+    dropped = episode["rows_in_lead_in"] + episode["rows_without_frame"] + episode["rows_without_tactile"]
+    assert episode["samples"] + dropped == episode["pair_rows"]
     assert "demos: 6 = 1 in the dataset + 5 quarantined" in result.output
     assert "[qr_decode]" in result.output and "[align]" in result.output
     assert (out / "reports" / "sync" / good.name / "contact_sheet.png").is_file()

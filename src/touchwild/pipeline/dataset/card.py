@@ -19,6 +19,7 @@ class DatasetSummary:
     demos_unaccounted: int
     samples: int
     rows_dropped: int
+    rows_in_lead_in: int
     by_task: dict[str, dict] = field(default_factory=dict)
     by_environment: dict[str, dict] = field(default_factory=dict)
     sync: dict[str, float] = field(default_factory=dict)
@@ -44,6 +45,7 @@ def summarize(episodes: list[dict], quarantine: list[dict], demos_per_session: d
         sessions=len(demos_per_session), demos=demos, episodes=len(episodes), demos_quarantined=demos_quarantined,
         demos_unaccounted=demos - len(episodes) - demos_quarantined, samples=sum(e["samples"] for e in episodes),
         rows_dropped=sum(e["rows_without_frame"] + e["rows_without_tactile"] for e in episodes),
+        rows_in_lead_in=sum(e["rows_in_lead_in"] for e in episodes),
         by_task=_group(episodes, "task"), by_environment=_group(episodes, "environment"), sync=_sync(episodes),
         quarantine_by_stage=dict(Counter(q["stage"] for q in quarantine)),
         quarantine_reasons=[(stage, reason, n) for (stage, reason), n in Counter((q["stage"], _short(q["reason"])) for q in quarantine).most_common(20)],
@@ -92,7 +94,8 @@ def render_card(summary: DatasetSummary) -> str:
         f"- sessions: {summary.sessions}",
         f"- demos: {summary.demos} = {summary.episodes} in the dataset + {summary.demos_quarantined} quarantined"
         + (f" + {summary.demos_unaccounted} UNACCOUNTED" if summary.demos_unaccounted else ""),
-        f"- samples: {summary.samples} (pair rows dropped inside kept demos: {summary.rows_dropped})", "",
+        f"- samples: {summary.samples} (pair rows left out of kept demos: {summary.rows_in_lead_in} in the QR lead-in, "
+        f"{summary.rows_dropped} without a frame or tactile row)", "",
     ]
     for title, groups in (("task", summary.by_task), ("environment", summary.by_environment)):
         lines += [f"### Per {title}", "", f"| {title} | episodes | samples | duration (s) |", "| --- | ---: | ---: | ---: |"]

@@ -24,6 +24,8 @@ class DatasetParams(BaseModel):
     crop_fraction: float = Field(1.0, gt=0, le=1)
     jpeg_quality: int = Field(90, ge=1, le=100)
     row_group_rows: int = Field(256, gt=0, description="samples per Parquet row group (the shuffle unit)")
+    skip_lead_in: bool = Field(True, description="leave out the frames of the QR lead-in (counted per episode)")
+    lead_in_margin_s: float = Field(0.5, ge=0, description="frames also left out after the last one showing a code")
     calibration: CalibrationParams = CalibrationParams()
     contact_sheet_frames: int = Field(8, ge=1, description="frames per demo on the contact sheet")
     workers: int = Field(0, ge=0, description="processes (one per demo); 0 = every core")

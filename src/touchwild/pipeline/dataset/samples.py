@@ -7,7 +7,7 @@ a sample or is counted in the returned :class:`DemoCounts`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -54,17 +54,18 @@ class PoseTrack:
 
 @dataclass
 class DemoCounts:
-    """Where each pair row went: `samples + rows_without_frame + rows_without_tactile = pair_rows`."""
+    """Where each pair row went: `samples + rows_in_lead_in + rows_without_frame + rows_without_tactile = pair_rows`."""
 
     pair_rows: int = 0
+    rows_in_lead_in: int = 0
     samples: int = 0
     rows_without_frame: int = 0
     rows_without_tactile: int = 0
     samples_without_pose: int = 0
     tactile_gap_samples: int = 0
     video_frames: int = 0
+    duration_s: float = 0.0  # host time from the first to the last sample written
     video_error: str | None = None
-    files: list[str] = field(default_factory=list)
 
 
 class SamplesWriter:
@@ -132,9 +133,13 @@ def write_demo_samples(
     prep: ImagePrep,
     jpeg_quality: int,
     row_group_rows: int,
+    first_frame: int = 0,
 ) -> DemoCounts:
-    """Write one demo's samples to `out_path`; `left`/`right` are (N, 12, 32) calibrated pad frames."""
+    """Write one demo's samples from `first_frame` on to `out_path`; `left`/`right` are (N, 12, 32)
+    calibrated pad frames."""
     counts = DemoCounts(pair_rows=len(pairs))
+    pairs = pairs.from_frame(first_frame)
+    counts.rows_in_lead_in = counts.pair_rows - len(pairs)
     tactile_ok = (pairs.left_row >= 0) & (pairs.left_row < len(left)) & (pairs.right_row >= 0) & (pairs.right_row < len(right))
     counts.rows_without_tactile = int((~tactile_ok).sum())
     keep = np.flatnonzero(tactile_ok)  # pair rows that can become samples, in frame order
@@ -165,6 +170,8 @@ def write_demo_samples(
         writer.close()
     counts.rows_without_frame += len(keep) - cursor
     counts.samples = writer.rows_written
+    written = pairs.image_time_ns[keep[:cursor]]  # (samples,) the rows that became samples
+    counts.duration_s = float(written[-1] - written[0]) / 1e9 if len(written) else 0.0
     counts.video_frames = stream.frames_read
     if stream.frames_read <= last_needed:
         counts.video_error = stream.error or (

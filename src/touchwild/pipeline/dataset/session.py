@@ -24,7 +24,7 @@ from touchwild.pipeline.dataset.config import DatasetParams
 from touchwild.pipeline.dataset.samples import DemoLabels, PoseTrack, write_demo_samples
 from touchwild.pipeline.session_cache import DONE_FILE
 from touchwild.pipeline.dataset.upstream import (
-    CLOCK_SUFFIX, PADS_FILE, PAIRS_SUFFIX, clock_summary, pad_summary, read_json, read_pairs, read_quarantine,
+    CLOCK_SUFFIX, PADS_FILE, PAIRS_SUFFIX, clock_summary, lead_in_end_frame, pad_summary, read_json, read_pairs, read_quarantine,
 )
 
 EPISODES_FILE = "episodes.json"
@@ -71,10 +71,13 @@ class DatasetSessionWork:
         left, right = (np.load(tmp / _PADS[side], mmap_mode="r") for side in ("left", "right"))
         out = tmp / samples_file(demo_id)
         poses, trajectory_problem = self._poses(session_dir, demo_id)
+        clock = read_json(self.qr_dir / session_id / f"{demo_id}{CLOCK_SUFFIX}")
+        first_frame = lead_in_end_frame(clock, self.params.lead_in_margin_s) if self.params.skip_lead_in else 0
         try:
             counts = write_demo_samples(
                 out, labels, video, pairs, left, right, poses,
                 ImagePrep(self.params.image_size_px, self.params.crop_fraction), self.params.jpeg_quality, self.params.row_group_rows,
+                first_frame,
             )
         except VideoFormatError as error:
             out.unlink(missing_ok=True)
@@ -83,7 +86,7 @@ class DatasetSessionWork:
         if reason:
             out.unlink(missing_ok=True)
             return {"quarantine": _entry(demo_id, "dataset", video, reason)}
-        episode = self._episode_row(labels, counts, pairs)
+        episode = self._episode_row(labels, counts, pairs, clock)
         if trajectory_problem:
             episode["flags"].append("trajectory_unreadable")
             episode["trajectory_problem"] = trajectory_problem
@@ -131,8 +134,8 @@ class DatasetSessionWork:
             return None, str(error)
         return (PoseTrack(frames, pose, width, valid) if len(frames) else None), None
 
-    def _episode_row(self, labels: DemoLabels, counts, pairs) -> dict:
-        clock = clock_summary(read_json(self.qr_dir / labels.session_id / f"{labels.demo_id}{CLOCK_SUFFIX}"))
+    def _episode_row(self, labels: DemoLabels, counts, pairs, clock_json: dict | None) -> dict:
+        clock = clock_summary(clock_json)
         pads = read_json(self.align_dir / labels.session_id / PADS_FILE)
         done = read_json(self.align_dir / labels.session_id / DONE_FILE)
         left, right = (pad_summary(pads, done, labels.demo_id, side) for side in ("left", "right"))
@@ -149,9 +152,10 @@ class DatasetSessionWork:
             "pad_drops_left": left["drops"], "pad_drops_right": right["drops"],
             "pad_residual_p99_ms_left": left["residual_p99_ms"], "pad_residual_p99_ms_right": right["residual_p99_ms"],
             "tactile_gap_samples": counts.tactile_gap_samples, "has_pose": counts.samples_without_pose < counts.samples,
-            "flags": flags, "pair_rows": counts.pair_rows, "rows_without_frame": counts.rows_without_frame,
+            "flags": flags, "pair_rows": counts.pair_rows, "rows_in_lead_in": counts.rows_in_lead_in,
+            "rows_without_frame": counts.rows_without_frame,
             "rows_without_tactile": counts.rows_without_tactile, "samples_without_pose": counts.samples_without_pose,
-            "duration_s": float(pairs.image_time_ns[-1] - pairs.image_time_ns[0]) / 1e9 if len(pairs) else 0.0,
+            "duration_s": counts.duration_s,
         }
 
 

@@ -31,6 +31,7 @@ EPISODES_EXTRA = pa.schema([
     ("pad_residual_p99_ms_left", pa.float64()),
     ("pad_residual_p99_ms_right", pa.float64()),
     ("pair_rows", pa.int32()),
+    ("rows_in_lead_in", pa.int32()),  # left out on purpose: the QR lead-in (dataset.skip_lead_in)
     ("rows_without_frame", pa.int32()),
     ("rows_without_tactile", pa.int32()),
     ("samples_without_pose", pa.int32()),

@@ -38,6 +38,11 @@ class Pairs:
     def __len__(self) -> int:
         return len(self.frame_index)
 
+    def from_frame(self, first_frame: int) -> "Pairs":
+        """The rows whose frame index is at least `first_frame`."""
+        keep = self.frame_index >= first_frame
+        return Pairs(*(getattr(self, name)[keep] for name in self.__dataclass_fields__))
+
 
 def read_pairs(path: Path) -> Pairs:
     table = pq.read_table(path)
@@ -77,6 +82,14 @@ def read_quarantine(folder: Path, default_stage: str) -> list[dict]:
         }
         for e in entries
     ]
+
+
+def lead_in_end_frame(clock: dict | None, margin_s: float) -> int:
+    """First frame of the demonstration proper: after the last frame showing a QR code, plus a
+    margin while the screen leaves the view; 0 when no lead-in was seen."""
+    clock = clock or {}
+    end = int(clock.get("lead_in_end_frame") or 0)
+    return end + int(round(margin_s * float(clock.get("fps") or 0.0))) if end > 0 else 0
 
 
 def clock_summary(clock: dict | None) -> dict:
