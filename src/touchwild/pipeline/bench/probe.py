@@ -178,18 +178,31 @@ def evaluate(pairs: Pairs, targets: dict[str, str], seed: int) -> list[tuple[str
     results = []
     for label, key in targets.items():
         if key not in pairs.state:
-            raise click.ClickException(f"state key {key!r} not in the ground truth; known: {sorted(pairs.state)}")
+            raise click.ClickException(f"state key {key!r} not in the ground truth; "
+                                       f"known: {sorted(pairs.state)}")
         y = pairs.state[key]
-        rows = pairs.state["contact_left"] > 0 if key.startswith("contact_") and "contact_left" in pairs.state \
-            else np.ones(len(y), bool)
+        rows = _rows_for(key, pairs.state)
         test = np.isin(pairs.demo, held) & rows
-        scores = {name: probe_score(x[rows], y[rows], pairs.demo[rows], test[rows]) for name, x in features.items()}
+        if test.sum() < 3 or (rows & ~test).sum() < 10:
+            raise click.ClickException(f"too few pairs for {label!r} ({int(test.sum())} held out, "
+                                       f"{int((rows & ~test).sum())} to fit): record more demos (--demos)")
+        scores = {name: probe_score(x[rows], y[rows], pairs.demo[rows], test[rows])
+                  for name, x in features.items()}
         results.append((label, int(rows.sum()), scores))
     return results
 
 
+def _rows_for(key: str, state: dict[str, np.ndarray]) -> np.ndarray:
+    """Contact positions only mean something while that pad is touched; others use every row."""
+    flag = state.get("contact_right" if "right" in key else "contact_left")
+    if key.startswith("contact_") and flag is not None:
+        return flag > 0
+    return np.ones(len(state[key]), bool)
+
+
 @click.command("probe")
-@click.option("--task", "tasks", multiple=True, help=f"Task to record (repeat). Default: {', '.join(DEFAULT_TASKS)}.")
+@click.option("--task", "tasks", multiple=True,
+              help=f"Task to record (repeat). Default: {', '.join(DEFAULT_TASKS)}.")
 @click.option("--raw", type=click.Path(exists=True, file_okay=False, path_type=Path),
               help="Use the sessions (with ground_truth/) in this folder instead of recording.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path),
@@ -206,7 +219,8 @@ def probe(tasks, raw, out, demos, duration_s, seed, workers, extra) -> None:
         if raw is not None:
             sessions = sorted(p for p in raw.iterdir() if (p / "ground_truth").is_dir())
             if not sessions:
-                raise click.ClickException(f"{raw}: no session folders with ground_truth/ (record with `touchwild sim record`)")
+                raise click.ClickException(f"{raw}: no session folders with ground_truth/ "
+                                           "(record some with `touchwild sim record`)")
         else:
             tasks = tasks or DEFAULT_TASKS
             click.echo(f"recording {len(tasks)} tasks x {demos} demos x {duration_s:g} s ...")

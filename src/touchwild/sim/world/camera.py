@@ -60,8 +60,9 @@ class FisheyeCamera:
         try:
             self.renderer = mujoco.Renderer(model, cfg.render_height_px, cfg.render_width_px)
         except Exception as err:  # MuJoCo raises FatalError/RuntimeError without a GL backend
-            raise RuntimeError(f"no offscreen OpenGL for the wrist camera ({err}); set MUJOCO_GL=egl "
-                               "(libegl1) or MUJOCO_GL=osmesa (libosmesa6) before mujoco is imported") from err
+            raise RuntimeError(f"no offscreen OpenGL for the wrist camera ({err}); set "
+                               "MUJOCO_GL=egl (libegl1) or MUJOCO_GL=osmesa (libosmesa6) "
+                               "before mujoco is imported") from err
         self.scene_option = mujoco.MjvOption()
         self.scene_option.flags[mujoco.mjtVisFlag.mjVIS_STATIC] = True
         map_x, map_y, mask = fisheye_maps(cfg)

@@ -32,8 +32,8 @@ class World:
     """A compiled scene with a soft-welded wrist; ``parts`` are the task's objects."""
 
     def __init__(self, parts: list[Part], environment: str, start: Command,
-                 start_width_m: float | None, env_rng: np.random.Generator, physics: PhysicsConfig = PhysicsConfig(),
-                 gripper_cfg: g.GripperConfig = g.GripperConfig()):
+                 start_width_m: float | None, env_rng: np.random.Generator,
+                 physics: PhysicsConfig = PhysicsConfig(), gripper_cfg: g.GripperConfig = g.GripperConfig()):
         env, ambient = environment_part(environment, env_rng)
         grip = g.gripper_part(start.pos_m, start.quat_wxyz, gripper_cfg)
         self.xml = compose([env, grip, *parts], physics, headlight_rgb=ambient)

@@ -164,7 +164,8 @@ class HandOverTask(Task):
                 .to(rng.uniform(0.6, 0.9), "descend", pos_m=wrist)
                 .to(0.5, "grasp", width_m=squeeze_width(width, rng.uniform(4, 8)))
                 .hold(rng.uniform(0.8, 1.2), "grasp")
-                .to(rng.uniform(0.8, 1.2), "transport", pos_m=wrist + [rng.uniform(-0.08, 0.08), -0.08, 0.05]))
+                .to(rng.uniform(0.8, 1.2), "transport",
+                    pos_m=wrist + [rng.uniform(-0.08, 0.08), -0.08, 0.05]))
 
     def update(self, world, scene: Scene, t_s: float) -> None:
         if scene.extras["released"]:

@@ -76,8 +76,9 @@ class StackTask(Task):
         b = np.array([rng.uniform(0.03, 0.1), rng.uniform(0.0, 0.1), base_half + 0.001])
         if rng.random() < 0.5:
             a[0], b[0] = -a[0], -b[0]
-        cube = f'<geom type="box" size="{half:.4f} {half:.4f} {half:.4f}" rgba="{_colour(rng)}" density="500" {RIGID}/>'
-        base = f'<geom type="box" size="{vec([base_half] * 3)}" rgba="{_colour(rng)}" density="900" {RIGID}/>'
+        cube = f'<geom type="box" size="{vec([half] * 3)}" rgba="{_colour(rng)}" density="500" {RIGID}/>'
+        base = (f'<geom type="box" size="{vec([base_half] * 3)}" rgba="{_colour(rng)}" '
+                f'density="900" {RIGID}/>')
         bodies = [free_body("object", a, rng.uniform(-0.5, 0.5), cube),
                   free_body("base", b, rng.uniform(-0.5, 0.5), base)]
         return Scene(Part(bodies=bodies), start_command(rng), "object",
