@@ -152,8 +152,9 @@ def report(cases: list[Case], workers: int) -> dict:
     for c in cases:
         lines.append(f"{c.seconds:7g} {c.frames:7d} {c.frames / c.plain.wall_s:10.0f} {c.frames / c.ingest.wall_s:11.0f} "
                      f"{c.ratio:6.2f} {c.plain.cpu_s / c.ingest.cpu_s:9.2f} {c.plain.peak_mb:9.0f} {c.ingest.peak_mb:10.0f} {c.plain.cores:12.2f} {c.ingest.cores:13.2f}")
-        lines.append("        stages: " + ", ".join(f"{name} {u.wall_s:.1f} s ({u.cores:.2f} cores, {u.peak_busy_processes} processes "
-                                                   f"running at once, {u.peak_mb:.0f} MB)" for name, u in c.stages.items()))
+        lines.append("        stages: " + ", ".join(f"{name} {u.wall_s:.1f} s ({c.plain.wall_s / u.wall_s:.2f}x plain alone, {u.cores:.2f} cores, "
+                                                   f"{u.peak_busy_processes} processes running at once, {u.peak_mb:.0f} MB)"
+                                                   for name, u in c.stages.items()))
     growth = cases[-1].ingest.peak_mb / cases[0].ingest.peak_mb
     longest = cases[-1]
     verdict = {
