@@ -73,7 +73,7 @@ def test_expert_succeeds(task):
     touching = [s["force_left_n"] + s["force_right_n"] > 0.5 for s in states]
     assert any(touching), f"{task}: the pads never touched anything"
     baseline = counts[0].astype(int)
-    assert (counts.astype(int) - baseline).max() > 100, f"{task}: the pads never felt a load"
+    assert (counts.astype(int) - baseline).max() > 40, f"{task}: the pads never felt a load"  # noise: 1.5
 
 
 def test_experts_vary_with_the_seed():

@@ -20,6 +20,26 @@ def test_footprint_conserves_force_and_halves_on_the_edge():
     assert np.unravel_index(spot.argmax(), spot.shape) == (9, 24)
 
 
+def test_flat_contact_fills_its_rectangle_evenly():
+    corners = np.array([[-0.004, -0.010], [0.004, -0.010], [0.004, 0.010], [-0.004, 0.010]])
+    forces = force_map(corners, np.full(4, 1.5), np.zeros(4, int))  # (12, 32), 6 N in all
+    assert forces.sum() == pytest.approx(6.0, rel=1e-6)
+    # inside, away from the blurred rim: 6 N over 8 x 20 mm, so 6 / 40 N on each 2 x 2 mm taxel
+    np.testing.assert_allclose(forces[5:7, 13:19], 6.0 / 40, rtol=0.02)
+    assert forces[0].max() < 1e-3 and forces[:, 0].max() < 1e-3  # nothing far outside
+    # a tilted contact (more force at +z) puts more of it there, and keeps the total
+    tilted = force_map(corners, np.array([0.5, 0.5, 2.5, 2.5]), np.zeros(4, int))
+    assert tilted.sum() == pytest.approx(6.0, rel=1e-6) and tilted[:, 16:].sum() > 1.5 * tilted[:, :16].sum()
+
+
+def test_line_contact_lies_along_its_segment():
+    ends = np.array([[0.0, -0.02], [0.0, 0.02]])
+    forces = force_map(ends, np.array([2.0, 2.0]), np.zeros(2, int))
+    assert forces.sum() == pytest.approx(4.0, rel=1e-6)
+    column = forces[:, 16]
+    assert column.argmax() in (5, 6) and column[[0, 11]].max() < 0.02 * column.max()
+
+
 def test_hill_response_closed_form():
     cfg = TactileConfig(neighbour_crosstalk=0.0, electrode_crosstalk=0.0)
     sensor = TactileSensor("pad-X", cfg)

@@ -25,6 +25,7 @@ class PadLoad:
     yz_m: np.ndarray  # (K, 2) contact points on the pad face (local y, z)
     normal_n: np.ndarray  # (K,) normal force of each contact
     bodies: np.ndarray  # (K,) id of the body touching the pad
+    geoms: np.ndarray  # (K,) id of the geom touching it: one flat or line contact per geom
     slip_m_s: np.ndarray  # (K,) tangential speed of that body relative to the pad
 
 
@@ -144,7 +145,7 @@ class World:
         idx = np.flatnonzero((contacts.geom1[:ncon] == geom) | (contacts.geom2[:ncon] == geom))
         rot = self.data.geom_xmat[geom].reshape(3, 3)
         origin = self.data.geom_xpos[geom]
-        yz, forces, bodies, slips = [], [], [], []
+        yz, forces, bodies, geoms, slips = [], [], [], [], []
         finger = self.finger_bodies[pad]
         for i in idx:
             mujoco.mj_contactForce(self.model, self.data, int(i), self._force6)
@@ -154,11 +155,13 @@ class World:
             yz.append((rot.T @ (point - origin))[1:])
             forces.append(max(self._force6[0], 0.0))
             bodies.append(body)
+            geoms.append(int(other))
             rel = self._point_velocity(body, point) - self._point_velocity(finger, point)
             normal = contacts.frame[i, :3]
             slips.append(float(np.linalg.norm(rel - normal * np.dot(rel, normal))))
         return PadLoad(np.array(yz).reshape(-1, 2), np.array(forces, dtype=float),
-                       np.array(bodies, dtype=int), np.array(slips, dtype=float))
+                       np.array(bodies, dtype=int), np.array(geoms, dtype=int),
+                       np.array(slips, dtype=float))
 
     def _point_velocity(self, body: int, point: np.ndarray) -> np.ndarray:
         mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_BODY, body,

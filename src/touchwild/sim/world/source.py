@@ -95,7 +95,7 @@ class MujocoDemoSource:
 
     def pad_forces(self) -> np.ndarray:
         """True taxel forces now: (2, 12, 32) newtons, left then right."""
-        return np.stack([force_map(load.yz_m, load.normal_n, self.cfg.tactile)
+        return np.stack([force_map(load.yz_m, load.normal_n, load.geoms, self.cfg.tactile)
                          for load in (self.world.pad_load(0), self.world.pad_load(1))])
 
     def tactile_counts(self) -> np.ndarray:
