@@ -16,6 +16,7 @@ from touchwild.sim.world.environments import environment_part
 from touchwild.sim.world.experts import Command
 from touchwild.sim.world.mjcf import Part, PhysicsConfig, compose
 from touchwild.sim.world.poses import to_xyzw
+from touchwild.sim.world.tactile import TactileConfig, force_map
 
 
 @dataclass(frozen=True)
@@ -27,6 +28,10 @@ class PadLoad:
     bodies: np.ndarray  # (K,) id of the body touching the pad
     geoms: np.ndarray  # (K,) id of the geom touching it: one flat or line contact per geom
     slip_m_s: np.ndarray  # (K,) tangential speed of that body relative to the pad
+
+    def taxel_forces(self, cfg: TactileConfig = TactileConfig()) -> np.ndarray:
+        """(12, 32) newtons per taxel: ``force_map`` with one contact patch per touching geom."""
+        return force_map(self.yz_m, self.normal_n, self.geoms, cfg)
 
 
 class World:

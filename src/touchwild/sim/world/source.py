@@ -20,7 +20,7 @@ from touchwild.sim.world.gripper import CAMERA_NAME
 from touchwild.sim.world.mjcf import PhysicsConfig
 from touchwild.sim.world.sim import World
 from touchwild.sim.world.state import privileged_state
-from touchwild.sim.world.tactile import TactileConfig, TactileSensor, force_map
+from touchwild.sim.world.tactile import TactileConfig, TactileSensor
 from touchwild.sim.world.tasks import get_task
 
 
@@ -95,8 +95,7 @@ class MujocoDemoSource:
 
     def pad_forces(self) -> np.ndarray:
         """True taxel forces now: (2, 12, 32) newtons, left then right."""
-        return np.stack([force_map(load.yz_m, load.normal_n, load.geoms, self.cfg.tactile)
-                         for load in (self.world.pad_load(0), self.world.pad_load(1))])
+        return np.stack([self.world.pad_load(pad).taxel_forces(self.cfg.tactile) for pad in (0, 1)])
 
     def tactile_counts(self) -> np.ndarray:
         """Noise-free ADC counts (2, 12, 32) uint16: the recorder adds the read noise.
