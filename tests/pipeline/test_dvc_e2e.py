@@ -20,7 +20,7 @@ import yaml
 from touchwild.pipeline.reader import open_dataset
 
 REPO = Path(__file__).resolve().parents[2]
-MINI_SIM = {"sessions": 2, "demos_per_session": 1, "demo_duration_s": 2.0, "display_refresh_hz": [144.0],
+MINI_SIM = {"sessions": 2, "demos_per_session": 1, "demo_duration_s": 3.5, "display_refresh_hz": [144.0],
             "preroll_s": 0.5, "gap_s_range": [0.5, 1.0], "postroll_s": 0.5, "workers": 2}
 
 
@@ -64,7 +64,7 @@ def test_dvc_repro_end_to_end(tmp_path):
 
     _run(dvc + ["repro"], repo, env)
     handle = open_dataset(repo / "out" / "dataset")  # schema-checked
-    assert handle.episodes.num_rows + _metrics(repo, "dataset")["demos_quarantined"] == 2
+    assert handle.episodes.num_rows == 2 and _metrics(repo, "dataset")["demos_quarantined"] == 0  # 3.5 s: past the lead-in
     assert _metrics(repo, "dataset")["demos_unaccounted"] == 0 and _metrics(repo, "dataset")["samples"] > 0
     sessions = sorted(p.name for p in (repo / "data" / "raw" / "sim").iterdir() if p.is_dir() and not p.name.startswith("."))
     for sid in sessions:
