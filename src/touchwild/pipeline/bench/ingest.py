@@ -170,6 +170,8 @@ def report(cases: list[Case], workers: int) -> dict:
         f"ingest CPU: {longest.ingest.cores:.2f} cores busy of {workers} workers (target >= {min(CORES_TARGET, workers - 0.5)}): "
         f"{'ok' if verdict['cores_ok'] else 'BELOW TARGET'}",
     ]
+    lines.append(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the end "
+                 "(other jobs on the same cores slow both contenders and cut the cores this run gets)")
     for line in lines:
         click.echo(line)
     return {"cases": [{**asdict(c), "ratio": c.ratio} for c in cases], **verdict}
