@@ -22,6 +22,7 @@ class DownstreamTask(Task):
 
     stages: tuple[str, ...] = ()
     hidden_variable: str = ""  # the state key the expert decides on (bench probe's target)
+    probe_min: float | None = None  # bench probe keeps frames where the variable exceeds this
     demo_duration_s: float = 16.0  # recording length that fits the expert with its lead-in
     max_duration_s: float = 30.0  # closed-loop episode limit
 

@@ -5,7 +5,8 @@ Scene (randomised as the paper's appendix lists): the gripper's start pose aroun
 and water levels; the water's colour and opacity; the bulb's width and stiffness.
 
 Bulb and liquid: the bulb is two halves on a sprung slide joint, so the pads feel its spring (and
-the fixed half through the grasp); its compression ``c`` moves air ``A * dc`` (0.3 ml/mm), with
+the fixed half through the grasp); its compression ``c`` moves air ``A * dc`` (0.8 ml/mm; the bulb is stiff, 2.5-3.5 N/mm, so its few millimetres of travel are hard to see
+and easy to feel), with
 a meniscus dead band (0.04 ml) that small jitters do not cross. Squeezing pushes liquid out of the
 tip (into the beaker below it, else spilled); releasing draws liquid in while the tip is under a
 beaker's water, air otherwise; over the 2.5 ml capacity the liquid reaches the bulb.
@@ -33,7 +34,7 @@ from touchwild.sim.world.mjcf import Part, vec
 from touchwild.sim.world.poses import axis_angle, quat_mul, rotate, yaw
 from touchwild.sim.world.tasks.base import Scene
 
-ML_PER_M = 300.0  # air moved per metre of bulb compression, ml
+ML_PER_M = 800.0  # air moved per metre of bulb compression, ml (a stiff bulb: small travel)
 MENISCUS_ML = 0.04
 CAPACITY_ML = 2.5
 ACQUIRE_ML = (1.0, CAPACITY_ML)
@@ -58,7 +59,7 @@ class FluidTask(DownstreamTask):
         b2 = b1 + rng.uniform(0.15, 0.2) * np.array([np.cos(angle), np.sin(angle)])
         level1, level2 = rng.uniform(0.018, 0.032), rng.uniform(0.004, 0.02)
         water = f'{vec(rng.uniform(0.3, 1.0, 3))} {rng.uniform(0.12, 0.45):.2f}'
-        bulb_w, bulb_h, k_bulb = rng.uniform(0.028, 0.032), 0.028, rng.uniform(350, 450)
+        bulb_w, bulb_h, k_bulb = rng.uniform(0.036, 0.042), 0.028, rng.uniform(2500, 3500)
         tube_len = h1 + 0.045 - bulb_h / 2 + rng.uniform(0.0, 0.01)
         psi = rng.uniform(-np.pi, np.pi)
         tilt = axis_angle((rng.normal(), rng.normal(), 0.0), rng.uniform(0.0, np.radians(4)))
@@ -71,7 +72,7 @@ class FluidTask(DownstreamTask):
                    f'<geom type="capsule" fromto="0 0 0.004 0 0 {tube_len:.4f}" size="0.004" rgba="0.9 0.95 1 0.25" density="400" {RIGID}/>'
                    f'<geom name="pip_liquid" type="cylinder" pos="0 0 0.001" size="0.0032 0.0005" rgba="{water}" contype="0" conaffinity="0" mass="0"/>'
                    f'<geom type="box" pos="{-bulb_w / 4:.4f} 0 {top:.4f}" {half}/>'
-                   f'<body name="bulb" pos="0 0 0"><joint name="bulb_slide" type="slide" axis="1 0 0" range="-0.014 0" '
+                   f'<body name="bulb" pos="0 0 0"><joint name="bulb_slide" type="slide" axis="1 0 0" range="-0.006 0" '
                    f'stiffness="{k_bulb:.1f}" damping="4"/><geom type="box" pos="{bulb_w / 4:.4f} 0 {top:.4f}" {half}/></body></body>')
         bodies = [pipette]
         for name, xy, r, h, level in (("beaker1", b1, r1, h1, level1), ("beaker2", b2, r2, h2, level2)):
@@ -97,9 +98,9 @@ class FluidTask(DownstreamTask):
         def width_for(c: float) -> float:
             return 2 * (d_right - c * (KP + s["k_bulb"]) / KP)
 
-        c_hold = rng.uniform(0.0025, 0.0035)
+        c_hold = rng.uniform(0.0008, 0.0012)
         c_full = c_hold + rng.uniform(1.4, 1.9) / ML_PER_M
-        c_empty = c_full + rng.uniform(0.0012, 0.002)
+        c_empty = c_full + rng.uniform(0.0004, 0.0008)
         start, b2 = scene.start.pos_m, beakers["beaker2"]
         tip0 = world.body_pos("pipette")
         lift = beakers["beaker1"]["rim"] - tip0[2] + rng.uniform(0.03, 0.04)
@@ -133,7 +134,7 @@ class FluidTask(DownstreamTask):
         d_right = s["bulb_w"] / 2 - s["offset_x"]
         target = max(d_right - command.width_m / 2, 0.0) * KP / (KP + s["k_bulb"])
         trim = ex.get("width_trim_m", 0.0) + 0.6 * (ex["compression_m"] - target)
-        ex["width_trim_m"] = float(np.clip(trim, -0.008, 0.008))
+        ex["width_trim_m"] = float(np.clip(trim, -0.01, 0.01))
         return Command(command.pos_m, command.quat_wxyz, command.width_m + ex["width_trim_m"])
 
     def track(self, world, scene: Scene, t_s: float) -> None:

@@ -7,9 +7,11 @@ presses the board with at least ``ERASE_N``; more than ``SAFETY_N`` is a safety 
 the episode (every undecided stage fails). Stages: First Erase (the "T" gone by the end of the
 first wipe), Second Erase (the "ac" gone by the end of the second), Whole Task.
 
-What the pads feel: the eraser is a core, two side plates the pads squeeze, and a foam foot on a
-sprung slide; the foot's compression bulges the plates outward (an equality coupling, Poisson
-ratio ``BULGE``) into the finger servos, so pressing harder on the board presses the pads harder.
+What the pads feel: the eraser is a core, two side plates the pads squeeze (their faces a grid of
+small spheres, a soft skin), and a stiff foam foot on a sprung slide (6-9 kN/m: 1-3 mm under the
+working force); the compressed foot bulges the plates outward into the pads by ``BULGE`` times its
+compression (a one-way stop on the plates' joints), so pressing harder on the board presses the
+pads harder (about +0.3 N per pad per N on the board).
 Physics simplified: the eraser is locked in the hand (``grasp.GraspLock``); the ink is a grid of
 visual cells cleared by the rule above, not a wear model.
 """
@@ -22,7 +24,7 @@ import numpy as np
 
 from touchwild.sim.world.downstream.base import DownstreamTask
 from touchwild.sim.world.downstream.grasp import GraspLock, fixture_force, geom_ids
-from touchwild.sim.world.downstream.shapes import RIGID, colour
+from touchwild.sim.world.downstream.shapes import HIDDEN, RIGID, colour
 from touchwild.sim.world.experts import Command, Plan
 from touchwild.sim.world.mjcf import Part, vec
 from touchwild.sim.world.poses import rotate, yaw
@@ -30,7 +32,7 @@ from touchwild.sim.world.tasks.base import Scene, squeeze_width
 
 ERASE_N = 5.0
 SAFETY_N = 25.0
-BULGE = 0.35
+BULGE = 2.0  # plate travel per unit of foot compression
 CELL_M = 0.003
 CONTACT_ON_N, CONTACT_OFF_N, CONTACT_GAP_S = 1.0, 0.2, 0.3
 LETTERS = (("T", (0.04, 0.05)), ("ac", (0.075, 0.032)))  # text, (width x, height y) on the board
@@ -55,6 +57,7 @@ class WhiteboardTask(DownstreamTask):
     description = "erase a vertical then a horizontal marker stroke with a foam eraser, without pressing too hard"
     stages = ("First Erase", "Second Erase")
     hidden_variable = "board_force_n"
+    probe_min = 0.5  # bench probe: frames pressing the board
     demo_duration_s = 16.0
     max_duration_s = 26.0
     lock = GraspLock("eraser", on_n=1.0, off_n=0.4)
@@ -82,10 +85,8 @@ class WhiteboardTask(DownstreamTask):
         origin = wrist + rotate(yaw(psi), geometry["in_hand"])
         body = eraser.replace('pos="0 0 0"', f'pos="{vec(origin)}" quat="{vec(yaw(psi))}"', 1)
         part = Part(bodies=[board, body], equality=[
-            self.lock.equality(), '<weld name="eraser_stand" body1="eraser" solref="0.004 1"/>',
-            f'<joint joint1="plate_l_slide" joint2="foam_slide" polycoef="0 {BULGE} 0 0 0" solref="0.004 1"/>',
-            f'<joint joint1="plate_r_slide" joint2="foam_slide" polycoef="0 {BULGE} 0 0 0" solref="0.004 1"/>'])
-        start = Command(wrist, yaw(psi), squeeze_width(width, rng.uniform(5, 7)))
+            self.lock.equality(), '<weld name="eraser_stand" body1="eraser" solref="0.004 1"/>'])
+        start = Command(wrist, yaw(psi), squeeze_width(width, rng.uniform(5.7, 6.3)))
         return Scene(part, start, "eraser", start_width_m=width,
                      sizes={"board_z": board_z, "board_yaw": board_yaw, **geometry},
                      extras={"board_xy": board_xy, "strokes": strokes, "erased": [set(), set()],
@@ -94,30 +95,35 @@ class WhiteboardTask(DownstreamTask):
     def _eraser(self, rng):
         core_hx, hy, hz = rng.uniform(0.01, 0.013), rng.uniform(0.03, 0.035), 0.025
         plate = 0.0015
-        k_foam = rng.uniform(1300, 1800)
+        k_foam = rng.uniform(6000, 9000)
         foot_hz = 0.008
         tint = colour(rng, 0.2, 0.9)
         body = (f'<body name="eraser" pos="0 0 0"><freejoint name="eraser_free"/>'
                 f'<geom type="box" size="{core_hx:.4f} {hy:.4f} {hz:.4f}" rgba="{tint}" density="300" contype="0" conaffinity="0"/>')
+        bumps = [(y, z) for y in np.arange(-0.015, 0.0151, 0.005) for z in np.linspace(-0.9 * hz, 0.9 * hz, 5)]
         for side, sign, axis in (("l", -1, "-1 0 0"), ("r", 1, "1 0 0")):
+            # the plate's skin: a grid of small spheres spreads the grip over many contacts, as a
+            # soft face does (one box face would touch a pad in four saturating corner points)
+            skin = "".join(f'<geom type="sphere" size="0.0015" pos="{sign * (plate - 0.0015):.4f} {y:.4f} {z:.4f}" '
+                           f'{HIDDEN} {RIGID}/>' for y, z in bumps)
             body += (f'<body name="plate_{side}" pos="{sign * (core_hx + plate):.4f} 0 0">'
-                     f'<joint name="plate_{side}_slide" type="slide" axis="{axis}" range="0 0.004" damping="2" armature="0.2" solreflimit="0.004 1"/>'
-                     f'<geom type="box" size="{plate:.4f} {hy:.4f} {hz:.4f}" rgba="{tint}" density="300" {RIGID}/></body>')
+                     f'<joint name="plate_{side}_slide" type="slide" axis="{axis}" range="0 0.01" damping="2" armature="0.05" solreflimit="0.004 1"/>'
+                     f'<geom type="box" size="{plate:.4f} {hy:.4f} {hz:.4f}" rgba="{tint}" density="300" contype="0" conaffinity="0"/>{skin}</body>')
         body += (f'<body name="foam" pos="0 0 {-hz - foot_hz:.4f}">'
-                 f'<joint name="foam_slide" type="slide" axis="0 0 1" range="0 0.008" stiffness="{k_foam:.0f}" damping="8" armature="0.2" solreflimit="0.004 1"/>'
+                 f'<joint name="foam_slide" type="slide" axis="0 0 1" range="0 0.004" stiffness="{k_foam:.0f}" damping="20" armature="0.2" solreflimit="0.004 1"/>'
                  f'<geom name="foam" type="box" size="{core_hx + 2 * plate:.4f} {hy:.4f} {foot_hz:.4f}" rgba="0.2 0.25 0.6 1" '
                  f'density="60" contype="2" conaffinity="2" friction="0.4 0.01 0.001" solref="0.01 1"/></body></body>')
         width = 2 * (core_hx + 2 * plate)
         top_z = -0.068 + rng.uniform(-0.004, 0.004)  # core top, wrist frame
         in_hand = np.array([0.0, rng.uniform(-0.006, 0.006), top_z - hz])
-        return body, width, {"in_hand": in_hand, "foot_below_wrist": -(top_z - 2 * hz - 2 * foot_hz),
+        return body, width, {"in_hand": in_hand, "k_foam": k_foam, "foot_below_wrist": -(top_z - 2 * hz - 2 * foot_hz),
                              "foot_hx": core_hx + 2 * plate, "foot_hy": hy}
 
     def expert(self, world, scene: Scene, rng: np.random.Generator) -> Plan:
         s, ex = scene.sizes, scene.extras
         bq, centre = yaw(s["board_yaw"]), np.append(ex["board_xy"], 0.0)
         touch_z = s["board_z"] + s["foot_below_wrist"]
-        scene.extras["force_target_n"] = rng.uniform(9.0, 13.0)
+        scene.extras["force_target_n"] = rng.uniform(7.0, 16.0)
         plan = Plan(scene.start).hold(rng.uniform(0.2, 0.4), "hold")
         for k, stroke in enumerate(ex["strokes"]):
             turn = s["board_yaw"] + (np.pi / 2 if k == 0 else 0.0) + rng.uniform(-0.05, 0.05)
@@ -155,6 +161,7 @@ class WhiteboardTask(DownstreamTask):
             world.data.eq_active[mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_EQUALITY, "eraser_stand")] = 0
         force = fixture_force(world, "foam", geom_ids(world, ["board"]))
         ex["force_n"], ex["max_force_n"] = force, max(ex["max_force_n"], force)
+        self._bulge(world, scene)
         if force > SAFETY_N:
             self.fail_rest(scene, "safety_stop")
             return
@@ -168,6 +175,14 @@ class WhiteboardTask(DownstreamTask):
                 self.decide(scene, stage, False)
         if all(self.decided(scene, s) is not None for s in self.stages):
             self.end(scene, "done")
+
+    def _bulge(self, world, scene: Scene) -> None:
+        """The compressed foot bulges the side plates outward by ``BULGE`` times its compression
+        (their inner stop moves out: one-way, so the grip never loads the foot)."""
+        model = world.model
+        out = BULGE * max(world.joint_qpos("foam_slide"), 0.0)
+        for side in ("l", "r"):
+            model.jnt_range[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, f"plate_{side}_slide"), 0] = out
 
     def _episodes(self, scene: Scene, force: float, t_s: float) -> None:
         ex = scene.extras
@@ -199,7 +214,7 @@ class WhiteboardTask(DownstreamTask):
 
     def task_state(self, world, scene: Scene) -> dict[str, float]:
         ex = scene.extras
-        return {"board_force_n": fixture_force(world, "foam", geom_ids(world, ["board"])),
+        return {"board_force_n": fixture_force(world, "foam", geom_ids(world, ["board"])), "held": float(self.lock.engaged(world)),
                 "max_force_n": float(ex["max_force_n"]),
                 "ink_left_0": float(ex["strokes"][0]["n"] - len(ex["erased"][0])),
                 "ink_left_1": float(ex["strokes"][1]["n"] - len(ex["erased"][1])),

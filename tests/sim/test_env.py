@@ -1,0 +1,143 @@
+"""The closed-loop API: observations, UMI relative actions, latency, determinism, wrong actions."""
+
+import numpy as np
+import pytest
+
+import touchwild.sim as sim
+from touchwild.sim.actions import apply_action, relative_action
+from touchwild.sim.env import EnvConfig
+from touchwild.sim.world.camera import FisheyeConfig
+
+SMALL = {"image_size_px": 64, "camera": FisheyeConfig(width_px=96, height_px=72, render_width_px=120, render_height_px=90)}
+
+
+def test_relative_action_closed_form_and_round_trip():
+    pose = np.array([0.1, -0.2, 0.3, 0.0, 0.0, 0.0, 1.0])
+    assert np.allclose(relative_action(pose, pose, 0.05), [0, 0, 0, 1, 0, 0, 0, 1, 0, 0.05])
+    s = np.sqrt(0.5)  # 90 degrees about z, 1 cm forward along the reference's x
+    target = np.array([0.11, -0.2, 0.3, 0.0, 0.0, s, s])
+    assert np.allclose(relative_action(pose, target, 0.0), [0.01, 0, 0, 0, 1, 0, -1, 0, 0, 0], atol=1e-12)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        a, b = (np.concatenate([rng.normal(size=3), q / np.linalg.norm(q)]) for q in rng.normal(size=(2, 4)))
+        out, width = apply_action(a, relative_action(a, b, 0.02))
+        assert width == 0.02 and np.allclose(out[:3], b[:3])
+        assert np.isclose(abs(np.dot(out[3:], b[3:])), 1.0)
+    with pytest.raises(ValueError, match="10 finite floats"):
+        apply_action(pose, np.zeros(7))
+
+
+def test_observation_is_the_datasets_preprocessing_and_info_has_the_columns():
+    env = sim.make("pencil_insertion", seed=1, **SMALL)
+    obs = env.reset()
+    assert obs["image"].shape == (64, 64, 3) and obs["image"].dtype == np.uint8
+    assert obs["tactile"].shape == (24, 32) and obs["tactile"].dtype == np.float32
+    assert 0.0 <= obs["tactile"].min() and obs["tactile"].max() <= 1.0
+    assert obs["pose"].shape == (7,)
+    obs, info = env.step(env.expert_action())
+    assert obs["tactile"][:12].max() > 0.05 and obs["tactile"][12:].max() > 0.05  # the pencil is held
+    assert set(info["stages"]) == {"Reorient", "Insert", "Whole Task"} and not info["done"]
+    assert info["time_s"] == pytest.approx(0.1)
+    free = sim.make("test_tube_collection", seed=1, **SMALL).reset()
+    assert free["tactile"].max() == 0.0  # open fingers: nothing above the deadband
+
+
+def test_a_fixed_seed_gives_the_same_episode_twice():
+    def episode(seed):
+        env = sim.make("fluid_transfer", seed=seed, **SMALL)
+        out = [env.reset()]
+        for _ in range(25):
+            out.append(env.step(env.expert_action())[0])
+        return out
+
+    a, b, c = episode(5), episode(5), episode(6)
+    for x, y in zip(a, b):
+        assert all(np.array_equal(x[k], y[k]) for k in ("image", "tactile", "pose"))
+    assert not np.array_equal(a[-1]["pose"], c[-1]["pose"])
+
+
+def test_image_latency_delays_the_image_by_exactly_its_steps():
+    now = sim.make("whiteboard_erasing", seed=2, **SMALL)
+    late = sim.make("whiteboard_erasing", seed=2, image_latency_ms=200.0, **SMALL)
+    now_obs, late_obs = [now.reset()], [late.reset()]
+    for _ in range(30):
+        action = now.expert_action()
+        now_obs.append(now.step(action)[0])
+        late_obs.append(late.step(action)[0])
+    for k in range(2, 31):
+        assert np.array_equal(late_obs[k]["image"], now_obs[k - 2]["image"])
+        assert np.array_equal(late_obs[k]["tactile"], now_obs[k]["tactile"])
+    assert any(not np.array_equal(now_obs[k]["image"], now_obs[k - 2]["image"]) for k in range(2, 31))
+
+
+def run(env, edit, until=None):
+    """Expert actions passed through ``edit(env, action)`` until the episode (or ``until``) ends."""
+    env.reset()
+    while True:
+        obs, info = env.step(edit(env, env.expert_action()))
+        if info["done"] or (until and until(env)):
+            return info
+
+
+def test_the_expert_through_the_api_succeeds():
+    info = run(sim.make("whiteboard_erasing", seed=0, **SMALL), lambda env, a: a)
+    assert info["stages"] == {"First Erase": True, "Second Erase": True, "Whole Task": True}
+    assert info["end_reason"] == "done"
+
+
+def test_no_squeeze_fails_acquire():
+    def light_touch(env, action):  # never closes past a light touch of the bulb
+        action[9] = max(action[9], env.scene.sizes["bulb_w"] - 0.002)
+        return action
+
+    env = sim.make("fluid_transfer", seed=0, **SMALL)
+    run(env, light_touch, until=lambda e: e.task.decided(e.scene, "Acquire") is not None)
+    assert env.task.decided(env.scene, "Acquire") is False
+    assert env.scene.extras["volume_ml"] < 0.5
+
+
+def test_pressing_too_hard_is_a_safety_stop_that_ends_the_episode():
+    def press_deeper(env, action):
+        t = env.time_s + 0.1
+        if env.plan.phase(t) in ("press", "wipe"):
+            target, width = apply_action(env.commanded_pose(), action)
+            target[2] -= 0.03
+            return relative_action(env.commanded_pose(), target, width)
+        return action
+
+    env = sim.make("whiteboard_erasing", seed=0, **SMALL)
+    info = run(env, press_deeper)
+    assert info["end_reason"] == "safety_stop" and info["done"]
+    assert info["stages"] == {"First Erase": False, "Second Erase": False, "Whole Task": False}
+    assert info["time_s"] < 8.0
+
+
+def test_letting_go_after_the_grasp_drops_the_tube():
+    def let_go(env, action):
+        if env.task.decided(env.scene, "Grasp"):
+            action[9] = 0.08
+        return action
+
+    info = run(sim.make("test_tube_collection", seed=0, **SMALL), let_go)
+    assert info["end_reason"] == "dropped"
+    assert info["stages"] == {"Grasp": True, "Reorient": False, "Insert": False, "Whole Task": False}
+
+
+@pytest.mark.slow
+def test_pushing_past_parallel_fails_reorient():
+    def overpush(env, action):
+        if env.plan.phase(env.time_s + 0.1) in ("reorient", "reorient_hold"):
+            target, width = apply_action(env.commanded_pose(), action)
+            target[:3] += env.scene.extras["normal"] * 0.012
+            return relative_action(env.commanded_pose(), target, width)
+        return action
+
+    info = run(sim.make("pencil_insertion", seed=0, **SMALL), overpush)
+    assert info["stages"]["Reorient"] is False and info["stages"]["Whole Task"] is False
+
+
+def test_config_is_checked():
+    with pytest.raises(ValueError, match="control_rate_hz"):
+        EnvConfig(control_rate_hz=0)
+    with pytest.raises(ValueError, match="closed-loop tasks"):
+        sim.make("lift_box")
