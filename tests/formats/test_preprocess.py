@@ -54,3 +54,10 @@ def test_colormap_is_the_fixed_viridis_table():
     np.testing.assert_allclose(out[:, 0, 0], [0.267, 0.005, 0.329], atol=0.01)  # viridis(0)
     np.testing.assert_allclose(out[:, 0, 1], [0.993, 0.906, 0.144], atol=0.01)  # viridis(1)
     assert COLORMAP_LUT.shape == (256, 3)
+
+
+@pytest.mark.parametrize("side", [448, 896, 1000])
+def test_large_frames_are_anti_aliased(side):
+    checker = ((np.indices((side, side)).sum(axis=0) % 2) * 255).astype(np.uint8)  # 1-pixel checkerboard
+    out = prepare_image(np.repeat(checker[..., None], 3, axis=2))
+    assert np.abs(out.astype(float) - 127.5).max() < 20  # averaged to grey, no aliasing pattern

@@ -31,9 +31,16 @@ def prepare_image(image_bgr: np.ndarray, prep: ImagePrep = ImagePrep()) -> np.nd
     side = int(round(min(height, width) * prep.crop_fraction))
     top, left = (height - side) // 2, (width - side) // 2
     square = image_bgr[top : top + side, left : left + side]  # (side, side, 3)
-    interpolation = cv2.INTER_AREA if side > prep.size_px else cv2.INTER_LINEAR
-    resized = cv2.resize(square, (prep.size_px, prep.size_px), interpolation=interpolation)
-    return cv2.cvtColor(resized, cv2.COLOR_BGR2RGB)
+    return cv2.cvtColor(_downscale(square, prep.size_px), cv2.COLOR_BGR2RGB)
+
+
+def _downscale(square: np.ndarray, size_px: int) -> np.ndarray:
+    """Anti-aliased resize of a square image: exact 2x area steps (fast), then one last step."""
+    while square.shape[0] >= 2 * size_px:
+        half = square.shape[0] // 2
+        square = cv2.resize(square, (half, half), interpolation=cv2.INTER_AREA)  # (side/2, side/2, 3)
+    interpolation = cv2.INTER_AREA if square.shape[0] >= 1.5 * size_px else cv2.INTER_LINEAR
+    return cv2.resize(square, (size_px, size_px), interpolation=interpolation)
 
 
 def encode_jpeg(image_rgb: np.ndarray, quality: int = JPEG_QUALITY) -> bytes:
