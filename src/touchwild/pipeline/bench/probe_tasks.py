@@ -6,9 +6,11 @@ the rod's in-hand angle (test tube, pencil), the bulb's compression that sets th
 (fluid), the eraser's normal force on the board (whiteboard). Episodes are played through the
 closed-loop env (``touchwild.sim.make``), so the features are exactly a policy's observations
 (the dataset's preprocessing: calibrated 24x32 tactile, 224 px JPEG-round-tripped image); episodes cycle
-through the world's environments; frames are kept while the object is in the hand (and, for the whiteboard, pressing the board). Ridge probes (``probe.probe_score``: alpha by inner
-folds over episodes, R^2 on held-out episodes) map tactile, a 16x12 thumbnail and a random-init
-CNN's features to the variable. The env's speed (simulated seconds per wall second, one core,
+through the world's environments; frames are kept while the object is in the hand (and, for the whiteboard, pressing the board). As a
+policy sees two observations (the paper's obs horizon), each feature is the frame now and its
+change since the previous step. Ridge probes (``probe.probe_score``: alpha by inner folds over
+episodes, R^2 on held-out episodes) map tactile, a 16x12 thumbnail and a random-init CNN's
+features to the variable. The env's speed (simulated seconds per wall second, one core,
 rendering included) is printed beside.
 """
 
@@ -21,7 +23,7 @@ import click
 import numpy as np
 from tqdm import tqdm
 
-from touchwild.pipeline.bench.probe import Pairs, cnn_features, pixel_features, probe_score
+from touchwild.pipeline.bench.probe import probe_score
 
 DOWNSTREAM = frozenset({"test_tube_collection", "pencil_insertion", "fluid_transfer", "whiteboard_erasing"})
 SKIP_S = 1.0  # the expert's lead-in hold
@@ -34,23 +36,50 @@ def episode(task: str, seed: int, environment: str = "lab") -> dict:
     from touchwild.sim.env import make
 
     env = make(task, seed=seed, environment=environment)
-    key = env.task.hidden_variable
-    obs, rows = env.reset(), []
+    key, floor = env.task.hidden_variable, env.task.probe_min
+    obs = env.reset()
+    previous = (obs["tactile"].reshape(-1), cv2.resize(obs["image"], (96, 72), interpolation=cv2.INTER_AREA))
+    tactile, images, ys = [], [], []
     start = time.perf_counter()
     while True:
         obs, info = env.step(env.expert_action())
         state = env.task.state(env.world, env.scene)
-        floor = env.task.probe_min
+        now = (obs["tactile"].reshape(-1), cv2.resize(obs["image"], (96, 72), interpolation=cv2.INTER_AREA))  # (768,), (72, 96, 3)
         if obs["time_s"] >= SKIP_S and state.get("held", 1.0) > 0 and (floor is None or state[key] > floor):
-            small = cv2.resize(obs["image"], (96, 72), interpolation=cv2.INTER_AREA)  # (72, 96, 3)
-            rows.append((obs["tactile"].reshape(-1), small, state[key]))
+            tactile.append(np.stack([now[0], previous[0]]))
+            images.append(np.stack([now[1], previous[1]]))
+            ys.append(state[key])
+        previous = now
         if info["done"]:
             break
     wall = time.perf_counter() - start
     env.close()
-    return {"tactile": np.stack([r[0] for r in rows]), "images": np.stack([r[1] for r in rows]),
-            "y": np.array([r[2] for r in rows]), "sim_s": info["time_s"], "wall_s": wall,
-            "whole": info["stages"]["Whole Task"], "key": key}
+    return {"tactile": np.stack(tactile), "images": np.stack(images), "y": np.array(ys), "sim_s": info["time_s"],
+            "wall_s": wall, "whole": info["stages"]["Whole Task"], "key": key}
+
+
+def with_change(pair: np.ndarray) -> np.ndarray:
+    """(N, 2, F) now and before -> (N, 2F): the frame now and its change."""
+    return np.concatenate([pair[:, 0], pair[:, 0] - pair[:, 1]], axis=1)
+
+
+def thumbnails(images: np.ndarray) -> np.ndarray:
+    """(N, 2, 72, 96, 3) -> (N, 2, 576): 16x12 RGB thumbnails in [0, 1]."""
+    return images.reshape(*images.shape[:2], 12, 6, 16, 6, 3).mean(axis=(3, 5)).reshape(*images.shape[:2], -1) / 255.0
+
+
+def random_cnn(images: np.ndarray, seed: int) -> np.ndarray:
+    """(N, 2, 72, 96, 3) -> (N, 2, 512): a random-init 3-layer CNN's features, pooled to 2x4 cells."""
+    import torch
+    from torch import nn
+
+    torch.manual_seed(seed)
+    net = nn.Sequential(nn.Conv2d(3, 16, 5, 2, 2), nn.ReLU(), nn.Conv2d(16, 32, 3, 2, 1), nn.ReLU(),
+                        nn.Conv2d(32, 64, 3, 2, 1), nn.ReLU(), nn.AdaptiveAvgPool2d((2, 4)), nn.Flatten())
+    flat = torch.from_numpy(images.reshape(-1, 72, 96, 3)).permute(0, 3, 1, 2).float() / 255.0  # (2N, 3, 72, 96)
+    with torch.no_grad():
+        out = torch.cat([net(chunk) for chunk in flat.split(256)]).numpy()  # (2N, 512)
+    return out.reshape(*images.shape[:2], -1)
 
 
 def probe_task(task: str, episodes: int, seed: int, workers: int) -> dict:
@@ -60,14 +89,14 @@ def probe_task(task: str, episodes: int, seed: int, workers: int) -> dict:
     places = [ENVIRONMENTS[i % len(ENVIRONMENTS)] for i in range(episodes)]  # the image must generalise
     with ProcessPoolExecutor(max_workers=workers) as pool:
         runs = list(tqdm(pool.map(episode, [task] * episodes, seeds, places), total=episodes, desc=task, unit="episode"))
-    pairs = Pairs(np.concatenate([r["tactile"] for r in runs]), np.concatenate([r["images"] for r in runs]),
-                  {"y": np.concatenate([r["y"] for r in runs])},
-                  np.concatenate([np.full(len(r["y"]), i) for i, r in enumerate(runs)]))
-    held = np.random.default_rng(seed).choice(episodes, max(1, episodes // 4), replace=False)
-    test = np.isin(pairs.demo, held)
-    features = {"tactile": pairs.tactile, "pixels": pixel_features(pairs.images), "CNN": cnn_features(pairs.images, seed)}
-    scores = {name: probe_score(x, pairs.state["y"], pairs.demo, test) for name, x in features.items()}
-    return {"key": runs[0]["key"], "pairs": len(pairs.demo), "scores": scores,
+    y = np.concatenate([r["y"] for r in runs])
+    groups = np.concatenate([np.full(len(r["y"]), i) for i, r in enumerate(runs)])
+    images = np.concatenate([r["images"] for r in runs])  # (N, 2, 72, 96, 3)
+    features = {"tactile": with_change(np.concatenate([r["tactile"] for r in runs])),
+                "pixels": with_change(thumbnails(images)), "CNN": with_change(random_cnn(images, seed))}
+    test = np.isin(groups, np.random.default_rng(seed).choice(episodes, max(1, episodes // 4), replace=False))
+    scores = {name: probe_score(x, y, groups, test) for name, x in features.items()}
+    return {"key": runs[0]["key"], "pairs": len(y), "scores": scores,
             "realtime": sum(r["sim_s"] for r in runs) / sum(r["wall_s"] for r in runs),
             "expert": float(np.mean([r["whole"] for r in runs]))}
 

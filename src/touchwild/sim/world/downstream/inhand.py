@@ -152,3 +152,12 @@ def reorient_feedback(world, scene, command: Command, phase: str, body: str) -> 
     error = lean * (np.sin(theta) - np.sin(goal["theta"]))  # > 0: not turned far enough yet
     ex["reorient_push_m"] = float(np.clip(goal["arm"] * error, 0.0, 0.006))
     return Command(command.pos_m + goal["normal"] * ex["reorient_push_m"], command.quat_wxyz, command.width_m)
+
+
+def align_over(world, command: Command, body: str, target_xy: np.ndarray) -> Command:
+    """The expert's privileged aim while inserting: put the rod's bottom end (where the hand
+    holds it now, not where the plan assumed) over ``target_xy``."""
+    from touchwild.sim.world.gripper import WRIST_BODY as _WRIST
+
+    in_hand = world.body_pos(body)[:2] - world.body_pos(_WRIST)[:2]  # world-frame offset, metres
+    return Command(np.array([*(target_xy - in_hand), command.pos_m[2]]), command.quat_wxyz, command.width_m)

@@ -18,7 +18,8 @@ import numpy as np
 
 from touchwild.sim.world.downstream.base import DownstreamTask
 from touchwild.sim.world.downstream.grasp import GraspLock
-from touchwild.sim.world.downstream.inhand import RodTracker, in_hand_angle, reorient_feedback, reorient_path
+from touchwild.sim.world.downstream.inhand import (RodTracker, align_over, in_hand_angle, reorient_feedback,
+                                                   reorient_path)
 from touchwild.sim.world.downstream.shapes import RIGID, colour, socket, sphere_chain
 from touchwild.sim.world.experts import Command, Plan
 from touchwild.sim.world.gripper import PAD_CENTER_Z_M
@@ -114,6 +115,8 @@ class PencilTask(DownstreamTask):
                 .hold(rng.uniform(0.3, 0.5), "insert"))
 
     def refine(self, world, scene: Scene, command, phase: str):
+        if phase == "insert" and self.lock.engaged(world):
+            return align_over(world, command, "pencil", scene.extras["hole"]["xy"])
         return reorient_feedback(world, scene, command, phase, "pencil")
 
     def track(self, world, scene: Scene, t_s: float) -> None:

@@ -23,7 +23,8 @@ import numpy as np
 
 from touchwild.sim.world.downstream.base import DownstreamTask
 from touchwild.sim.world.downstream.grasp import GraspLock
-from touchwild.sim.world.downstream.inhand import RodTracker, in_hand_angle, reorient_feedback, reorient_path
+from touchwild.sim.world.downstream.inhand import (RodTracker, align_over, in_hand_angle, reorient_feedback,
+                                                   reorient_path)
 from touchwild.sim.world.downstream.shapes import RIGID, colour, socket, sphere_chain
 from touchwild.sim.world.experts import Plan
 from touchwild.sim.world.mjcf import Part, vec
@@ -167,6 +168,8 @@ class TestTubeTask(DownstreamTask):
                 .to(0.7, "retreat", pos_m=over + [0, 0, 0.04]))
 
     def refine(self, world, scene: Scene, command, phase: str):
+        if phase == "insert" and self.lock.engaged(world):
+            return align_over(world, command, "tube", scene.extras["slot"]["xy"])
         return reorient_feedback(world, scene, command, phase, "tube")
 
     def track(self, world, scene: Scene, t_s: float) -> None:

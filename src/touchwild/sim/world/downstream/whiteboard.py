@@ -8,10 +8,10 @@ the episode (every undecided stage fails). Stages: First Erase (the "T" gone by 
 first wipe), Second Erase (the "ac" gone by the end of the second), Whole Task.
 
 What the pads feel: the eraser is a core, two side plates the pads squeeze (their faces a grid of
-small spheres, a soft skin), and a stiff foam foot on a sprung slide (6-9 kN/m: 1-3 mm under the
+small spheres, a soft skin), and a stiff foam foot on a sprung slide (10-12 kN/m: about 1 mm under the
 working force); the compressed foot bulges the plates outward into the pads by ``BULGE`` times its
 compression (a one-way stop on the plates' joints), so pressing harder on the board presses the
-pads harder (about +0.3 N per pad per N on the board).
+pads harder (about +0.3 N per pad per N on the board, the fingers giving ~0.3 mm per N).
 Physics simplified: the eraser is locked in the hand (``grasp.GraspLock``); the ink is a grid of
 visual cells cleared by the rule above, not a wear model.
 """
@@ -32,7 +32,7 @@ from touchwild.sim.world.tasks.base import Scene, squeeze_width
 
 ERASE_N = 5.0
 SAFETY_N = 25.0
-BULGE = 2.0  # plate travel per unit of foot compression
+BULGE = 3.0  # plate travel per unit of foot compression
 CELL_M = 0.003
 CONTACT_ON_N, CONTACT_OFF_N, CONTACT_GAP_S = 1.0, 0.2, 0.3
 LETTERS = (("T", (0.04, 0.05)), ("ac", (0.075, 0.032)))  # text, (width x, height y) on the board
@@ -86,7 +86,7 @@ class WhiteboardTask(DownstreamTask):
         body = eraser.replace('pos="0 0 0"', f'pos="{vec(origin)}" quat="{vec(yaw(psi))}"', 1)
         part = Part(bodies=[board, body], equality=[
             self.lock.equality(), '<weld name="eraser_stand" body1="eraser" solref="0.004 1"/>'])
-        start = Command(wrist, yaw(psi), squeeze_width(width, rng.uniform(5.7, 6.3)))
+        start = Command(wrist, yaw(psi), squeeze_width(width, rng.uniform(5.9, 6.1)))
         return Scene(part, start, "eraser", start_width_m=width,
                      sizes={"board_z": board_z, "board_yaw": board_yaw, **geometry},
                      extras={"board_xy": board_xy, "strokes": strokes, "erased": [set(), set()],
@@ -95,7 +95,7 @@ class WhiteboardTask(DownstreamTask):
     def _eraser(self, rng):
         core_hx, hy, hz = rng.uniform(0.01, 0.013), rng.uniform(0.03, 0.035), 0.025
         plate = 0.0015
-        k_foam = rng.uniform(6000, 9000)
+        k_foam = rng.uniform(10000, 12000)
         foot_hz = 0.008
         tint = colour(rng, 0.2, 0.9)
         body = (f'<body name="eraser" pos="0 0 0"><freejoint name="eraser_free"/>'
@@ -114,8 +114,8 @@ class WhiteboardTask(DownstreamTask):
                  f'<geom name="foam" type="box" size="{core_hx + 2 * plate:.4f} {hy:.4f} {foot_hz:.4f}" rgba="0.2 0.25 0.6 1" '
                  f'density="60" contype="2" conaffinity="2" friction="0.4 0.01 0.001" solref="0.01 1"/></body></body>')
         width = 2 * (core_hx + 2 * plate)
-        top_z = -0.068 + rng.uniform(-0.004, 0.004)  # core top, wrist frame
-        in_hand = np.array([0.0, rng.uniform(-0.006, 0.006), top_z - hz])
+        top_z = -0.068 + rng.uniform(-0.002, 0.002)  # core top, wrist frame
+        in_hand = np.array([0.0, rng.uniform(-0.003, 0.003), top_z - hz])
         return body, width, {"in_hand": in_hand, "k_foam": k_foam, "foot_below_wrist": -(top_z - 2 * hz - 2 * foot_hz),
                              "foot_hx": core_hx + 2 * plate, "foot_hy": hy}
 
@@ -123,7 +123,7 @@ class WhiteboardTask(DownstreamTask):
         s, ex = scene.sizes, scene.extras
         bq, centre = yaw(s["board_yaw"]), np.append(ex["board_xy"], 0.0)
         touch_z = s["board_z"] + s["foot_below_wrist"]
-        scene.extras["force_target_n"] = rng.uniform(7.0, 16.0)
+        scene.extras["force_target_n"] = rng.uniform(6.0, 18.0)
         plan = Plan(scene.start).hold(rng.uniform(0.2, 0.4), "hold")
         for k, stroke in enumerate(ex["strokes"]):
             turn = s["board_yaw"] + (np.pi / 2 if k == 0 else 0.0) + rng.uniform(-0.05, 0.05)
@@ -150,7 +150,7 @@ class WhiteboardTask(DownstreamTask):
         force = fixture_force(world, "foam", geom_ids(world, ["board"]))
         if force < 0.5:  # not touching yet: follow the plan down
             return Command(command.pos_m - [0.0, 0.0, ex.get("press_trim_m", 0.0)], command.quat_wxyz, command.width_m)
-        trim = ex.get("press_trim_m", 0.0) + 0.05 * (ex["force_target_n"] - force) / 1500.0
+        trim = ex.get("press_trim_m", 0.0) + 0.05 * (ex["force_target_n"] - force) / 3000.0
         ex["press_trim_m"] = float(np.clip(trim, 0.0, 0.02))
         return Command(command.pos_m - [0.0, 0.0, ex["press_trim_m"]], command.quat_wxyz, command.width_m)
 
