@@ -42,6 +42,15 @@ qr_decode:  # touchwild stage qr-decode; see docs/sync.md
     drift_prior_ppm: 50.0  # camera drift prior (a 1-2 s lead-in cannot measure ppm)
     consistency_tol_ms: 0.3  # feasible interval narrower than -tol: flagged inconsistent
     min_codes: 2
+  lattice:  # the display's refresh lattice, identified from blended frames (docs/sync.md)
+    refresh_hz_candidates: [60.0, 75.0, 90.0, 120.0, 144.0, 165.0, 240.0]
+    phase_step_ms: 0.1
+    min_share: 0.05  # a neighbour code's share above this makes a frame a blend
+    min_blends: 4
+    max_blend_rms_ms: 0.5
+    min_margin_ms: 1.0  # the best candidate must beat every other offset by this total violation
+    distinct_offset_ms: 1.0
+  use_lattice: true
   frame_time_tolerance_ms: 2.0  # container times must equal frame_index / fps within this
   workers: 0  # processes, one per demo; 0 = every core
 

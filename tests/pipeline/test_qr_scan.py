@@ -44,7 +44,7 @@ def test_codes_first_and_last_frames_and_stop_once_codes_stop(tmp_path, wh):
     assert [(s.first_frame, s.last_frame) for s in scan.sightings] == [(2 * i, 2 * i + 1) for i in range(8)]
     assert scan.sightings[3].first_time_s == pytest.approx(6 / 59.94, abs=1e-3)
     assert scan.lead_in_end_frame == 16 and scan.frames_scanned == 36  # stopped, not read to the end
-    assert scan.error is None and scan.frame_count == 76 and scan.decoded_frames == 16
+    assert scan.error is None and scan.frame_count == 76 and len(scan.frames) == 16
 
 
 def test_official_iso_payload_is_read(tmp_path):

@@ -2,7 +2,8 @@
 
 Generates sessions with the simulator (one set per display refresh: 144 Hz and 60 Hz), runs
 the qr_decode and align stage functions on them, and compares with `ground_truth/`:
-- frame time: each video frame's fitted host time vs its true mid-exposure time; the simple
+- frame time: each video frame's fitted host time (interval bounds, refined by the refresh lattice
+  where identified) vs its true mid-exposure time; the simple
   method is the original release's: the first decoded code + the constant display latency,
   then container time (its extra one-frame lag is not reproduced);
 - tactile time: each pad frame's fitted sampling time vs the true one; the simple method takes
@@ -130,7 +131,7 @@ def sync(sessions: int, demos: int, duration_s: float, seed: int, workers: int, 
     for hz, (ours, simple, quarantined) in results.items():
         for what in ("frame", "tactile"):
             for label, errors in (("ours", ours), ("simple", simple)):
-                name = {"frame": {"ours": "interval fit", "simple": "first code + latency"},
+                name = {"frame": {"ours": "QR fit (ours)", "simple": "first code + latency"},
                         "tactile": {"ours": "pad clock envelope", "simple": "host arrival"}}[what][label]
                 med, p99, n = errors.stats(what)
                 click.echo(f"{hz:>6g}Hz {what:>8} {name:>22} {med:>10.3f} {p99:>8.3f} {n:>7}")

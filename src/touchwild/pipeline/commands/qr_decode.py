@@ -44,7 +44,7 @@ def qr_decode(raw: Path, out: Path, params_file: Path | None, metrics: Path | No
                f"({len(report.computed)} sessions computed, {len(report.cached)} cached) -> {out}")
     for sid, m in result["sessions"].items():
         for demo, d in m["per_demo"].items():
-            line = (f"{d['codes_read']} codes, ±{d['uncertainty_ms']:.1f} ms, drift {d['drift_ppm']:.1f} ppm" if d["status"] == "ok"
+            line = (f"{d['codes_read']} codes, ±{d['uncertainty_ms']:.1f} ms ({d['method']}), drift {d['drift_ppm']:.1f} ppm" if d["status"] == "ok"
                     else f"QUARANTINED: {d['reason']}")
             click.echo(f"  {sid}/{demo}: {line}")
     for sid, error in sorted(report.failed.items()):

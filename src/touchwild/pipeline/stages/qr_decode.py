@@ -17,6 +17,8 @@ from touchwild.formats.video import VideoFormatError
 from touchwild.pipeline.session_cache import StageReport, run_sessions
 from touchwild.pipeline.stages.quarantine import QuarantineEntry, whole_session, write_quarantine
 from touchwild.pipeline.stages.sync_params import QrDecodeParams, cache_key
+from touchwild.pipeline.sync.display_lattice import fit_lattice
+from touchwild.pipeline.sync.qr_blend import blend_shares
 from touchwild.pipeline.sync.qr_scan import QrScan, check_tail, scan_lead_in
 from touchwild.pipeline.sync.video_clock import ClockFitError, fit_video_clock
 
@@ -45,8 +47,25 @@ def decode_demo(video: Path, display_latency_ms: float, params: QrDecodeParams) 
         return {**record, "status": "quarantined", "reason": reason}
     fit_fields = asdict(fit)
     codes = fit_fields.pop("codes")
-    return {**record, "status": "ok", "reason": None, **fit_fields,
-            "residual_median_ms": fit.violation_ms_median, "residual_p99_ms": fit.violation_ms_p99, "codes": codes}
+    record = {**record, "status": "ok", "reason": None, **fit_fields, "method": "interval",
+              "residual_median_ms": fit.violation_ms_median, "residual_p99_ms": fit.violation_ms_p99, "codes": codes}
+    return _with_lattice(record, scan, fit, display_latency_ms, params) if params.use_lattice else record
+
+
+def _with_lattice(record: dict, scan: QrScan, fit, display_latency_ms: float, params: QrDecodeParams) -> dict:
+    """Replace the interval centre by the refresh-lattice offset where that is identified and agrees."""
+    shares = blend_shares(scan.frames, params.clock.code_period_ms)
+    lattice = fit_lattice(shares, display_latency_ms, fit.drift_ppm, 1000.0 / scan.fps, params.lattice)
+    record["blend_frames"] = sum(1 for f in shares if max(f.prev_share, f.next_share) > params.lattice.min_share)
+    if lattice is None:
+        return record
+    record["lattice"] = asdict(lattice)
+    allowed_ms = abs(fit.feasible_width_ms) / 2 + 500.0 / lattice.refresh_hz + 1.0
+    if abs(lattice.offset_ns - fit.offset_ns) / 1e6 > allowed_ms:  # disagrees with the bounds: keep them
+        record["lattice_rejected"] = f"offset {abs(lattice.offset_ns - fit.offset_ns) / 1e6:.1f} ms from the interval centre"
+        return record
+    return {**record, "method": "refresh lattice", "interval_offset_ns": fit.offset_ns, "offset_ns": lattice.offset_ns,
+            "uncertainty_ms": lattice.blend_rms_ms + params.lattice.phase_step_ms / 2}
 
 
 def _scan_record(scan: QrScan) -> dict:
@@ -93,7 +112,7 @@ class QrDecodeWork:
         record = decode_demo(Path(session_dir) / unit, meta.qr_display_latency_ms, self.params)
         atomic_write_text(Path(tmp) / f"{Path(unit).stem}{CLOCK_SUFFIX}", json.dumps(record, indent=1) + "\n")
         return {k: record.get(k) for k in ("status", "reason", "codes_read", "uncertainty_ms", "residual_p99_ms",
-                                           "drift_ppm", "consistent", "lead_in_end_frame")}
+                                           "drift_ppm", "consistent", "method", "lead_in_end_frame")}
 
     def finish(self, session_dir: Path, tmp: Path, results: dict[str, dict], errors: dict[str, str]) -> dict:
         if (Path(tmp) / "quarantine.json").is_file():  # written by units(): the whole session

@@ -9,6 +9,7 @@ from typing import Any, get_type_hints
 
 import yaml
 
+from touchwild.pipeline.sync.display_lattice import LatticeParams
 from touchwild.pipeline.sync.pad_clock import PadClockParams
 from touchwild.pipeline.sync.pairing import PairingParams
 from touchwild.pipeline.sync.qr_scan import QrScanParams
@@ -19,6 +20,8 @@ from touchwild.pipeline.sync.video_clock import VideoClockParams
 class QrDecodeParams:
     scan: QrScanParams = field(default_factory=QrScanParams)
     clock: VideoClockParams = field(default_factory=VideoClockParams)
+    lattice: LatticeParams = field(default_factory=LatticeParams)
+    use_lattice: bool = True  # refine with the display's refresh lattice where blends identify it
     frame_time_tolerance_ms: float = 2.0  # container times must be frame_index / fps within this
     workers: int = 0  # processes; 0: one per core
 

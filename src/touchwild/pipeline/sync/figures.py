@@ -45,7 +45,7 @@ def _plot_qr(ax, clocks: list[dict]) -> None:
         x = np.arange(len(lit)) + 0.3 * k
         ax.vlines(x, 0, end - lit, color=f"C{k}", alpha=0.25, lw=3)
         ax.plot(x, np.array(codes["first_ms"]) - lit, "v", ms=3, color=f"C{k}",
-                label=f"{clock['demo_id']}: {clock['codes_read']} codes, ±{clock['uncertainty_ms']:.1f} ms")
+                label=f"{clock['demo_id']}: {clock['codes_read']} codes, {clock.get('method', 'interval')}, ±{clock['uncertainty_ms']:.1f} ms")
         ax.plot(x, np.array(codes["last_ms"]) - lit, "^", ms=3, color=f"C{k}")
     ax.axhline(0, color="k", lw=0.5)
     ax.set_xlabel("QR code (lead-in order)")

@@ -18,6 +18,7 @@ from pyzbar import pyzbar
 
 from touchwild.formats.qr_payload import decode_payload
 from touchwild.formats.video import VideoStream, probe_video
+from touchwild.pipeline.sync.qr_blend import FrameCode, rectify
 
 
 @dataclass(frozen=True)
@@ -52,19 +53,22 @@ class QrScan:
     fallback_decodes: int = 0  # of those, read by OpenCV after pyzbar found nothing
     foreign_codes: int = 0  # QR texts that are not clock payloads
     error: str | None = None  # the stream ended early (truncated file)
+    frames: list[FrameCode] = field(default_factory=list)  # decoded frames with their code patch
 
 
-def decode_frame(image_bgr: np.ndarray, params: QrScanParams) -> tuple[list[str], bool]:
-    """QR texts in one (H, W, 3) BGR frame, and whether the OpenCV fallback found them."""
+def decode_frame(image_bgr: np.ndarray, params: QrScanParams) -> tuple[list[tuple[str, np.ndarray | None]], bool, np.ndarray]:
+    """QR (text, corners (4, 2)) in one (H, W, 3) BGR frame, whether the OpenCV fallback read them,
+    and the downscaled grayscale image the corners refer to."""
     gray = cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY) if image_bgr.ndim == 3 else image_bgr  # (H, W)
     if gray.shape[1] > params.decode_width_px:
         scale = params.decode_width_px / gray.shape[1]
         gray = cv2.resize(gray, (params.decode_width_px, max(1, round(gray.shape[0] * scale))), interpolation=cv2.INTER_AREA)
-    texts = [s.data.decode("utf-8", "replace") for s in pyzbar.decode(gray, symbols=[pyzbar.ZBarSymbol.QRCODE])]
-    if texts or not params.opencv_fallback:
-        return texts, False
-    text, _, _ = _detector().detectAndDecode(gray)
-    return ([text], True) if text else ([], False)
+    found = [(s.data.decode("utf-8", "replace"), np.array([(p.x, p.y) for p in s.polygon], np.float32))
+             for s in pyzbar.decode(gray, symbols=[pyzbar.ZBarSymbol.QRCODE])]
+    if found or not params.opencv_fallback:
+        return found, False, gray
+    text, points, _ = _detector().detectAndDecode(gray)
+    return ([(text, None if points is None else points.reshape(-1, 2))], True, gray) if text else ([], False, gray)
 
 
 _DETECTOR: list[cv2.QRCodeDetector] = []
@@ -86,9 +90,9 @@ def scan_lead_in(path: Path, params: QrScanParams = QrScanParams()) -> QrScan:
     missing, stopped = 0, False
     for frame in stream:
         scan.frames_scanned = frame.index + 1
-        texts, by_fallback = decode_frame(frame.image, params)
-        clock = [t for t in (decode_payload(x) for x in texts) if t is not None]
-        scan.foreign_codes += len(texts) - len(clock)
+        found, by_fallback, gray = decode_frame(frame.image, params)
+        clock = [(t, corners) for t, corners in ((decode_payload(x), c) for x, c in found) if t is not None]
+        scan.foreign_codes += len(found) - len(clock)
         if not clock:
             missing += 1
             if codes and missing >= params.stop_after_missing_frames:
@@ -99,7 +103,10 @@ def scan_lead_in(path: Path, params: QrScanParams = QrScanParams()) -> QrScan:
         scan.decoded_frames += 1
         scan.fallback_decodes += by_fallback
         scan.lead_in_end_frame = frame.index + 1
-        for encoded in clock:
+        for encoded, corners in clock:
+            patch = rectify(gray, corners) if corners is not None and len(clock) == 1 else None
+            if patch is not None:
+                scan.frames.append(FrameCode(frame.index, frame.time_s, encoded, patch))
             seen = codes.get(encoded)
             if seen is None:
                 codes[encoded] = CodeSighting(encoded, frame.index, frame.index, frame.time_s, frame.time_s)
