@@ -6,7 +6,8 @@ variables that only the ground truth knows, and score them on held-out demos (R^
   (mm, frames in contact only), slip speed (m/s);
 - features: tactile (both pads' counts minus the session baseline, /1023: the dataset's
   calibration), the image downsampled to 16x12 pixels, and a random-initialised 3-layer CNN's
-  pooled features of the image.
+  pooled features of the image; each with its change since just before (the previous pad row,
+  the video frame 50 ms earlier), since slip is a change rather than a state.
 Sessions are recorded through the session recorder (the MuJoCo source), or read from ``--raw``.
 Pairs follow the dataset's rule: each video frame takes the latest pad row sampled before it.
 ``--task`` may be repeated; tasks of other modules work as long as their source writes the
@@ -35,8 +36,8 @@ INNER_FOLDS = 4
 
 @dataclass
 class Pairs:
-    tactile: np.ndarray  # (N, 768) float32 calibrated, in [~0, 1]
-    images: np.ndarray  # (N, 72, 96, 3) uint8 BGR, downsampled once
+    tactile: np.ndarray  # (N, 2, 768) float32 calibrated, in [~0, 1]: now and the previous pad row
+    images: np.ndarray  # (N, 2, 72, 96, 3) uint8 BGR, downsampled: now and 3 frames (50 ms) before
     state: dict[str, np.ndarray]  # name -> (N,) float64
     demo: np.ndarray  # (N,) int64 group for the held-out split
 
@@ -82,15 +83,20 @@ def session_pairs(session: Path) -> Pairs:
     for group, video in enumerate(demo_videos(session)):
         frames = truth.demos[video.stem]
         table = truth.demo_state(video.stem).to_pydict()
+        previous = None  # the last sampled frame, FRAME_STRIDE frames back
         for frame in VideoStream(video):
             k = frame.index
-            if k % FRAME_STRIDE or frames.camera_time_s[k] < SKIP_S or frames.qr_in_view[k]:
+            if k % FRAME_STRIDE:
+                continue
+            small, before, previous = _shrink(frame.image), previous, _shrink(frame.image)
+            if frames.camera_time_s[k] < SKIP_S or frames.qr_in_view[k] or before is None:
                 continue
             rows = [np.searchsorted(times[s], frames.host_time_ns[k], side="right") - 1 for s in logs]
-            if min(rows) < 0:
+            if min(rows) < 1:
                 continue
-            tactile.append(np.concatenate([logs[s][r] for s, r in zip(logs, rows)]) / 1023.0)
-            images.append(_shrink(frame.image))
+            tactile.append(np.stack([np.concatenate([logs[s][r - lag] for s, r in zip(logs, rows)])
+                                     for lag in (0, 1)]) / 1023.0)  # (2, 768)
+            images.append(np.stack([small, before]))  # (2, 72, 96, 3)
             states.append({name: float(values[k]) for name, values in table.items()
                            if name not in gt.STATE_KEYS})
             groups.append(group)
@@ -108,14 +114,25 @@ def _shrink(image: np.ndarray) -> np.ndarray:
     return cv2.resize(image, (96, 72), interpolation=cv2.INTER_AREA)  # (72, 96, 3)
 
 
+def with_change(now: np.ndarray, before: np.ndarray) -> np.ndarray:
+    """Features of now and their change since just before: slip is a change, not a state."""
+    return np.concatenate([now, now - before], axis=1)
+
+
+def tactile_features(tactile: np.ndarray) -> np.ndarray:
+    """(N, 2, 768) -> (N, 1536)."""
+    return with_change(tactile[:, 0], tactile[:, 1])
+
+
 def pixel_features(images: np.ndarray) -> np.ndarray:
-    """(N, 72, 96, 3) -> (N, 576): a 16x12 thumbnail, the simplest image feature."""
-    small = images.reshape(len(images), 12, 6, 16, 6, 3).mean(axis=(2, 4))  # (N, 12, 16, 3)
-    return small.reshape(len(images), -1) / 255.0
+    """(N, 2, 72, 96, 3) -> (N, 1152): 16x12 thumbnails, the simplest image feature."""
+    small = images.reshape(len(images), 2, 12, 6, 16, 6, 3).mean(axis=(3, 5))  # (N, 2, 12, 16, 3)
+    small = small.reshape(len(images), 2, -1) / 255.0
+    return with_change(small[:, 0], small[:, 1])
 
 
 def cnn_features(images: np.ndarray, seed: int = 0) -> np.ndarray:
-    """(N, 72, 96, 3) -> (N, 512): a random-init 3-layer CNN, pooled to 2x4 cells."""
+    """(N, 2, 72, 96, 3) -> (N, 1024): a random-init 3-layer CNN, pooled to 2x4 cells."""
     import torch
     from torch import nn
 
@@ -123,24 +140,32 @@ def cnn_features(images: np.ndarray, seed: int = 0) -> np.ndarray:
     net = nn.Sequential(nn.Conv2d(3, 16, 5, 2, 2), nn.ReLU(), nn.Conv2d(16, 32, 3, 2, 1), nn.ReLU(),
                         nn.Conv2d(32, 64, 3, 2, 1), nn.ReLU(), nn.AdaptiveAvgPool2d((2, 4)), nn.Flatten())
     with torch.no_grad():
-        x = torch.from_numpy(images).permute(0, 3, 1, 2).float() / 255.0  # (N, 3, 72, 96)
-        return torch.cat([net(chunk) for chunk in x.split(256)]).numpy()  # (N, 512)
+        x = torch.from_numpy(images.reshape(-1, 72, 96, 3)).permute(0, 3, 1, 2).float() / 255.0
+        # x: (2N, 3, 72, 96)
+        out = torch.cat([net(chunk) for chunk in x.split(256)]).numpy().reshape(len(images), 2, -1)
+    return with_change(out[:, 0], out[:, 1])  # (N, 1024)
 
 
 def ridge_fits(x: np.ndarray, y: np.ndarray, alphas) -> list[tuple[np.ndarray, float, np.ndarray, float]]:
-    """Closed-form ridge for several alphas from one eigendecomposition of the Gram matrix:
-    [(weights, intercept, mean, scale)].
+    """Closed-form ridge for several alphas from one eigendecomposition of the Gram (or, with
+    fewer rows than features, the kernel) matrix: [(weights, intercept, mean, scale)].
 
     Features are centred and divided by one global scale (per-feature scaling would blow up
     taxels that never moved in training); the penalty is ``alpha * n * |w|^2``.
     """
     mean = x.mean(axis=0)
     scale = float(np.sqrt(((x - mean) ** 2).mean())) + 1e-9
-    z = (x - mean) / scale
-    eigval, eigvec = np.linalg.eigh(z.T @ z)  # (d,), (d, d)
-    proj = eigvec.T @ (z.T @ (y - y.mean()))
-    return [(eigvec @ (proj / (np.maximum(eigval, 0) + a * len(x))), float(y.mean()), mean, scale)
-            for a in alphas]
+    z = (x - mean) / scale  # (n, d)
+    yc = y - y.mean()
+    if len(z) < z.shape[1]:  # dual form: the (n, n) kernel is the smaller matrix
+        eigval, eigvec = np.linalg.eigh(z @ z.T)
+        proj = eigvec.T @ yc
+        weights = [z.T @ (eigvec @ (proj / (np.maximum(eigval, 0) + a * len(z)))) for a in alphas]
+    else:
+        eigval, eigvec = np.linalg.eigh(z.T @ z)  # (d,), (d, d)
+        proj = eigvec.T @ (z.T @ yc)
+        weights = [eigvec @ (proj / (np.maximum(eigval, 0) + a * len(z))) for a in alphas]
+    return [(w, float(y.mean()), mean, scale) for w in weights]
 
 
 def ridge_fit(x: np.ndarray, y: np.ndarray, alpha: float) -> tuple[np.ndarray, float, np.ndarray, float]:
@@ -171,7 +196,7 @@ def probe_score(x: np.ndarray, y: np.ndarray, groups: np.ndarray, test: np.ndarr
 
 def evaluate(pairs: Pairs, targets: dict[str, str], seed: int) -> list[tuple[str, int, dict[str, float]]]:
     """R^2 per target and feature; a quarter of the demos (at least one) are held out."""
-    features = {"tactile": pairs.tactile, "image pixels": pixel_features(pairs.images),
+    features = {"tactile": tactile_features(pairs.tactile), "image pixels": pixel_features(pairs.images),
                 "image CNN": cnn_features(pairs.images, seed)}
     demos = np.unique(pairs.demo)
     held = np.random.default_rng(seed).choice(demos, max(1, len(demos) // 4), replace=False)
