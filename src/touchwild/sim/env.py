@@ -58,6 +58,22 @@ class EnvConfig:
     max_duration_s: float | None = None  # default: the task's own limit
     camera: FisheyeConfig = field(default_factory=FisheyeConfig)
 
+    @classmethod
+    def from_params(cls, path) -> "EnvConfig":
+        """The ``env:`` section of a params/profile file (e.g. profiles/downstream.yaml)."""
+        from pathlib import Path
+
+        import yaml
+
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: params file not found (see profiles/downstream.yaml)")
+        section = (yaml.safe_load(path.read_text()) or {}).get("env") or {}
+        unknown = set(section) - set(cls.__dataclass_fields__) - {"camera"}
+        if unknown:
+            raise ValueError(f"{path}: unknown env keys {sorted(unknown)}; known: {sorted(cls.__dataclass_fields__)}")
+        return cls(**{k: tuple(v) if k == "sensor_ids" else v for k, v in section.items() if k != "camera"})
+
     def __post_init__(self):
         if self.control_rate_hz <= 0 or self.control_rate_hz > TICK_HZ:
             raise ValueError(f"control_rate_hz must be in (0, {TICK_HZ:g}], got {self.control_rate_hz}")

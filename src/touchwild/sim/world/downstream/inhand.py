@@ -8,6 +8,7 @@ fingers' direction (wrist -z), positive toward wrist +y; 0 is parallel to the gr
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 
 from touchwild.sim.world.downstream.grasp import (GraspLock, Pivot, descends, fixture_force, geom_ids,
@@ -100,8 +101,6 @@ class RodTracker:
 
 def _release_stand(world, scene) -> None:
     """Let go of the weld that kept the rod in its starting place (the hand has it now)."""
-    import mujoco
-
     eq = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_EQUALITY, scene.extras.get("stand", ""))
     if eq >= 0:
         world.data.eq_active[eq] = 0
@@ -157,7 +156,5 @@ def reorient_feedback(world, scene, command: Command, phase: str, body: str) -> 
 def align_over(world, command: Command, body: str, target_xy: np.ndarray) -> Command:
     """The expert's privileged aim while inserting: put the rod's bottom end (where the hand
     holds it now, not where the plan assumed) over ``target_xy``."""
-    from touchwild.sim.world.gripper import WRIST_BODY as _WRIST
-
-    in_hand = world.body_pos(body)[:2] - world.body_pos(_WRIST)[:2]  # world-frame offset, metres
+    in_hand = world.body_pos(body)[:2] - world.body_pos(WRIST_BODY)[:2]  # world-frame offset, metres
     return Command(np.array([*(target_xy - in_hand), command.pos_m[2]]), command.quat_wxyz, command.width_m)

@@ -20,7 +20,7 @@ from touchwild.sim.world.downstream.base import DownstreamTask
 from touchwild.sim.world.downstream.grasp import GraspLock
 from touchwild.sim.world.downstream.inhand import (RodTracker, align_over, in_hand_angle, reorient_feedback,
                                                    reorient_path)
-from touchwild.sim.world.downstream.shapes import RIGID, colour, socket, sphere_chain
+from touchwild.sim.world.downstream.shapes import RIGID, colour, sphere_chain
 from touchwild.sim.world.experts import Command, Plan
 from touchwild.sim.world.gripper import PAD_CENTER_Z_M
 from touchwild.sim.world.mjcf import Part, vec
