@@ -5,8 +5,8 @@ looking down -z (the fingers appear in the lower part of the image, as on UMI's 
 Each finger's own frame has +x along its pad's inward normal (the right finger is the left one
 turned 180 degrees about z, as two identical pads mounted face to face), so pad coordinates are
 the same code for both: taxel rows run along the pad's local y, columns along its local z, column 0
-at the fingertip. The weld to the mocap target is the hand's compliance: pressing the target
-1 cm into a surface yields a few newtons, as a person's wrist would.
+at the fingertip. The weld to the mocap target is the hand's compliance: a target 3 mm inside
+a surface presses it with roughly 10 N, and the wrist lags a moving target a little.
 """
 
 from __future__ import annotations
