@@ -33,8 +33,12 @@ CHECKS = {  # name -> (description, severity of a failure)
 }
 
 
+def _rel(path: Path, root: Path) -> str:
+    return Path(os.path.relpath(path, root)).as_posix()  # a dep outside the repository keeps its ../
+
+
 def _paths_md(paths, root: Path) -> dg.MetadataValue:
-    return dg.MetadataValue.md("\n".join(f"- `{Path(p).relative_to(root).as_posix()}`" for p in paths) or "(none)")
+    return dg.MetadataValue.md("\n".join(f"- `{_rel(p, root)}`" for p in paths) or "(none)")
 
 
 def stage_spec(stage: DvcStage, graph: DvcGraph) -> dg.AssetSpec:
@@ -65,7 +69,7 @@ def _figures_md(paths: list[Path], root: Path) -> dg.MetadataValue:
         uri = stage_outputs.thumbnail_data_uri(path)
         if uri:
             lines.append(f"![{path.name}]({uri})")
-    lines += [f"- `{p.relative_to(root).as_posix()}`" for p in paths]
+    lines += [f"- `{_rel(p, root)}`" for p in paths]
     return dg.MetadataValue.md("\n\n".join(lines))
 
 
@@ -86,7 +90,7 @@ def require_sessions(stage: DvcStage, sessions: list[str]) -> None:
     """Fail naming each session the stage wrote no finished output for."""
     missing = [sid for sid in sessions if stage_outputs.session_dir(stage, sid) is None]
     if missing:
-        outs = ", ".join(p.relative_to(stage.wdir).as_posix() for p in stage.data_outs)
+        outs = ", ".join(_rel(p, stage.wdir) for p in stage.outs)
         raise dg.Failure(
             description=f"dvc repro {stage.name} succeeded but wrote no finished output for session(s) "
             f"{', '.join(missing)} under {outs}; the stage's log above and its quarantine table say why",
@@ -96,7 +100,7 @@ def require_sessions(stage: DvcStage, sessions: list[str]) -> None:
 def materialization_metadata(stage: DvcStage, sessions: list[str], root: Path, run) -> dict:
     """Metrics, row counts, MLflow link and figure previews of one finished stage run."""
     metadata: dict = {"dvc/attempts": run.attempts, "dvc/duration_s": round(run.duration_s, 2)}
-    metrics = stage_outputs.read_metrics(stage)
+    metrics = stage_outputs.metrics_for(stage, sessions)
     if len(sessions) == 1:
         metrics.update({f"session.{k}": v for k, v in stage_outputs.session_metrics(stage, sessions[0]).items()})
     for key, value in list(metrics.items())[:MAX_METRICS]:

@@ -8,6 +8,7 @@ says so in its `meta` (`meta: {partitioned_by: session}`), which DVC keeps and o
 
 from __future__ import annotations
 
+import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -98,7 +99,7 @@ def _from_dvc_stage(stage, root: Path) -> DvcStage:
     for dep in stage.deps:
         keys = getattr(dep, "params", None)
         if keys is not None:  # a ParamsDependency: a params file and the keys read from it
-            rel = Path(dep.fs_path).relative_to(root).as_posix()
+            rel = Path(os.path.relpath(dep.fs_path, root)).as_posix()
             params.extend(f"{rel}:{key}" for key in keys) if keys else params.append(rel)
         else:
             deps.append(Path(dep.fs_path))

@@ -45,6 +45,18 @@ def read_metrics(stage: DvcStage) -> dict[str, object]:
     return metrics
 
 
+def metrics_for(stage: DvcStage, sessions: list[str]) -> dict[str, object]:
+    """`read_metrics`, without other sessions' entries (keys `<file>.sessions.<id>.…`) where
+    `sessions` are named."""
+    def wanted(key: str) -> bool:
+        parts = key.split(".")
+        at = parts.index("sessions") if "sessions" in parts[:-1] else None
+        return at is None or parts[at + 1] in sessions
+
+    metrics = read_metrics(stage)
+    return {k: v for k, v in metrics.items() if wanted(k)} if sessions else metrics
+
+
 def session_dir(stage: DvcStage, session_id: str) -> Path | None:
     """The finished output folder of one session (`<out>/<id>/` or `<out>/<cache>/<id>/`), if any;
     plot folders count (a figures stage caches its sessions there)."""
@@ -130,13 +142,15 @@ def row_counts(folders: list[Path], sessions: set[str] | None = None) -> dict[st
 
 
 def figures(stage: DvcStage, session_id: str | None = None) -> list[Path]:
-    """The stage's plot files (inside its plot folders too); only one session's where named."""
+    """The stage's plot files (inside its plot folders too); where a session is named, only those
+    in its folder (`.../<id>/...`) or named after it (`<id>_fit.png`)."""
     found = []
     for plot in stage.plots:
         candidates = sorted(plot.rglob("*")) if plot.is_dir() else [plot]
         found += [p for p in candidates if p.is_file() and p.suffix.lower() in FIGURE_SUFFIXES]
     if session_id is not None:
-        found = [p for p in found if session_id in p.relative_to(stage.wdir).as_posix()]
+        found = [p for p in found if any(part == session_id or part.startswith((f"{session_id}_", f"{session_id}."))
+                                         for part in Path(os.path.relpath(p, stage.wdir)).parts)]
     return found
 
 

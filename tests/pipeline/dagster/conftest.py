@@ -1,4 +1,5 @@
-"""A toy DVC project (real DVC, real per-session cache, dataset tables) for the Dagster tests."""
+"""Projects for the Dagster tests: a toy DVC project (real DVC, real per-session cache, dataset
+tables), and a copy of this repository with small simulated sessions recorded."""
 
 from __future__ import annotations
 
@@ -10,7 +11,12 @@ from pathlib import Path
 import pytest
 import yaml
 
+from touchwild.pipeline.dvc_run import child_env
+
 HERE = Path(__file__).parent
+REPO = HERE.parents[2]
+MINI_SIM = {"tasks": ["cube_pick"], "environments": ["lab", "kitchen"], "sessions_per_combination": 1,
+            "demos_per_session": 1, "demo_duration_s": 3.0}
 
 DVC_YAML = {
     "stages": {
@@ -74,3 +80,37 @@ def toy_project(tmp_path, monkeypatch) -> Path:
     monkeypatch.setenv("TOUCHWILD_MLFLOW", "0")
     monkeypatch.setenv("DVC_NO_ANALYTICS", "1")
     return make_toy_project(tmp_path / "toy")
+
+
+def dvc(root: Path, *args: str, **env: str) -> str:
+    """Run `dvc ARGS` in `root` as a user would (this venv's scripts on PATH); its output."""
+    done = subprocess.run([sys.executable, "-m", "dvc", *args], cwd=root, capture_output=True, text=True,
+                          env={**child_env(), **env})
+    assert done.returncode == 0, done.stdout + done.stderr
+    return done.stdout
+
+
+def copy_checkout(target: Path) -> Path:
+    """This repository's tracked and unignored files (no data, no outputs) as a fresh git + DVC
+    repo, with the sim params cut down to two short sessions."""
+    listed = subprocess.run(["git", "ls-files", "-co", "--exclude-standard", "-z"], cwd=REPO, check=True,
+                            capture_output=True).stdout.decode().split("\0")
+    for rel in filter(None, listed):
+        if (REPO / rel).is_file():
+            (target / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(REPO / rel, target / rel)
+    subprocess.run(["git", "init", "-q"], cwd=target, check=True)
+    params = yaml.safe_load((target / "params.yaml").read_text())
+    params["sim"].update({k: v for k, v in MINI_SIM.items() if k in params["sim"]})
+    (target / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    return target
+
+
+@pytest.fixture(scope="session")
+def recorded_checkout(tmp_path_factory) -> Path:
+    """A copy of this repository whose sim_record stage has run (two mini sessions exist)."""
+    if not (REPO / "dvc.yaml").is_file():
+        pytest.skip("the repository has no dvc.yaml yet")
+    root = copy_checkout(tmp_path_factory.mktemp("real") / "recorded")
+    dvc(root, "repro", "--single-item", "sim_record", TOUCHWILD_MLFLOW="0")
+    return root

@@ -1,10 +1,12 @@
-"""The Dagster UI in headless Chromium: stage assets, session partitions, a materialization
-launched by a click, run to success; screenshots under reports/dagster/."""
+"""The Dagster UI in headless Chromium, on the toy project and on this repository's dvc.yaml:
+stage assets, session partitions, a materialization launched by clicks, run to success, its
+metadata; screenshots under reports/dagster/<project>/. And `touchwild ui` up and down."""
 
 import json
 import shutil
 import time
 import urllib.request
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -51,12 +53,42 @@ def finished_runs(url: str) -> list[dict]:
     return [r for r in data["runsOrError"]["results"] if r["status"] in ("SUCCESS", "FAILURE", "CANCELED")]
 
 
+@dataclass(frozen=True)
+class Scenario:
+    """What the browser does on one project: which stage it launches, what it expects to see."""
+
+    stage: str
+    assets: tuple[str, ...]
+    metadata: tuple[str, ...]  # words on the stage's partition page after the run
+    figure: str | None  # a figure file named in the metadata's markdown
+
+
+SCENARIOS = {
+    "toy": Scenario("decode", ("decode", "dataset", "summary"),
+                    ("metrics/decode.sessions", "metrics/sessions", "rows/decode"), "s01_fit.png"),
+    "real": Scenario("qr_decode", ("sim_record", "qr_decode", "align", "dataset", "sync_report"),
+                     ("metrics/qr_decode.demos", "metrics/sessions"), None),
+}
+
+
+@pytest.fixture(params=sorted(SCENARIOS))
+def project(request, tmp_path) -> tuple[str, Path]:
+    """The toy project, or a copy of this repository with two recorded mini sessions."""
+    if request.param == "toy":
+        return "toy", request.getfixturevalue("toy_project")
+    request.getfixturevalue("monkeypatch").setenv("TOUCHWILD_MLFLOW", "0")
+    root = tmp_path / "checkout"
+    shutil.copytree(request.getfixturevalue("recorded_checkout"), root, symlinks=True)
+    return "real", root
+
+
 @pytest.fixture
-def dagster_ui(toy_project, tmp_path):
-    """`dagster dev` (webserver + daemon) on a free loopback port, a fresh DAGSTER_HOME, the toy project."""
+def dagster_ui(project, tmp_path):
+    """`dagster dev` (webserver + daemon) on a free loopback port, a fresh DAGSTER_HOME."""
     port = free_port()
-    home = ensure_dagster_home(tmp_path / "dagster_home")
-    server = start(dagster_argv(port), REPO, server_env(toy_project, home, free_port()), log=tmp_path / "dagster.log")
+    home = ensure_dagster_home(tmp_path / "dagster_home", project[1])
+    server = start(dagster_argv(home, port), project[1], server_env(project[1], home, free_port()),
+                   log=tmp_path / "dagster.log")
     url = f"http://127.0.0.1:{port}"
     try:
         wait_http(f"{url}/server_info", server, 240)
@@ -66,45 +98,55 @@ def dagster_ui(toy_project, tmp_path):
         print((tmp_path / "dagster.log").read_text()[-3000:])
 
 
-def test_materialize_from_the_ui(dagster_ui, toy_project, tmp_path):
-    url = dagster_ui
-    assert wait_for("the sensor to add the session partitions", lambda: partition_keys(url, "decode"), 120) == ["s01", "s02"]
+def test_materialize_from_the_ui(dagster_ui, project, tmp_path):
+    url, (name, root) = dagster_ui, project
+    plan, shots = SCENARIOS[name], SHOTS / name
+    stage = plan.stage
+    sessions = wait_for("the sensor to add the session partitions", lambda: partition_keys(url, stage), 120)
+    assert len(sessions) == 2
     with Browser(tmp_path / "chromium_profile", tmp_path / "chromedriver.log") as browser:
         browser.open(f"{url}/asset-groups")
-        browser.wait_text(["decode", "dataset", "summary", "2 partitions", "0% filled"])
+        browser.wait_text(list(plan.assets))
+        time.sleep(3)  # node details (partitions, checks) load after the names; a zoomed-out graph hides them
         try:
             browser.click_text("Skip", timeout_s=5)  # the first-visit newsletter dialog
         except AssertionError:
             pass
-        browser.screenshot(SHOTS / "asset_graph.png")
+        browser.screenshot(shots / "asset_graph.png")
 
-        browser.open(f"{url}/assets/decode?view=partitions")
-        browser.wait_text(["s01", "s02", "Missing (2)"])
+        browser.open(f"{url}/assets/{stage}?view=partitions")
+        browser.wait_text([*sessions, "Missing (2)"])
         browser.click_text("Materialize…")
-        browser.wait_text(["Launch runs to materialize decode", "Backfills all partitions in a single run."])
+        dialog = wait_for("the launch dialog", lambda: next(
+            (t for t in [browser.text()] if "Are you sure?" in t or "Launch runs to materialize" in t), None), 30)
+        if "Are you sure?" in dialog:  # upstream sim_record was run by DVC, not through Dagster
+            browser.click_text("Confirm")
+        browser.wait_text([f"Launch runs to materialize {stage}", "Backfills all partitions in a single run."])
         browser.click_text("All")
         browser.click_text("Launch backfill")
 
-        (run,) = wait_for("the backfill's run to finish", lambda: finished_runs(url), 240, every_s=2)
+        (run,) = wait_for("the backfill's run to finish", lambda: finished_runs(url), 400, every_s=2)
         assert run["status"] == "SUCCESS", run
-        assert run["assetSelection"] == [{"path": ["decode"]}]
-        browser.open(f"{url}/assets/decode?view=partitions")
+        assert run["assetSelection"] == [{"path": [stage]}]
+        browser.open(f"{url}/assets/{stage}?view=partitions")
         browser.wait_text(["Materialized (2)"], timeout_s=60)
-        browser.click_text("s01", tag="*")
-        browser.wait_text(["metrics/decode.sessions", "metrics/sessions", "rows/decode", "figures"], timeout_s=60)
-        browser.screenshot(SHOTS / "decode_partition_s01.png")
-        browser.click_text("[Show Markdown]", tag="*")  # the figures' preview
-        browser.wait_text(["s01_fit.png"])
-        time.sleep(1)  # the dialog fades in
-        browser.screenshot(SHOTS / "decode_figures.png")
+        browser.click_text(sessions[0], tag="*")
+        browser.wait_text(list(plan.metadata), timeout_s=60)
+        browser.screenshot(shots / "partition.png")
+        if plan.figure:
+            browser.click_text("[Show Markdown]", tag="*")  # the figures' preview
+            browser.wait_text([plan.figure])
+            time.sleep(1)  # the dialog fades in
+            browser.screenshot(shots / "figures.png")
         browser.open(f"{url}/runs/{run['runId']}")
-        browser.wait_text(["decode: computed"], timeout_s=60)  # the stage's own output in the run log
-        browser.screenshot(SHOTS / "decode_run.png")
+        browser.wait_text([f"Running stage '{stage}'"], timeout_s=60)  # DVC's own output in the run log
+        browser.screenshot(shots / "run.png")
         browser.open(f"{url}/asset-groups")
-        browser.wait_text(["decode", "dataset", "summary", "100% filled"])
-        browser.screenshot(SHOTS / "asset_graph_materialized.png")
-    assert (toy_project / "out/decode/s01/codes.parquet").is_file() and (toy_project / "dvc.lock").is_file()
-    assert all((SHOTS / name).stat().st_size > 10_000 for name in ("asset_graph.png", "decode_partition_s01.png"))
+        browser.wait_text(list(plan.assets))
+        time.sleep(3)
+        browser.screenshot(shots / "asset_graph_materialized.png")
+    assert (root / "dvc.lock").is_file() and stage in (root / "dvc.lock").read_text()
+    assert all((shots / n).stat().st_size > 10_000 for n in ("asset_graph.png", "partition.png", "run.png"))
 
 
 def test_touchwild_ui_serves_both_and_stops(toy_project, tmp_path):

@@ -9,7 +9,8 @@ import pytest
 from touchwild.formats.schema import EPISODES_SCHEMA, QUARANTINE_SCHEMA, SAMPLES_SCHEMA
 from touchwild.pipeline.dataset_checks import (SyncThresholds, check_quarantine_share, check_sync_quality,
                                                check_tables_schema, find_tables, load_check_params)
-from touchwild.pipeline.stage_outputs import flatten, row_counts, table_files
+from touchwild.pipeline.dvc_graph import DvcStage
+from touchwild.pipeline.stage_outputs import flatten, metrics_for, row_counts, table_files
 
 LIMITS = SyncThresholds(min_qr_codes=10, qr_residual_p99_ms_max=5.0, qr_uncertainty_ms_max=10.0,
                         tactile_gap_share_max=0.25)
@@ -91,3 +92,11 @@ def test_check_params_from_the_repository_and_errors(tmp_path):
 
 def test_flatten_nested_metrics():
     assert flatten({"a": {"b": 1, "c": {"d": 2.5}}, "e": "x"}, "m") == {"m.a.b": 1, "m.a.c.d": 2.5, "m.e": "x"}
+
+
+def test_metrics_keep_only_the_run_sessions(tmp_path):
+    path = tmp_path / "m.json"
+    path.write_text('{"demos": 3, "sessions": {"a": {"codes": 5}, "b": {"codes": 7}}}')
+    stage = DvcStage("s", "cmd", tmp_path, (), (path,), (), (path,), ())
+    assert metrics_for(stage, ["b"]) == {"m.demos": 3, "m.sessions.b.codes": 7}
+    assert metrics_for(stage, []) == {"m.demos": 3, "m.sessions.a.codes": 5, "m.sessions.b.codes": 7}

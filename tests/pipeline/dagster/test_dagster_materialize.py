@@ -10,9 +10,9 @@ from pathlib import Path
 import dagster as dg
 import pytest
 
-from conftest import add_session, make_toy_project
+from conftest import add_session, dvc, make_toy_project
 from touchwild.pipeline.dagster_dvc import SESSIONS, build_definitions
-from touchwild.pipeline.dvc_run import RetryPolicy, StageRunError, child_env, repro_stage
+from touchwild.pipeline.dvc_run import RetryPolicy, StageRunError, repro_stage
 
 
 def run_sensor(defs: dg.Definitions, instance: dg.DagsterInstance) -> list[str]:
@@ -29,13 +29,6 @@ def materialize(root: Path, stage: str, session: str | None, instance: dg.Dagste
     defs = build_definitions(root)
     return dg.materialize(list(defs.assets), selection=[dg.AssetKey(stage)], partition_key=session,
                           instance=instance, raise_on_error=False)
-
-
-def dvc(root: Path, *args: str, **env: str) -> str:
-    done = subprocess.run([sys.executable, "-m", "dvc", *args], cwd=root, capture_output=True, text=True,
-                          env={**child_env(), **env})
-    assert done.returncode == 0, done.stdout + done.stderr
-    return done.stdout
 
 
 def assert_same_tree(a: Path, b: Path) -> None:

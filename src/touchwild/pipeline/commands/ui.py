@@ -7,6 +7,7 @@ signal handlers and stop together on Ctrl-C.
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -33,23 +34,36 @@ telemetry:
 """
 
 
-def ensure_dagster_home(home: Path) -> Path:
-    """`home` with a dagster.yaml (written only when missing)."""
+WORKSPACE_YAML = """\
+# Written by `touchwild ui` on every start: the code location, whatever the current folder.
+load_from:
+  - python_module:
+      module_name: touchwild.pipeline.definitions
+      location_name: touchwild
+      working_directory: {root}
+"""
+
+
+def _write(path: Path, text: str) -> None:
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def ensure_dagster_home(home: Path, root: Path) -> Path:
+    """`home` with a dagster.yaml (written only when missing) and a workspace.yaml naming the code
+    location `touchwild` with `root` as working directory (rewritten each time)."""
     home.mkdir(parents=True, exist_ok=True)
-    config = home / "dagster.yaml"
-    if not config.exists():
-        tmp = config.with_suffix(".tmp")
-        tmp.write_text(DAGSTER_YAML)
-        os.replace(tmp, config)
+    if not (home / "dagster.yaml").exists():
+        _write(home / "dagster.yaml", DAGSTER_YAML)
+    _write(home / "workspace.yaml", WORKSPACE_YAML.format(root=json.dumps(str(root))))
     return home
 
 
-def dagster_argv(port: int, webserver_only: bool = False) -> list[str]:
-    """`dagster dev` (webserver + daemon), or only `dagster-webserver`, for the repo's code location."""
-    bin_dir = Path(sys.executable).parent
-    if webserver_only:
-        return [str(bin_dir / "dagster-webserver"), "-h", HOST, "-p", str(port), "-m", "touchwild.pipeline.definitions"]
-    return [str(bin_dir / "dagster"), "dev", "-h", HOST, "-p", str(port)]
+def dagster_argv(home: Path, port: int) -> list[str]:
+    """`dagster dev` (webserver + daemon) on the workspace that `ensure_dagster_home` wrote."""
+    return [str(Path(sys.executable).parent / "dagster"), "dev", "-h", HOST, "-p", str(port),
+            "-w", str(home / "workspace.yaml")]
 
 
 def mlflow_argv(root: Path, port: int) -> list[str]:
@@ -104,10 +118,10 @@ def ui(root: Path | None, dagster_port: int, mlflow_port: int, startup_timeout_s
 
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))  # so `finally` stops the servers
     root = (root or repo_root()).resolve()
-    home = ensure_dagster_home(root / ".dagster_home")
+    home = ensure_dagster_home(root / ".dagster_home", root)
     env = server_env(root, home, mlflow_port)
     servers = {
-        "Dagster": (start(dagster_argv(dagster_port), root, env), f"http://{HOST}:{dagster_port}"),
+        "Dagster": (start(dagster_argv(home, dagster_port), root, env), f"http://{HOST}:{dagster_port}"),
         "MLflow": (start(mlflow_argv(root, mlflow_port), root, env), f"http://{HOST}:{mlflow_port}"),
     }
     try:
