@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 APT_PACKAGES := libzbar0 libegl1 libosmesa6 libgl1 ffmpeg \
 	gcc-avr avr-libc arduino-core-avr arduino-mk chromium chromium-driver
 
-.PHONY: setup system venv run test test-fast bench firmware clean
+.PHONY: setup system venv run test test-fast ui clean
 
 setup: system venv
 
@@ -33,6 +33,10 @@ test: setup
 
 test-fast: setup
 	MUJOCO_GL=egl $(BIN)/python -m pytest -q -m "not slow"
+
+# Dagster webserver + MLflow UI on 127.0.0.1 (addresses printed).
+ui: setup
+	$(BIN)/touchwild ui
 
 clean:
 	rm -rf out data/raw/sim reports/sync .dvc/cache mlruns mlflow.db
