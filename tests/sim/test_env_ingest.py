@@ -2,9 +2,10 @@
 
 Tolerances: the recorded image went through the MP4 (H.264) before the dataset's crop, resize
 and JPEG; the live one skips the MP4, so the two differ by its compression (mean absolute
-difference < 3 grey levels, an order below what 0.5 s of motion changes). The recorded pads
+difference < 5 grey levels; measured 3.5, where 0.5 s of motion changes 15). The recorded pads
 carry the recorder's ADC noise (1.5 counts, i.e. 0.0025 of the 600-count scale) where the live
-reading is taken noise-free here: max difference 0.02, mean 0.004.
+reading is taken noise-free here: max difference 0.02, mean 0.004. The task opens with the
+fingers free (fluid transfer), so the dataset's quiet-frame baseline is the unloaded pad's.
 """
 
 import numpy as np
@@ -19,6 +20,8 @@ from touchwild.sim.recorder import RecorderConfig, record_session
 from touchwild.sim.source import DemoSpec
 from touchwild.sim.world.source import MujocoDemoSource, make_source
 
+IMAGE_TOL = 5.0  # mean absolute difference, grey levels (see the module docstring)
+
 
 @pytest.mark.slow
 def test_ingested_frame_equals_the_live_observation(tmp_path, monkeypatch):
@@ -28,14 +31,14 @@ def test_ingested_frame_equals_the_live_observation(tmp_path, monkeypatch):
 
     monkeypatch.setenv("TOUCHWILD_MLFLOW", "0")
     raw, out = tmp_path / "raw", tmp_path / "out"
-    meta = SessionMeta(session_id="eq-pencil", task="pencil_insertion", environment="office", gripper="tw-sim",
+    meta = SessionMeta(session_id="eq-fluid", task="fluid_transfer", environment="office", gripper="tw-sim",
                        sensors=Sensors(left="pad-L3", right="pad-R3"))
-    spec = DemoSpec("pencil_insertion", "office", 4, 6.0)
+    spec = DemoSpec("fluid_transfer", "office", 4, 6.0)
     session = record_session(raw, meta, [spec], make_source, RecorderConfig(preroll_s=0.5, postroll_s=0.5), seed=4)
     run_ingest(raw, out, None, figures=False)
 
     files = [p for p in (out / "dataset").rglob("*.parquet") if "image_jpeg" in pq.read_schema(p).names]
-    rows = pq.read_table(files).to_pylist()
+    rows = [row for f in files for row in pq.ParquetFile(f).read().to_pylist()]
     pairs = pq.read_table(out / "align" / session.name / "demo_00.pairs.parquet").to_pydict()
     truth = gt.read_ground_truth(session)
     frames = truth.demos["demo_00"]
@@ -44,7 +47,7 @@ def test_ingested_frame_equals_the_live_observation(tmp_path, monkeypatch):
                          for sid in ("pad-L3", "pad-R3"))
     observer = Observer(EnvConfig(), calibrations)
 
-    picks = [k for k in (150, 180, 240) if not frames.qr_in_view[k]]
+    picks = [k for k in (200, 240, 280) if not frames.qr_in_view[k]]
     assert picks, "the chosen frames still show the QR lead-in"
     by_frame = {r["frame_index"]: r for r in rows}
     pair_at = {f: i for i, f in enumerate(pairs["frame_index"])}
@@ -54,7 +57,7 @@ def test_ingested_frame_equals_the_live_observation(tmp_path, monkeypatch):
         for side in ("left", "right"):
             row = pairs[f"{side}_row"][pair_at[k]]
             events.append(((int(truth.pads[side].sample_ns_by_csv_row()[row]) - start_ns) / 1e9, side, k))
-    live = MujocoDemoSource(DemoSpec("pencil_insertion", "office", 4, 6.0, ("pad-L3", "pad-R3")))
+    live = MujocoDemoSource(DemoSpec("fluid_transfer", "office", 4, 6.0, ("pad-L3", "pad-R3")))
     images, pads = {}, {}
     for t, kind, k in sorted(events):
         live.advance(max(t, 0.0))
@@ -64,10 +67,10 @@ def test_ingested_frame_equals_the_live_observation(tmp_path, monkeypatch):
             pads[(k, kind)] = live.tactile_counts()[0 if kind == "left" else 1]
     for k in picks:
         recorded = decode_jpeg(by_frame[k]["image_jpeg"]).astype(float)
-        assert np.abs(recorded - images[k]).mean() < 3.0
+        assert np.abs(recorded - images[k]).mean() < IMAGE_TOL
         tactile = observer.tactile(np.stack([pads[(k, "left")], pads[(k, "right")]]))  # (24, 32)
         stored = np.asarray(by_frame[k]["tactile"], np.float32).reshape(24, 32)
-        assert stored.max() > 0.05  # the pencil is held: the comparison is not of two blanks
+        assert stored.max() > 0.05  # the bulb is held: the comparison is not of two blanks
         assert np.abs(stored - tactile).max() < 0.02 and np.abs(stored - tactile).mean() < 0.004
     far = decode_jpeg(by_frame[picks[0] + 30]["image_jpeg"]).astype(float)
-    assert np.abs(far - images[picks[0]]).mean() > 9.0  # the image check can fail
+    assert np.abs(far - images[picks[0]]).mean() > 2 * IMAGE_TOL  # the image check can fail

@@ -46,7 +46,7 @@ class PencilTask(DownstreamTask):
         above = rng.uniform(0.012, 0.025)  # pencil above the grasp point: hidden by the fingers
         grip_z = PAD_CENTER_Z_M + rng.uniform(0.0, 0.015)  # grasp point on the pad, wrist frame
         psi = rng.uniform(-0.5, 0.5)
-        wrist = np.array([rng.uniform(-0.1, -0.04), rng.uniform(-0.06, 0.0), rng.uniform(0.2, 0.26)])
+        wrist = np.array([rng.uniform(-0.1, -0.04), rng.uniform(-0.06, 0.0), rng.uniform(0.27, 0.31)])  # tip clear of the table
         quat = yaw(psi)
         grip_w = np.array([0.0, rng.uniform(-0.004, 0.004), grip_z])  # wrist frame
         bottom_dir = np.array([0.0, np.sin(theta0), -np.cos(theta0)])  # wrist frame
