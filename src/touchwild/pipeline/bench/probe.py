@@ -239,6 +239,10 @@ def _rows_for(key: str, state: dict[str, np.ndarray]) -> np.ndarray:
 @click.option("--target", "extra", multiple=True, metavar="LABEL=KEY", help="Another state key to probe.")
 def probe(tasks, raw, out, demos, duration_s, seed, workers, extra) -> None:
     """Linear probes from tactile vs image features to ground-truth contact variables."""
+    from touchwild.pipeline.bench.probe_tasks import DOWNSTREAM, probe_downstream  # the paper's four tasks
+
+    if tasks and raw is None and set(tasks) <= DOWNSTREAM:
+        return probe_downstream(tasks, demos, seed, workers)
     targets = dict(TARGETS) | dict(item.split("=", 1) for item in extra)
     with tempfile.TemporaryDirectory(prefix="touchwild-probe-") as tmp:
         if raw is not None:
