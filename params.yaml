@@ -59,7 +59,6 @@ align:  # touchwild stage align; see docs/sync.md
     min_latency_ms: 2.0  # fixed USB + transfer delay of one pad frame (not observable; measure per rig)
     spike_ms: 5.0  # arrival this far above the envelope counts as a spike
     glitch_ms: 20.0  # a frame this far below the robust line (corrupt device time) is left out of the fit
-    nominal_rate_hz: 23.0  # slope guess for a one-frame segment
   pairing:
     rate: video  # video: one pair per video frame; tactile: one per left-pad frame
     gap_pad_periods: 1.0  # nearest pad frame farther than this: tactile_gap

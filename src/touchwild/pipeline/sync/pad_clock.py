@@ -23,7 +23,6 @@ from touchwild.formats.tactile_csv import TactileLog
 class PadClockParams:
     min_latency_ms: float = 0.0  # fixed part of arrival - sample that the envelope cannot see
     spike_ms: float = 5.0  # a frame arriving this much above the envelope counts as a spike
-    nominal_rate_hz: float = 23.0  # used only for a one-frame segment
     glitch_ms: float = 20.0  # a frame this far below the robust line has a corrupted device time
 
 
@@ -129,7 +128,7 @@ def fit_pad_clock(log: TactileLog, side: str, params: PadClockParams = PadClockP
         usable = _plausible(x, y, params.glitch_ms * 1e6)  # (n,) bool
         order = np.flatnonzero(usable)[np.argsort(x[usable], kind="stable")]
         intercept, slope = lower_envelope(x[order], y[order])
-        if not np.isfinite(slope):  # one frame: nominal rate, through the point
+        if not np.isfinite(slope):  # one frame: 1 µs of pad clock = 1000 ns, through the point
             slope = 1000.0
         line = intercept + slope * x  # (n,)
         latency = (y - line) / 1e6  # (n,) ms, >= 0
