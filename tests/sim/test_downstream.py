@@ -79,3 +79,19 @@ def test_a_fixed_seed_gives_the_same_demo_twice_and_seeds_differ():
     for (pa, ta, sa), (pb, tb, sb) in zip(a, b):
         assert np.array_equal(pa, pb) and np.array_equal(ta, tb) and sa == sb
     assert not np.array_equal(a[-1][0], c[-1][0])
+
+
+@pytest.mark.slow
+def test_bench_probe_reads_the_hidden_variable_from_touch():
+    """`touchwild bench probe --task fluid_transfer`: tactile predicts the bulb's compression."""
+    from click.testing import CliRunner
+
+    from touchwild.pipeline.cli import main
+
+    result = CliRunner().invoke(main, ["bench", "probe", "--task", "fluid_transfer", "--demos", "6"],
+                                catch_exceptions=False)
+    assert result.exit_code == 0, result.output
+    (row,) = [line.split("bulb_compression_mm", 1)[1] for line in result.output.replace("\r", "\n").splitlines()
+              if "bulb_compression_mm" in line]
+    tactile, pixels, cnn = (float(v) for v in row.split()[1:4])
+    assert tactile > 0.7 and tactile > max(pixels, cnn) + 0.2, row
