@@ -91,3 +91,20 @@ def test_h264_camera_file_is_read(tmp_path):
     assert error is None and last_s == pytest.approx((scan.frame_count - 1) / scan.fps, abs=2e-3)
     record = decode_demo(video, 0.0, params)
     assert record["status"] == "quarantined" and "no QR clock code" in record["reason"]
+
+
+def test_code_that_jumps_out_of_the_search_window_is_found_again(tmp_path):
+    """The window around the last code misses a code that moved far; the whole frame finds it one frame later."""
+    codes = [T0 + i * 33_333_333 for i in range(6)]
+    with VideoWriter(tmp_path / "jump.mp4", 59.94, (640, 480)) as writer:
+        for k in range(12 + 40):
+            frame = np.full((480, 640, 3), 90, np.uint8)
+            if k < 12:
+                code = _qr(str(codes[k // 2]), 160)
+                x = 20 if k < 6 else 460  # jumps across the frame between frames 5 and 6
+                frame[160:320, x : x + 160] = code[..., None]
+            writer.write(frame)
+    scan = scan_lead_in(tmp_path / "jump.mp4", QrScanParams(stop_after_missing_frames=20))
+    spans = [(s.first_frame, s.last_frame) for s in scan.sightings]
+    assert [s.encoded_ns for s in scan.sightings] == codes
+    assert spans[:3] == [(0, 1), (2, 3), (4, 5)] and spans[3] in ((6, 7), (7, 7)) and spans[4:] == [(8, 9), (10, 11)]

@@ -5,6 +5,14 @@ Only the lead-in is read: frames stream one at a time and the scan stops once co
 read) or after `max_lead_in_s`. Each frame is decoded with pyzbar on a downscaled grayscale
 copy, with OpenCV's `QRCodeDetector` as the fallback; both payload formats are read
 (`formats.qr_payload`). QR codes whose text is not a clock payload are counted, not used.
+
+Speed: once a code was read, the next frames are decoded in a window around it (`roi_margin`
+of the code's size on each side, a few times fewer pixels than the frame). Where the window
+fails, OpenCV's detector tries it (within `fallback_window_frames` of the last code; on the
+whole frame before the first code); the first miss after a read is usually a blended frame
+(the screen switched during the exposure), so the whole frame is searched from the second
+consecutive miss on, and after `full_frame_window` misses (the screen is leaving) only on
+every `full_frame_every`-th frame.
 """
 
 from __future__ import annotations
@@ -27,6 +35,10 @@ class QrScanParams:
     stop_after_missing_frames: int = 30  # codes have stopped after this many frames without one
     max_lead_in_s: float = 30.0  # give up looking for codes after this much video
     opencv_fallback: bool = True
+    roi_margin: float = 0.5  # window around the last code: this share of its size on each side
+    full_frame_window: int = 3  # after this many frames without a code, search the whole frame ...
+    full_frame_every: int = 4  # ... only on every this-many-th frame (the window on every frame)
+    fallback_window_frames: int = 3  # OpenCV's detector: before the first code and this many frames after the last
 
 
 @dataclass
@@ -56,19 +68,50 @@ class QrScan:
     frames: list[FrameCode] = field(default_factory=list)  # decoded frames with their code patch
 
 
-def decode_frame(image_bgr: np.ndarray, params: QrScanParams) -> tuple[list[tuple[str, np.ndarray | None]], bool, np.ndarray]:
+def decode_frame(image_bgr: np.ndarray, params: QrScanParams, roi: tuple[int, int, int, int] | None = None,
+                 full_frame: bool = True, fallback: bool | None = None) -> tuple[list[tuple[str, np.ndarray | None]], bool, np.ndarray]:
     """QR (text, corners (4, 2)) in one (H, W, 3) BGR frame, whether the OpenCV fallback read them,
-    and the downscaled grayscale image the corners refer to."""
+    and the downscaled grayscale image the corners refer to.
+
+    `roi` (x0, y0, x1, y1) in downscaled pixels is searched first; the whole frame after it only
+    when `full_frame`; OpenCV's detector last (in `roi` where given) when `fallback` (default:
+    `params.opencv_fallback`).
+    """
     gray = cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY) if image_bgr.ndim == 3 else image_bgr  # (H, W)
     if gray.shape[1] > params.decode_width_px:
         scale = params.decode_width_px / gray.shape[1]
         gray = cv2.resize(gray, (params.decode_width_px, max(1, round(gray.shape[0] * scale))), interpolation=cv2.INTER_AREA)
-    found = [(s.data.decode("utf-8", "replace"), np.array([(p.x, p.y) for p in s.polygon], np.float32))
-             for s in pyzbar.decode(gray, symbols=[pyzbar.ZBarSymbol.QRCODE])]
-    if found or not params.opencv_fallback:
-        return found, False, gray
-    text, points, _ = _detector().detectAndDecode(gray)
-    return ([(text, None if points is None else points.reshape(-1, 2))], True, gray) if text else ([], False, gray)
+    if roi is not None:
+        x0, y0, x1, y1 = roi
+        found = _pyzbar(gray[y0:y1, x0:x1], (x0, y0))
+        if found:
+            return found, False, gray
+    if full_frame or roi is None:
+        found = _pyzbar(gray, (0, 0))
+        if found:
+            return found, False, gray
+    if not (params.opencv_fallback if fallback is None else fallback):
+        return [], False, gray
+    x0, y0, x1, y1 = roi if roi is not None else (0, 0, gray.shape[1], gray.shape[0])
+    text, points, _ = _detector().detectAndDecode(gray[y0:y1, x0:x1])
+    if not text:
+        return [], False, gray
+    return [(text, None if points is None else points.reshape(-1, 2) + np.float32([x0, y0]))], True, gray
+
+
+def _pyzbar(gray: np.ndarray, origin: tuple[int, int]) -> list[tuple[str, np.ndarray]]:
+    """pyzbar's QR codes in `gray` (h, w): (text, corners (4, 2) shifted by `origin`)."""
+    return [(s.data.decode("utf-8", "replace"), np.array([(p.x + origin[0], p.y + origin[1]) for p in s.polygon], np.float32))
+            for s in pyzbar.decode(gray, symbols=[pyzbar.ZBarSymbol.QRCODE])]
+
+
+def code_window(corners: np.ndarray, shape_hw: tuple[int, int], margin: float) -> tuple[int, int, int, int]:
+    """(x0, y0, x1, y1): the corners' (4, 2) bounding box grown by `margin` of its size, inside the image."""
+    lo, hi = corners.min(axis=0), corners.max(axis=0)
+    pad = margin * float(max(hi - lo))
+    x0, y0 = (max(0, int(v - pad)) for v in lo)
+    x1, y1 = min(shape_hw[1], int(np.ceil(hi[0] + pad))), min(shape_hw[0], int(np.ceil(hi[1] + pad)))
+    return x0, y0, x1, y1
 
 
 _DETECTOR: list[cv2.QRCodeDetector] = []
@@ -87,10 +130,12 @@ def scan_lead_in(path: Path, params: QrScanParams = QrScanParams()) -> QrScan:
     stream = VideoStream(path, stop=max(1, int(np.ceil(params.max_lead_in_s * fps))))
     scan = QrScan(str(path), fps, info.frame_count, 0, 0)
     codes: dict[int, CodeSighting] = {}
-    missing, stopped = 0, False
+    missing, stopped, roi = 0, False, None
     for frame in stream:
         scan.frames_scanned = frame.index + 1
-        found, by_fallback, gray = decode_frame(frame.image, params)
+        full = roi is None or (missing >= 1 and (missing < params.full_frame_window or missing % max(1, params.full_frame_every) == 0))
+        fallback = params.opencv_fallback and (not codes or missing < params.fallback_window_frames)
+        found, by_fallback, gray = decode_frame(frame.image, params, roi, full, fallback)
         clock = [(t, corners) for t, corners in ((decode_payload(x), c) for x, c in found) if t is not None]
         scan.foreign_codes += len(found) - len(clock)
         if not clock:
@@ -100,6 +145,8 @@ def scan_lead_in(path: Path, params: QrScanParams = QrScanParams()) -> QrScan:
                 break
             continue
         missing = 0
+        located = [c for _, c in clock if c is not None and len(c) >= 3]
+        roi = code_window(np.concatenate(located), gray.shape, params.roi_margin) if located else None
         scan.decoded_frames += 1
         scan.fallback_decodes += by_fallback
         scan.lead_in_end_frame = frame.index + 1
