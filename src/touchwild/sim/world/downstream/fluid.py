@@ -22,11 +22,10 @@ volume bookkeeping above (levels drawn as transparent cylinders), not a fluid si
 
 from __future__ import annotations
 
-import mujoco
 import numpy as np
 
 from touchwild.sim.world.downstream.base import DownstreamTask
-from touchwild.sim.world.downstream.grasp import GraspLock
+from touchwild.sim.world.downstream.grasp import GraspLock, mj
 from touchwild.sim.world.downstream.shapes import RIGID, beaker
 from touchwild.sim.world.experts import Command, Plan
 from touchwild.sim.world.gripper import PAD_CENTER_Z_M, GripperConfig
@@ -142,7 +141,7 @@ class FluidTask(DownstreamTask):
         was = self.lock.engaged(world)
         held = self.lock.update(world, ex)
         if held and not was:
-            eq = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_EQUALITY, "pipette_stand")
+            eq = mj().mj_name2id(world.model, mj().mjtObj.mjOBJ_EQUALITY, "pipette_stand")
             world.data.eq_active[eq] = 0
             ex["ever_held"] = True
         if ex.get("ever_held") and not held:
@@ -195,12 +194,12 @@ class FluidTask(DownstreamTask):
         b["level"] = max(b["level"] + ml * 1e-6 / (np.pi * b["r"] ** 2), 0.0005)
         if name == "beaker2":
             scene.extras["received_ml"] += ml
-        g = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_GEOM, f"{name}_water")
+        g = mj().mj_name2id(world.model, mj().mjtObj.mjOBJ_GEOM, f"{name}_water")
         world.model.geom_size[g, 1] = b["level"] / 2
         world.model.geom_pos[g, 2] = 0.004 + b["level"] / 2
 
     def _draw_liquid(self, world, scene) -> None:
-        g = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_GEOM, "pip_liquid")
+        g = mj().mj_name2id(world.model, mj().mjtObj.mjOBJ_GEOM, "pip_liquid")
         height = max(min(scene.extras["volume_ml"], CAPACITY_ML) / CAPACITY_ML * 0.6 * scene.sizes["tube_len"], 1e-4)
         world.model.geom_size[g, 1] = height / 2
         world.model.geom_pos[g, 2] = 0.002 + height / 2

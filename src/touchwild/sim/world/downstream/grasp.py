@@ -18,14 +18,21 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import mujoco
 import numpy as np
 
 from touchwild.sim.world.gripper import WRIST_BODY
 from touchwild.sim.world.poses import axis_angle, quat_mul, rotate
 
 
-def descends(model: mujoco.MjModel, body: int, root: int) -> bool:
+def mj():
+    """The mujoco module, imported on first use: importing the world's task registry (and so this
+    package) must not import mujoco before the world has chosen its GL backend."""
+    import mujoco
+
+    return mujoco
+
+
+def descends(model, body: int, root: int) -> bool:  # model: mujoco.MjModel
     """Whether ``body`` is ``root`` or one of its sub-bodies."""
     while body > 0:
         if body == root:
@@ -45,7 +52,7 @@ def pad_forces_on(world, body: str) -> tuple[float, float]:
         for pad, geom in enumerate(world.pad_geoms):
             other = g2 if g1 == geom else g1 if g2 == geom else -1
             if other >= 0 and descends(model, int(model.geom_bodyid[other]), root):
-                mujoco.mj_contactForce(model, data, i, force6)
+                mj().mj_contactForce(model, data, i, force6)
                 out[pad] += max(float(force6[0]), 0.0)
     return out[0], out[1]
 
@@ -81,7 +88,7 @@ class GraspLock:
                 f'solref="{self.solref}"/>')
 
     def _eq(self, world) -> int:
-        return mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_EQUALITY, self.name)
+        return mj().mj_name2id(world.model, mj().mjtObj.mjOBJ_EQUALITY, self.name)
 
     def engaged(self, world) -> bool:
         return bool(world.data.eq_active[self._eq(world)])
@@ -164,7 +171,7 @@ def fixture_torque(world, body: str, fixtures: set[int], point: np.ndarray, axis
             sign = -1.0
         else:
             continue
-        mujoco.mj_contactForce(model, data, i, force6)
+        mj().mj_contactForce(model, data, i, force6)
         frame = data.contact.frame[i].reshape(3, 3)
         force = sign * (frame.T @ force6[:3])
         total += float(np.dot(np.cross(data.contact.pos[i] - point, force), axis))
@@ -181,10 +188,10 @@ def fixture_force(world, body: str, fixtures: set[int]) -> float:
         g1, g2 = int(data.contact.geom1[i]), int(data.contact.geom2[i])
         if ((g1 in fixtures and descends(model, int(model.geom_bodyid[g2]), root))
                 or (g2 in fixtures and descends(model, int(model.geom_bodyid[g1]), root))):
-            mujoco.mj_contactForce(model, data, i, force6)
+            mj().mj_contactForce(model, data, i, force6)
             total += max(float(force6[0]), 0.0)
     return total
 
 
 def geom_ids(world, names) -> set[int]:
-    return {mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in names}
+    return {mj().mj_name2id(world.model, mj().mjtObj.mjOBJ_GEOM, n) for n in names}

@@ -8,10 +8,9 @@ fingers' direction (wrist -z), positive toward wrist +y; 0 is parallel to the gr
 
 from __future__ import annotations
 
-import mujoco
 import numpy as np
 
-from touchwild.sim.world.downstream.grasp import (GraspLock, Pivot, descends, fixture_force, geom_ids,
+from touchwild.sim.world.downstream.grasp import (GraspLock, Pivot, descends, fixture_force, geom_ids, mj,
                                                  relative_pose)
 from touchwild.sim.world.experts import Command, Plan
 from touchwild.sim.world.gripper import WRIST_BODY
@@ -101,7 +100,7 @@ class RodTracker:
 
 def _release_stand(world, scene) -> None:
     """Let go of the weld that kept the rod in its starting place (the hand has it now)."""
-    eq = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_EQUALITY, scene.extras.get("stand", ""))
+    eq = mj().mj_name2id(world.model, mj().mjtObj.mjOBJ_EQUALITY, scene.extras.get("stand", ""))
     if eq >= 0:
         world.data.eq_active[eq] = 0
 

@@ -19,11 +19,10 @@ visual cells cleared by the rule above, not a wear model.
 from __future__ import annotations
 
 import cv2
-import mujoco
 import numpy as np
 
 from touchwild.sim.world.downstream.base import DownstreamTask
-from touchwild.sim.world.downstream.grasp import GraspLock, fixture_force, geom_ids
+from touchwild.sim.world.downstream.grasp import GraspLock, fixture_force, geom_ids, mj
 from touchwild.sim.world.downstream.shapes import HIDDEN, RIGID, colour
 from touchwild.sim.world.experts import Command, Plan
 from touchwild.sim.world.mjcf import Part, vec
@@ -158,7 +157,7 @@ class WhiteboardTask(DownstreamTask):
         ex = scene.extras
         if self.lock.update(world, ex) and not ex.get("ever_held"):
             ex["ever_held"] = True
-            world.data.eq_active[mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_EQUALITY, "eraser_stand")] = 0
+            world.data.eq_active[mj().mj_name2id(world.model, mj().mjtObj.mjOBJ_EQUALITY, "eraser_stand")] = 0
         force = fixture_force(world, "foam", geom_ids(world, ["board"]))
         ex["force_n"], ex["max_force_n"] = force, max(ex["max_force_n"], force)
         self._bulge(world, scene)
@@ -182,7 +181,7 @@ class WhiteboardTask(DownstreamTask):
         model = world.model
         out = BULGE * max(world.joint_qpos("foam_slide"), 0.0)
         for side in ("l", "r"):
-            model.jnt_range[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, f"plate_{side}_slide"), 0] = out
+            model.jnt_range[mj().mj_name2id(model, mj().mjtObj.mjOBJ_JOINT, f"plate_{side}_slide"), 0] = out
 
     def _episodes(self, scene: Scene, force: float, t_s: float) -> None:
         ex = scene.extras
@@ -199,14 +198,14 @@ class WhiteboardTask(DownstreamTask):
 
     def _erase(self, world, scene: Scene) -> None:
         model, data = world.model, world.data
-        foam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "foam")
+        foam = mj().mj_name2id(model, mj().mjtObj.mjOBJ_GEOM, "foam")
         rot, centre = data.geom_xmat[foam].reshape(3, 3), data.geom_xpos[foam]
         half = model.geom_size[foam, :2]
         for k, stroke in enumerate(scene.extras["strokes"]):
             for i in range(stroke["n"]):
                 if i in scene.extras["erased"][k]:
                     continue
-                g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"ink{k}_{i}")
+                g = mj().mj_name2id(model, mj().mjtObj.mjOBJ_GEOM, f"ink{k}_{i}")
                 local = rot.T @ (data.geom_xpos[g] - centre)
                 if abs(local[0]) <= half[0] and abs(local[1]) <= half[1]:
                     scene.extras["erased"][k].add(i)
