@@ -95,3 +95,20 @@ def test_bench_probe_reads_the_hidden_variable_from_touch():
               if "bulb_compression_mm" in line]
     tactile, pixels, cnn = (float(v) for v in row.split()[1:4])
     assert tactile > 0.7 and tactile > max(pixels, cnn) + 0.2, row
+
+
+def test_drawn_volume_is_the_released_compression_times_the_bulb_displacement():
+    """Closed form: a squeeze to c_peak under water then a release to c_hold draws
+    ML_PER_M * (c_peak - c_hold) minus the meniscus dead band crossed both ways."""
+    from touchwild.sim.world.downstream.fluid import MENISCUS_ML, ML_PER_M
+
+    task = get_task("fluid_transfer")
+    source = MujocoDemoSource(DemoSpec("fluid_transfer", "lab", 3, task.demo_duration_s))
+    peak, t = 0.0, 0.0
+    while task.decided(source.scene, "Acquire") is None:
+        t += 0.01
+        source.advance(t)
+        peak = max(peak, source.scene.extras["compression_m"])
+    drawn, held = source.scene.extras["drawn_ml"], source.scene.extras["compression_m"]
+    assert drawn == pytest.approx(ML_PER_M * (peak - held) - 2 * MENISCUS_ML, abs=0.03)
+    assert 1.0 <= drawn <= 2.5
