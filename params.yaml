@@ -46,6 +46,13 @@ qr_decode:  # touchwild stage qr-decode; see docs/sync.md
     drift_prior_ppm: 50.0  # camera drift prior (a 1-2 s lead-in cannot measure ppm)
     consistency_tol_ms: 0.3  # feasible interval narrower than -tol: flagged inconsistent
     min_codes: 2
+    switch_fit: true  # constant refresh wait (60 Hz): fit the switch times seen in blended frames (docs/sync.md)
+    switch_min_events: 8
+    switch_noise_ms: 0.5  # scatter of one switch time (timer lateness)
+    switch_huber_ms: 1.0
+    switch_outlier_ms: 4.0  # dropped: a code lit one refresh late (the timer fired after the refresh)
+    switch_max_rms_ms: 1.0  # more scatter: the wait varies per code, no switch fit
+    switch_max_from_interval_ms: 1.0  # a switch fit outside the interval bounds by more is rejected
   lattice:  # the display's refresh lattice, identified from blended frames (docs/sync.md)
     refresh_hz_candidates: [60.0, 75.0, 90.0, 120.0, 144.0, 165.0, 240.0]
     phase_step_ms: 0.1

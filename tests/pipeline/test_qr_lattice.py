@@ -1,4 +1,4 @@
-"""Refresh lattice from blended frames: exact offset on a 144 Hz display, no answer on 60 Hz."""
+"""Refresh lattice from blended frames: exact offset on a 144 Hz display, no answer (but a constant wait) on 60 Hz."""
 
 import numpy as np
 import pytest
@@ -39,15 +39,17 @@ def _shares(refresh_hz, exposure_ms, offset_ns, seconds=1.5, seed=0):
 def test_lattice_recovers_the_offset_on_144_hz():
     offset = T0 + 21_000_000
     shares, latency_ms = _shares(144.0, 11.0, offset)
-    fit = fit_lattice(shares, latency_ms, 0.0, 1000 / FPS)
-    assert fit is not None and fit.refresh_hz == 144.0
+    search = fit_lattice(shares, latency_ms, 0.0, 1000 / FPS)
+    fit = search.fit
+    assert fit is not None and fit.refresh_hz == 144.0 and not search.constant_wait
     assert abs(fit.offset_ns - offset) < 0.5e6 and fit.exposure_ms == pytest.approx(11.0, abs=0.5)
 
 
 def test_lattice_refuses_when_phase_and_offset_trade_off():
     shares, latency_ms = _shares(60.0, 11.0, T0 + 21_000_000, seed=1)
     assert sum(s.next_share > 0.05 for s in shares) >= 4  # blends are there, the lattice still cannot be told
-    assert fit_lattice(shares, latency_ms, 0.0, 1000 / FPS) is None
+    search = fit_lattice(shares, latency_ms, 0.0, 1000 / FPS)
+    assert search.fit is None and search.constant_wait  # 60 Hz = 2 x 30 Hz: every code waits the same
 
 
 def test_blend_shares_from_rendered_patches():

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from touchwild.pipeline.sync.qr_scan import CodeSighting
-from touchwild.pipeline.sync.video_clock import ClockFitError, VideoClockParams, fit_video_clock
+from touchwild.pipeline.sync.video_clock import ClockFitError, VideoClockParams, fit_switch_times, fit_video_clock
 
 T0 = 1_767_225_600 * 10**9
 
@@ -68,3 +68,44 @@ def test_display_refresh_quantisation_stays_within_half_a_refresh_of_the_bounds(
 def test_too_few_codes_is_an_error():
     with pytest.raises(ClockFitError, match="1 clock code"):
         fit_video_clock([CodeSighting(T0, 0, 1, 0.0, 0.0167)], 0.0)
+
+
+def _switches(offset_ns, drift_ppm, exposure_ms, latency_ms, n=40, seed=0):
+    """Exact switch observations: frame 2j sees the switch to code j at a share-given point of its exposure."""
+    rng = np.random.default_rng(seed)
+    t = 2 * np.arange(n) / 59.94  # (n,) s: a switch every other frame, as 30 Hz codes on a 59.94 fps camera
+    k = rng.uniform(-0.4, 0.4, n)  # (n,) 1/2 - the new code's share
+    switch_host = offset_ns + (t * 1e9 + exposure_ms * 1e6 * k) * (1 + drift_ppm * 1e-6)  # (n,)
+    encoded = np.rint(switch_host - latency_ms * 1e6).astype(np.int64)  # lit exactly latency after drawn
+    return encoded, t, k
+
+
+def test_switch_fit_recovers_offset_drift_and_exposure_in_closed_form():
+    offset = T0 + 17_250_000
+    encoded, t, k = _switches(offset, 30.0, 7.5, 16.3)
+    fit = fit_switch_times(encoded, t, k, 16.3, 1000 / 59.94, VideoClockParams(drift_prior_ppm=1e6))
+    assert abs(fit.offset_ns - offset) < 2_000  # ns: exact data, prior off
+    assert fit.drift_ppm == pytest.approx(30.0, abs=0.5) and fit.exposure_ms == pytest.approx(7.5, abs=0.01)
+    assert fit.switches == 40 and fit.outliers == 0
+
+
+def test_switch_fit_drops_codes_lit_a_refresh_late_and_tolerates_timer_noise():
+    offset = T0 + 3_000_000
+    encoded, t, k = _switches(offset, 0.0, 10.0, 16.3, seed=1)
+    rng = np.random.default_rng(2)
+    encoded = encoded + np.rint(rng.exponential(0.3e6, len(encoded))).astype(np.int64)  # drawn late, lit at the same refresh
+    late = np.array([3, 17, 29])
+    encoded[late] -= 16_666_667  # the timer fired after the refresh: lit one 60 Hz refresh later
+    fit = fit_switch_times(encoded, t, k, 16.3, 1000 / 59.94)
+    assert fit.outliers == 3 and fit.switches == 37
+    assert abs(fit.offset_ns - (offset + 0.3e6)) < 0.3e6  # the lateness shortens the delay drawn -> lit
+    assert fit.exposure_ms == pytest.approx(10.0, abs=1.0) and fit.uncertainty_ms < 0.3
+
+
+def test_switch_fit_refuses_a_delay_that_varies_per_code():
+    encoded, t, k = _switches(T0, 0.0, 8.0, 11.5, seed=3)
+    encoded = encoded - np.random.default_rng(4).integers(0, 6_944_444, len(encoded))  # 144 Hz: wait 0..6.9 ms per code
+    with pytest.raises(ClockFitError, match="scatter"):
+        fit_switch_times(encoded, t, k, 11.5, 1000 / 59.94)
+    with pytest.raises(ClockFitError, match="at least 8"):
+        fit_switch_times(encoded[:5], t[:5], k[:5], 11.5, 1000 / 59.94)

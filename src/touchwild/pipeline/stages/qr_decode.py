@@ -11,16 +11,18 @@ import json
 from dataclasses import asdict
 from pathlib import Path
 
+import numpy as np
+
 from touchwild.formats.atomic import atomic_write_text
 from touchwild.formats.session import SESSION_FILE, SessionFormatError, demo_videos, find_sessions, read_session_meta
 from touchwild.formats.video import VideoFormatError
 from touchwild.pipeline.session_cache import StageReport, run_sessions
 from touchwild.pipeline.stages.quarantine import QuarantineEntry, whole_session, write_quarantine
 from touchwild.pipeline.stages.sync_params import QrDecodeParams, cache_key
-from touchwild.pipeline.sync.display_lattice import fit_lattice
+from touchwild.pipeline.sync.display_lattice import fit_lattice, switch_events
 from touchwild.pipeline.sync.qr_blend import blend_shares
 from touchwild.pipeline.sync.qr_scan import QrScan, check_tail, scan_lead_in
-from touchwild.pipeline.sync.video_clock import ClockFitError, fit_video_clock
+from touchwild.pipeline.sync.video_clock import ClockFitError, fit_switch_times, fit_video_clock
 
 STAGE = "qr_decode"
 CLOCK_SUFFIX = ".clock.json"
@@ -53,19 +55,37 @@ def decode_demo(video: Path, display_latency_ms: float, params: QrDecodeParams) 
 
 
 def _with_lattice(record: dict, scan: QrScan, fit, display_latency_ms: float, params: QrDecodeParams) -> dict:
-    """Replace the interval centre by the refresh-lattice offset where that is identified and agrees."""
+    """Replace the interval centre by the refresh-lattice offset where that is identified and agrees,
+    else by the switch-time fit where the blends point to a constant refresh wait (60 Hz) and it agrees."""
     shares = blend_shares(scan.frames, params.clock.code_period_ms)
-    lattice = fit_lattice(shares, display_latency_ms, fit.drift_ppm, 1000.0 / scan.fps, params.lattice)
+    frame_period_ms = 1000.0 / scan.fps
+    search = fit_lattice(shares, display_latency_ms, fit.drift_ppm, frame_period_ms, params.clock.code_period_ms, params.lattice)
     record["blend_frames"] = sum(1 for f in shares if max(f.prev_share, f.next_share) > params.lattice.min_share)
-    if lattice is None:
-        return record
-    record["lattice"] = asdict(lattice)
-    allowed_ms = abs(fit.feasible_width_ms) / 2 + 500.0 / lattice.refresh_hz + 1.0
-    if abs(lattice.offset_ns - fit.offset_ns) / 1e6 > allowed_ms:  # disagrees with the bounds: keep them
+    record["constant_wait"] = search.constant_wait
+    lattice = search.fit
+    if lattice is not None:
+        record["lattice"] = asdict(lattice)
+        allowed_ms = abs(fit.feasible_width_ms) / 2 + 500.0 / lattice.refresh_hz + 1.0
+        if abs(lattice.offset_ns - fit.offset_ns) / 1e6 <= allowed_ms:
+            return {**record, "method": "refresh lattice", "interval_offset_ns": fit.offset_ns, "offset_ns": lattice.offset_ns,
+                    "uncertainty_ms": lattice.blend_rms_ms + params.lattice.phase_step_ms / 2}
         record["lattice_rejected"] = f"offset {abs(lattice.offset_ns - fit.offset_ns) / 1e6:.1f} ms from the interval centre"
+    if not (params.clock.switch_fit and search.constant_wait):
         return record
-    return {**record, "method": "refresh lattice", "interval_offset_ns": fit.offset_ns, "offset_ns": lattice.offset_ns,
-            "uncertainty_ms": lattice.blend_rms_ms + params.lattice.phase_step_ms / 2}
+    e0 = min(f.encoded_ns for f in shares)
+    code, t_ns, k = switch_events(shares, e0, 1.0, params.lattice.min_share, params.clock.code_period_ms)  # (B,) each
+    try:
+        switch = fit_switch_times(code.astype(np.int64) + e0, t_ns / 1e9, k, display_latency_ms, frame_period_ms, params.clock)
+    except ClockFitError as error:
+        record["switch_fit_skipped"] = str(error)
+        return record
+    record["switch_fit"] = asdict(switch)
+    away_ms = abs(switch.offset_ns - fit.offset_ns) / 1e6
+    if away_ms > abs(fit.feasible_width_ms) / 2 + params.clock.switch_max_from_interval_ms:  # disagrees with the bounds
+        record["switch_fit_rejected"] = f"offset {away_ms:.1f} ms from the interval centre"
+        return record
+    return {**record, "method": "switch times", "interval_offset_ns": fit.offset_ns, "offset_ns": switch.offset_ns,
+            "drift_ppm": switch.drift_ppm, "drift_sd_ppm": switch.drift_sd_ppm, "uncertainty_ms": switch.uncertainty_ms}
 
 
 def _scan_record(scan: QrScan) -> dict:

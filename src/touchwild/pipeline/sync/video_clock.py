@@ -38,6 +38,13 @@ class VideoClockParams:
     drift_prior_ppm: float = 50.0  # std of the camera drift prior
     consistency_tol_ms: float = 0.3  # the fit is consistent when its feasible interval is wider than -tol
     min_codes: int = 2
+    switch_fit: bool = True  # fit the switching times seen in blended frames where the lattice is not identified
+    switch_min_events: int = 8  # at least this many switches (after outliers) for a switch fit
+    switch_noise_ms: float = 0.5  # expected scatter of a switch time (timer lateness, share error)
+    switch_huber_ms: float = 1.0  # Huber threshold of the robust fit
+    switch_outlier_ms: float = 4.0  # residuals beyond this are dropped (a code lit one refresh late)
+    switch_max_rms_ms: float = 1.0  # robust scatter above this: the lit delay varies per code (a fast display), no fit
+    switch_max_from_interval_ms: float = 1.0  # beyond half the feasible width + this from the interval centre: rejected
 
 
 @dataclass
@@ -142,6 +149,82 @@ def _report(b, e0, offset_rel, scale, drift, drift_sd, lit, width_ns, params) ->
             "first_ms": ((h_first - offset_rel) / 1e6).round(3).tolist(),
             "last_ms": ((h_last - offset_rel) / 1e6).round(3).tolist(),
         },
+    )
+
+
+@dataclass
+class SwitchFit:
+    """Offset and drift fitted to the switching times of blended frames (`fit_switch_times`)."""
+
+    offset_ns: int
+    drift_ppm: float
+    drift_sd_ppm: float
+    exposure_ms: float
+    switches: int  # used
+    outliers: int  # dropped (beyond `switch_outlier_ms`)
+    rms_ms: float  # robust scatter of the used switches (1.4826 MAD)
+    uncertainty_ms: float  # posterior sd of the offset at the lead-in
+
+
+def fit_switch_times(encoded_ns: np.ndarray, time_s: np.ndarray, k: np.ndarray, display_latency_ms: float,
+                     frame_period_ms: float, params: VideoClockParams = VideoClockParams()) -> SwitchFit:
+    """Fit h(t) = offset + (1 + drift) t to code switches seen in blended frames.
+
+    Switch j (code encoded at e_j became lit) lies at camera time t_j + x k_j (t_j the frame's
+    mid-exposure, x the unknown exposure, k_j = 1/2 - the new code's share) and at host time
+    e_j + L, so  e_j + L - t_j = offset + drift t_j + x k_j  (drift x k is negligible). Linear
+    in (offset, drift, x), solved by Huber IRLS with priors drift ~ N(0, drift_prior_ppm²) and
+    x ~ N(T/2, (T/4)²) (T the frame period); residuals beyond `switch_outlier_ms` (a code lit a
+    refresh later because the timer fired late) are dropped. Valid where every code waits the
+    same time for its refresh (30 Hz codes on a 60 Hz display), so the robust scatter must stay
+    under `switch_max_rms_ms`. Raises ClockFitError (with the reason) when it cannot be used.
+    """
+    e = np.asarray(encoded_ns, np.int64)  # (B,)
+    if len(e) < params.switch_min_events:
+        raise ClockFitError(f"{len(e)} switches seen in blended frames; at least {params.switch_min_events} are needed")
+    e0 = int(e.min())
+    t = np.asarray(time_s, np.float64) * 1e9  # (B,) camera ns
+    kk = np.asarray(k, np.float64)  # (B,)
+    y = (e - e0).astype(np.float64) + display_latency_ms * 1e6 - t  # (B,) ns
+    tc = float(t.mean())
+    design = np.stack([np.ones_like(t), t - tc, kk], axis=1)  # (B, 3)
+    period_ns, noise_ns = frame_period_ms * 1e6, params.switch_noise_ms * 1e6
+    prior_mean = np.array([0.0, 0.0, period_ns / 2])
+    drift_var = (params.drift_prior_ppm * 1e-6) ** 2
+    prior = np.diag([0.0, noise_ns**2 / drift_var if drift_var > 0 else 1e30, (noise_ns / (period_ns / 4)) ** 2])
+    r = y - design @ prior_mean
+    keep = np.abs(r - np.median(r)) <= params.switch_outlier_ms * 1e6  # (B,)
+    r = r - np.median(r[keep])
+    huber_ns, theta, normal = params.switch_huber_ms * 1e6, prior_mean, prior
+    for _ in range(20):
+        w = np.where(keep, np.minimum(1.0, huber_ns / np.maximum(np.abs(r), 1e-9)), 0.0)  # (B,)
+        normal = design.T @ (design * w[:, None]) + prior  # (3, 3)
+        theta_new = np.linalg.solve(normal, design.T @ (w * y) + prior @ prior_mean)
+        r = y - design @ theta_new
+        keep = np.abs(r) <= params.switch_outlier_ms * 1e6
+        done = np.allclose(theta_new, theta, atol=1.0)
+        theta = theta_new
+        if done:
+            break
+    used = int(keep.sum())
+    rms_ms = float(1.4826 * np.median(np.abs(r[keep]))) / 1e6 if used else float("inf")
+    offset_c, drift, exposure = (float(v) for v in theta)
+    if used < params.switch_min_events:
+        raise ClockFitError(f"{used} switches agree within {params.switch_outlier_ms} ms; at least {params.switch_min_events} are needed")
+    if rms_ms > params.switch_max_rms_ms:
+        raise ClockFitError(f"switch times scatter by {rms_ms:.2f} ms (> {params.switch_max_rms_ms}): the display's delay varies per code")
+    if not 0.0 < exposure < period_ns:
+        raise ClockFitError(f"fitted exposure {exposure / 1e6:.2f} ms is outside (0, {frame_period_ms:.2f}) ms")
+    cov = max(rms_ms * 1e6, 0.1 * noise_ns) ** 2 * np.linalg.inv(normal)  # (3, 3) ns², in units of the fit's scatter
+    return SwitchFit(
+        offset_ns=int(round(e0 + offset_c - drift * tc)),
+        drift_ppm=drift * 1e6,
+        drift_sd_ppm=float(np.sqrt(cov[1, 1])) * 1e6,
+        exposure_ms=exposure / 1e6,
+        switches=used,
+        outliers=len(e) - used,
+        rms_ms=rms_ms,
+        uncertainty_ms=float(np.sqrt(cov[0, 0])) / 1e6,
     )
 
 
