@@ -47,7 +47,7 @@ qr_decode:  # touchwild stage qr-decode; see docs/sync.md
     consistency_tol_ms: 0.3  # feasible interval narrower than -tol: flagged inconsistent
     min_codes: 2
     switch_fit: true  # constant refresh wait (60 Hz): fit the switch times seen in blended frames (docs/sync.md)
-    switch_min_events: 8
+    switch_min_events: 4  # fewer: the exposure comes from its prior alone
     switch_noise_ms: 0.5  # scatter of one switch time (timer lateness)
     switch_huber_ms: 1.0
     switch_outlier_ms: 4.0  # dropped: a code lit one refresh late (the timer fired after the refresh)

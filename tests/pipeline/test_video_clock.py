@@ -107,5 +107,5 @@ def test_switch_fit_refuses_a_delay_that_varies_per_code():
     encoded = encoded - np.random.default_rng(4).integers(0, 6_944_444, len(encoded))  # 144 Hz: wait 0..6.9 ms per code
     with pytest.raises(ClockFitError, match="scatter"):
         fit_switch_times(encoded, t, k, 11.5, 1000 / 59.94)
-    with pytest.raises(ClockFitError, match="at least 8"):
-        fit_switch_times(encoded[:5], t[:5], k[:5], 11.5, 1000 / 59.94)
+    with pytest.raises(ClockFitError, match="at least 4"):
+        fit_switch_times(encoded[:3], t[:3], k[:3], 11.5, 1000 / 59.94)

@@ -39,7 +39,7 @@ class VideoClockParams:
     consistency_tol_ms: float = 0.3  # the fit is consistent when its feasible interval is wider than -tol
     min_codes: int = 2
     switch_fit: bool = True  # fit the switching times seen in blended frames where the lattice is not identified
-    switch_min_events: int = 8  # at least this many switches (after outliers) for a switch fit
+    switch_min_events: int = 4  # at least this many switches (after outliers) for a switch fit
     switch_noise_ms: float = 0.5  # expected scatter of a switch time (timer lateness, share error)
     switch_huber_ms: float = 1.0  # Huber threshold of the robust fit
     switch_outlier_ms: float = 4.0  # residuals beyond this are dropped (a code lit one refresh late)
