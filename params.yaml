@@ -37,6 +37,7 @@ qr_decode:  # touchwild stage qr-decode; see docs/sync.md
     max_lead_in_s: 30.0  # no code in this much video: quarantined as "no QR clock code"
     opencv_fallback: true  # cv2.QRCodeDetector where pyzbar finds nothing
     roi_margin: 0.5  # after a read, search a window around the code first (this share of its size on each side)
+    roi_code_px: 100  # the window is shrunk so the code spans at most this many px
     full_frame_window: 3  # whole-frame search from the 2nd missed frame on; after this many misses ...
     full_frame_every: 4  # ... only on every 4th frame (the screen is leaving)
     fallback_window_frames: 3  # OpenCV detector: before the first code and within this many frames of the last

@@ -7,7 +7,8 @@ copy, with OpenCV's `QRCodeDetector` as the fallback; both payload formats are r
 (`formats.qr_payload`). QR codes whose text is not a clock payload are counted, not used.
 
 Speed: once a code was read, the next frames are decoded in a window around it (`roi_margin`
-of the code's size on each side, a few times fewer pixels than the frame). Where the window
+of the code's size on each side, shrunk so the code spans at most `roi_code_px`: several times
+fewer pixels than the frame). Where the window
 fails, OpenCV's detector tries it (within `fallback_window_frames` of the last code; on the
 whole frame before the first code); the first miss after a read is usually a blended frame
 (the screen switched during the exposure), so the whole frame is searched from the second
@@ -36,6 +37,7 @@ class QrScanParams:
     max_lead_in_s: float = 30.0  # give up looking for codes after this much video
     opencv_fallback: bool = True
     roi_margin: float = 0.5  # window around the last code: this share of its size on each side
+    roi_code_px: int = 100  # the window is shrunk so the code spans at most this (>= 3 px per module to version 3)
     full_frame_window: int = 3  # after this many frames without a code, search the whole frame ...
     full_frame_every: int = 4  # ... only on every this-many-th frame (the window on every frame)
     fallback_window_frames: int = 3  # OpenCV's detector: before the first code and this many frames after the last
@@ -68,12 +70,23 @@ class QrScan:
     frames: list[FrameCode] = field(default_factory=list)  # decoded frames with their code patch
 
 
-def decode_frame(image_bgr: np.ndarray, params: QrScanParams, roi: tuple[int, int, int, int] | None = None,
+@dataclass(frozen=True)
+class Window:
+    """Where to look first: a box (downscaled-frame pixels) and the extra shrink applied to it."""
+
+    x0: int
+    y0: int
+    x1: int
+    y1: int
+    scale: float  # <= 1
+
+
+def decode_frame(image_bgr: np.ndarray, params: QrScanParams, roi: Window | None = None,
                  full_frame: bool = True, fallback: bool | None = None) -> tuple[list[tuple[str, np.ndarray | None]], bool, np.ndarray]:
     """QR (text, corners (4, 2)) in one (H, W, 3) BGR frame, whether the OpenCV fallback read them,
     and the downscaled grayscale image the corners refer to.
 
-    `roi` (x0, y0, x1, y1) in downscaled pixels is searched first; the whole frame after it only
+    `roi` is searched first; the whole frame after it only
     when `full_frame`; OpenCV's detector last (in `roi` where given) when `fallback` (default:
     `params.opencv_fallback`).
     """
@@ -82,8 +95,10 @@ def decode_frame(image_bgr: np.ndarray, params: QrScanParams, roi: tuple[int, in
         scale = params.decode_width_px / gray.shape[1]
         gray = cv2.resize(gray, (params.decode_width_px, max(1, round(gray.shape[0] * scale))), interpolation=cv2.INTER_AREA)
     if roi is not None:
-        x0, y0, x1, y1 = roi
-        found = _pyzbar(gray[y0:y1, x0:x1], (x0, y0))
+        crop = gray[roi.y0 : roi.y1, roi.x0 : roi.x1]  # (h, w)
+        if roi.scale < 1.0:
+            crop = cv2.resize(crop, None, fx=roi.scale, fy=roi.scale, interpolation=cv2.INTER_AREA)
+        found = _pyzbar(crop, (roi.x0, roi.y0), 1.0 / roi.scale)
         if found:
             return found, False, gray
     if full_frame or roi is None:
@@ -92,26 +107,28 @@ def decode_frame(image_bgr: np.ndarray, params: QrScanParams, roi: tuple[int, in
             return found, False, gray
     if not (params.opencv_fallback if fallback is None else fallback):
         return [], False, gray
-    x0, y0, x1, y1 = roi if roi is not None else (0, 0, gray.shape[1], gray.shape[0])
+    x0, y0, x1, y1 = (roi.x0, roi.y0, roi.x1, roi.y1) if roi is not None else (0, 0, gray.shape[1], gray.shape[0])
     text, points, _ = _detector().detectAndDecode(gray[y0:y1, x0:x1])
     if not text:
         return [], False, gray
     return [(text, None if points is None else points.reshape(-1, 2) + np.float32([x0, y0]))], True, gray
 
 
-def _pyzbar(gray: np.ndarray, origin: tuple[int, int]) -> list[tuple[str, np.ndarray]]:
-    """pyzbar's QR codes in `gray` (h, w): (text, corners (4, 2) shifted by `origin`)."""
-    return [(s.data.decode("utf-8", "replace"), np.array([(p.x + origin[0], p.y + origin[1]) for p in s.polygon], np.float32))
+def _pyzbar(gray: np.ndarray, origin: tuple[int, int], unscale: float = 1.0) -> list[tuple[str, np.ndarray]]:
+    """pyzbar's QR codes in `gray` (h, w): (text, corners (4, 2) times `unscale`, shifted by `origin`)."""
+    return [(s.data.decode("utf-8", "replace"),
+             np.array([(p.x * unscale + origin[0], p.y * unscale + origin[1]) for p in s.polygon], np.float32))
             for s in pyzbar.decode(gray, symbols=[pyzbar.ZBarSymbol.QRCODE])]
 
 
-def code_window(corners: np.ndarray, shape_hw: tuple[int, int], margin: float) -> tuple[int, int, int, int]:
-    """(x0, y0, x1, y1): the corners' (4, 2) bounding box grown by `margin` of its size, inside the image."""
+def code_window(corners: np.ndarray, shape_hw: tuple[int, int], params: QrScanParams) -> Window:
+    """The corners' (4, 2) bounding box grown by `roi_margin` of its size, inside the image, and its shrink."""
     lo, hi = corners.min(axis=0), corners.max(axis=0)
-    pad = margin * float(max(hi - lo))
+    side = float(max(hi - lo))
+    pad = params.roi_margin * side
     x0, y0 = (max(0, int(v - pad)) for v in lo)
     x1, y1 = min(shape_hw[1], int(np.ceil(hi[0] + pad))), min(shape_hw[0], int(np.ceil(hi[1] + pad)))
-    return x0, y0, x1, y1
+    return Window(x0, y0, x1, y1, min(1.0, params.roi_code_px / max(side, 1.0)))
 
 
 _DETECTOR: list[cv2.QRCodeDetector] = []
@@ -146,7 +163,7 @@ def scan_lead_in(path: Path, params: QrScanParams = QrScanParams()) -> QrScan:
             continue
         missing = 0
         located = [c for _, c in clock if c is not None and len(c) >= 3]
-        roi = code_window(np.concatenate(located), gray.shape, params.roi_margin) if located else None
+        roi = code_window(np.concatenate(located), gray.shape, params) if located else None
         scan.decoded_frames += 1
         scan.fallback_decodes += by_fallback
         scan.lead_in_end_frame = frame.index + 1
