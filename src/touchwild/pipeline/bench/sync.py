@@ -3,7 +3,8 @@
 Generates sessions with the simulator (one set per display refresh: 144 Hz and 60 Hz), runs
 the qr_decode and align stage functions on them, and compares with `ground_truth/`:
 - frame time: each video frame's fitted host time (interval bounds, refined by the refresh lattice
-  where identified) vs its true mid-exposure time; the simple
+  where identified, else by the switch times of blended frames where the refresh wait is constant)
+  vs its true mid-exposure time; the simple
   method is the original release's: the first decoded code + the constant display latency,
   then container time (its extra one-frame lag is not reproduced);
 - tactile time: each pad frame's fitted sampling time vs the true one; the simple method takes
@@ -15,7 +16,7 @@ from __future__ import annotations
 
 import tempfile
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import click
@@ -36,6 +37,7 @@ class Errors:
 
     frame: list[np.ndarray]
     tactile: list[np.ndarray]
+    methods: dict[str, int] = field(default_factory=dict)  # demos per clock method (ours only)
 
     def stats(self, what: str) -> tuple[float, float, int]:
         values = np.abs(np.concatenate(getattr(self, what))) if getattr(self, what) else np.zeros(0)
@@ -80,6 +82,7 @@ def evaluate(raw: Path, qr: Path, align: Path, align_params) -> tuple[Errors, Er
                 continue
             pairs = pq.read_table(pairs_path, columns=["frame_index", "image_time_ns"]).to_pydict()
             index = np.asarray(pairs["frame_index"])
+            ours.methods[clock["method"]] = ours.methods.get(clock["method"], 0) + 1
             ours.frame.append((np.asarray(pairs["image_time_ns"]) - demo.host_time_ns[index]) / 1e6)
             first = min(clock["sightings"], key=lambda s: s["encoded_ns"])
             base = first["encoded_ns"] + clock["display_latency_ms"] * 1e6 - first["first_time_s"] * 1e9
@@ -135,6 +138,7 @@ def sync(sessions: int, demos: int, duration_s: float, seed: int, workers: int, 
                         "tactile": {"ours": "pad clock envelope", "simple": "host arrival"}}[what][label]
                 med, p99, n = errors.stats(what)
                 click.echo(f"{hz:>6g}Hz {what:>8} {name:>22} {med:>10.3f} {p99:>8.3f} {n:>7}")
+        click.echo(f"  {hz:g} Hz clock methods (demos): " + ", ".join(f"{m} {n}" for m, n in sorted(ours.methods.items())))
         for line in quarantined:
             click.echo(f"  quarantined {line}")
     click.echo("\ntargets:")
