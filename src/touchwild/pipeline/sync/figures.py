@@ -9,13 +9,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from touchwild.formats.atomic import atomic_path  # noqa: E402
+from touchwild.formats.atomic import atomic_path
 
 
 def plot_sync(qr_session_dir: Path, align_session_dir: Path, out_png: Path) -> Path:
@@ -24,14 +22,15 @@ def plot_sync(qr_session_dir: Path, align_session_dir: Path, out_png: Path) -> P
     clocks = [c for c in clocks if c.get("status") == "ok"]
     pads_path = Path(align_session_dir) / "pads.json"
     pads = json.loads(pads_path.read_text()) if pads_path.is_file() else {}
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
+    fig = Figure(figsize=(12, 4.2))  # no pyplot: no global figure registry, no GUI backend lookup
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, 2)
     _plot_qr(axes[0], clocks)
     _plot_pads(axes[1], pads)
     fig.suptitle(Path(align_session_dir).name if not Path(align_session_dir).name.startswith(".") else Path(qr_session_dir).name)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.06, right=0.99, bottom=0.12, top=0.86, wspace=0.18)  # fixed margins: tight_layout cost 0.8 s
     with atomic_path(Path(out_png)) as tmp:
         fig.savefig(tmp, format="png", dpi=90)
-    plt.close(fig)
     return Path(out_png)
 
 
