@@ -19,9 +19,10 @@ import json
 import os
 import shutil
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Iterable, Protocol, runtime_checkable
+from typing import Callable, Iterable, Iterator, Protocol, runtime_checkable
 
 from tqdm import tqdm
 
@@ -131,12 +132,28 @@ def run_sessions(
     workers = workers or min(max(len(todo), 1), os.cpu_count() or 1)
     if not todo:
         return report
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    with _one_opencv_thread(), ProcessPoolExecutor(max_workers=workers) as pool:
         if isinstance(work, SplitWork):
             _run_split(name, pool, work, todo, out_dir, report)
         else:
             _run_whole(name, pool, work, todo, out_dir, report)
     return report
+
+
+@contextmanager
+def _one_opencv_thread() -> Iterator[None]:
+    """One OpenCV thread in the workers: the pool already runs one process per core, and OpenCV's
+    thread pool on top (resize, colour conversion) only oversubscribes them. Set in this process
+    before the workers fork (setting it inside a forked worker can hang on the parent's pool
+    threads, which do not exist there), restored afterwards."""
+    import cv2
+
+    previous = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(previous)
 
 
 def _run_whole(name, pool, work, todo, out_dir, report) -> None:
