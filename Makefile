@@ -21,7 +21,7 @@ $(BIN)/touchwild: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q torch==2.14.1 torchvision==0.29.1
-	$(BIN)/pip install -q -e '.[test]'
+	$(BIN)/pip install -q -e .
 	touch $@
 
 # The main job on the embedded default: simulated sessions through the whole DVC graph, on CPU.
