@@ -96,6 +96,8 @@ class StageRun:
         return self._client is not None
 
     def log_params(self, params: dict) -> None:
+        if not self.active:
+            return  # importing mlflow.entities alone costs ~1.7 s
         from mlflow.entities import Param
 
         items = [Param(_key(k), str(v)[:6000]) for k, v in flatten(params).items()]
@@ -103,6 +105,8 @@ class StageRun:
 
     def log_metrics(self, metrics: dict, step: int = 0) -> None:
         """Every finite number in (nested) `metrics`; booleans count as 0/1."""
+        if not self.active:
+            return
         from mlflow.entities import Metric
 
         now = int(time.time() * 1000)
