@@ -42,3 +42,13 @@ def test_unreadable_file_names_itself(tmp_path):
     path.write_bytes(b"not a video at all")
     with pytest.raises(VideoFormatError, match="bad.MP4"):
         list(VideoStream(path))
+
+
+def test_start_skips_frames_but_keeps_their_indices_and_times(tmp_path):
+    path = tmp_path / "c.mp4"
+    _write(path, 20)
+    stream = VideoStream(path, start=12)
+    frames = list(stream)
+    assert [f.index for f in frames] == list(range(12, 20)) and stream.frames_read == 20
+    assert frames[0].time_s == pytest.approx(12 / 59.94, abs=1e-3)
+    assert abs(int(frames[0].image.mean()) - 48) <= 3

@@ -49,10 +49,15 @@ def probe_video(path: Path) -> VideoInfo:
 
 
 class VideoStream:
-    """Iterate a video's frames in decode order; `stop` bounds how many are read."""
+    """Iterate a video's frames in decode order, from frame `start` to before `stop`.
 
-    def __init__(self, path: Path, stop: int | None = None):
+    Frames before `start` are only grabbed (decoded, never converted or copied out): cheaper than
+    reading them, and exact, unlike seeking. `frames_read` counts them too.
+    """
+
+    def __init__(self, path: Path, stop: int | None = None, start: int = 0):
         self.path = Path(path)
+        self.start = start
         self.stop = stop
         self.frames_read = 0
         self.error: str | None = None
@@ -63,11 +68,17 @@ class VideoStream:
         fps = float(capture.get(cv2.CAP_PROP_FPS)) or 59.94
         try:
             while self.stop is None or self.frames_read < self.stop:
-                ok, image = capture.read()
+                if self.frames_read < self.start:
+                    ok, image = capture.grab(), None
+                else:
+                    ok, image = capture.read()
                 if not ok:
                     if self.stop is None and expected and self.frames_read < expected - 1:
                         self.error = f"video ended after {self.frames_read} of {expected} frames (truncated?)"
                     break
+                if image is None:
+                    self.frames_read += 1
+                    continue
                 time_ms = capture.get(cv2.CAP_PROP_POS_MSEC)
                 time_s = time_ms / 1000.0 if time_ms > 0 or self.frames_read == 0 else self.frames_read / fps
                 yield VideoFrame(self.frames_read, time_s, image)

@@ -147,9 +147,10 @@ def write_demo_samples(
         pose, width, has_pose = poses.lookup(pairs.frame_index[keep])
     else:
         pose, width, has_pose = np.zeros((len(keep), 7), np.float32), np.zeros(len(keep), np.float32), np.zeros(len(keep), bool)
+    first_needed = int(pairs.frame_index[keep].min()) if len(keep) else 0
     last_needed = int(pairs.frame_index[keep].max()) if len(keep) else -1
     writer = SamplesWriter(out_path, labels, row_group_rows)
-    stream = VideoStream(video, stop=last_needed + 1)  # frames after the last paired one are not decoded
+    stream = VideoStream(video, start=first_needed, stop=last_needed + 1)  # lead-in grabbed only; nothing after the last pair
     cursor = 0
     try:
         for frame in stream:
