@@ -16,6 +16,9 @@ refresh do not beat, e.g. 30 Hz codes on 60 Hz, by a constant that no lead-in ca
 The drift comes from a ridge fit of code midpoints (prior `drift_prior_ppm`: a lead-in of a
 second or two cannot measure tens of ppm); the offset is the centre of the trimmed feasible
 interval, and the uncertainty half its width.
+
+`fit_switch_times` fits the same clock to the code switches seen in blended frames instead,
+where every code waits the same for its refresh (30 Hz codes on 60 Hz; docs/sync.md).
 """
 
 from __future__ import annotations
