@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from touchwild.pipeline.sync.display_lattice import fit_lattice
-from touchwild.pipeline.sync.qr_blend import FrameCode, blend_shares, canonical_corners
+from touchwild.pipeline.sync.display_lattice import fit_lattice, switch_events
+from touchwild.pipeline.sync.qr_blend import FrameCode, FrameShare, blend_shares, canonical_corners
 
 T0 = 1_767_225_600 * 10**9
 FPS = 59.94
@@ -66,3 +66,13 @@ def test_blend_shares_from_rendered_patches():
 def test_canonical_corner_order():
     pts = np.array([[10, 90], [90, 90], [90, 10], [10, 10]], np.float32)  # any order in
     assert canonical_corners(pts).tolist() == [[10, 10], [90, 10], [90, 90], [10, 90]]
+
+
+def test_switch_events_drop_a_misread_neighbour():
+    shares, _ = _shares(60.0, 11.0, T0 + 21_000_000, seed=1)
+    e0 = min(f.encoded_ns for f in shares)
+    code, t, k = switch_events(shares, e0, 1.0, 0.05)
+    first = shares[0]  # its "next" misread as a code two periods later, seen at an even share
+    bad = FrameShare(first.index, first.time_s, first.encoded_ns, None, first.encoded_ns + 3 * 33_333_333, 0.0, 0.5, 1.0)
+    code2, t2, k2 = switch_events([bad] + shares, e0, 1.0, 0.05)
+    assert len(code) >= 4 and np.array_equal(code2, code) and np.array_equal(k2, k)
