@@ -133,9 +133,11 @@ def _columns(table: pa.Table):
 
 
 def _drop_duplicates_and_disorder(host, dev, seq, vals, report: TactileReadReport):
-    """Remove exact repeats of (device_time_us, seq) and rows whose arrival time goes backwards."""
-    keys = dev * (1 << 20) + seq
-    _, first = np.unique(keys, return_index=True)
+    """Remove repeated rows (same arrival, device time and seq) and rows whose arrival goes backwards.
+
+    Device time and seq alone are not a key: a pad that restarts counts from zero again.
+    """
+    _, first = np.unique(np.stack([host, dev, seq], axis=1), axis=0, return_index=True)  # (N, 3) keys
     unique = np.zeros(len(host), bool)
     unique[first] = True
     report.duplicate_rows = int((~unique).sum())
