@@ -65,15 +65,3 @@ def test_find_sessions_skips_folders_being_written(tmp_path):
     write_session_meta(_meta(session_id="tmp"), tmp_path / ".done.abc.tmp")
     assert find_sessions(tmp_path) == [tmp_path / "done"]
 
-
-def test_a_pad_restart_is_not_a_duplicate(tmp_path):
-    import numpy as np
-
-    from touchwild.formats.tactile_csv import read_tactile_csv, write_tactile_csv
-
-    values = np.zeros((4, 12, 32), np.uint16)
-    # the pad restarts after row 1: its clock and seq count from the start again
-    write_tactile_csv(tmp_path / "t.csv", [10, 20, 30, 30], [100, 143578, 100, 100], [0, 1, 0, 0], values)
-    log = read_tactile_csv(tmp_path / "t.csv")
-    assert log.report.duplicate_rows == 1  # only the exact repeat of row 2
-    assert log.seq.tolist() == [0, 1, 0]

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from touchwild.formats.tactile_csv import TactileFormatError, read_tactile_csv
+from touchwild.formats.tactile_csv import TactileFormatError, read_tactile_csv, write_tactile_csv
 
 
 @pytest.fixture
@@ -49,3 +49,12 @@ def test_missing_pad_file_names_the_file(make_sessions, damage, tmp_path):
     damage.delete_pad_file(session, "right")
     with pytest.raises(TactileFormatError, match="tactile_right.csv"):
         read_tactile_csv(session / "tactile_right.csv")
+
+
+def test_a_pad_restart_is_not_a_duplicate(tmp_path):
+    values = np.zeros((4, 12, 32), np.uint16)
+    # the pad restarts after row 1: its clock and seq count from the start again
+    write_tactile_csv(tmp_path / "t.csv", [10, 20, 30, 30], [100, 143578, 100, 100], [0, 1, 0, 0], values)
+    log = read_tactile_csv(tmp_path / "t.csv")
+    assert log.report.duplicate_rows == 1  # only the exact repeat of row 2
+    assert log.seq.tolist() == [0, 1, 0]
