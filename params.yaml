@@ -1,7 +1,7 @@
 sim:  # simulated raw sessions (touchwild sim record); see docs/sim_sessions.md
-  source: procedural  # or mujoco
-  tasks: [cube_pick, test_tube_collection]
-  environments: [lab, kitchen]
+  source: mujoco  # the MuJoCo gripper world (docs/sim_world.md); or procedural (OpenCV-drawn, faster)
+  tasks: [lift_box, wipe_table]  # any of touchwild.sim.world.TASKS
+  environments: [kitchen, garden]  # any of touchwild.sim.world.ENVIRONMENTS
   sessions_per_combination: 1
   demos_per_session: 2
   demo_duration_s: 6.0

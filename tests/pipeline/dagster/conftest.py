@@ -15,7 +15,7 @@ from touchwild.pipeline.dvc_run import child_env
 
 HERE = Path(__file__).parent
 REPO = HERE.parents[2]
-MINI_SIM = {"tasks": ["cube_pick"], "environments": ["lab", "kitchen"], "sessions_per_combination": 1,
+MINI_SIM = {"source": "procedural", "tasks": ["cube_pick"], "environments": ["lab", "kitchen"], "sessions_per_combination": 1,
             "demos_per_session": 1, "demo_duration_s": 3.0}
 
 DVC_YAML = {
