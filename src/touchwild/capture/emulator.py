@@ -64,7 +64,7 @@ class EmulatorCounts:
     corrupted: int = 0
     truncated: int = 0
     truncated_bytes: int = 0  # what the partial frames did send
-    truncated_cut_off: int = 0  # partial frames with no frame after them before the link went
+    truncated_cut_off: int = 0  # partial frames the link lost before enough bytes followed to fail their CRC
     wrong_version: int = 0
     dropped: int = 0
     unsent_no_host: int = 0  # port closed, or the link down (as a pad whose USB is unplugged)
@@ -81,7 +81,7 @@ class PadEmulator:
         self.linked = threading.Event()  # set while a pty is linked
         self._fd = -1
         self._ready_since: float | None = None
-        self._trailing_truncated = 0
+        self._pending_truncated: list[int] = []  # bytes each partial frame still needs before its CRC is checked
 
     def run(self, stop: threading.Event) -> EmulatorCounts:
         cfg, c = self.config, self.counts
@@ -161,7 +161,11 @@ class PadEmulator:
             c.noise_bytes += len(noise)
         if not self._send(bytes(data)):
             return 0
-        self._trailing_truncated = self._trailing_truncated + 1 if kind == "truncated" else 0
+        # a partial frame fails its CRC at the receiver once a whole frame's length has arrived from its
+        # start on this connection (a following partial frame may not bring enough); else the link cuts it off
+        self._pending_truncated = [need - len(data) for need in self._pending_truncated if need > len(data)]
+        if kind == "truncated":
+            self._pending_truncated.append(p.FRAME_LEN - cut_at)
         if kind == "good":
             c.sent_good += 1
             c.good.append((seq, device_us & 0xFFFFFFFF))
@@ -189,8 +193,8 @@ class PadEmulator:
 
     def _close_link(self) -> None:
         if self._fd >= 0:
-            self.counts.truncated_cut_off += self._trailing_truncated
-            self._trailing_truncated = 0
+            self.counts.truncated_cut_off += len(self._pending_truncated)
+            self._pending_truncated = []
             self.linked.clear()
             self.link.unlink(missing_ok=True)
             os.close(self._fd)
