@@ -2,6 +2,8 @@
 PYTHON ?= python3.11
 VENV   ?= .venv
 BIN    := $(VENV)/bin
+# the stages run `touchwild ...` and `dvc ...`: the venv's commands come first on PATH
+export PATH := $(abspath $(BIN)):$(PATH)
 APT_PACKAGES := libzbar0 libegl1 libosmesa6 libgl1 ffmpeg \
 	gcc-avr avr-libc arduino-core-avr arduino-mk chromium chromium-driver
 
