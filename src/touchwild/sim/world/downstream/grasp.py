@@ -157,21 +157,26 @@ class Pivot:
         return angle
 
 
-def fixture_torque(world, body: str, fixtures: set[int], point: np.ndarray, axis: np.ndarray) -> float:
-    """Torque (N*m) about ``axis`` through ``point`` that fixture geoms exert on ``body``."""
+def fixture_contacts(world, body: str, fixtures: set[int]):
+    """Yield (contact index, sign) of every contact between ``body`` (or its children) and a fixture
+    geom; ``sign`` turns the contact-frame force into the force on ``body``."""
     model, data = world.model, world.data
     root = world.body_id(body)
-    force6 = np.zeros(6)
-    total = 0.0
     for i in range(data.ncon):
         g1, g2 = int(data.contact.geom1[i]), int(data.contact.geom2[i])
         if g1 in fixtures and descends(model, int(model.geom_bodyid[g2]), root):
-            sign = 1.0  # the force acts on geom2 along the frame
+            yield i, 1.0  # the force acts on geom2 along the frame
         elif g2 in fixtures and descends(model, int(model.geom_bodyid[g1]), root):
-            sign = -1.0
-        else:
-            continue
-        mj().mj_contactForce(model, data, i, force6)
+            yield i, -1.0
+
+
+def fixture_torque(world, body: str, fixtures: set[int], point: np.ndarray, axis: np.ndarray) -> float:
+    """Torque (N*m) about ``axis`` through ``point`` that fixture geoms exert on ``body``."""
+    data = world.data
+    force6 = np.zeros(6)
+    total = 0.0
+    for i, sign in fixture_contacts(world, body, fixtures):
+        mj().mj_contactForce(world.model, data, i, force6)
         frame = data.contact.frame[i].reshape(3, 3)
         force = sign * (frame.T @ force6[:3])
         total += float(np.dot(np.cross(data.contact.pos[i] - point, force), axis))
@@ -180,16 +185,11 @@ def fixture_torque(world, body: str, fixtures: set[int], point: np.ndarray, axis
 
 def fixture_force(world, body: str, fixtures: set[int]) -> float:
     """Total normal force (N) between ``body`` and the fixture geoms."""
-    model, data = world.model, world.data
-    root = world.body_id(body)
     force6 = np.zeros(6)
     total = 0.0
-    for i in range(data.ncon):
-        g1, g2 = int(data.contact.geom1[i]), int(data.contact.geom2[i])
-        if ((g1 in fixtures and descends(model, int(model.geom_bodyid[g2]), root))
-                or (g2 in fixtures and descends(model, int(model.geom_bodyid[g1]), root))):
-            mj().mj_contactForce(model, data, i, force6)
-            total += max(float(force6[0]), 0.0)
+    for i, _ in fixture_contacts(world, body, fixtures):
+        mj().mj_contactForce(world.model, world.data, i, force6)
+        total += max(float(force6[0]), 0.0)
     return total
 
 
