@@ -15,6 +15,10 @@ from touchwild.formats.tactile_csv import PAD_COLS, PAD_ROWS
 
 IMAGE_SIZE = 224
 JPEG_QUALITY = 90
+# Calibration defaults, shared by the dataset stage and live observations (one place holds them).
+SCALE_COUNTS = 600.0  # counts above baseline that read 1.0 (saturation)
+DEADBAND_COUNTS = 15.0  # counts above baseline still read as no contact
+QUIET_SHARE = 0.2  # share of the quietest pad frames taken as contact-free
 
 
 @dataclass(frozen=True)
@@ -90,7 +94,7 @@ class PadCalibration:
         return cls(data["sensor_id"], baseline, float(data["scale_counts"]), float(data["deadband_counts"]))
 
 
-def fit_baseline(raw: np.ndarray, quiet_share: float = 0.2) -> np.ndarray:
+def fit_baseline(raw: np.ndarray, quiet_share: float = QUIET_SHARE) -> np.ndarray:
     """Per-taxel baseline from the quietest frames: (N, 12, 32) counts -> (12, 32) float32.
 
     The frames whose total count is in the lowest `quiet_share` are taken as contact-free (a

@@ -24,7 +24,10 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from touchwild.formats.preprocess import ImagePrep, PadCalibration, decode_jpeg, encode_jpeg, fit_baseline, prepare_image, stack_pads
+from touchwild.formats.preprocess import (
+    DEADBAND_COUNTS, IMAGE_SIZE, JPEG_QUALITY, QUIET_SHARE, SCALE_COUNTS, ImagePrep, PadCalibration, decode_jpeg, encode_jpeg,
+    fit_baseline, prepare_image, stack_pads,
+)
 from touchwild.sim.actions import apply_action, mat_to_pose, pose_to_mat, relative_action
 from touchwild.sim.source import DemoSpec
 from touchwild.sim.world.camera import FisheyeCamera, FisheyeConfig
@@ -46,12 +49,12 @@ class EnvConfig:
     control_rate_hz: float = 10.0
     image_latency_ms: float = 0.0
     tactile_latency_ms: float = 0.0
-    image_size_px: int = 224
+    image_size_px: int = IMAGE_SIZE
     crop_fraction: float = 1.0
-    jpeg_quality: int = 90
-    scale_counts: float = 600.0  # the dataset's calibration: counts above baseline that read 1.0
-    deadband_counts: float = 15.0
-    quiet_share: float = 0.2
+    jpeg_quality: int = JPEG_QUALITY
+    scale_counts: float = SCALE_COUNTS  # the dataset's calibration defaults
+    deadband_counts: float = DEADBAND_COUNTS
+    quiet_share: float = QUIET_SHARE
     baseline_frames: int = 20  # unloaded readings at reset, for the per-taxel baseline
     sensor_ids: tuple[str, str] = ("pad-L0", "pad-R0")
     action_reference: str = "commanded"  # or "observed"

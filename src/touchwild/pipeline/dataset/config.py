@@ -7,22 +7,24 @@ from pathlib import Path
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from touchwild.formats.preprocess import DEADBAND_COUNTS, IMAGE_SIZE, JPEG_QUALITY, QUIET_SHARE, SCALE_COUNTS
+
 
 class CalibrationParams(BaseModel):
     """One fixed scale per sensor; a per-taxel baseline fitted per session from contact-free frames."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
-    scale_counts: float = Field(600.0, gt=0, description="counts above baseline that read 1.0 (saturation)")
-    deadband_counts: float = Field(15.0, ge=0, description="counts above baseline still read as no contact")
-    quiet_share: float = Field(0.2, gt=0, le=1, description="share of a session's quietest pad frames taken as contact-free")
+    scale_counts: float = Field(SCALE_COUNTS, gt=0, description="counts above baseline that read 1.0 (saturation)")
+    deadband_counts: float = Field(DEADBAND_COUNTS, ge=0, description="counts above baseline still read as no contact")
+    quiet_share: float = Field(QUIET_SHARE, gt=0, le=1, description="share of a session's quietest pad frames taken as contact-free")
     sensor_scale_counts: dict[str, float] = Field(default_factory=dict, description="per-sensor scale overrides, by id")
 
 
 class DatasetParams(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
-    image_size_px: int = Field(224, gt=0)
+    image_size_px: int = Field(IMAGE_SIZE, gt=0)
     crop_fraction: float = Field(1.0, gt=0, le=1)
-    jpeg_quality: int = Field(90, ge=1, le=100)
+    jpeg_quality: int = Field(JPEG_QUALITY, ge=1, le=100)
     row_group_rows: int = Field(256, gt=0, description="samples per Parquet row group (the shuffle unit)")
     skip_lead_in: bool = Field(True, description="leave out the frames of the QR lead-in (counted per episode)")
     lead_in_margin_s: float = Field(0.5, ge=0, description="frames also left out after the last one showing a code")
