@@ -58,3 +58,15 @@ def test_a_pad_restart_is_not_a_duplicate(tmp_path):
     log = read_tactile_csv(tmp_path / "t.csv")
     assert log.report.duplicate_rows == 1  # only the exact repeat of row 2
     assert log.seq.tolist() == [0, 1, 0]
+
+
+def test_near_integer_fields_are_garbage_and_blank_padded_crlf_rows_kept(pad_csv):
+    lines = pad_csv.read_bytes().decode().split("\n")
+    row = lines[1].split(",")
+    lines.insert(2, ",".join(["--5", *row[1:]]))  # a doubled sign: not an integer
+    lines.insert(3, ",".join([row[0], "\u0663", *row[2:]]))  # an Arabic-Indic digit: str.isdigit says yes, pyarrow no
+    lines[4] = ",".join(f" {field} " for field in lines[4].split(",")) + "\r"  # blanks and CRLF: readable, kept
+    pad_csv.write_bytes("\n".join(lines).encode())
+    log = read_tactile_csv(pad_csv)
+    assert log.report.garbage_rows == 2
+    assert log.report.rows_kept == log.report.rows_in_file - 2

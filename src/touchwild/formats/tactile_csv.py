@@ -9,6 +9,7 @@ wrong header) raises :class:`TactileFormatError` naming the file and the fix.
 from __future__ import annotations
 
 import io
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -23,6 +24,8 @@ TAXELS = PAD_ROWS * PAD_COLS
 ADC_MAX = 1023
 VALUE_COLUMNS = [f"v{i:03d}" for i in range(TAXELS)]
 TACTILE_HEADER = ["host_time_ns", "device_time_us", "seq", *VALUE_COLUMNS]
+_INTEGER = r"[ \t]*-?[0-9]+[ \t]*"  # what pyarrow's int64 conversion reads (it trims blanks)
+_COMPLETE_ROW = re.compile(rf"{_INTEGER}(?:,{_INTEGER}){{{len(TACTILE_HEADER) - 1}}}\r?")
 
 
 class TactileFormatError(ValueError):
@@ -108,8 +111,8 @@ def read_tactile_csv(path: Path) -> TactileLog:
 
 
 def _looks_complete(line: str) -> bool:
-    fields = line.split(",")
-    return len(fields) == len(TACTILE_HEADER) and all(f.strip().lstrip("-").isdigit() for f in fields)
+    """Every field of the header there, each an integer (a C-speed regex: logs have ~10^5 rows)."""
+    return _COMPLETE_ROW.fullmatch(line) is not None
 
 
 def _parse(lines: list[str], path: Path) -> pa.Table:
