@@ -74,7 +74,6 @@ align:  # touchwild stage align; see docs/sync.md
   pairing:
     rate: video  # video: one pair per video frame; tactile: one per left-pad frame
     gap_pad_periods: 1.0  # nearest pad frame farther than this: tactile_gap
-  figures: true  # sync.png per session
   workers: 0
 
 dataset:  # touchwild stage dataset; see docs/dataset.md

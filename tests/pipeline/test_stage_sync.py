@@ -54,7 +54,6 @@ def test_generated_session_through_both_stages(make_sessions, tmp_path, display_
         assert pads[side]["resets"] == 1
         pad_truth = truth.pads[side]
         assert pads[side]["drops"] == int((~pad_truth.received).sum())
-    assert (out / session.name / "sync.png").stat().st_size > 10_000
 
 
 def test_tactile_times_meet_target(make_sessions):

@@ -3,10 +3,9 @@
 For each demo length, on the same generated videos and in the same run:
 - plain decode: every frame read with `cv2.VideoCapture`, one process per video (`--workers`);
 - ingest: the stages `touchwild ingest --no-figures` runs (qr-decode, align, dataset), in-process
-  (their stages use one process per demo or session), fresh output; align still draws its
-  `sync.png` per session (params `align.figures`), only the sync-report stage is left out.
-  MLflow is off unless `--mlflow`. Both contenders read the same generated videos (288x216,
-  the procedural source's size: per-frame costs weigh more than on real recordings).
+  (their stages use one process per demo or session), fresh output; the sync-report stage (the
+  figures) is left out. MLflow is off unless `--mlflow`. Both contenders read the same generated
+  videos (640x480, the procedural source's size: per-frame costs weigh more than on real recordings).
 Printed per length: frames/s of both and their ratio (target >= 0.5; `cpu ratio` is the same
 from CPU seconds, steadier than wall time on a shared machine), peak memory of the whole
 process tree (PSS summed over all processes, sampled every 50 ms), and CPU seconds per wall

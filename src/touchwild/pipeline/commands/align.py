@@ -20,7 +20,7 @@ def align(raw: Path, qr: Path, out: Path, params_file: Path | None, metrics: Pat
     """Put both pads on the host clock and pair them with each demo's video frames."""
     from dataclasses import asdict
 
-    from touchwild.pipeline.stages.align import FIGURE_FILE, run_align
+    from touchwild.pipeline.stages.align import run_align
     from touchwild.pipeline.stages.sync_params import AlignParams, load_section
     from touchwild.pipeline.session_cache import fingerprint
     from touchwild.pipeline.tracking import stage_run
@@ -31,9 +31,6 @@ def align(raw: Path, qr: Path, out: Path, params_file: Path | None, metrics: Pat
         result = sync_metrics(report, ("demos", "quarantined"))
         run.tag_input("sessions", fingerprint([], dict(sorted(report.fingerprints.items()))))
         run.log_metrics({k: v for k, v in result.items() if isinstance(v, (int, float))})
-        for sid in report.computed:
-            if (Path(out) / sid / FIGURE_FILE).is_file():
-                run.log_figure(Path(out) / sid / FIGURE_FILE)
     write_metrics(metrics, result)
     click.echo(f"align: {result['demos']} demos paired, {result['quarantined']} quarantined "
                f"({len(report.computed)} sessions computed, {len(report.cached)} cached) -> {out}")

@@ -2,7 +2,7 @@
 
 Reads the raw session (session.yaml, tactile CSVs) and qr_decode's clock fits; writes
 `<out>/<session>/pads.json` (pad clock fits, drops, resets, and what reading the CSVs removed),
-`<out>/<session>/<demo>.pairs.parquet`, `quarantine.json` and, with `figures`, `sync.png`.
+`<out>/<session>/<demo>.pairs.parquet` and `quarantine.json` (the figures are sync_report's).
 A missing or unreadable pad file or a broken session.yaml quarantines the whole session; a
 demo without a clock fit is skipped (qr_decode already quarantined it) or quarantined here.
 """
@@ -31,7 +31,6 @@ from touchwild.pipeline.sync.video_clock import clock_host_time_ns
 STAGE = "align"
 PADS_FILE = "pads.json"
 PAIRS_SUFFIX = ".pairs.parquet"
-FIGURE_FILE = "sync.png"
 PAIRS_SCHEMA = pa.schema([
     ("frame_index", pa.int32()), ("image_time_ns", pa.int64()), ("tactile_time_ns", pa.int64()),
     ("left_row", pa.int32()), ("right_row", pa.int32()), ("left_dt_ms", pa.float32()), ("right_dt_ms", pa.float32()),
@@ -97,10 +96,6 @@ class AlignWork:
             else:
                 per_demo[demo_id] = metrics
         write_quarantine(tmp, entries)
-        if self.params.figures:
-            from touchwild.pipeline.sync.figures import plot_sync
-
-            plot_sync(self.qr_dir / session_dir.name, tmp, tmp / FIGURE_FILE)
         return {"session_quarantined": False, "demos": len(per_demo), "quarantined": len(entries),
                 "skipped_by_qr_decode": len(skipped), "per_demo": per_demo,
                 "pads": {side: {k: pads[side][k] for k in ("drops", "resets", "spikes", "residual_p99_ms")}

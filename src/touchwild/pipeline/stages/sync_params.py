@@ -30,7 +30,6 @@ class QrDecodeParams:
 class AlignParams:
     pad_clock: PadClockParams = field(default_factory=PadClockParams)
     pairing: PairingParams = field(default_factory=PairingParams)
-    figures: bool = True  # write sync.png per session
     workers: int = 0
 
 
