@@ -1,8 +1,10 @@
+import cv2
 import numpy as np
 import pytest
 
 from touchwild.formats.preprocess import (
-    COLORMAP_LUT, ImagePrep, PadCalibration, colormap, decode_jpeg, encode_jpeg, fit_baseline, prepare_image, stack_pads,
+    COLORMAP_LUT, ImagePrep, PadCalibration, colormap, decode_jpeg, encode_jpeg, encode_jpeg_i420, fit_baseline,
+    i420_to_rgb, prepare_i420, prepare_image, stack_pads,
 )
 
 
@@ -61,3 +63,32 @@ def test_large_frames_are_anti_aliased(side):
     checker = ((np.indices((side, side)).sum(axis=0) % 2) * 255).astype(np.uint8)  # 1-pixel checkerboard
     out = prepare_image(np.repeat(checker[..., None], 3, axis=2))
     assert np.abs(out.astype(float) - 127.5).max() < 20  # averaged to grey, no aliasing pattern
+
+
+@pytest.mark.parametrize("prep", [ImagePrep(), ImagePrep(size_px=96, crop_fraction=0.7)])
+def test_video_planes_give_the_dataset_image_that_prepare_image_gives(prep):
+    rng = np.random.default_rng(3)
+    blocks = rng.integers(0, 255, (15, 20, 3), np.uint8)
+    bgr = cv2.GaussianBlur(np.repeat(np.repeat(blocks, 32, 0), 32, 1), (0, 0), 6)  # (480, 640, 3) smooth colours
+    i420 = cv2.cvtColor(bgr, cv2.COLOR_BGR2YUV_I420)  # (720, 640) as a decoder hands it out
+    planes = prepare_i420(i420, prep)
+    assert planes.shape == (prep.size_px * 3 // 2, prep.size_px)
+    reference = prepare_image(bgr, prep)  # (S, S, 3) RGB
+    stored = decode_jpeg(encode_jpeg(reference)).astype(int)
+    jpeg_error = np.abs(stored - reference).mean()
+    for ours in (decode_jpeg(encode_jpeg_i420(planes)), decode_jpeg(encode_jpeg(i420_to_rgb(planes)))):
+        assert ours.shape == reference.shape
+        assert np.abs(ours.astype(int) - stored).mean() <= jpeg_error + 1.0  # half-size chroma, as the JPEG stores it anyway
+    assert np.abs(i420_to_rgb(planes)[..., ::-1].astype(int) - stored).mean() > 10 * jpeg_error  # channel order matters
+
+
+def test_i420_jpeg_keeps_black_and_white_at_full_range():
+    planes = np.full((96, 64), 128, np.uint8)
+    planes[:64, :32], planes[:64, 32:] = 16, 235  # video-range black | white
+    rgb = decode_jpeg(encode_jpeg_i420(planes))
+    assert rgb[8:56, 4:24].max() <= 3 and rgb[8:56, 40:60].min() >= 252
+
+
+def test_prepare_i420_refuses_an_odd_size():
+    with pytest.raises(ValueError, match="odd"):
+        prepare_i420(np.zeros((72, 64), np.uint8), ImagePrep(size_px=33))

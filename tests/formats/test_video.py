@@ -1,7 +1,8 @@
+import cv2
 import numpy as np
 import pytest
 
-from touchwild.formats.video import VideoFormatError, VideoStream, VideoWriter, probe_video
+from touchwild.formats.video import VideoFormatError, VideoStream, VideoWriter, last_frame_time, probe_video
 
 
 def _write(path, n, fps=59.94):
@@ -52,3 +53,44 @@ def test_start_skips_frames_but_keeps_their_indices_and_times(tmp_path):
     assert [f.index for f in frames] == list(range(12, 20)) and stream.frames_read == 20
     assert frames[0].time_s == pytest.approx(12 / 59.94, abs=1e-3)
     assert abs(int(frames[0].image.mean()) - 48) <= 3
+
+
+def _gradient_video(path, n=6, size_wh=(96, 64)):
+    width, height = size_wh
+    xx, yy = np.meshgrid(np.linspace(0, 255, width), np.linspace(0, 255, height))
+    with VideoWriter(path, 59.94, size_wh) as writer:
+        for k in range(n):
+            writer.write(np.dstack([xx, yy, np.full_like(xx, 20 * k)]).astype(np.uint8))  # (H, W, 3) BGR
+
+
+def test_pixel_layouts_hold_the_same_picture(tmp_path):
+    path = tmp_path / "g.mp4"
+    _gradient_video(path)
+    bgr, luma, i420 = (next(iter(VideoStream(path, pixels=p))).image for p in ("bgr", "luma", "i420"))
+    assert bgr.shape == (64, 96, 3) and luma.shape == (64, 96) and i420.shape == (96, 96)
+    np.testing.assert_array_equal(i420[:64], luma)
+    back = cv2.cvtColor(i420, cv2.COLOR_YUV2BGR_I420)  # (64, 96, 3)
+    assert np.abs(back.astype(int) - bgr).mean() < 3
+    gray = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY).astype(float)
+    assert np.corrcoef(gray.ravel(), luma.ravel().astype(float))[0, 1] > 0.99  # video-range luma: same picture
+
+
+def test_odd_sized_video_gives_even_planes(tmp_path):
+    path = tmp_path / "odd.mp4"
+    _gradient_video(path, size_wh=(95, 63))
+    frame = next(iter(VideoStream(path, pixels="i420")))
+    assert frame.image.shape == (62 * 3 // 2, 94)
+
+
+def test_unknown_pixel_layout_is_refused(tmp_path):
+    with pytest.raises(ValueError, match="pixels"):
+        VideoStream(tmp_path / "x.mp4", pixels="rgba")
+
+
+def test_last_frame_time_and_a_damaged_end(tmp_path, damage):
+    path = tmp_path / "t.mp4"
+    _write(path, 40)
+    assert last_frame_time(path) == pytest.approx(39 / 59.94, abs=1e-3)
+    damage.corrupt_video_tail(path, 0.5)
+    with pytest.raises(VideoFormatError, match="t.mp4.*(damaged|truncated)"):
+        last_frame_time(path)

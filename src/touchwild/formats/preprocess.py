@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+import simplejpeg
 
 from touchwild.formats.tactile_csv import PAD_COLS, PAD_ROWS
 
@@ -31,20 +32,54 @@ class ImagePrep:
 
 def prepare_image(image_bgr: np.ndarray, prep: ImagePrep = ImagePrep()) -> np.ndarray:
     """(H, W, 3) uint8 BGR camera frame -> (S, S, 3) uint8 RGB model input."""
-    height, width = image_bgr.shape[:2]
-    side = int(round(min(height, width) * prep.crop_fraction))
-    top, left = (height - side) // 2, (width - side) // 2
+    top, left, side = _center_square(*image_bgr.shape[:2], prep.crop_fraction)
     square = image_bgr[top : top + side, left : left + side]  # (side, side, 3)
     return cv2.cvtColor(_downscale(square, prep.size_px), cv2.COLOR_BGR2RGB)
 
 
-def _downscale(square: np.ndarray, size_px: int) -> np.ndarray:
-    """Anti-aliased resize of a square image: exact 2x area steps (fast), then one last step."""
+def prepare_i420(planes: np.ndarray, prep: ImagePrep = ImagePrep()) -> np.ndarray:
+    """(H * 3 // 2, W) uint8 planar YUV 4:2:0 video frame (Y, then U and V at half size) -> the
+    (S * 3 // 2, S) planes of the model input: `prepare_image`'s crop and resize, on each plane.
+
+    The dataset reads decoded video this way and JPEG-encodes the planes as they are
+    (`encode_jpeg_i420`): converting whole frames to BGR first costs as much as decoding them.
+    The colour keeps half the output's resolution, as a 4:2:0 JPEG of `prepare_image`'s stores it.
+    """
+    size = prep.size_px
+    if size % 2:
+        raise ValueError(f"image size {size} px is odd; 4:2:0 frames resize to even sizes only (use e.g. {size + 1})")
+    height, width = planes.shape[0] * 2 // 3, planes.shape[1]
+    top, left, side = _center_square(height, width, prep.crop_fraction, even=True)
+    chroma = planes[height:].reshape(2, height // 2, width // 2)  # (2, H/2, W/2) U, V
+    out = np.empty((size * 3 // 2, size), np.uint8)
+    _downscale(planes[top : top + side, left : left + side], size, out[:size])  # Y (S, S)
+    for plane, target in zip(chroma, out[size:].reshape(2, size // 2, size // 2)):  # U, V (S/2, S/2)
+        _downscale(plane[top // 2 : (top + side) // 2, left // 2 : (left + side) // 2], size // 2, target)
+    return out
+
+
+def i420_to_rgb(planes: np.ndarray) -> np.ndarray:
+    """(S * 3 // 2, S) video-range 4:2:0 planes -> (S, S, 3) uint8 RGB (BT.601)."""
+    return cv2.cvtColor(planes, cv2.COLOR_YUV2RGB_I420)
+
+
+def _center_square(height: int, width: int, crop_fraction: float, even: bool = False) -> tuple[int, int, int]:
+    """(top, left, side) of the centred square crop; with `even`, all three even (4:2:0 chroma)."""
+    side = int(round(min(height, width) * crop_fraction))
+    top, left = (height - side) // 2, (width - side) // 2
+    if even:
+        side, top, left = max(2, side & ~1), top & ~1, left & ~1
+    return top, left, side
+
+
+def _downscale(square: np.ndarray, size_px: int, out: np.ndarray | None = None) -> np.ndarray:
+    """Anti-aliased resize of a square image: exact 2x area steps (fast), then one last step,
+    into `out` ((size_px, size_px[, C]), contiguous) where given."""
     while square.shape[0] >= 2 * size_px:
         half = square.shape[0] // 2
-        square = cv2.resize(square, (half, half), interpolation=cv2.INTER_AREA)  # (side/2, side/2, 3)
+        square = cv2.resize(square, (half, half), interpolation=cv2.INTER_AREA)  # (side/2, side/2[, C])
     interpolation = cv2.INTER_AREA if square.shape[0] >= 1.5 * size_px else cv2.INTER_LINEAR
-    return cv2.resize(square, (size_px, size_px), interpolation=interpolation)
+    return cv2.resize(square, (size_px, size_px), dst=out, interpolation=interpolation)
 
 
 def encode_jpeg(image_rgb: np.ndarray, quality: int = JPEG_QUALITY) -> bytes:
@@ -52,6 +87,21 @@ def encode_jpeg(image_rgb: np.ndarray, quality: int = JPEG_QUALITY) -> bytes:
     if not ok:
         raise ValueError("JPEG encoding failed")
     return data.tobytes()
+
+
+def encode_jpeg_i420(planes: np.ndarray, quality: int = JPEG_QUALITY) -> bytes:
+    """(S * 3 // 2, S) video-range 4:2:0 planes -> JPEG bytes, with no colour conversion: a JPEG
+    stores BT.601 YCbCr 4:2:0 too, at full range, so only the levels are stretched (lookup tables).
+    Decodes to what `encode_jpeg(i420_to_rgb(planes))` gives, within JPEG's own error."""
+    size = planes.shape[1]
+    y = cv2.LUT(planes[:size], _LUMA_TO_FULL)  # (S, S)
+    u, v = cv2.LUT(planes[size:], _CHROMA_TO_FULL).reshape(2, size // 2, size // 2)
+    return simplejpeg.encode_jpeg_yuv_planes(y, np.ascontiguousarray(u), np.ascontiguousarray(v), quality=quality)
+
+
+_LEVELS = np.arange(256, dtype=np.float64)
+_LUMA_TO_FULL = np.clip(np.round((_LEVELS - 16) * 255 / 219), 0, 255).astype(np.uint8)  # video range 16..235 -> 0..255
+_CHROMA_TO_FULL = np.clip(np.round((_LEVELS - 128) * 255 / 224 + 128), 0, 255).astype(np.uint8)  # 16..240 -> 0..255
 
 
 def decode_jpeg(data: bytes) -> np.ndarray:

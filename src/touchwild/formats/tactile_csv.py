@@ -98,9 +98,12 @@ def read_tactile_csv(path: Path) -> TactileLog:
         report.torn_last_line = True  # the file does not end with a newline: last write was cut
         report.notes.append("last line has no newline (interrupted write); dropped")
     report.rows_in_file = len(lines)
-    good = [line for line in lines[: len(lines) - report.torn_last_line] if _looks_complete(line)]
-    report.garbage_rows = len(lines) - report.torn_last_line - len(good)
-    table = _parse(good, path)
+    complete = lines[: len(lines) - report.torn_last_line]
+    table = _parse_clean(complete)
+    if table is None:  # some row is not 387 integers: find and count them, parse the rest
+        good = [line for line in complete if _looks_complete(line)]
+        report.garbage_rows = len(complete) - len(good)
+        table = _parse(good, path)
     host, dev, seq, vals = _columns(table)
     keep = (vals >= 0).all(axis=1) & (vals <= ADC_MAX).all(axis=1)
     report.out_of_range_rows = int((~keep).sum())
@@ -111,20 +114,33 @@ def read_tactile_csv(path: Path) -> TactileLog:
 
 
 def _looks_complete(line: str) -> bool:
-    """Every field of the header there, each an integer (a C-speed regex: logs have ~10^5 rows)."""
+    """Every field of the header there, each an integer (a compiled regex: logs have ~10^5 rows)."""
     return _COMPLETE_ROW.fullmatch(line) is not None
 
 
+def _parse_clean(lines: list[str]) -> pa.Table | None:
+    """All rows in one pyarrow pass (the usual, undamaged log), or None if any row is unreadable."""
+    try:
+        table = _read(lines)
+    except pa.ArrowInvalid:
+        return None
+    return table if table.num_rows == len(lines) else None  # pyarrow skips blank lines: count them as garbage
+
+
 def _parse(lines: list[str], path: Path) -> pa.Table:
+    try:
+        return _read(lines)
+    except pa.ArrowInvalid as error:  # pre-filtered, so only overflowing integers get here
+        raise TactileFormatError(f"{path}: unreadable rows ({error}); check the recorder output") from error
+
+
+def _read(lines: list[str]) -> pa.Table:
     if not lines:
         return pa.table({name: pa.array([], pa.int64()) for name in TACTILE_HEADER})
     data = ("\n".join(lines) + "\n").encode()
     convert = pacsv.ConvertOptions(column_types={name: pa.int64() for name in TACTILE_HEADER})
     read = pacsv.ReadOptions(column_names=TACTILE_HEADER)
-    try:
-        return pacsv.read_csv(io.BytesIO(data), read_options=read, convert_options=convert)
-    except pa.ArrowInvalid as error:  # pre-filtered, so only overflowing integers get here
-        raise TactileFormatError(f"{path}: unreadable rows ({error}); check the recorder output") from error
+    return pacsv.read_csv(io.BytesIO(data), read_options=read, convert_options=convert)
 
 
 def _columns(table: pa.Table):

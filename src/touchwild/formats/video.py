@@ -1,19 +1,30 @@
 """Demonstration videos: streamed frames with the container's timestamps (camera clock).
 
-Frames are read one at a time and never held as a whole video. A truncated or unreadable file
-ends the stream early with the reason in `VideoStream.error`, so callers can quarantine it.
+Frames are decoded with PyAV (FFmpeg) one at a time and never held as a whole video. A truncated
+or unreadable file ends the stream early with the reason in `VideoStream.error`, so callers can
+quarantine it. A stream hands frames out in the pixel layout its caller needs (`PIXELS`): the
+decoder's own planar YUV costs one copy, while BGR costs a full-size colour conversion, which
+at 640x480 is as dear as the decoding itself.
 """
 
 from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from fractions import Fraction
 from pathlib import Path
-from typing import Iterator
+from typing import Iterator, Literal
 
+import av
 import cv2
 import numpy as np
 
+Pixels = Literal["bgr", "luma", "i420"]
+PIXELS: dict[str, str] = {  # layout -> what `VideoFrame.image` holds
+    "bgr": "(H, W, 3) uint8 BGR",
+    "luma": "(H, W) uint8 Y plane (video range, 16..235): the grayscale a QR decoder needs, no conversion",
+    "i420": "(H * 3 // 2, W) uint8 planar Y, then U and V at half size: `formats.preprocess.prepare_i420` reads it",
+}
 
 
 class VideoFormatError(ValueError):
@@ -24,7 +35,7 @@ class VideoFormatError(ValueError):
 class VideoFrame:
     index: int  # decode order within the file
     time_s: float  # container timestamp, camera clock, seconds from the first frame
-    image: np.ndarray  # (H, W, 3) uint8 BGR
+    image: np.ndarray  # as the stream's `pixels` says (see PIXELS)
 
 
 @dataclass(frozen=True)
@@ -36,66 +47,114 @@ class VideoInfo:
 
 
 def probe_video(path: Path) -> VideoInfo:
-    capture = _open(path)
-    try:
-        return VideoInfo(
-            fps=float(capture.get(cv2.CAP_PROP_FPS)),
-            frame_count=int(capture.get(cv2.CAP_PROP_FRAME_COUNT)),
-            width=int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)),
-            height=int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT)),
-        )
-    finally:
-        capture.release()
+    with _open(path) as container:
+        stream = container.streams.video[0]
+        fps = _rate(stream)
+        frames = stream.frames or int(round(float(_duration_s(stream) or 0.0) * fps))
+        return VideoInfo(fps=fps, frame_count=frames, width=stream.codec_context.width, height=stream.codec_context.height)
 
 
 class VideoStream:
-    """Iterate a video's frames in decode order, from frame `start` to before `stop`.
+    """Iterate a video's frames in presentation order, from frame `start` to before `stop`.
 
-    Frames before `start` are only grabbed (decoded, never converted or copied out): cheaper than
-    reading them, and exact, unlike seeking. `frames_read` counts them too.
+    Frames before `start` are only decoded (never converted or copied out): exact, unlike
+    seeking. `frames_read` counts them too.
     """
 
-    def __init__(self, path: Path, stop: int | None = None, start: int = 0):
+    def __init__(self, path: Path, stop: int | None = None, start: int = 0, pixels: Pixels = "bgr", decoder_threads: int = 1):
+        """`decoder_threads`: 1 (no threading) costs the least CPU, right where every core runs a
+        stream of its own (the stages); 0 lets FFmpeg pick, faster for one stream alone."""
+        if pixels not in PIXELS:
+            raise ValueError(f"pixels={pixels!r}: choose one of {sorted(PIXELS)}")
         self.path = Path(path)
         self.start = start
         self.stop = stop
+        self.pixels = pixels
+        self.decoder_threads = decoder_threads
         self.frames_read = 0
         self.error: str | None = None
 
     def __iter__(self) -> Iterator[VideoFrame]:
-        capture = _open(self.path)
-        expected = int(capture.get(cv2.CAP_PROP_FRAME_COUNT))
-        fps = float(capture.get(cv2.CAP_PROP_FPS)) or 59.94
-        try:
+        with _open(self.path) as container:
+            stream = container.streams.video[0]
+            if self.decoder_threads != 0:
+                stream.thread_type, stream.thread_count = ("NONE", 1) if self.decoder_threads == 1 else ("AUTO", self.decoder_threads)
+            fps, origin = _rate(stream), stream.start_time or 0
+            expected = stream.frames  # as the container claims it (0: unknown)
+            frames = container.decode(stream)
             while self.stop is None or self.frames_read < self.stop:
-                if self.frames_read < self.start:
-                    ok, image = capture.grab(), None
-                else:
-                    ok, image = capture.read()
-                if not ok:
+                try:
+                    frame = next(frames, None)
+                except av.FFmpegError as error:  # a damaged packet: what follows cannot be timed by index
+                    self.error = (f"frame {self.frames_read} of {expected or '?'} cannot be decoded ({error}): "
+                                  "the file is truncated or damaged from there on")
+                    break
+                if frame is None:
                     if self.stop is None and expected and self.frames_read < expected - 1:
                         self.error = f"video ended after {self.frames_read} of {expected} frames (truncated?)"
                     break
-                if image is None:
-                    self.frames_read += 1
-                    continue
-                time_ms = capture.get(cv2.CAP_PROP_POS_MSEC)
-                time_s = time_ms / 1000.0 if time_ms > 0 or self.frames_read == 0 else self.frames_read / fps
-                yield VideoFrame(self.frames_read, time_s, image)
+                if self.frames_read >= self.start:
+                    time_s = float((frame.pts - origin) * stream.time_base) if frame.pts is not None else self.frames_read / fps
+                    yield VideoFrame(self.frames_read, time_s, _pixels(frame, self.pixels))
                 self.frames_read += 1
-        finally:
-            capture.release()
 
 
-def _open(path: Path) -> cv2.VideoCapture:
+def last_frame_time(path: Path) -> float:
+    """Container time (s from the first frame) of the last frame, decoded from the last keyframe on.
+
+    Cheap (one group of pictures is decoded) and it finds a file whose end is cut or damaged
+    though its index claims every frame; raises `VideoFormatError` saying which.
+    """
+    with _open(path) as container:
+        stream = container.streams.video[0]
+        origin, end = stream.start_time or 0, _duration_s(stream)
+        if not end:
+            raise VideoFormatError(f"{path}: the container reports no duration; re-copy it from the camera")
+        last = None
+        try:
+            container.seek(origin + int(end / stream.time_base), stream=stream, backward=True)
+            for frame in container.decode(stream):
+                last = frame.pts if frame.pts is not None else last
+        except av.FFmpegError as error:
+            raise VideoFormatError(f"{path}: its last frames cannot be decoded ({error}); truncated or damaged end") from error
+        if last is None:
+            raise VideoFormatError(f"{path}: no frame decodes after its last keyframe; truncated or damaged end")
+        return float((last - origin) * stream.time_base)
+
+
+def _pixels(frame: av.VideoFrame, pixels: str) -> np.ndarray:
+    if pixels == "bgr":
+        return frame.to_ndarray(format="bgr24")  # (H, W, 3)
+    if frame.width % 2 or frame.height % 2:  # planar 4:2:0 needs even sides: drop the odd last column / row
+        frame = frame.reformat(width=frame.width & ~1, height=frame.height & ~1)
+    planes = frame.to_ndarray(format="yuv420p")  # (H * 3 // 2, W)
+    return planes[: frame.height] if pixels == "luma" else planes
+
+
+def _rate(stream: av.video.stream.VideoStream) -> float:
+    rate = stream.guessed_rate or stream.average_rate
+    return float(rate) if rate else 59.94
+
+
+def _duration_s(stream: av.video.stream.VideoStream) -> Fraction | None:
+    if stream.duration is not None:
+        return stream.duration * stream.time_base
+    container_duration = stream.container.duration  # microseconds (AV_TIME_BASE)
+    return Fraction(container_duration, 1_000_000) if container_duration else None
+
+
+def _open(path: Path) -> av.container.InputContainer:
     path = Path(path)
     if not path.is_file():
         raise VideoFormatError(f"{path}: video not found")
-    capture = cv2.VideoCapture(str(path), cv2.CAP_FFMPEG)
-    if not capture.isOpened():
-        capture.release()
-        raise VideoFormatError(f"{path}: cannot be decoded (damaged or not an MP4); re-copy it from the camera")
-    return capture
+    try:
+        container = av.open(str(path))
+    except av.FFmpegError as error:
+        raise VideoFormatError(f"{path}: cannot be decoded (damaged or not an MP4: {error}); re-copy it from the camera") from error
+    if not container.streams.video:
+        container.close()
+        raise VideoFormatError(f"{path}: holds no video stream; is it the camera's MP4?")
+    return container
 
 
 class VideoWriter:

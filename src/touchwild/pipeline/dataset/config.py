@@ -22,7 +22,7 @@ class CalibrationParams(BaseModel):
 
 class DatasetParams(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
-    image_size_px: int = Field(IMAGE_SIZE, gt=0)
+    image_size_px: int = Field(IMAGE_SIZE, gt=0, multiple_of=2, description="even: video frames are resized as 4:2:0 planes")
     crop_fraction: float = Field(1.0, gt=0, le=1)
     jpeg_quality: int = Field(JPEG_QUALITY, ge=1, le=100)
     row_group_rows: int = Field(256, gt=0, description="samples per Parquet row group (the shuffle unit)")

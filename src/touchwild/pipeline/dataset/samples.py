@@ -14,7 +14,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from touchwild.formats.preprocess import ImagePrep, encode_jpeg, prepare_image, stack_pads
+from touchwild.formats.preprocess import ImagePrep, encode_jpeg_i420, prepare_i420, stack_pads
 from touchwild.formats.schema import SAMPLES_SCHEMA, TACTILE_SIZE, check_schema
 from touchwild.formats.video import VideoStream
 from touchwild.pipeline.dataset.upstream import Pairs
@@ -150,7 +150,7 @@ def write_demo_samples(
     first_needed = int(pairs.frame_index[keep].min()) if len(keep) else 0
     last_needed = int(pairs.frame_index[keep].max()) if len(keep) else -1
     writer = SamplesWriter(out_path, labels, row_group_rows)
-    stream = VideoStream(video, start=first_needed, stop=last_needed + 1)  # lead-in grabbed only; nothing after the last pair
+    stream = VideoStream(video, start=first_needed, stop=last_needed + 1, pixels="i420")  # lead-in decoded only; nothing after the last pair
     cursor = 0
     try:
         for frame in stream:
@@ -160,7 +160,7 @@ def write_demo_samples(
             jpeg = None
             while cursor < len(keep) and pairs.frame_index[keep[cursor]] == frame.index:
                 row = keep[cursor]
-                jpeg = jpeg or encode_jpeg(prepare_image(frame.image, prep), jpeg_quality)
+                jpeg = jpeg or encode_jpeg_i420(prepare_i420(frame.image, prep), jpeg_quality)
                 tactile = stack_pads(left[pairs.left_row[row]], right[pairs.right_row[row]])  # (24, 32)
                 writer.add(int(frame.index), int(pairs.image_time_ns[row]), int(pairs.tactile_time_ns[row]), jpeg, tactile,
                            pose[cursor], bool(has_pose[cursor]), float(width[cursor]), bool(pairs.tactile_gap[row]))

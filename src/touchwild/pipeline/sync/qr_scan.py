@@ -26,7 +26,7 @@ import numpy as np
 from pyzbar import pyzbar
 
 from touchwild.formats.qr_payload import decode_payload
-from touchwild.formats.video import VideoStream, probe_video
+from touchwild.formats.video import VideoFormatError, VideoStream, last_frame_time, probe_video
 from touchwild.pipeline.sync.qr_blend import FrameCode, rectify
 
 
@@ -81,23 +81,23 @@ class Window:
     scale: float  # <= 1
 
 
-def decode_frame(image_bgr: np.ndarray, params: QrScanParams, roi: Window | None = None,
+def decode_frame(image: np.ndarray, params: QrScanParams, roi: Window | None = None,
                  full_frame: bool = True, fallback: bool | None = None) -> tuple[list[tuple[str, np.ndarray | None]], bool, np.ndarray]:
-    """QR (text, corners (4, 2)) in one (H, W, 3) BGR frame, whether the OpenCV fallback read them,
-    and the downscaled grayscale image the corners refer to.
+    """QR (text, corners (4, 2)) in one frame ((H, W) luma or (H, W, 3) BGR), whether the OpenCV
+    fallback read them, and the downscaled grayscale image the corners refer to.
 
     `roi` is searched first; the whole frame after it only
     when `full_frame`; OpenCV's detector last (in `roi` where given) when `fallback` (default:
     `params.opencv_fallback`).
     """
-    gray = cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY) if image_bgr.ndim == 3 else image_bgr  # (H, W)
+    gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image  # (H, W)
     if gray.shape[1] > params.decode_width_px:
         scale = params.decode_width_px / gray.shape[1]
         gray = cv2.resize(gray, (params.decode_width_px, max(1, round(gray.shape[0] * scale))), interpolation=cv2.INTER_AREA)
     if roi is not None:
         crop = gray[roi.y0 : roi.y1, roi.x0 : roi.x1]  # (h, w)
-        if roi.scale < 1.0:
-            crop = cv2.resize(crop, None, fx=roi.scale, fy=roi.scale, interpolation=cv2.INTER_AREA)
+        if roi.scale < 1.0:  # bilinear is as good as area down to half size, and several times cheaper
+            crop = cv2.resize(crop, None, fx=roi.scale, fy=roi.scale, interpolation=cv2.INTER_LINEAR if roi.scale >= 0.5 else cv2.INTER_AREA)
         found = _pyzbar(crop, (roi.x0, roi.y0), 1.0 / roi.scale)
         if found:
             return found, False, gray
@@ -144,7 +144,7 @@ def scan_lead_in(path: Path, params: QrScanParams = QrScanParams()) -> QrScan:
     """Read the lead-in of one video; raises `VideoFormatError` when it cannot be opened."""
     info = probe_video(path)
     fps = info.fps if info.fps > 0 else 59.94
-    stream = VideoStream(path, stop=max(1, int(np.ceil(params.max_lead_in_s * fps))))
+    stream = VideoStream(path, stop=max(1, int(np.ceil(params.max_lead_in_s * fps))), pixels="luma")
     scan = QrScan(str(path), fps, info.frame_count, 0, 0)
     codes: dict[int, CodeSighting] = {}
     missing, stopped, roi = 0, False, None
@@ -184,19 +184,14 @@ def scan_lead_in(path: Path, params: QrScanParams = QrScanParams()) -> QrScan:
 
 
 def check_tail(path: Path, frame_count: int) -> tuple[float | None, str | None]:
-    """Seek to the last frame the container claims: (its container time s, None) or (None, why not).
+    """The container time (s) of the last frame, decoded from the last keyframe: (it, None) or (None, why not).
 
     A file cut short after its index was written (or with a damaged end) claims frames it cannot
-    deliver; seeking there is cheap, unlike decoding the whole video.
+    deliver; decoding only the end is cheap, unlike decoding the whole video.
     """
     if frame_count <= 0:
         return None, "container reports no frames"
-    capture = cv2.VideoCapture(str(path), cv2.CAP_FFMPEG)
     try:
-        capture.set(cv2.CAP_PROP_POS_FRAMES, frame_count - 1)
-        ok, _ = capture.read()
-        if not ok:
-            return None, f"frame {frame_count - 1} of {frame_count} cannot be decoded (truncated or damaged end)"
-        return capture.get(cv2.CAP_PROP_POS_MSEC) / 1000.0, None
-    finally:
-        capture.release()
+        return last_frame_time(path), None
+    except VideoFormatError as error:
+        return None, str(error)
