@@ -44,6 +44,7 @@ class VideoInfo:
     frame_count: int  # as the container claims it; a truncated file delivers fewer
     width: int
     height: int
+    codec: str = ""  # FFmpeg's name, e.g. h264, hevc, mpeg4
 
 
 def probe_video(path: Path) -> VideoInfo:
@@ -51,7 +52,8 @@ def probe_video(path: Path) -> VideoInfo:
         stream = container.streams.video[0]
         fps = _rate(stream)
         frames = stream.frames or int(round(float(_duration_s(stream) or 0.0) * fps))
-        return VideoInfo(fps=fps, frame_count=frames, width=stream.codec_context.width, height=stream.codec_context.height)
+        context = stream.codec_context
+        return VideoInfo(fps=fps, frame_count=frames, width=context.width, height=context.height, codec=context.name)
 
 
 class VideoStream:

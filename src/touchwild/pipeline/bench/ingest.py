@@ -5,7 +5,10 @@ For each demo length, on the same generated videos and in the same run:
 - ingest: the stages `touchwild ingest --no-figures` runs (qr-decode, align, dataset), in-process
   (their stages use one process per demo or session), fresh output; the sync-report stage (the
   figures) is left out. MLflow is off unless `--mlflow`. Both contenders read the same generated
-  videos (640x480, the procedural source's size: per-frame costs weigh more than on real recordings).
+  videos: 640x480 MPEG-4 as the procedural source writes them (cheap to decode, so per-frame work
+  weighs more than on camera files), or, with `--frame-size WxH`, the same re-encoded as H.264
+  at a camera's size (x264 `ultrafast`: it decodes faster than a camera's own H.264 or HEVC,
+  which keeps the baseline conservative).
 Printed per length: frames/s of both and their ratio (target >= 0.5; `cpu ratio` is the same
 from CPU seconds, steadier than wall time on a shared machine), peak memory of the whole
 process tree (PSS summed over all processes, sampled every 50 ms), and CPU seconds per wall
@@ -30,6 +33,7 @@ from pathlib import Path
 from typing import Iterator
 
 import click
+from tqdm import tqdm
 
 RATIO_TARGET = 0.5
 MEMORY_GROWTH_TARGET = 1.25
@@ -100,6 +104,26 @@ def decode_all(video: Path) -> int:
     return frames
 
 
+def reencode(video: Path, size_wh: tuple[int, int]) -> Path:
+    """Re-encode one video in place as H.264 at `size_wh`, frame for frame (same count and times)."""
+    import av
+
+    partial = video.with_name(f".{video.stem}.h264.mp4")
+    with av.open(str(video)) as source, av.open(str(partial), "w") as target:
+        stream = source.streams.video[0]
+        rate = stream.guessed_rate
+        out = target.add_stream("libx264", rate=rate)
+        out.width, out.height, out.pix_fmt = *size_wh, "yuv420p"
+        out.options = {"preset": "ultrafast", "crf": "20"}
+        for index, frame in enumerate(source.decode(stream)):
+            scaled = frame.reformat(width=size_wh[0], height=size_wh[1], format="yuv420p", interpolation="BILINEAR")
+            scaled.pts, scaled.time_base = index, 1 / rate
+            target.mux(out.encode(scaled))
+        target.mux(out.encode())
+    partial.replace(video)
+    return video
+
+
 def generate(root: Path, sessions: int, demos: int, duration_s: float, workers: int) -> list[Path]:
     """Simulated sessions (procedural source) with demos of `duration_s`; their videos."""
     from touchwild.formats.session import demo_videos, find_sessions
@@ -121,19 +145,25 @@ class Case:
     ingest: Usage
     stages: dict[str, Usage]
     samples: int
+    video: str  # size and codec of the videos both contenders read
 
     @property
     def ratio(self) -> float:
         return self.plain.wall_s / self.ingest.wall_s
 
 
-def run_case(root: Path, seconds: float, sessions: int, demos: int, workers: int, params: Path | None) -> Case:
+def run_case(root: Path, seconds: float, sessions: int, demos: int, workers: int, params: Path | None,
+             frame_size: tuple[int, int] | None = None) -> Case:
     from touchwild.pipeline.commands.ingest import stage_commands
     from touchwild.pipeline.commands.stage import stage
+    from touchwild.formats.video import probe_video
     from touchwild.pipeline.dataset.handle import open_dataset
 
-    raw = root / f"raw_{seconds:g}s"
+    raw = root / (f"raw_{seconds:g}s" + (f"_{frame_size[0]}x{frame_size[1]}" if frame_size else ""))
     videos = generate(raw, sessions, demos, seconds, workers)
+    if frame_size:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            list(tqdm(pool.map(reencode, videos, [frame_size] * len(videos)), total=len(videos), desc=f"H.264 {frame_size[0]}x{frame_size[1]}", unit="video"))
     decode_all(videos[0])  # warm the page cache for both contenders alike
     with measure() as plain:
         with ProcessPoolExecutor(max_workers=workers) as pool:
@@ -146,11 +176,13 @@ def run_case(root: Path, seconds: float, sessions: int, demos: int, workers: int
             with measure() as stages[args[0]]:
                 stage.main(args, prog_name="touchwild stage", standalone_mode=False)
     samples = sum(open_dataset(out / "dataset").episodes["samples"].to_pylist())
-    return Case(seconds, frames, plain, ingest, stages, samples)
+    info = probe_video(videos[0])
+    return Case(seconds, frames, plain, ingest, stages, samples, f"{info.width}x{info.height} {info.codec}")
 
 
 def report(cases: list[Case], workers: int) -> dict:
-    lines = [f"{'demo s':>7} {'frames':>7} {'plain fps':>10} {'ingest fps':>11} {'ratio':>6} {'cpu ratio':>9} "
+    lines = [f"videos: {', '.join(sorted({c.video for c in cases}))}",
+             f"{'demo s':>7} {'frames':>7} {'plain fps':>10} {'ingest fps':>11} {'ratio':>6} {'cpu ratio':>9} "
              f"{'plain MB':>9} {'ingest MB':>10} {'plain cores':>12} {'ingest cores':>13}"]
     for c in cases:
         lines.append(f"{c.seconds:7g} {c.frames:7d} {c.frames / c.plain.wall_s:10.0f} {c.frames / c.ingest.wall_s:11.0f} "
@@ -189,11 +221,15 @@ def report(cases: list[Case], workers: int) -> dict:
 @click.option("--params", "params", type=click.Path(path_type=Path, dir_okay=False, exists=True), default=None,
               help="params file (default: built-in defaults); `workers` of every stage section is overridden")
 @click.option("--workdir", type=click.Path(path_type=Path, file_okay=False), default=None, help="keep sessions and outputs here")
+@click.option("--frame-size", "frame_size", default=None, metavar="WxH",
+              help="re-encode the generated videos as H.264 at this size first, e.g. 1920x1440 (a GoPro's 4:3 1440p)")
 @click.option("--mlflow/--no-mlflow", default=False, show_default=True, help="log MLflow runs during the ingest")
 @click.option("--json", "json_out", type=click.Path(path_type=Path, dir_okay=False), default=None)
-def ingest(seconds, sessions, demos, workers, params, workdir, mlflow, json_out) -> None:
+def ingest(seconds, sessions, demos, workers, params, workdir, frame_size, mlflow, json_out) -> None:
     """Throughput, peak memory and CPU use of the whole ingest against plain OpenCV decoding."""
     import yaml
+
+    size_wh = _frame_size(frame_size) if frame_size else None
 
     if not mlflow:
         os.environ["TOUCHWILD_MLFLOW"] = "0"
@@ -205,10 +241,20 @@ def ingest(seconds, sessions, demos, workers, params, workdir, mlflow, json_out)
     bench_params = root / "params.yaml"
     bench_params.write_text(yaml.safe_dump(data))
     try:
-        cases = [run_case(root, s, sessions, demos, workers, bench_params) for s in sorted(seconds)]
+        cases = [run_case(root, s, sessions, demos, workers, bench_params, size_wh) for s in sorted(seconds)]
         result = report(cases, workers)
         if json_out:
             Path(json_out).write_text(json.dumps(result, indent=2))
     finally:
         if workdir is None:
             shutil.rmtree(root, ignore_errors=True)
+
+
+def _frame_size(text: str) -> tuple[int, int]:
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise click.BadParameter(f"{text!r}: give WIDTHxHEIGHT, e.g. 1920x1440") from None
+    if width < 64 or height < 64 or width % 2 or height % 2:
+        raise click.BadParameter(f"{text!r}: both sides even and at least 64 px (H.264 4:2:0)")
+    return width, height
