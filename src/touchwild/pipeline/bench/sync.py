@@ -104,7 +104,7 @@ def run_case(root: Path, refresh_hz: float, sessions: int, demos: int, duration_
     case = root / f"display_{refresh_hz:g}hz"
     raw = generate(case / "raw", refresh_hz, sessions, demos, duration_s, seed, workers)
     run_qr_decode(raw, case / "qr", replace(qr_params, workers=workers))
-    run_align(raw, case / "qr", case / "align", replace(align_params, workers=workers, figures=False))
+    run_align(raw, case / "qr", case / "align", replace(align_params, workers=workers))
     return evaluate(raw, case / "qr", case / "align", align_params)
 
 
