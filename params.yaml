@@ -12,7 +12,7 @@ sim:  # simulated raw sessions (touchwild sim record); see docs/sim_sessions.md
   workers: 2
   clocks:
     camera: {fps: 59.94, drift_ppm_range: [-50.0, 50.0], exposure_ms_range: [4.0, 12.0]}
-    display: {timer_hz: 30.0, timer_late_ms: 0.5, latency_ms: 8.0, drift_ppm_range: [-100.0, 100.0]}
+    display: {page: timer, timer_hz: 30.0, timer_late_ms: 0.5, latency_ms: 8.0, drift_ppm_range: [-100.0, 100.0]}  # page: timer (the release's) or vsync (capture/qr_clock.html)
     pad:
       rate_hz: 23.0
       drift_ppm_range: [-100.0, 100.0]

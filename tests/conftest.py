@@ -22,9 +22,9 @@ from touchwild.sim.source import DemoSpec
 
 
 def _record(root: Path, n_sessions: int, demos: int, duration_s: float, display_hz: float, task: str,
-            environment: str, seed: int, pad_reset: bool, no_qr_demos: tuple[int, ...], pad: dict) -> list[Path]:
+            environment: str, seed: int, pad_reset: bool, no_qr_demos: tuple[int, ...], pad: dict, page: str) -> list[Path]:
     pad_config = PadClockConfig(reset_probability=1.0 if pad_reset else 0.0, **pad)
-    config = RecorderConfig(ClockConfig(display=DisplayConfig(refresh_hz=display_hz), pad=pad_config),
+    config = RecorderConfig(ClockConfig(display=DisplayConfig(refresh_hz=display_hz, page=page), pad=pad_config),
                             preroll_s=0.5, gap_s_range=(0.5, 1.0), postroll_s=0.5, no_qr_demos=no_qr_demos)
     sessions = []
     for i in range(n_sessions):
@@ -41,20 +41,21 @@ def make_sessions(tmp_path_factory):
 
     Keyword options: task, environment, seed, pad_reset (each pad resets once mid-session),
     no_qr_demos (demo indices without a QR lead-in), pad (PadClockConfig overrides, e.g.
-    {"drop_probability": 0.05}). Results are cached for the test session per argument set.
+    {"drop_probability": 0.05}), page (the QR page: "timer" or "vsync"). Results are cached for
+    the test session per argument set.
     """
     cache: dict[tuple, list[Path]] = {}
 
     def make(n_sessions: int = 1, demos: int = 1, duration_s: float = 3.0, display_hz: float = 144.0, *,
              task: str = "cube_pick", environment: str = "lab", seed: int = 0, pad_reset: bool = False,
-             no_qr_demos: tuple[int, ...] = (), pad: dict | None = None) -> list[Path]:
+             no_qr_demos: tuple[int, ...] = (), pad: dict | None = None, page: str = "timer") -> list[Path]:
         pad = dict(pad or {})
         key = (n_sessions, demos, duration_s, display_hz, task, environment, seed, pad_reset, tuple(no_qr_demos),
-               tuple(sorted(pad.items())))
+               tuple(sorted(pad.items())), page)
         if key not in cache:
             root = tmp_path_factory.mktemp("sim_sessions")
             cache[key] = _record(root, n_sessions, demos, duration_s, display_hz, task, environment, seed, pad_reset,
-                                 tuple(no_qr_demos), pad)
+                                 tuple(no_qr_demos), pad, page)
         return cache[key]
 
     return make

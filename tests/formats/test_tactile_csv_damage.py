@@ -67,10 +67,11 @@ def test_near_integer_fields_are_garbage_and_blank_padded_crlf_rows_kept(pad_csv
     lines.insert(3, ",".join([row[0], "\u0663", *row[2:]]))  # an Arabic-Indic digit: str.isdigit says yes, pyarrow no
     lines[4] = ",".join(f" {field} " for field in lines[4].split(",")) + "\r"  # blanks and CRLF: readable, kept
     lines.insert(6, "")  # an empty line: pyarrow would skip it unseen
+    lines.insert(7, ",".join([row[0], "", *row[2:]]))  # an empty field: pyarrow would read a null
     pad_csv.write_bytes("\n".join(lines).encode())
     log = read_tactile_csv(pad_csv)
-    assert log.report.garbage_rows == 3
-    assert log.report.rows_kept == log.report.rows_in_file - 3
+    assert log.report.garbage_rows == 4
+    assert log.report.rows_kept == log.report.rows_in_file - 4
 
 
 def test_blank_padded_crlf_log_reads_whole_in_one_pass(pad_csv):

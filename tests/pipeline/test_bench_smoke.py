@@ -16,7 +16,7 @@ def test_bench_sync_prints_both_methods_and_every_target(tmp_path):
     assert result.exit_code == 0, result.output
     for line in ("QR fit (ours)", "first code + latency", "pad clock envelope", "host arrival", "targets met"):
         assert line in result.output
-    assert result.output.count("PASS") + result.output.count("FAIL") == 4
+    assert result.output.count("PASS") + result.output.count("FAIL") == 5
 
 
 def test_bench_ingest_reports_ratio_memory_and_cores(tmp_path, monkeypatch):

@@ -56,6 +56,22 @@ def test_generated_session_through_both_stages(make_sessions, tmp_path, display_
         assert pads[side]["drops"] == int((~pad_truth.received).sum())
 
 
+@pytest.mark.parametrize("display_hz", [60.0, 144.0])
+def test_vsync_page_leaves_no_refresh_wait_to_guess(make_sessions, tmp_path, display_hz):
+    """touchwild's own QR page (drawn in the animation-frame callback): every code waits the same
+    known delay, so frame times stay within the fit's own uncertainty, on 60 Hz displays too."""
+    (session,) = make_sessions(n_sessions=1, demos=3, duration_s=3.0, display_hz=display_hz, seed=6, page="vsync")
+    qr, out, qr_report, align_report = _run(session.parent, tmp_path)
+    assert not qr_report.failed and not align_report.failed
+    truth = read_ground_truth(session)
+    for demo_id, demo in truth.demos.items():
+        clock = json.loads((qr / session.name / f"{demo_id}.clock.json").read_text())
+        assert clock["status"] == "ok"
+        pairs = pq.read_table(out / session.name / f"{demo_id}.pairs.parquet").to_pydict()
+        err_ms = np.abs(np.array(pairs["image_time_ns"]) - demo.host_time_ns[pairs["frame_index"]]) / 1e6
+        assert err_ms.max() <= clock["uncertainty_ms"] + 0.5 and err_ms.max() <= HALF_FRAME_MS
+
+
 def test_tactile_times_meet_target(make_sessions):
     from touchwild.formats.tactile_csv import read_tactile_csv
     from touchwild.pipeline.sync.pad_clock import fit_pad_clock

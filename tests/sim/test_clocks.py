@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from touchwild.sim.clocks import (
-    NS_PER_S, CameraClock, ClockConfig, DisplayClock, PadClock, PadClockConfig, QrSchedule, draw_clocks, pad_schedule,
+    NS_PER_S, CameraClock, ClockConfig, DisplayClock, DisplayConfig, PadClock, PadClockConfig, QrSchedule, draw_clocks, pad_schedule,
 )
 
 START = 1_780_000_000 * NS_PER_S
@@ -89,6 +89,24 @@ def test_display_lights_codes_on_refreshes(refresh_hz):
     assert display.mean_delay_ms == pytest.approx(8.0 + 500.0 / refresh_hz)
     if refresh_hz == 144.0:  # 144 / 30 is not whole: the phase cycles and the mean delay is half a refresh
         assert delay_ms.mean() == pytest.approx(display.mean_delay_ms, abs=1.0)
+
+
+@pytest.mark.parametrize("refresh_hz, codes_hz", [(60.0, 30.0), (120.0, 30.0), (144.0, 144.0 / 5)])
+def test_vsync_page_draws_after_a_refresh_and_is_lit_at_the_next(refresh_hz, codes_hz):
+    display = DisplayClock(refresh_hz, 30.0, 0.3, 8.0, drift_ppm=20.0, phase_ns=START + 1234567, page="vsync")
+    qr = display.schedule(START, START + 10 * NS_PER_S, np.random.default_rng(4))
+    period_ns = 1e9 / refresh_hz * (1 + 20e-6)
+    assert np.diff(qr.drawn_ns).mean() == pytest.approx(1e9 / codes_hz * (1 + 20e-6), rel=1e-3)  # as qr_clock.html redraws
+    refreshes = (qr.lit_ns - 8_000_000 - display.phase_ns) / period_ns
+    np.testing.assert_allclose(refreshes, np.rint(refreshes), atol=1e-5)
+    delay_ms = (qr.lit_ns - qr.drawn_ns) / 1e6
+    assert np.all(delay_ms <= 8.0 + period_ns / 1e6) and np.std(delay_ms) < 0.5  # no refresh wait: the same delay for every code
+    assert delay_ms.mean() == pytest.approx(display.mean_delay_ms, abs=0.05)
+
+
+def test_unknown_page_is_refused():
+    with pytest.raises(ValueError, match="page"):
+        DisplayConfig(page="flash")
 
 
 def test_lit_during_shares():

@@ -138,7 +138,7 @@ def _read(lines: list[str]) -> pa.Table:
     if not lines:
         return pa.table({name: pa.array([], pa.int64()) for name in TACTILE_HEADER})
     data = ("\n".join(lines) + "\n").encode()
-    convert = pacsv.ConvertOptions(column_types={name: pa.int64() for name in TACTILE_HEADER})
+    convert = pacsv.ConvertOptions(column_types={name: pa.int64() for name in TACTILE_HEADER}, null_values=[])  # an empty field is unreadable
     read = pacsv.ReadOptions(column_names=TACTILE_HEADER)
     return pacsv.read_csv(io.BytesIO(data), read_options=read, convert_options=convert)
 

@@ -132,12 +132,21 @@ def run_sessions(
     workers = workers or min(max(len(todo), 1), os.cpu_count() or 1)
     if not todo:
         return report
+    _import_pandas_shim()
     with _one_opencv_thread(), ProcessPoolExecutor(max_workers=workers) as pool:
         if isinstance(work, SplitWork):
             _run_split(name, pool, work, todo, out_dir, report)
         else:
             _run_whole(name, pool, work, todo, out_dir, report)
     return report
+
+
+def _import_pandas_shim() -> None:
+    """pyarrow imports pandas the first time it builds or converts an array (~0.4 s of CPU);
+    done here once, the forked workers inherit it instead of each paying for it."""
+    import pyarrow as pa
+
+    pa.array([0]).to_numpy()
 
 
 @contextmanager

@@ -6,9 +6,15 @@ parameters are drawn from per session; drawn clocks are plain frozen dataclasses
 
 - Camera: frame k has container time k / fps (camera clock); its exposure is centred on host
   time ``video_start_ns + k / fps * (1 + drift_ppm 1e-6)`` s.
-- QR display: a 30 Hz host timer draws code j at ``drawn_ns[j]`` (a little late, never early)
-  with that time as payload; it is lit from the first display refresh after that, plus the
-  display latency, until the next code is lit. Mean delay drawn -> lit = latency + period / 2.
+- QR display, two pages (`DisplayConfig.page`):
+  - "timer" (the original release's page): a 30 Hz host timer draws code j at ``drawn_ns[j]``
+    (a little late, never early) with that time as payload; it is lit from the first display
+    refresh after that, plus the display latency, until the next code is lit. Mean delay drawn
+    -> lit = latency + period / 2; on 60 Hz (a multiple of 30) every code waits the same.
+  - "vsync" (touchwild's `capture/qr_clock.html`): the page draws in its animation-frame
+    callback, shortly after a refresh, on the first refresh at least 1/30 s - 4 ms after its
+    last draw, with that callback's time as payload; the code is lit at the next refresh plus
+    the latency. Mean delay = latency + period - callback delay, with no wait to guess.
 - Pads: sampled at 23 Hz on the pad's clock (µs, drift, offset, loop jitter); arrive at the host
   after USB latency + jitter + rare spikes, in order (FIFO); some frames are dropped (seq gaps);
   optionally one reset per pad (device clock and seq restart after a reboot gap); the device clock
@@ -47,13 +53,22 @@ class CameraClock:
         return host_ns - half, host_ns + half
 
 
+PAGES = ("timer", "vsync")
+VSYNC_SLACK_MS = 4.0  # qr_clock.html redraws once 1000 / 30 - 4 ms have passed since its last draw
+
+
 @dataclass(frozen=True)
 class DisplayConfig:
     refresh_hz: float = 60.0
     timer_hz: float = 30.0
-    timer_late_ms: float = 0.5  # mean lateness of the redraw timer (exponential)
+    timer_late_ms: float = 0.5  # mean lateness of the redraw timer, or of the animation-frame callback (exponential)
     latency_ms: float = 8.0  # compositor + panel, from refresh to lit
     drift_ppm_range: tuple[float, float] = (-100.0, 100.0)  # display refresh clock vs host
+    page: str = "timer"  # "timer": the release's 1/30 s timer page; "vsync": touchwild's animation-frame page
+
+    def __post_init__(self) -> None:
+        if self.page not in PAGES:
+            raise ValueError(f"display page {self.page!r}: choose one of {PAGES}")
 
 
 @dataclass(frozen=True)
@@ -65,14 +80,19 @@ class DisplayClock:
     drift_ppm: float
     phase_ns: int  # host time of one refresh
     timer_phase_ns: int = 0  # host time of one timer tick (the page was opened at a random moment)
+    page: str = "timer"  # see DisplayConfig
 
     @property
     def mean_delay_ms(self) -> float:
         """Expected delay from a code's encoded time to it being lit (session.yaml's value)."""
+        if self.page == "vsync":
+            return self.latency_ms + 1000.0 / self.refresh_hz - self.timer_late_ms
         return self.latency_ms + 500.0 / self.refresh_hz
 
     def schedule(self, start_ns: int, end_ns: int, rng: np.random.Generator) -> "QrSchedule":
         """Every code drawn between `start_ns` and `end_ns`."""
+        if self.page == "vsync":
+            return self._vsync_schedule(start_ns, end_ns, rng)
         tick_ns = NS_PER_S / self.timer_hz
         first = self.timer_phase_ns + int(np.floor((start_ns - self.timer_phase_ns) / tick_ns)) * tick_ns
         n = int(np.ceil((end_ns - first) / tick_ns)) + 1
@@ -81,6 +101,16 @@ class DisplayClock:
         period = NS_PER_S / self.refresh_hz * (1.0 + self.drift_ppm * 1e-6)
         refresh = np.ceil((drawn - self.phase_ns) / period)
         lit = self.phase_ns + np.rint(refresh * period + self.latency_ms * 1e6).astype(np.int64)
+        return QrSchedule(drawn, lit)
+
+    def _vsync_schedule(self, start_ns: int, end_ns: int, rng: np.random.Generator) -> "QrSchedule":
+        period = NS_PER_S / self.refresh_hz * (1.0 + self.drift_ppm * 1e-6)
+        every = int(np.ceil((1e9 / self.timer_hz - VSYNC_SLACK_MS * 1e6) / period))  # refreshes between draws
+        first = int(np.ceil((start_ns - self.phase_ns) / period))
+        refresh = first + every * np.arange(int(np.ceil((end_ns - start_ns) / (every * period))) + 1)  # (n,)
+        vsync = refresh * period  # (n,) float ns after phase_ns (epoch ns do not fit a float's mantissa)
+        drawn = self.phase_ns + np.rint(vsync + rng.exponential(self.timer_late_ms * 1e6, len(refresh))).astype(np.int64)
+        lit = self.phase_ns + np.rint(vsync + period + self.latency_ms * 1e6).astype(np.int64)  # shown at the next refresh
         return QrSchedule(drawn, lit)
 
 
@@ -167,7 +197,7 @@ def draw_clocks(config: ClockConfig, start_ns: int, end_ns: int, rng: np.random.
     disp = config.display
     display = DisplayClock(disp.refresh_hz, disp.timer_hz, disp.timer_late_ms, disp.latency_ms,
                            _uniform(rng, disp.drift_ppm_range), start_ns + int(rng.integers(0, NS_PER_S)),
-                           start_ns + int(rng.integers(0, NS_PER_S)))
+                           start_ns + int(rng.integers(0, NS_PER_S)), disp.page)
     pads = {}
     for side in ("left", "right"):
         pad = config.pad

@@ -1,7 +1,8 @@
 """`touchwild bench sync`: clock recovery against simulator ground truth, beside the simple method.
 
-Generates sessions with the simulator (one set per display refresh: 144 Hz and 60 Hz), runs
-the qr_decode and align stage functions on them, and compares with `ground_truth/`:
+Generates sessions with the simulator (one set per display case: 144 Hz and 60 Hz with the
+original release's timer page, and 60 Hz with touchwild's own vsync page, `capture/qr_clock.html`),
+runs the qr_decode and align stage functions on them, and compares with `ground_truth/`:
 - frame time: each video frame's fitted host time (interval bounds, refined by the refresh lattice
   where identified, else by the switch times of blended frames where the refresh wait is constant)
   vs its true mid-exposure time; the simple
@@ -9,7 +10,8 @@ the qr_decode and align stage functions on them, and compares with `ground_truth
   then container time (its extra one-frame lag is not reproduced);
 - tactile time: each pad frame's fitted sampling time vs the true one; the simple method takes
   the host arrival time.
-Prints a table and the pass/fail of each target.
+Prints a table and the pass/fail of each target (the issue's targets, on the timer page; the
+vsync page's 60 Hz p99 is shown against the same limit).
 """
 
 from __future__ import annotations
@@ -23,11 +25,13 @@ import click
 import numpy as np
 
 CAMERA_FPS = 59.94
-TARGETS = [  # (display Hz, quantity, statistic, limit ms)
-    (144.0, "frame", "median", 1.5),
-    (144.0, "frame", "p99", 5.0),
-    (60.0, "frame", "p99", 500.0 / CAMERA_FPS),
+CASES = [(144.0, "timer"), (60.0, "timer"), (60.0, "vsync")]  # (display Hz, QR page)
+TARGETS = [  # (display case or None for all, quantity, statistic, limit ms)
+    ((144.0, "timer"), "frame", "median", 1.5),
+    ((144.0, "timer"), "frame", "p99", 5.0),
+    ((60.0, "timer"), "frame", "p99", 500.0 / CAMERA_FPS),
     (None, "tactile", "median", 1.0),
+    ((60.0, "vsync"), "frame", "p99", 500.0 / CAMERA_FPS),
 ]
 
 
@@ -46,13 +50,14 @@ class Errors:
         return float(np.median(values)), float(np.percentile(values, 99)), len(values)
 
 
-def generate(root: Path, refresh_hz: float, sessions: int, demos: int, duration_s: float, seed: int, workers: int) -> Path:
+def generate(root: Path, refresh_hz: float, page: str, sessions: int, demos: int, duration_s: float, seed: int, workers: int) -> Path:
     """Simulated sessions for one display case under `root` (kept and reused while unchanged)."""
     from touchwild.sim.batch import SimParams, run_job, stale_sessions
+    from touchwild.sim.clocks import ClockConfig, DisplayConfig
 
     params = SimParams(tasks=["cube_pick"], environments=["lab"], sessions_per_combination=sessions,
                        demos_per_session=demos, demo_duration_s=duration_s, display_refresh_hz=[refresh_hz],
-                       pad_reset_every=2, seed=seed, workers=workers)
+                       pad_reset_every=2, seed=seed, workers=workers, clocks=ClockConfig(display=DisplayConfig(page=page)))
     todo, _ = stale_sessions(params, root)
     with ProcessPoolExecutor(max_workers=max(1, min(workers, len(todo) or 1))) as pool:
         list(pool.map(run_job, [params] * len(todo), todo, [root] * len(todo)))
@@ -96,13 +101,13 @@ def evaluate(raw: Path, qr: Path, align: Path, align_params) -> tuple[Errors, Er
     return ours, simple, quarantined
 
 
-def run_case(root: Path, refresh_hz: float, sessions: int, demos: int, duration_s: float, seed: int, workers: int,
+def run_case(root: Path, refresh_hz: float, page: str, sessions: int, demos: int, duration_s: float, seed: int, workers: int,
              qr_params, align_params):
     from touchwild.pipeline.stages.align import run_align
     from touchwild.pipeline.stages.qr_decode import run_qr_decode
 
-    case = root / f"display_{refresh_hz:g}hz"
-    raw = generate(case / "raw", refresh_hz, sessions, demos, duration_s, seed, workers)
+    case = root / f"display_{refresh_hz:g}hz_{page}"
+    raw = generate(case / "raw", refresh_hz, page, sessions, demos, duration_s, seed, workers)
     run_qr_decode(raw, case / "qr", replace(qr_params, workers=workers))
     run_align(raw, case / "qr", case / "align", replace(align_params, workers=workers))
     return evaluate(raw, case / "qr", case / "align", align_params)
@@ -127,28 +132,28 @@ def sync(sessions: int, demos: int, duration_s: float, seed: int, workers: int, 
     align_params = load_section(AlignParams, params_path, "align")
     with tempfile.TemporaryDirectory(prefix="bench-sync-") as tmp:
         root = Path(out) if out else Path(tmp)
-        results = {hz: run_case(root, hz, sessions, demos, duration_s, seed + int(hz), workers, qr_params, align_params)
-                   for hz in (144.0, 60.0)}
+        results = {(hz, page): run_case(root, hz, page, sessions, demos, duration_s, seed + int(hz), workers, qr_params, align_params)
+                   for hz, page in CASES}
     click.echo(f"\nbench sync: {sessions} sessions x {demos} demos x {duration_s:g} s per display case, camera {CAMERA_FPS} fps")
-    click.echo(f"{'display':>8} {'quantity':>8} {'method':>22} {'median ms':>10} {'p99 ms':>8} {'n':>7}")
-    for hz, (ours, simple, quarantined) in results.items():
+    click.echo(f"{'display':>14} {'quantity':>8} {'method':>22} {'median ms':>10} {'p99 ms':>8} {'n':>7}")
+    for (hz, page), (ours, simple, quarantined) in results.items():
         for what in ("frame", "tactile"):
             for label, errors in (("ours", ours), ("simple", simple)):
                 name = {"frame": {"ours": "QR fit (ours)", "simple": "first code + latency"},
                         "tactile": {"ours": "pad clock envelope", "simple": "host arrival"}}[what][label]
                 med, p99, n = errors.stats(what)
-                click.echo(f"{hz:>6g}Hz {what:>8} {name:>22} {med:>10.3f} {p99:>8.3f} {n:>7}")
-        click.echo(f"  {hz:g} Hz clock methods (demos): " + ", ".join(f"{m} {n}" for m, n in sorted(ours.methods.items())))
+                click.echo(f"{f'{hz:g}Hz {page}':>14} {what:>8} {name:>22} {med:>10.3f} {p99:>8.3f} {n:>7}")
+        click.echo(f"  {hz:g} Hz {page} page clock methods (demos): " + ", ".join(f"{m} {n}" for m, n in sorted(ours.methods.items())))
         for line in quarantined:
             click.echo(f"  quarantined {line}")
     click.echo("\ntargets:")
     failed = 0
-    for hz, what, stat, limit in TARGETS:
-        cases = [hz] if hz is not None else list(results)
+    for case, what, stat, limit in TARGETS:
+        cases = [case] if case is not None else list(results)
         values = np.abs(np.concatenate([x for c in cases for x in getattr(results[c][0], what)]))
         value = float(np.median(values) if stat == "median" else np.percentile(values, 99))
         ok = value <= limit
         failed += not ok
-        where = f"{hz:g} Hz display" if hz is not None else "all displays"
-        click.echo(f"  {'PASS' if ok else 'FAIL'}  {where:>15} {what} time {stat} {value:.3f} ms <= {limit:.3f} ms")
+        where = f"{case[0]:g} Hz {case[1]} page" if case is not None else "all displays"
+        click.echo(f"  {'PASS' if ok else 'FAIL'}  {where:>17} {what} time {stat} {value:.3f} ms <= {limit:.3f} ms")
     click.echo(f"{len(TARGETS) - failed}/{len(TARGETS)} targets met")
