@@ -9,6 +9,7 @@ stages:
     cmd: touchwild sim record --params params.yaml --out data/raw/sim
     deps:
       - src/touchwild/sim
+      - src/touchwild/formats
     params:
       - sim
     outs:
@@ -23,6 +24,7 @@ stages:
       - data/raw
       - src/touchwild/pipeline/stages/qr_decode.py
       - src/touchwild/pipeline/sync
+      - src/touchwild/formats
     params:
       - qr_decode
     outs:
@@ -44,6 +46,7 @@ stages:
       - out/qr
       - src/touchwild/pipeline/stages/align.py
       - src/touchwild/pipeline/sync
+      - src/touchwild/formats
     params:
       - align
     outs:

@@ -23,7 +23,8 @@ def test_bench_ingest_reports_ratio_memory_and_cores(tmp_path, monkeypatch):
     monkeypatch.setenv("TOUCHWILD_MLFLOW", "0")
     out = tmp_path / "bench.json"
     result = CliRunner().invoke(main, ["bench", "ingest", "--seconds", "2.5", "--seconds", "3", "--sessions", "1", "--demos", "1",
-                                       "--workers", "1", "--workdir", str(tmp_path / "work"), "--json", str(out)], catch_exceptions=False)
+                                       "--workers", "1", "--frame-size", "native", "--workdir", str(tmp_path / "work"), "--json", str(out)],
+                             catch_exceptions=False)
     assert result.exit_code == 0, result.output
     verdict = json.loads(out.read_text())
     assert {"ratio_longest", "memory_growth", "ingest_cores_longest"} <= set(verdict)

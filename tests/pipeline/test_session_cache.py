@@ -79,3 +79,15 @@ def test_removed_sessions_lose_their_folders(tmp_path):
 def test_source_fingerprint_covers_a_package():
     assert source_fingerprint("touchwild.pipeline.dataset") != source_fingerprint("touchwild.pipeline.dataset.card")
     assert source_fingerprint("touchwild.pipeline.dataset") == source_fingerprint("touchwild.pipeline.dataset")
+
+
+def test_changed_stage_code_recomputes_cached_sessions(make_sessions, tmp_path, monkeypatch):
+    from touchwild.pipeline.stages import qr_decode
+    from touchwild.pipeline.stages.sync_params import QrDecodeParams
+
+    (session,) = make_sessions(n_sessions=1, demos=1, duration_s=2.0, seed=4)
+    params = QrDecodeParams(workers=1)
+    assert qr_decode.run_qr_decode(session.parent, tmp_path, params).computed == [session.name]
+    assert qr_decode.run_qr_decode(session.parent, tmp_path, params).cached == [session.name]
+    monkeypatch.setattr(qr_decode, "CODE", (*qr_decode.CODE, "touchwild.pipeline.stages.quarantine"))  # other source
+    assert qr_decode.run_qr_decode(session.parent, tmp_path, params).computed == [session.name]

@@ -4,11 +4,11 @@ For each demo length, on the same generated videos and in the same run:
 - plain decode: every frame read with `cv2.VideoCapture`, one process per video (`--workers`);
 - ingest: the stages `touchwild ingest --no-figures` runs (qr-decode, align, dataset), in-process
   (their stages use one process per demo or session), fresh output; the sync-report stage (the
-  figures) is left out. MLflow is off unless `--mlflow`. Both contenders read the same generated
-  videos: 640x480 MPEG-4 as the procedural source writes them (cheap to decode, so per-frame work
-  weighs more than on camera files), or, with `--frame-size WxH`, the same re-encoded as H.264
-  at a camera's size (x264 `ultrafast`: it decodes faster than a camera's own H.264 or HEVC,
-  which keeps the baseline conservative).
+  figures) is left out. MLflow is off unless `--mlflow`. Both contenders read the same videos:
+  by default the generated ones re-encoded as H.264 at a camera's size (`--frame-size`, 1920x1440:
+  a GoPro's 4:3 1440p; x264 `ultrafast`, which decodes faster than a camera's own H.264 or HEVC
+  and so keeps the baseline conservative), or with `--frame-size native` the procedural source's
+  own 640x480 MPEG-4, so cheap to decode that the per-frame work around it weighs twice as much.
 Printed per length: frames/s of both and their ratio (target >= 0.5; `cpu ratio` is the same
 from CPU seconds, steadier than wall time on a shared machine), peak memory of the whole
 process tree (PSS summed over all processes, sampled every 50 ms), and CPU seconds per wall
@@ -221,15 +221,16 @@ def report(cases: list[Case], workers: int) -> dict:
 @click.option("--params", "params", type=click.Path(path_type=Path, dir_okay=False, exists=True), default=None,
               help="params file (default: built-in defaults); `workers` of every stage section is overridden")
 @click.option("--workdir", type=click.Path(path_type=Path, file_okay=False), default=None, help="keep sessions and outputs here")
-@click.option("--frame-size", "frame_size", default=None, metavar="WxH",
-              help="re-encode the generated videos as H.264 at this size first, e.g. 1920x1440 (a GoPro's 4:3 1440p)")
+@click.option("--frame-size", "frame_size", default="1920x1440", show_default=True, metavar="WxH|native",
+              help="re-encode the generated videos as H.264 at this size first (a GoPro's 4:3 1440p by default); "
+                   "native: the generator's 640x480 MPEG-4 as it is")
 @click.option("--mlflow/--no-mlflow", default=False, show_default=True, help="log MLflow runs during the ingest")
 @click.option("--json", "json_out", type=click.Path(path_type=Path, dir_okay=False), default=None)
 def ingest(seconds, sessions, demos, workers, params, workdir, frame_size, mlflow, json_out) -> None:
     """Throughput, peak memory and CPU use of the whole ingest against plain OpenCV decoding."""
     import yaml
 
-    size_wh = _frame_size(frame_size) if frame_size else None
+    size_wh = None if frame_size == "native" else _frame_size(frame_size)
 
     if not mlflow:
         os.environ["TOUCHWILD_MLFLOW"] = "0"
@@ -254,7 +255,7 @@ def _frame_size(text: str) -> tuple[int, int]:
     try:
         width, height = (int(v) for v in text.lower().split("x"))
     except ValueError:
-        raise click.BadParameter(f"{text!r}: give WIDTHxHEIGHT, e.g. 1920x1440") from None
+        raise click.BadParameter(f"{text!r}: give WIDTHxHEIGHT, e.g. 1920x1440, or native") from None
     if width < 64 or height < 64 or width % 2 or height % 2:
         raise click.BadParameter(f"{text!r}: both sides even and at least 64 px (H.264 4:2:0)")
     return width, height

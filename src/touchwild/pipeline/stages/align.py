@@ -29,6 +29,7 @@ from touchwild.pipeline.sync.pairing import Pairs, pair_frames
 from touchwild.pipeline.sync.video_clock import clock_host_time_ns
 
 STAGE = "align"
+CODE = ("touchwild.pipeline.stages.align", "touchwild.pipeline.sync", "touchwild.formats")  # what makes a session's output
 PADS_FILE = "pads.json"
 PAIRS_SUFFIX = ".pairs.parquet"
 PAIRS_SCHEMA = pa.schema([
@@ -157,6 +158,6 @@ def session_jobs(raw: Path, qr: Path) -> dict[str, tuple[Path, list[Path]]]:
 
 def run_align(raw: Path, qr: Path, out: Path, params: AlignParams) -> StageReport:
     """Run the stage on every session under `raw`, writing `<out>/<session>/`."""
-    return run_sessions(STAGE, session_jobs(Path(raw), Path(qr)), Path(out), cache_key(params), AlignWork(Path(qr), params),
+    return run_sessions(STAGE, session_jobs(Path(raw), Path(qr)), Path(out), cache_key(params, CODE), AlignWork(Path(qr), params),
                         workers=params.workers or None)
 

@@ -26,6 +26,7 @@ from touchwild.pipeline.sync.video_clock import ClockFitError, fit_switch_times,
 
 STAGE = "qr_decode"
 CLOCK_SUFFIX = ".clock.json"
+CODE = ("touchwild.pipeline.stages.qr_decode", "touchwild.pipeline.sync", "touchwild.formats")  # what makes a session's output
 
 
 def decode_demo(video: Path, display_latency_ms: float, params: QrDecodeParams) -> dict:
@@ -160,6 +161,6 @@ def session_jobs(raw: Path) -> dict[str, tuple[Path, list[Path]]]:
 
 def run_qr_decode(raw: Path, out: Path, params: QrDecodeParams) -> StageReport:
     """Run the stage on every session under `raw`, writing `<out>/<session>/`."""
-    return run_sessions(STAGE, session_jobs(Path(raw)), Path(out), cache_key(params), QrDecodeWork(params),
+    return run_sessions(STAGE, session_jobs(Path(raw)), Path(out), cache_key(params, CODE), QrDecodeWork(params),
                         workers=params.workers or None)
 

@@ -9,6 +9,7 @@ from typing import Any, get_type_hints
 
 import yaml
 
+from touchwild.pipeline.session_cache import source_fingerprint
 from touchwild.pipeline.sync.display_lattice import LatticeParams
 from touchwild.pipeline.sync.pad_clock import PadClockParams
 from touchwild.pipeline.sync.pairing import PairingParams
@@ -33,9 +34,11 @@ class AlignParams:
     workers: int = 0
 
 
-def cache_key(params) -> dict:
-    """The params that change a stage's outputs, for its fingerprint (the process count does not)."""
-    return {k: v for k, v in dataclasses.asdict(params).items() if k != "workers"}
+def cache_key(params, code: tuple[str, ...]) -> dict:
+    """A stage's per-session fingerprint params: the params that change its outputs (the process
+    count does not) and the source of the modules `code` that compute them, so that changed code
+    recomputes cached sessions."""
+    return {**{k: v for k, v in dataclasses.asdict(params).items() if k != "workers"}, "code": source_fingerprint(*code)}
 
 
 def from_dict(cls, data: dict | None, where: str):

@@ -15,7 +15,7 @@ from pathlib import Path
 from touchwild.formats.session import find_sessions
 from touchwild.pipeline.dataset.contact_sheet import write_contact_sheet
 from touchwild.pipeline.dataset.handle import open_dataset
-from touchwild.pipeline.session_cache import StageReport, run_sessions, session_files
+from touchwild.pipeline.session_cache import StageReport, run_sessions, session_files, source_fingerprint
 
 CONTACT_SHEET = "contact_sheet.png"
 SYNC_FIGURE = "sync.png"  # QR fit per demo (sightings inside lit intervals) and both pads' clock fits
@@ -55,4 +55,5 @@ def run_sync_report(raw: Path, qr: Path, align: Path, dataset: Path, out: Path, 
         inputs = [p for folder in (qr / sid, align / sid) if folder.is_dir() for p in session_files(folder)]
         jobs[sid] = (session_dir, inputs + [p for _, p in samples.get(sid, [])])
     work = SyncFigureWork(qr, align, samples, frames_per_demo)
-    return run_sessions("sync_report", jobs, out, {"frames_per_demo": frames_per_demo}, work)
+    code = source_fingerprint("touchwild.pipeline.stages.sync_report", "touchwild.pipeline.sync.figures", "touchwild.pipeline.dataset.contact_sheet")
+    return run_sessions("sync_report", jobs, out, {"frames_per_demo": frames_per_demo, "code": code}, work)
