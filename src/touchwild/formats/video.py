@@ -127,7 +127,7 @@ def last_frame_time(path: Path) -> float:
 def _pixels(frame: av.VideoFrame, pixels: str) -> np.ndarray:
     if pixels == "bgr":
         return frame.to_ndarray(format="bgr24")  # (H, W, 3)
-    if frame.width % 2 or frame.height % 2:  # planar 4:2:0 needs even sides: drop the odd last column / row
+    if frame.width % 2 or frame.height % 2:  # planar 4:2:0 needs even sides: rescaled to the even size below
         frame = frame.reformat(width=frame.width & ~1, height=frame.height & ~1)
     planes = frame.to_ndarray(format="yuv420p")  # (H * 3 // 2, W)
     return planes[: frame.height] if pixels == "luma" else planes
