@@ -1,6 +1,9 @@
-"""Camera-like videos: the ingest reads H.264 at another size as it reads the generator's MPEG-4."""
+"""Camera-like videos: the ingest reads H.264 and 10-bit HEVC at other sizes as it reads the generator's MPEG-4."""
 
 from __future__ import annotations
+
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
 
 import click
 import numpy as np
@@ -15,11 +18,19 @@ from touchwild.pipeline.dataset.handle import episode_key
 from touchwild.pipeline.reader import open_dataset
 
 
+def _reencode(videos, size_wh, codec="h264"):
+    """Encoded in a spawned process, as the bench does: an encoder that ran in this process leaves
+    native threads and locks behind, and the stages fork their workers from it (a fork beside
+    them can deadlock the worker)."""
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        list(pool.map(reencode, videos, [size_wh] * len(videos), [codec] * len(videos)))
+
+
 def test_reencode_keeps_every_frame_and_its_time(tmp_path, make_sessions, damage):
     (session,) = (damage.copy(s, tmp_path) for s in make_sessions(n_sessions=1, demos=1, duration_s=1.0, seed=3))
     video = session / "demo_00.MP4"
     before = probe_video(video)
-    reencode(video, (320, 240))
+    _reencode([video], (320, 240))
     after = probe_video(video)
     assert (after.codec, after.width, after.height) == ("h264", 320, 240)
     assert after.frame_count == before.frame_count and after.fps == pytest.approx(before.fps)
@@ -27,12 +38,12 @@ def test_reencode_keeps_every_frame_and_its_time(tmp_path, make_sessions, damage
     np.testing.assert_allclose(times, np.arange(before.frame_count) / before.fps, atol=1e-3)
 
 
-def test_ingest_of_h264_sessions_meets_the_sync_bounds(tmp_path, make_sessions, damage, monkeypatch):
+@pytest.mark.parametrize("codec, size_wh", [("h264", (960, 720)), ("hevc10", (640, 480))])
+def test_ingest_of_camera_codecs_meets_the_sync_bounds(tmp_path, make_sessions, damage, monkeypatch, codec, size_wh):
     monkeypatch.setenv("TOUCHWILD_MLFLOW", "0")
     raw, out = tmp_path / "raw", tmp_path / "out"
     (session,) = (damage.copy(s, raw) for s in make_sessions(n_sessions=1, demos=2, duration_s=4.0, display_hz=144.0, seed=11))
-    for video in sorted(session.glob("*.MP4")):
-        reencode(video, (960, 720))  # upscaled 1.5x: the QR codes and the crop land at other pixel sizes
+    _reencode(sorted(session.glob("*.MP4")), size_wh, codec)  # 960x720: upscaled 1.5x, QR codes and crop at other pixel sizes
     result = CliRunner().invoke(main, ["ingest", "--raw", str(raw), "--out", str(out), "--no-figures"], catch_exceptions=False)
     assert result.exit_code == 0, result.output
     handle = open_dataset(out / "dataset")

@@ -9,7 +9,10 @@ folder that looks finished.
 
 Work runs in a process pool. A plain `work(session_dir, tmp) -> metrics` runs one process per
 session; a :class:`SplitWork` (``units`` / ``unit`` / ``finish``) runs one process per unit
-(a demo), so a session with many demos keeps every core busy.
+(a demo), so a session with many demos keeps every core busy. Workers are forked (no imports to
+repeat), so the calling process must not run native threads that may hold locks at the fork:
+OpenCV's pool is cut to one thread first; a video encoder that ran in it (libx264/x265 leave
+threads behind) can deadlock a worker, so encode in a spawned process (the ingest bench does).
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ For each demo length, on the same generated videos and in the same run:
   figures) is left out. MLflow is off unless `--mlflow`. Both contenders read the same videos:
   by default the generated ones re-encoded as H.264 at a camera's size (`--frame-size`, 1920x1440:
   a GoPro's 4:3 1440p; x264 `ultrafast`, which decodes faster than a camera's own H.264 or HEVC
-  and so keeps the baseline conservative), or with `--frame-size native` the procedural source's
+  and so keeps the baseline conservative; `--codec hevc10` for 10-bit HEVC), or with `--frame-size native` the procedural source's
   own 640x480 MPEG-4, so cheap to decode that the per-frame work around it weighs twice as much.
 Printed per length: frames/s of both and their ratio (target >= 0.5; `cpu ratio` is the same
 from CPU seconds, steadier than wall time on a shared machine), peak memory of the whole
@@ -104,19 +104,26 @@ def decode_all(video: Path) -> int:
     return frames
 
 
-def reencode(video: Path, size_wh: tuple[int, int]) -> Path:
-    """Re-encode one video in place as H.264 at `size_wh`, frame for frame (same count and times)."""
+CODECS = {  # --codec -> (encoder, pixel format, its options): what cameras record, encoded fast
+    "h264": ("libx264", "yuv420p", {"preset": "ultrafast", "crf": "20"}),
+    "hevc10": ("libx265", "yuv420p10le", {"preset": "ultrafast", "crf": "22", "x265-params": "log-level=error"}),  # GoPro HERO9+
+}
+
+
+def reencode(video: Path, size_wh: tuple[int, int], codec: str = "h264") -> Path:
+    """Re-encode one video in place at `size_wh` with a camera's codec, frame for frame (same count and times)."""
     import av
 
-    partial = video.with_name(f".{video.stem}.h264.mp4")
+    encoder, pixel_format, options = CODECS[codec]
+    partial = video.with_name(f".{video.stem}.{codec}.mp4")
     with av.open(str(video)) as source, av.open(str(partial), "w") as target:
         stream = source.streams.video[0]
         rate = stream.guessed_rate
-        out = target.add_stream("libx264", rate=rate)
-        out.width, out.height, out.pix_fmt = *size_wh, "yuv420p"
-        out.options = {"preset": "ultrafast", "crf": "20"}
+        out = target.add_stream(encoder, rate=rate)
+        out.width, out.height, out.pix_fmt = *size_wh, pixel_format
+        out.options = dict(options)
         for index, frame in enumerate(source.decode(stream)):
-            scaled = frame.reformat(width=size_wh[0], height=size_wh[1], format="yuv420p", interpolation="BILINEAR")
+            scaled = frame.reformat(width=size_wh[0], height=size_wh[1], format=pixel_format, interpolation="BILINEAR")
             scaled.pts, scaled.time_base = index, 1 / rate
             target.mux(out.encode(scaled))
         target.mux(out.encode())
@@ -153,17 +160,18 @@ class Case:
 
 
 def run_case(root: Path, seconds: float, sessions: int, demos: int, workers: int, params: Path | None,
-             frame_size: tuple[int, int] | None = None) -> Case:
+             frame_size: tuple[int, int] | None = None, codec: str = "h264") -> Case:
     from touchwild.pipeline.commands.ingest import stage_commands
     from touchwild.pipeline.commands.stage import stage
     from touchwild.formats.video import probe_video
     from touchwild.pipeline.dataset.handle import open_dataset
 
-    raw = root / (f"raw_{seconds:g}s" + (f"_{frame_size[0]}x{frame_size[1]}" if frame_size else ""))
+    raw = root / (f"raw_{seconds:g}s" + (f"_{frame_size[0]}x{frame_size[1]}_{codec}" if frame_size else ""))
     videos = generate(raw, sessions, demos, seconds, workers)
     if frame_size:
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            list(tqdm(pool.map(reencode, videos, [frame_size] * len(videos)), total=len(videos), desc=f"H.264 {frame_size[0]}x{frame_size[1]}", unit="video"))
+            list(tqdm(pool.map(reencode, videos, [frame_size] * len(videos), [codec] * len(videos)), total=len(videos),
+                      desc=f"{codec} {frame_size[0]}x{frame_size[1]}", unit="video"))
     decode_all(videos[0])  # warm the page cache for both contenders alike
     with measure() as plain:
         with ProcessPoolExecutor(max_workers=workers) as pool:
@@ -224,9 +232,11 @@ def report(cases: list[Case], workers: int) -> dict:
 @click.option("--frame-size", "frame_size", default="1920x1440", show_default=True, metavar="WxH|native",
               help="re-encode the generated videos as H.264 at this size first (a GoPro's 4:3 1440p by default); "
                    "native: the generator's 640x480 MPEG-4 as it is")
+@click.option("--codec", type=click.Choice(sorted(CODECS)), default="h264", show_default=True,
+              help="codec of the re-encoded videos (hevc10: 10-bit HEVC, as GoPro HERO9 and later record)")
 @click.option("--mlflow/--no-mlflow", default=False, show_default=True, help="log MLflow runs during the ingest")
 @click.option("--json", "json_out", type=click.Path(path_type=Path, dir_okay=False), default=None)
-def ingest(seconds, sessions, demos, workers, params, workdir, frame_size, mlflow, json_out) -> None:
+def ingest(seconds, sessions, demos, workers, params, workdir, frame_size, codec, mlflow, json_out) -> None:
     """Throughput, peak memory and CPU use of the whole ingest against plain OpenCV decoding."""
     import yaml
 
@@ -242,7 +252,7 @@ def ingest(seconds, sessions, demos, workers, params, workdir, frame_size, mlflo
     bench_params = root / "params.yaml"
     bench_params.write_text(yaml.safe_dump(data))
     try:
-        cases = [run_case(root, s, sessions, demos, workers, bench_params, size_wh) for s in sorted(seconds)]
+        cases = [run_case(root, s, sessions, demos, workers, bench_params, size_wh, codec) for s in sorted(seconds)]
         result = report(cases, workers)
         if json_out:
             Path(json_out).write_text(json.dumps(result, indent=2))
