@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import multiprocessing
-from concurrent.futures import ProcessPoolExecutor
-
 import click
 import numpy as np
 import pytest
@@ -18,19 +15,11 @@ from touchwild.pipeline.dataset.handle import episode_key
 from touchwild.pipeline.reader import open_dataset
 
 
-def _reencode(videos, size_wh, codec="h264"):
-    """Encoded in a spawned process, as the bench does: an encoder that ran in this process leaves
-    native threads and locks behind, and the stages fork their workers from it (a fork beside
-    them can deadlock the worker)."""
-    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
-        list(pool.map(reencode, videos, [size_wh] * len(videos), [codec] * len(videos)))
-
-
 def test_reencode_keeps_every_frame_and_its_time(tmp_path, make_sessions, damage):
     (session,) = (damage.copy(s, tmp_path) for s in make_sessions(n_sessions=1, demos=1, duration_s=1.0, seed=3))
     video = session / "demo_00.MP4"
     before = probe_video(video)
-    _reencode([video], (320, 240))
+    reencode(video, (320, 240))  # in this process: it leaves swscale threads here (see the next test)
     after = probe_video(video)
     assert (after.codec, after.width, after.height) == ("h264", 320, 240)
     assert after.frame_count == before.frame_count and after.fps == pytest.approx(before.fps)
@@ -43,7 +32,8 @@ def test_ingest_of_camera_codecs_meets_the_sync_bounds(tmp_path, make_sessions, 
     monkeypatch.setenv("TOUCHWILD_MLFLOW", "0")
     raw, out = tmp_path / "raw", tmp_path / "out"
     (session,) = (damage.copy(s, raw) for s in make_sessions(n_sessions=1, demos=2, duration_s=4.0, display_hz=144.0, seed=11))
-    _reencode(sorted(session.glob("*.MP4")), size_wh, codec)  # 960x720: upscaled 1.5x, QR codes and crop at other pixel sizes
+    for video in sorted(session.glob("*.MP4")):  # in this process, as the first test: the forked stage workers
+        reencode(video, size_wh, codec)  # then convert 10-bit frames beside inherited swscale state (that hung once)
     result = CliRunner().invoke(main, ["ingest", "--raw", str(raw), "--out", str(out), "--no-figures"], catch_exceptions=False)
     assert result.exit_code == 0, result.output
     handle = open_dataset(out / "dataset")

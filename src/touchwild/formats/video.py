@@ -18,6 +18,7 @@ from typing import Iterator, Literal
 import av
 import cv2
 import numpy as np
+from av.video.reformatter import VideoReformatter
 
 Pixels = Literal["bgr", "luma", "i420"]
 PIXELS: dict[str, str] = {  # layout -> what `VideoFrame.image` holds
@@ -83,6 +84,7 @@ class VideoStream:
                 stream.thread_type, stream.thread_count = ("NONE", 1) if self.decoder_threads == 1 else ("AUTO", self.decoder_threads)
             fps, origin = _rate(stream), stream.start_time or 0
             expected = stream.frames  # as the container claims it (0: unknown)
+            reformatter = VideoReformatter()  # this stream's own: see _pixels
             frames = container.decode(stream)
             while self.stop is None or self.frames_read < self.stop:
                 try:
@@ -97,7 +99,7 @@ class VideoStream:
                     break
                 if self.frames_read >= self.start:
                     time_s = float((frame.pts - origin) * stream.time_base) if frame.pts is not None else self.frames_read / fps
-                    yield VideoFrame(self.frames_read, time_s, _pixels(frame, self.pixels))
+                    yield VideoFrame(self.frames_read, time_s, _pixels(frame, self.pixels, reformatter))
                 self.frames_read += 1
 
 
@@ -124,13 +126,17 @@ def last_frame_time(path: Path) -> float:
         return float((last - origin) * stream.time_base)
 
 
-def _pixels(frame: av.VideoFrame, pixels: str) -> np.ndarray:
-    if pixels == "bgr":
-        return frame.to_ndarray(format="bgr24")  # (H, W, 3)
-    if frame.width % 2 or frame.height % 2:  # planar 4:2:0 needs even sides: rescaled to the even size below
-        frame = frame.reformat(width=frame.width & ~1, height=frame.height & ~1)
-    planes = frame.to_ndarray(format="yuv420p")  # (H * 3 // 2, W)
-    return planes[: frame.height] if pixels == "luma" else planes
+def _pixels(frame: av.VideoFrame, pixels: str, reformatter: VideoReformatter) -> np.ndarray:
+    """The frame in the stream's layout, converted (where it must be) with one thread by the
+    stream's own reformatter: stage workers are forked, and a worker that reuses swscale state
+    inherited with its slice threads (PyAV's shared reformatter, after any conversion in the
+    parent) hangs freeing threads that do not exist in it."""
+    target = "bgr24" if pixels == "bgr" else "yuv420p"  # 4:2:0 needs even sides: an odd one is rescaled to the even size below
+    width, height = (frame.width, frame.height) if pixels == "bgr" else (frame.width & ~1, frame.height & ~1)
+    if (frame.format.name, frame.width, frame.height) != (target, width, height):
+        frame = reformatter.reformat(frame, width=width, height=height, format=target, threads=1)
+    image = frame.to_ndarray()  # (H, W, 3) bgr24 or (H * 3 // 2, W) yuv420p
+    return image[: frame.height] if pixels == "luma" else image
 
 
 def _rate(stream: av.video.stream.VideoStream) -> float:

@@ -10,9 +10,9 @@ folder that looks finished.
 Work runs in a process pool. A plain `work(session_dir, tmp) -> metrics` runs one process per
 session; a :class:`SplitWork` (``units`` / ``unit`` / ``finish``) runs one process per unit
 (a demo), so a session with many demos keeps every core busy. Workers are forked (no imports to
-repeat), so the calling process must not run native threads that may hold locks at the fork:
-OpenCV's pool is cut to one thread first; a video encoder that ran in it (libx264/x265 leave
-threads behind) can deadlock a worker, so encode in a spawned process (the ingest bench does).
+repeat): native thread pools of the calling process do not exist in them, so OpenCV's is cut to
+one thread first, and `formats.video` converts frames with a reformatter of each stream's own
+(a worker that reused swscale state inherited with its threads hung).
 """
 
 from __future__ import annotations
