@@ -4,7 +4,7 @@ import pytest
 
 from touchwild.formats.preprocess import (
     COLORMAP_LUT, ImagePrep, PadCalibration, colormap, decode_jpeg, encode_jpeg, encode_jpeg_i420, fit_baseline,
-    i420_to_rgb, prepare_i420, prepare_image, stack_pads,
+    prepare_i420, prepare_image, stack_pads,
 )
 
 
@@ -63,6 +63,11 @@ def test_large_frames_are_anti_aliased(side):
     checker = ((np.indices((side, side)).sum(axis=0) % 2) * 255).astype(np.uint8)  # 1-pixel checkerboard
     out = prepare_image(np.repeat(checker[..., None], 3, axis=2))
     assert np.abs(out.astype(float) - 127.5).max() < 20  # averaged to grey, no aliasing pattern
+
+
+def i420_to_rgb(planes):
+    """(S * 3 // 2, S) video-range 4:2:0 planes -> (S, S, 3) RGB, OpenCV's BT.601: the reference."""
+    return cv2.cvtColor(planes, cv2.COLOR_YUV2RGB_I420)
 
 
 @pytest.mark.parametrize("prep", [ImagePrep(), ImagePrep(size_px=96, crop_fraction=0.7)])

@@ -58,11 +58,6 @@ def prepare_i420(planes: np.ndarray, prep: ImagePrep = ImagePrep()) -> np.ndarra
     return out
 
 
-def i420_to_rgb(planes: np.ndarray) -> np.ndarray:
-    """(S * 3 // 2, S) video-range 4:2:0 planes -> (S, S, 3) uint8 RGB (BT.601)."""
-    return cv2.cvtColor(planes, cv2.COLOR_YUV2RGB_I420)
-
-
 def _center_square(height: int, width: int, crop_fraction: float, even: bool = False) -> tuple[int, int, int]:
     """(top, left, side) of the centred square crop; with `even`, all three even (4:2:0 chroma)."""
     side = int(round(min(height, width) * crop_fraction))
@@ -92,7 +87,7 @@ def encode_jpeg(image_rgb: np.ndarray, quality: int = JPEG_QUALITY) -> bytes:
 def encode_jpeg_i420(planes: np.ndarray, quality: int = JPEG_QUALITY) -> bytes:
     """(S * 3 // 2, S) video-range 4:2:0 planes -> JPEG bytes, with no colour conversion: a JPEG
     stores BT.601 YCbCr 4:2:0 too, at full range, so only the levels are stretched (lookup tables).
-    Decodes to what `encode_jpeg(i420_to_rgb(planes))` gives, within JPEG's own error."""
+    Decodes to what the JPEG of the planes' RGB (BT.601) gives, within JPEG's own error."""
     size = planes.shape[1]
     y = cv2.LUT(planes[:size], _LUMA_TO_FULL)  # (S, S)
     u, v = cv2.LUT(planes[size:], _CHROMA_TO_FULL).reshape(2, size // 2, size // 2)

@@ -13,19 +13,18 @@ import os
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
-from typing import Iterator, Literal
+from typing import Iterator, Literal, get_args
 
 import av
 import cv2
 import numpy as np
 from av.video.reformatter import VideoReformatter
 
+# What `VideoFrame.image` holds: "bgr" (H, W, 3) uint8 BGR; "luma" (H, W) uint8 Y plane (video
+# range, 16..235: the grayscale a QR decoder needs, no conversion); "i420" (H * 3 // 2, W) uint8
+# planar Y, then U and V at half size (`formats.preprocess.prepare_i420` reads it).
 Pixels = Literal["bgr", "luma", "i420"]
-PIXELS: dict[str, str] = {  # layout -> what `VideoFrame.image` holds
-    "bgr": "(H, W, 3) uint8 BGR",
-    "luma": "(H, W) uint8 Y plane (video range, 16..235): the grayscale a QR decoder needs, no conversion",
-    "i420": "(H * 3 // 2, W) uint8 planar Y, then U and V at half size: `formats.preprocess.prepare_i420` reads it",
-}
+PIXELS = get_args(Pixels)
 
 
 class VideoFormatError(ValueError):
@@ -34,7 +33,7 @@ class VideoFormatError(ValueError):
 
 @dataclass(frozen=True)
 class VideoFrame:
-    index: int  # decode order within the file
+    index: int  # presentation order within the file
     time_s: float  # container timestamp, camera clock, seconds from the first frame
     image: np.ndarray  # as the stream's `pixels` says (see PIXELS)
 
@@ -64,24 +63,20 @@ class VideoStream:
     seeking. `frames_read` counts them too.
     """
 
-    def __init__(self, path: Path, stop: int | None = None, start: int = 0, pixels: Pixels = "bgr", decoder_threads: int = 1):
-        """`decoder_threads`: 1 (no threading) costs the least CPU, right where every core runs a
-        stream of its own (the stages); 0 lets FFmpeg pick, faster for one stream alone."""
+    def __init__(self, path: Path, stop: int | None = None, start: int = 0, pixels: Pixels = "bgr"):
         if pixels not in PIXELS:
             raise ValueError(f"pixels={pixels!r}: choose one of {sorted(PIXELS)}")
         self.path = Path(path)
         self.start = start
         self.stop = stop
         self.pixels = pixels
-        self.decoder_threads = decoder_threads
         self.frames_read = 0
         self.error: str | None = None
 
     def __iter__(self) -> Iterator[VideoFrame]:
         with _open(self.path) as container:
             stream = container.streams.video[0]
-            if self.decoder_threads != 0:
-                stream.thread_type, stream.thread_count = ("NONE", 1) if self.decoder_threads == 1 else ("AUTO", self.decoder_threads)
+            stream.thread_type, stream.thread_count = "NONE", 1  # least CPU where every core runs a stream of its own (the stages)
             fps, origin = _rate(stream), stream.start_time or 0
             expected = stream.frames  # as the container claims it (0: unknown)
             reformatter = VideoReformatter()  # this stream's own: see _pixels

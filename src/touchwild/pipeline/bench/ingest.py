@@ -230,7 +230,7 @@ def report(cases: list[Case], workers: int) -> dict:
               help="params file (default: built-in defaults); `workers` of every stage section is overridden")
 @click.option("--workdir", type=click.Path(path_type=Path, file_okay=False), default=None, help="keep sessions and outputs here")
 @click.option("--frame-size", "frame_size", default="1920x1440", show_default=True, metavar="WxH|native",
-              help="re-encode the generated videos as H.264 at this size first (a GoPro's 4:3 1440p by default); "
+              help="re-encode the generated videos at this size first (a GoPro's 4:3 1440p by default; codec: --codec); "
                    "native: the generator's 640x480 MPEG-4 as it is")
 @click.option("--codec", type=click.Choice(sorted(CODECS)), default="h264", show_default=True,
               help="codec of the re-encoded videos (hevc10: 10-bit HEVC, as GoPro HERO9 and later record)")

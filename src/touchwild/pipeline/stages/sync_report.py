@@ -19,6 +19,7 @@ from touchwild.pipeline.session_cache import StageReport, run_sessions, session_
 
 CONTACT_SHEET = "contact_sheet.png"
 SYNC_FIGURE = "sync.png"  # QR fit per demo (sightings inside lit intervals) and both pads' clock fits
+CODE = ("touchwild.pipeline.stages.sync_report", "touchwild.pipeline.sync.figures", "touchwild.pipeline.dataset.contact_sheet")  # what draws
 
 
 @dataclass(frozen=True)
@@ -55,5 +56,4 @@ def run_sync_report(raw: Path, qr: Path, align: Path, dataset: Path, out: Path, 
         inputs = [p for folder in (qr / sid, align / sid) if folder.is_dir() for p in session_files(folder)]
         jobs[sid] = (session_dir, inputs + [p for _, p in samples.get(sid, [])])
     work = SyncFigureWork(qr, align, samples, frames_per_demo)
-    code = source_fingerprint("touchwild.pipeline.stages.sync_report", "touchwild.pipeline.sync.figures", "touchwild.pipeline.dataset.contact_sheet")
-    return run_sessions("sync_report", jobs, out, {"frames_per_demo": frames_per_demo, "code": code}, work)
+    return run_sessions("sync_report", jobs, out, {"frames_per_demo": frames_per_demo, "code": source_fingerprint(*CODE)}, work)

@@ -81,16 +81,15 @@ class Window:
     scale: float  # <= 1
 
 
-def decode_frame(image: np.ndarray, params: QrScanParams, roi: Window | None = None,
+def decode_frame(gray: np.ndarray, params: QrScanParams, roi: Window | None = None,
                  full_frame: bool = True, fallback: bool | None = None) -> tuple[list[tuple[str, np.ndarray | None]], bool, np.ndarray]:
-    """QR (text, corners (4, 2)) in one frame ((H, W) luma or (H, W, 3) BGR), whether the OpenCV
-    fallback read them, and the downscaled grayscale image the corners refer to.
+    """QR (text, corners (4, 2)) in one (H, W) luma frame, whether the OpenCV fallback read them,
+    and the downscaled grayscale image the corners refer to.
 
     `roi` is searched first; the whole frame after it only
     when `full_frame`; OpenCV's detector last (in `roi` where given) when `fallback` (default:
     `params.opencv_fallback`).
     """
-    gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image  # (H, W)
     if gray.shape[1] > params.decode_width_px:
         scale = params.decode_width_px / gray.shape[1]
         gray = cv2.resize(gray, (params.decode_width_px, max(1, round(gray.shape[0] * scale))), interpolation=cv2.INTER_AREA)
