@@ -15,7 +15,7 @@ from pathlib import Path
 import dagster as dg
 
 from touchwild.pipeline import dataset_checks, stage_outputs
-from touchwild.pipeline.dvc_graph import DvcGraph, DvcStage, read_graph, session_ids
+from touchwild.pipeline.dvc_graph import DvcGraph, DvcStage, read_graph, rel_posix, session_ids
 from touchwild.pipeline.dvc_run import repro_stage
 
 SESSIONS = dg.DynamicPartitionsDefinition(name="sessions")
@@ -33,12 +33,8 @@ CHECKS = {  # name -> (description, severity of a failure)
 }
 
 
-def _rel(path: Path, root: Path) -> str:
-    return Path(os.path.relpath(path, root)).as_posix()  # a dep outside the repository keeps its ../
-
-
 def _paths_md(paths, root: Path) -> dg.MetadataValue:
-    return dg.MetadataValue.md("\n".join(f"- `{_rel(p, root)}`" for p in paths) or "(none)")
+    return dg.MetadataValue.md("\n".join(f"- `{rel_posix(p, root)}`" for p in paths) or "(none)")
 
 
 def stage_spec(stage: DvcStage, graph: DvcGraph) -> dg.AssetSpec:
@@ -69,7 +65,7 @@ def _figures_md(paths: list[Path], root: Path) -> dg.MetadataValue:
         uri = stage_outputs.thumbnail_data_uri(path)
         if uri:
             lines.append(f"![{path.name}]({uri})")
-    lines += [f"- `{_rel(p, root)}`" for p in paths]
+    lines += [f"- `{rel_posix(p, root)}`" for p in paths]
     return dg.MetadataValue.md("\n\n".join(lines))
 
 
@@ -90,7 +86,7 @@ def require_sessions(stage: DvcStage, sessions: list[str]) -> None:
     """Fail naming each session the stage wrote no finished output for."""
     missing = [sid for sid in sessions if stage_outputs.session_dir(stage, sid) is None]
     if missing:
-        outs = ", ".join(_rel(p, stage.wdir) for p in stage.outs)
+        outs = ", ".join(rel_posix(p, stage.wdir) for p in stage.outs)
         raise dg.Failure(
             description=f"dvc repro {stage.name} succeeded but wrote no finished output for session(s) "
             f"{', '.join(missing)} under {outs}; the stage's log above and its quarantine table say why",

@@ -22,6 +22,11 @@ class DvcGraphError(RuntimeError):
     """A project whose DVC stage index cannot be read."""
 
 
+def rel_posix(path: Path | str, root: Path) -> str:
+    """`path` relative to `root`, with `/`; a path outside `root` keeps its `../`."""
+    return Path(os.path.relpath(path, root)).as_posix()
+
+
 @dataclass(frozen=True)
 class DvcStage:
     """One `dvc.yaml` stage: its command and the paths it reads and writes (absolute)."""
@@ -99,7 +104,7 @@ def _from_dvc_stage(stage, root: Path) -> DvcStage:
     for dep in stage.deps:
         keys = getattr(dep, "params", None)
         if keys is not None:  # a ParamsDependency: a params file and the keys read from it
-            rel = Path(os.path.relpath(dep.fs_path, root)).as_posix()
+            rel = rel_posix(dep.fs_path, root)
             params.extend(f"{rel}:{key}" for key in keys) if keys else params.append(rel)
         else:
             deps.append(Path(dep.fs_path))

@@ -17,7 +17,7 @@ import pyarrow as pa
 import pyarrow.compute  # noqa: F401  (pa.compute)
 import yaml
 
-from touchwild.pipeline.dvc_graph import DvcStage
+from touchwild.pipeline.dvc_graph import DvcStage, rel_posix
 from touchwild.pipeline.session_cache import DONE_FILE
 
 FIGURE_SUFFIXES = (".png", ".jpg", ".jpeg", ".svg")
@@ -150,7 +150,7 @@ def figures(stage: DvcStage, session_id: str | None = None) -> list[Path]:
         found += [p for p in candidates if p.is_file() and p.suffix.lower() in FIGURE_SUFFIXES]
     if session_id is not None:
         found = [p for p in found if any(part == session_id or part.startswith((f"{session_id}_", f"{session_id}."))
-                                         for part in Path(os.path.relpath(p, stage.wdir)).parts)]
+                                         for part in rel_posix(p, stage.wdir).split("/"))]
     return found
 
 

@@ -88,7 +88,8 @@ def session_pairs(session: Path) -> Pairs:
             k = frame.index
             if k % FRAME_STRIDE:
                 continue
-            small, before, previous = _shrink(frame.image), previous, _shrink(frame.image)
+            small = shrink(frame.image)
+            before, previous = previous, small
             if frames.camera_time_s[k] < SKIP_S or frames.qr_in_view[k] or before is None:
                 continue
             rows = [np.searchsorted(times[s], frames.host_time_ns[k], side="right") - 1 for s in logs]
@@ -108,7 +109,7 @@ def session_pairs(session: Path) -> Pairs:
     return Pairs(np.stack(tactile), np.stack(images), state, np.array(groups))
 
 
-def _shrink(image: np.ndarray) -> np.ndarray:
+def shrink(image: np.ndarray) -> np.ndarray:
     import cv2
 
     return cv2.resize(image, (96, 72), interpolation=cv2.INTER_AREA)  # (72, 96, 3)

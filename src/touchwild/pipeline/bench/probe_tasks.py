@@ -23,7 +23,7 @@ import click
 import numpy as np
 from tqdm import tqdm
 
-from touchwild.pipeline.bench.probe import probe_score
+from touchwild.pipeline.bench.probe import cnn_features, pixel_features, probe_score, shrink, tactile_features
 
 DOWNSTREAM = frozenset({"test_tube_collection", "pencil_insertion", "fluid_transfer", "whiteboard_erasing"})
 SKIP_S = 1.0  # the expert's lead-in hold
@@ -31,20 +31,18 @@ SKIP_S = 1.0  # the expert's lead-in hold
 
 def episode(task: str, seed: int, environment: str = "lab") -> dict:
     """One expert episode through the env: per-step features, the hidden variable, timing."""
-    import cv2
-
     from touchwild.sim.env import make
 
     env = make(task, seed=seed, environment=environment)
     key, floor = env.task.hidden_variable, env.task.probe_min
     obs = env.reset()
-    previous = (obs["tactile"].reshape(-1), cv2.resize(obs["image"], (96, 72), interpolation=cv2.INTER_AREA))
+    previous = (obs["tactile"].reshape(-1), shrink(obs["image"]))
     tactile, images, ys = [], [], []
     start = time.perf_counter()
     while True:
         obs, info = env.step(env.expert_action())
         state = env.task.state(env.world, env.scene)
-        now = (obs["tactile"].reshape(-1), cv2.resize(obs["image"], (96, 72), interpolation=cv2.INTER_AREA))  # (768,), (72, 96, 3)
+        now = (obs["tactile"].reshape(-1), shrink(obs["image"]))  # (768,), (72, 96, 3)
         if obs["time_s"] >= SKIP_S and state.get("held", 1.0) > 0 and (floor is None or state[key] > floor):
             tactile.append(np.stack([now[0], previous[0]]))
             images.append(np.stack([now[1], previous[1]]))
@@ -58,30 +56,6 @@ def episode(task: str, seed: int, environment: str = "lab") -> dict:
             "wall_s": wall, "whole": info["stages"]["Whole Task"], "key": key}
 
 
-def with_change(pair: np.ndarray) -> np.ndarray:
-    """(N, 2, F) now and before -> (N, 2F): the frame now and its change."""
-    return np.concatenate([pair[:, 0], pair[:, 0] - pair[:, 1]], axis=1)
-
-
-def thumbnails(images: np.ndarray) -> np.ndarray:
-    """(N, 2, 72, 96, 3) -> (N, 2, 576): 16x12 RGB thumbnails in [0, 1]."""
-    return images.reshape(*images.shape[:2], 12, 6, 16, 6, 3).mean(axis=(3, 5)).reshape(*images.shape[:2], -1) / 255.0
-
-
-def random_cnn(images: np.ndarray, seed: int) -> np.ndarray:
-    """(N, 2, 72, 96, 3) -> (N, 2, 512): a random-init 3-layer CNN's features, pooled to 2x4 cells."""
-    import torch
-    from torch import nn
-
-    torch.manual_seed(seed)
-    net = nn.Sequential(nn.Conv2d(3, 16, 5, 2, 2), nn.ReLU(), nn.Conv2d(16, 32, 3, 2, 1), nn.ReLU(),
-                        nn.Conv2d(32, 64, 3, 2, 1), nn.ReLU(), nn.AdaptiveAvgPool2d((2, 4)), nn.Flatten())
-    flat = torch.from_numpy(images.reshape(-1, 72, 96, 3)).permute(0, 3, 1, 2).float() / 255.0  # (2N, 3, 72, 96)
-    with torch.no_grad():
-        out = torch.cat([net(chunk) for chunk in flat.split(256)]).numpy()  # (2N, 512)
-    return out.reshape(*images.shape[:2], -1)
-
-
 def probe_task(task: str, episodes: int, seed: int, workers: int) -> dict:
     from touchwild.sim.world import ENVIRONMENTS
 
@@ -92,8 +66,8 @@ def probe_task(task: str, episodes: int, seed: int, workers: int) -> dict:
     y = np.concatenate([r["y"] for r in runs])
     groups = np.concatenate([np.full(len(r["y"]), i) for i, r in enumerate(runs)])
     images = np.concatenate([r["images"] for r in runs])  # (N, 2, 72, 96, 3)
-    features = {"tactile": with_change(np.concatenate([r["tactile"] for r in runs])),
-                "pixels": with_change(thumbnails(images)), "CNN": with_change(random_cnn(images, seed))}
+    features = {"tactile": tactile_features(np.concatenate([r["tactile"] for r in runs])),
+                "pixels": pixel_features(images), "CNN": cnn_features(images, seed)}
     test = np.isin(groups, np.random.default_rng(seed).choice(episodes, max(1, episodes // 4), replace=False))
     scores = {name: probe_score(x, y, groups, test) for name, x in features.items()}
     return {"key": runs[0]["key"], "pairs": len(y), "scores": scores,
