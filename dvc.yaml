@@ -8,8 +8,8 @@ stages:
   sim_record:
     cmd: touchwild sim record --params params.yaml --out data/raw/sim
     deps:
-      - src/touchwild/sim
-      - src/touchwild/formats
+      - sim
+      - formats
     params:
       - sim
     outs:
@@ -22,9 +22,9 @@ stages:
       --params params.yaml --metrics out/metrics/qr_decode.json
     deps:
       - data/raw
-      - src/touchwild/pipeline/stages/qr_decode.py
-      - src/touchwild/pipeline/sync
-      - src/touchwild/formats
+      - pipeline/stages/qr_decode.py
+      - pipeline/sync
+      - formats
     params:
       - qr_decode
     outs:
@@ -44,9 +44,9 @@ stages:
     deps:
       - data/raw
       - out/qr
-      - src/touchwild/pipeline/stages/align.py
-      - src/touchwild/pipeline/sync
-      - src/touchwild/formats
+      - pipeline/stages/align.py
+      - pipeline/sync
+      - formats
     params:
       - align
     outs:
@@ -67,9 +67,9 @@ stages:
       - data/raw
       - out/qr
       - out/align
-      - src/touchwild/pipeline/stages/dataset.py
-      - src/touchwild/pipeline/dataset
-      - src/touchwild/formats
+      - pipeline/stages/dataset.py
+      - pipeline/dataset
+      - formats
     params:
       - dataset
     outs:
@@ -100,9 +100,9 @@ stages:
       - out/qr
       - out/align
       - out/dataset
-      - src/touchwild/pipeline/stages/sync_report.py
-      - src/touchwild/pipeline/sync/figures.py
-      - src/touchwild/pipeline/dataset/contact_sheet.py
+      - pipeline/stages/sync_report.py
+      - pipeline/sync/figures.py
+      - pipeline/dataset/contact_sheet.py
     params:
       - dataset.contact_sheet_frames
     metrics:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "src"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from touchwild.capture import protocol as p  # noqa: E402
 
 OUT = Path(__file__).resolve().parents[1] / "test_vectors.json"
