@@ -6,7 +6,7 @@
 # data/raw/<name>/ join the simulated ones in data/raw/sim/ with no change here.
 stages:
   sim_record:
-    cmd: touchwild sim record --params params.yaml --out data/raw/sim
+    cmd: touchwild stage sim-record --out data/raw/sim --params params.yaml
     deps:
       - sim
       - formats

@@ -91,8 +91,7 @@ dataset:  # touchwild stage dataset; see docs/dataset.md
   contact_sheet_frames: 8
   workers: 0  # processes, one per demo; 0 = every core
 
-checks:  # Dagster asset checks on the dataset (pipeline/dataset_checks.py); see docs/dagster.md
-  stage: dataset  # the DVC stage whose outputs they read
+checks:  # Dagster asset checks on the dataset stage's outputs (pipeline/dataset_checks.py); see docs/dagster.md
   sync:  # per demo; a failure names the session, the demo and the value
     min_qr_codes: 10  # a 1-2 s lead-in at 30 Hz shows 30-60 codes
     qr_residual_p99_ms_max: 5.0  # frame-time target of the 144 Hz case

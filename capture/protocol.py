@@ -12,12 +12,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from touchwild.formats.pads import ADC_MAX, PAD_SHAPE, PAD_TAXELS
+
 SYNC = b"\xa5\x5a"
 VERSION = 1
-ROWS, COLS = 12, 32
-N_VALUES = ROWS * COLS  # 384 taxels, row-major
-VALUE_MAX = 1023
-PAYLOAD_LEN = N_VALUES * 10 // 8  # 480 bytes
+PAYLOAD_LEN = PAD_TAXELS * 10 // 8  # 480 bytes: 384 10-bit values, row-major
 MAX_PAYLOAD_LEN = 1024  # a larger length field marks a false sync
 HEADER = struct.Struct("<2sBBHII")  # sync, version, pad_id, payload_len, seq, device_time_us
 HEADER_LEN = HEADER.size  # 14
@@ -37,8 +36,8 @@ def crc16(data: bytes | bytearray | memoryview, crc: int = 0xFFFF) -> int:
 def pack_values(values: np.ndarray) -> bytes:
     """Pack 384 ints in 0..1023 (any shape, row-major) into 480 bytes, LSB-first bit stream."""
     v = np.asarray(values, dtype=np.int64).reshape(-1)
-    if v.size != N_VALUES or v.min() < 0 or v.max() > VALUE_MAX:
-        raise ValueError(f"pad values must be {N_VALUES} ints in 0..{VALUE_MAX}, got size {v.size}")
+    if v.size != PAD_TAXELS or v.min() < 0 or v.max() > ADC_MAX:
+        raise ValueError(f"pad values must be {PAD_TAXELS} ints in 0..{ADC_MAX}, got size {v.size}")
     g = v.reshape(-1, 4)  # (96, 4): four 10-bit values fill five bytes
     out = np.empty((g.shape[0], 5), dtype=np.int64)
     out[:, 0] = g[:, 0] & 0xFF
@@ -57,7 +56,7 @@ def unpack_values(payload: bytes | memoryview) -> np.ndarray:
     v[:, 1] = (b[:, 1] >> 2) | ((b[:, 2] & 0x0F) << 6)
     v[:, 2] = (b[:, 2] >> 4) | ((b[:, 3] & 0x3F) << 4)
     v[:, 3] = (b[:, 3] >> 6) | (b[:, 4] << 2)
-    return v.reshape(ROWS, COLS)
+    return v.reshape(PAD_SHAPE)
 
 
 @dataclass(frozen=True)

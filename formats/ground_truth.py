@@ -33,7 +33,7 @@ import yaml
 
 from touchwild.formats.atomic import atomic_path, atomic_write_text
 from touchwild.formats.session import GROUND_TRUTH_DIR
-from touchwild.formats.tactile_csv import PAD_COLS, PAD_ROWS, TAXELS
+from touchwild.formats.pads import PAD_SHAPE, PAD_TAXELS
 
 GROUND_TRUTH_VERSION = 1
 TRUTH_FILE = "truth.yaml"
@@ -65,7 +65,7 @@ PAD_SCHEMA = pa.schema([
     ("boot", pa.int32()),
     ("sample_ns", pa.int64()),
     ("arrival_ns", pa.int64()),
-    ("true_counts", pa.list_(pa.uint16(), TAXELS)),
+    ("true_counts", pa.list_(pa.uint16(), PAD_TAXELS)),
 ])
 STATE_KEYS = ["demo_id", "frame_index", "host_time_ns"]
 
@@ -152,8 +152,8 @@ def write_codes(gt_dir: Path, columns: dict[str, list | np.ndarray]) -> None:
 
 def write_pad(gt_dir: Path, side: str, columns: dict[str, list | np.ndarray]) -> None:
     """`columns` per PAD_SCHEMA; `true_counts` may be an (N, 12, 32) integer array."""
-    counts = np.asarray(columns["true_counts"], np.uint16).reshape(-1, TAXELS)  # (N, 384)
-    flat = pa.FixedSizeListArray.from_arrays(pa.array(counts.reshape(-1), pa.uint16()), TAXELS)
+    counts = np.asarray(columns["true_counts"], np.uint16).reshape(-1, PAD_TAXELS)  # (N, 384)
+    flat = pa.FixedSizeListArray.from_arrays(pa.array(counts.reshape(-1), pa.uint16()), PAD_TAXELS)
     arrays = [flat if f.name == "true_counts" else pa.array(columns[f.name], f.type) for f in PAD_SCHEMA]
     _write_table(Path(gt_dir) / f"pad_{side}.parquet", pa.Table.from_arrays(arrays, schema=PAD_SCHEMA))
 
@@ -195,7 +195,7 @@ def read_ground_truth(session_dir: Path) -> GroundTruth:
     for side in ("left", "right"):
         table = _read_table(gt_dir / f"pad_{side}.parquet", PAD_SCHEMA)
         col = {n: table.column(n).to_numpy() for n in PAD_SCHEMA.names if n != "true_counts"}
-        counts = table.column("true_counts").combine_chunks().flatten().to_numpy().reshape(-1, PAD_ROWS, PAD_COLS)
+        counts = table.column("true_counts").combine_chunks().flatten().to_numpy().reshape(-1, *PAD_SHAPE)
         pads[side] = PadTruth(side, true_counts=counts, **col)
     codes = _read_table(gt_dir / "codes.parquet", CODES_SCHEMA)
     state = _read_table(gt_dir / "state.parquet", None)

@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 import simplejpeg
 
-from touchwild.formats.tactile_csv import PAD_COLS, PAD_ROWS
+from touchwild.formats.pads import PAD_SHAPE
 
 IMAGE_SIZE = 224
 JPEG_QUALITY = 90
@@ -135,7 +135,7 @@ class PadCalibration:
 
     @classmethod
     def from_dict(cls, data: dict) -> "PadCalibration":
-        baseline = np.asarray(data["baseline"], np.float32).reshape(PAD_ROWS, PAD_COLS)
+        baseline = np.asarray(data["baseline"], np.float32).reshape(PAD_SHAPE)
         return cls(data["sensor_id"], baseline, float(data["scale_counts"]), float(data["deadband_counts"]))
 
 

@@ -9,9 +9,8 @@ from pathlib import Path
 
 import pyarrow as pa
 
+from touchwild.formats.pads import TACTILE_TAXELS
 from touchwild.formats.preprocess import IMAGE_SIZE
-
-TACTILE_SIZE = 24 * 32
 
 SAMPLES_SCHEMA = pa.schema([
     ("session_id", pa.string()),
@@ -22,7 +21,7 @@ SAMPLES_SCHEMA = pa.schema([
     ("image_time_ns", pa.int64()),
     ("tactile_time_ns", pa.int64()),
     ("image_jpeg", pa.binary()),
-    ("tactile", pa.list_(pa.float32(), TACTILE_SIZE)),  # calibrated (24, 32) row-major, [0, 1]
+    ("tactile", pa.list_(pa.float32(), TACTILE_TAXELS)),  # calibrated (24, 32) row-major, [0, 1]
     ("pose", pa.list_(pa.float32(), 7)),  # x, y, z, qx, qy, qz, qw; null without a trajectory
     ("gripper_width", pa.float32()),
     ("tactile_gap", pa.bool_()),  # a pad frame was missing near this sample

@@ -18,11 +18,9 @@ import pyarrow as pa
 import pyarrow.csv as pacsv
 
 from touchwild.formats.atomic import atomic_write_text
+from touchwild.formats.pads import ADC_MAX, PAD_COLS, PAD_ROWS, PAD_TAXELS
 
-PAD_ROWS, PAD_COLS = 12, 32
-TAXELS = PAD_ROWS * PAD_COLS
-ADC_MAX = 1023
-VALUE_COLUMNS = [f"v{i:03d}" for i in range(TAXELS)]
+VALUE_COLUMNS = [f"v{i:03d}" for i in range(PAD_TAXELS)]
 TACTILE_HEADER = ["host_time_ns", "device_time_us", "seq", *VALUE_COLUMNS]
 _INTEGER = r"[ \t]*-?[0-9]+[ \t]*"  # what pyarrow's int64 conversion reads (it trims blanks)
 _COMPLETE_ROW = re.compile(rf"{_INTEGER}(?:,{_INTEGER}){{{len(TACTILE_HEADER) - 1}}}\r?")
@@ -67,7 +65,7 @@ class TactileLog:
 
 def format_tactile_row(host_time_ns: int, device_time_us: int, seq: int, values: np.ndarray) -> str:
     """One CSV line (with newline) for one pad frame; `values` is (12, 32) integer counts."""
-    flat = np.asarray(values).reshape(TAXELS)  # (384,)
+    flat = np.asarray(values).reshape(PAD_TAXELS)  # (384,)
     return f"{int(host_time_ns)},{int(device_time_us)},{int(seq)}," + ",".join(map(str, flat.tolist())) + "\n"
 
 
@@ -147,7 +145,9 @@ def _columns(table: pa.Table):
     host = table.column("host_time_ns").to_numpy()  # (N,)
     dev = table.column("device_time_us").to_numpy()
     seq = table.column("seq").to_numpy()
-    vals = np.stack([table.column(c).to_numpy() for c in VALUE_COLUMNS], axis=1) if len(table) else np.zeros((0, TAXELS), np.int64)  # (N, 384)
+    if not len(table):
+        return host, dev, seq, np.zeros((0, PAD_TAXELS), np.int64)
+    vals = np.stack([table.column(c).to_numpy() for c in VALUE_COLUMNS], axis=1)  # (N, 384)
     return host, dev, seq, vals
 
 

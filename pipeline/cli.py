@@ -17,6 +17,7 @@ COMMANDS: dict[str, str] = {
     "capture": "touchwild.pipeline.commands.capture:capture",
     "sim": "touchwild.pipeline.commands.sim:sim",
     "ui": "touchwild.pipeline.commands.ui:ui",
+    "params": "touchwild.pipeline.commands.params:params",
 }
 
 BENCHMARKS: dict[str, str] = {

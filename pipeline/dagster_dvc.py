@@ -14,23 +14,17 @@ from pathlib import Path
 
 import dagster as dg
 
-from touchwild.pipeline import dataset_checks, stage_outputs
+from touchwild.pipeline import stage_outputs
 from touchwild.pipeline.dvc_graph import DvcGraph, DvcStage, read_graph, rel_posix, session_ids
 from touchwild.pipeline.dvc_run import repro_stage
+from touchwild.pipeline.stage_record import AssetChecks, stage_records
 
 SESSIONS = dg.DynamicPartitionsDefinition(name="sessions")
 POOL = "dvc"
 GROUP = "dvc"
 ROOT_ENV = "TOUCHWILD_DVC_ROOT"
 MAX_METRICS = 60
-CHECKS = {  # name -> (description, severity of a failure)
-    "schema_valid": ("samples, episodes and quarantine tables match touchwild.formats.schema",
-                     dg.AssetCheckSeverity.ERROR),
-    "sync_quality": ("each demo's QR clock fit and tactile gaps within params.yaml checks.sync",
-                     dg.AssetCheckSeverity.WARN),
-    "quarantine_budget": ("share of quarantined demos within params.yaml checks.quarantine_share_max",
-                          dg.AssetCheckSeverity.ERROR),
-}
+SEVERITY = {"error": dg.AssetCheckSeverity.ERROR, "warn": dg.AssetCheckSeverity.WARN}
 
 
 def _paths_md(paths, root: Path) -> dg.MetadataValue:
@@ -118,29 +112,23 @@ def materialization_metadata(stage: DvcStage, sessions: list[str], root: Path, r
     return metadata
 
 
-def check_results(stage: DvcStage, sessions: list[str], params_file: Path):
-    """The dataset checks on what this run wrote (only its sessions' rows where partitioned)."""
-    params = dataset_checks.load_check_params(params_file)
-    only = set(sessions) if sessions else None
-    tables = dataset_checks.find_tables(list(stage.data_outs), only)
-    outcomes = {
-        "schema_valid": dataset_checks.check_tables_schema(tables, only),
-        "sync_quality": dataset_checks.check_sync_quality(tables["episodes"], params.sync, only),
-        "quarantine_budget": dataset_checks.check_quarantine_share(
-            tables["episodes"], tables["quarantine"], params.quarantine_share_max, only),
-    }
+def check_results(stage: DvcStage, checks: AssetChecks, sessions: list[str], params_file: Path):
+    """The stage record's checks on what this run wrote (only its sessions' rows where partitioned)."""
+    outcomes = checks.run(list(stage.data_outs), set(sessions) if sessions else None, params_file)
     for name, outcome in outcomes.items():
         yield dg.AssetCheckResult(
-            check_name=name, passed=outcome.passed, description=outcome.description, severity=CHECKS[name][1],
+            check_name=name, passed=outcome.passed, description=outcome.description,
+            severity=SEVERITY[checks.specs[name][1]],
             metadata={**outcome.stats, "sessions": ", ".join(sessions) or "all",
                       "failures": dg.MetadataValue.md("\n".join(f"- {f}" for f in outcome.failures) or "none")},
         )
 
 
-def stage_asset(stage: DvcStage, graph: DvcGraph, checked: bool) -> dg.AssetsDefinition:
+def stage_asset(stage: DvcStage, graph: DvcGraph, checks: AssetChecks | None) -> dg.AssetsDefinition:
     """The asset whose materialization is `dvc repro --single-item <stage>`."""
     spec = stage_spec(stage, graph)
-    check_specs = [dg.AssetCheckSpec(n, asset=spec.key, description=d) for n, (d, _) in CHECKS.items()] if checked else None
+    check_specs = ([dg.AssetCheckSpec(n, asset=spec.key, description=d) for n, (d, _) in checks.specs.items()]
+                   if checks else None)
 
     @dg.multi_asset(
         name=f"dvc_{stage.asset_name}", specs=[spec], check_specs=check_specs, pool=POOL,
@@ -151,8 +139,8 @@ def stage_asset(stage: DvcStage, graph: DvcGraph, checked: bool) -> dg.AssetsDef
         run = repro_stage(graph.root, stage.name, log=context.log.info)
         require_sessions(stage, sessions)
         yield dg.MaterializeResult(metadata=materialization_metadata(stage, sessions, graph.root, run))
-        if checked:
-            yield from check_results(stage, sessions, graph.root / "params.yaml")
+        if checks:
+            yield from check_results(stage, checks, sessions, graph.root / "params.yaml")
 
     return _materialize
 
@@ -175,15 +163,9 @@ def sessions_sensor(graph: DvcGraph) -> dg.SensorDefinition:
 def build_definitions(root: Path) -> dg.Definitions:
     """Every stage of the DVC project at `root` as an asset, plus the dataset checks and the sensor."""
     graph = read_graph(root)
-    checked_stage = _checked_stage(graph)
-    assets = [stage_asset(s, graph, s.name == checked_stage) for s in graph.stages.values()]
+    records = stage_records()
+    assets = [stage_asset(s, graph, records[s.name].checks if s.name in records else None) for s in graph.stages.values()]
     return dg.Definitions(assets=assets, sensors=[sessions_sensor(graph)])
-
-
-def _checked_stage(graph: DvcGraph) -> str | None:
-    """The stage named by params.yaml `checks.stage`, if the project has that section and stage."""
-    params = dataset_checks.load_check_params(graph.root / "params.yaml")
-    return params.stage if params is not None and params.stage in graph.stages else None
 
 
 class DvcProjectComponent(dg.Component, dg.Model, dg.Resolvable):

@@ -11,8 +11,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pyarrow as pa
-import yaml
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
+
+from touchwild.formats.params import Params, load_section
 
 from touchwild.formats.schema import EPISODES_SCHEMA, QUARANTINE_SCHEMA, SAMPLES_SCHEMA, SchemaError, check_schema
 from touchwild.pipeline.stage_outputs import TableFile, table_files
@@ -22,33 +23,37 @@ _SIGNATURE = {"samples": "image_jpeg", "episodes": "qr_residual_p99_ms", "quaran
 MAX_LISTED = 20
 
 
-class SyncThresholds(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-    min_qr_codes: int = Field(3, description="fewest QR codes decoded per demo")
-    qr_residual_p99_ms_max: float = Field(description="largest p99 residual of the QR clock fit")
-    qr_uncertainty_ms_max: float = Field(description="largest uncertainty of a demo's frame times")
-    tactile_gap_share_max: float = Field(description="largest share of samples near a missing pad frame")
+class SyncThresholds(Params):
+    min_qr_codes: int = Field(3, ge=0, description="fewest QR codes decoded per demo")
+    qr_residual_p99_ms_max: float = Field(5.0, gt=0, description="largest p99 residual of the QR clock fit")
+    qr_uncertainty_ms_max: float = Field(10.0, gt=0, description="largest uncertainty of a demo's frame times")
+    tactile_gap_share_max: float = Field(0.25, ge=0, le=1, description="largest share of samples near a missing pad frame")
 
 
-class CheckParams(BaseModel):
-    """The `checks:` section of params.yaml."""
+class CheckParams(Params):
+    """The `checks:` section of params.yaml: thresholds of the dataset's asset checks."""
 
-    model_config = ConfigDict(extra="forbid")
-    stage: str = Field("dataset", description="the DVC stage whose outputs these checks read")
-    sync: SyncThresholds
-    quarantine_share_max: float = Field(description="largest share of demos quarantined")
+    sync: SyncThresholds = SyncThresholds()
+    quarantine_share_max: float = Field(0.2, ge=0, le=1, description="largest share of demos quarantined")
 
 
-def load_check_params(params_file: Path) -> CheckParams | None:
-    """The `checks:` section of `params_file` (None without one); a bad section raises naming the file."""
-    params_file = Path(params_file)
-    data = (yaml.safe_load(params_file.read_text()) if params_file.is_file() else None) or {}
-    if "checks" not in data:
-        return None
-    try:
-        return CheckParams.model_validate(data["checks"])
-    except ValueError as error:
-        raise ValueError(f"{params_file}: bad `checks:` section ({error}); see docs/dagster.md") from error
+CHECKS = {  # name -> (description, severity of a failure: "error" or "warn")
+    "schema_valid": ("samples, episodes and quarantine tables match touchwild.formats.schema", "error"),
+    "sync_quality": ("each demo's QR clock fit and tactile gaps within params.yaml checks.sync", "warn"),
+    "quarantine_budget": ("share of quarantined demos within params.yaml checks.quarantine_share_max", "error"),
+}
+
+
+def run_dataset_checks(folders: list[Path], sessions: set[str] | None, params_file: Path) -> dict[str, "CheckOutcome"]:
+    """Every check of CHECKS on the tables under `folders` (only `sessions`' rows, where given)."""
+    params = load_section(CheckParams, params_file if Path(params_file).is_file() else None, "checks")
+    tables = find_tables(folders, sessions)
+    return {
+        "schema_valid": check_tables_schema(tables, sessions),
+        "sync_quality": check_sync_quality(tables["episodes"], params.sync, sessions),
+        "quarantine_budget": check_quarantine_share(tables["episodes"], tables["quarantine"],
+                                                    params.quarantine_share_max, sessions),
+    }
 
 
 @dataclass

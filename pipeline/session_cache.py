@@ -97,6 +97,22 @@ def source_fingerprint(*modules: str) -> str:
     return digest.hexdigest()
 
 
+def cache_key(params, code: tuple[str, ...]) -> dict:
+    """A stage's per-session fingerprint params: the params that change its outputs (the process
+    count does not) and the source of the modules `code` that compute them, so that changed code
+    recomputes cached sessions."""
+    return {**params.model_dump(exclude={"workers"}), "code": source_fingerprint(*code)}
+
+
+def session_metrics(report: StageReport, keys: tuple[str, ...]) -> dict:
+    """Stage totals of `keys` plus per-session metrics (what `dvc metrics show` and MLflow get)."""
+    sessions = {sid: {k: v for k, v in m.items() if k != "per_demo"} | {"per_demo": m.get("per_demo", {})}
+                for sid, m in sorted(report.metrics.items())}
+    totals = {k: sum(int(m.get(k) or 0) for m in report.metrics.values()) for k in keys}
+    return {**totals, "sessions_computed": len(report.computed), "sessions_cached": len(report.cached),
+            "sessions_failed": len(report.failed), "failed": report.failed, "sessions": sessions}
+
+
 def session_files(session_dir: Path) -> list[Path]:
     """Every file a session stage may read: the session folder's files, ground truth excluded."""
     return sorted(p for p in Path(session_dir).iterdir() if p.is_file())

@@ -20,9 +20,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
 from touchwild.formats.ground_truth import TRUTH_FILE, ground_truth_dir
+from touchwild.formats.params import Params
 from touchwild.formats.session import SessionMeta, Sensors
 from touchwild.sim.clocks import ClockConfig
 from touchwild.sim.qr_screen import LeadInConfig
@@ -49,10 +50,9 @@ def code_fingerprint(source: str) -> str:
     return digest.hexdigest()[:16]
 
 
-class SimParams(BaseModel):
+class SimParams(Params):
     """The `sim:` section of params.yaml."""
 
-    model_config = ConfigDict(extra="forbid")
     source: str = "procedural"
     tasks: list[str] = Field(default_factory=lambda: ["cube_pick", "test_tube_collection"])
     environments: list[str] = Field(default_factory=lambda: ["lab", "kitchen"])
@@ -67,10 +67,10 @@ class SimParams(BaseModel):
     workers: int = Field(2, ge=1)
     clocks: ClockConfig = ClockConfig()
     lead_in: LeadInConfig = LeadInConfig()
-    preroll_s: float = 1.0
+    preroll_s: float = Field(1.0, ge=0)
     gap_s_range: tuple[float, float] = (2.0, 4.0)
-    postroll_s: float = 1.0
-    adc_noise_counts: float = 1.5
+    postroll_s: float = Field(1.0, ge=0)
+    adc_noise_counts: float = Field(1.5, ge=0)
 
 
 @dataclass(frozen=True)
@@ -81,16 +81,6 @@ class SessionJob:
     display_refresh_hz: float
     pad_reset: bool
     seed: int
-
-
-def load_sim_params(params_path: Path) -> SimParams:
-    path = Path(params_path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: params file not found; pass --params with the project's params.yaml")
-    section = (yaml.safe_load(path.read_text()) or {}).get("sim")
-    if section is None:
-        raise KeyError(f"{path}: no `sim:` section; add one (see docs/sim_sessions.md)")
-    return SimParams.model_validate(section)
 
 
 def plan_jobs(params: SimParams) -> list[SessionJob]:
@@ -112,16 +102,22 @@ def plan_jobs(params: SimParams) -> list[SessionJob]:
 
 def recorder_config(params: SimParams, job: SessionJob) -> RecorderConfig:
     clocks = params.clocks
-    pad = dataclasses.replace(clocks.pad, reset_probability=1.0 if job.pad_reset else 0.0)
-    display = dataclasses.replace(clocks.display, refresh_hz=job.display_refresh_hz)
-    return RecorderConfig(ClockConfig(clocks.camera, display, pad), params.lead_in, params.preroll_s,
+    pad = clocks.pad.model_copy(update={"reset_probability": 1.0 if job.pad_reset else 0.0})
+    display = clocks.display.model_copy(update={"refresh_hz": job.display_refresh_hz})
+    return RecorderConfig(ClockConfig(camera=clocks.camera, display=display, pad=pad), params.lead_in, params.preroll_s,
                           tuple(params.gap_s_range), params.postroll_s, params.adc_noise_counts)
+
+
+def _plain(config: RecorderConfig) -> dict:
+    """The recorder config as JSON-ready values (its clock and lead-in sections are params models)."""
+    values = {f.name: getattr(config, f.name) for f in dataclasses.fields(config)}
+    return {k: v.model_dump() if isinstance(v, Params) else v for k, v in values.items()}
 
 
 def fingerprint(params: SimParams, job: SessionJob) -> str:
     content = {"version": GENERATOR_VERSION, "code": code_fingerprint(params.source), "job": dataclasses.asdict(job), "source": params.source,
                "demos": params.demos_per_session, "duration_s": params.demo_duration_s, "gripper": params.gripper,
-               "recorder": dataclasses.asdict(recorder_config(params, job))}
+               "recorder": _plain(recorder_config(params, job))}
     return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()[:16]
 
 

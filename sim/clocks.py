@@ -24,17 +24,20 @@ parameters are drawn from per session; drawn clocks are plain frozen dataclasses
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Annotated, Literal
 
 import numpy as np
+from pydantic import Field
+
+from touchwild.formats.params import Params
 
 NS_PER_S = 1_000_000_000
 
 
-@dataclass(frozen=True)
-class CameraClockConfig:
-    fps: float = 59.94  # as the MP4 container records it
+class CameraClockConfig(Params):
+    fps: float = Field(59.94, gt=0, le=1000)  # as the MP4 container records it
     drift_ppm_range: tuple[float, float] = (-50.0, 50.0)
-    exposure_ms_range: tuple[float, float] = (4.0, 12.0)
+    exposure_ms_range: tuple[Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)]] = (4.0, 12.0)
 
 
 @dataclass(frozen=True)
@@ -53,22 +56,16 @@ class CameraClock:
         return host_ns - half, host_ns + half
 
 
-PAGES = ("timer", "vsync")
 VSYNC_SLACK_MS = 4.0  # qr_clock.html redraws once 1000 / 30 - 4 ms have passed since its last draw
 
 
-@dataclass(frozen=True)
-class DisplayConfig:
-    refresh_hz: float = 60.0
-    timer_hz: float = 30.0
-    timer_late_ms: float = 0.5  # mean lateness of the redraw timer, or of the animation-frame callback (exponential)
-    latency_ms: float = 8.0  # compositor + panel, from refresh to lit
+class DisplayConfig(Params):
+    refresh_hz: float = Field(60.0, gt=0, le=1000)
+    timer_hz: float = Field(30.0, gt=0, le=1000)
+    timer_late_ms: float = Field(0.5, ge=0)  # mean lateness of the redraw timer or animation-frame callback (exp.)
+    latency_ms: float = Field(8.0, ge=0, le=1000)  # compositor + panel, from refresh to lit
     drift_ppm_range: tuple[float, float] = (-100.0, 100.0)  # display refresh clock vs host
-    page: str = "timer"  # "timer": the release's 1/30 s timer page; "vsync": touchwild's animation-frame page
-
-    def __post_init__(self) -> None:
-        if self.page not in PAGES:
-            raise ValueError(f"display page {self.page!r}: choose one of {PAGES}")
+    page: Literal["timer", "vsync"] = "timer"  # "timer": the release's 1/30 s timer page; "vsync": touchwild's
 
 
 @dataclass(frozen=True)
@@ -137,20 +134,19 @@ class QrSchedule:
         return sorted(shares, key=lambda item: -item[1])
 
 
-@dataclass(frozen=True)
-class PadClockConfig:
-    rate_hz: float = 23.0
+class PadClockConfig(Params):
+    rate_hz: float = Field(23.0, gt=0, le=1000)
     drift_ppm_range: tuple[float, float] = (-100.0, 100.0)
-    device_offset_s_range: tuple[float, float] = (5.0, 600.0)  # pad uptime at session start
-    loop_jitter_us: float = 150.0  # std of the sampling moment about its schedule
-    usb_latency_ms: float = 2.0  # fixed part: transfer of one frame
-    usb_jitter_ms: float = 1.0  # mean of the exponential extra delay
-    spike_probability: float = 0.01
+    device_offset_s_range: tuple[Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)]] = (5.0, 600.0)  # uptime
+    loop_jitter_us: float = Field(150.0, ge=0)  # std of the sampling moment about its schedule
+    usb_latency_ms: float = Field(2.0, ge=0)  # fixed part: transfer of one frame
+    usb_jitter_ms: float = Field(1.0, ge=0)  # mean of the exponential extra delay
+    spike_probability: float = Field(0.01, ge=0, le=1)
     spike_ms_range: tuple[float, float] = (5.0, 50.0)
-    drop_probability: float = 0.005
-    reset_probability: float = 0.0  # chance per pad per session of one reset
-    reboot_s: float = 1.5
-    device_clock_bits: int = 32  # micros() wraps at 2**32 µs (71.6 min of pad uptime)
+    drop_probability: float = Field(0.005, ge=0, le=1)
+    reset_probability: float = Field(0.0, ge=0, le=1)  # chance per pad per session of one reset
+    reboot_s: float = Field(1.5, ge=0)
+    device_clock_bits: int = Field(32, ge=8, le=64)  # micros() wraps at 2**32 µs (71.6 min of pad uptime)
 
 
 @dataclass(frozen=True)
@@ -173,8 +169,7 @@ class PadSchedule:
     dropped: np.ndarray  # (N,) bool never reached the host
 
 
-@dataclass(frozen=True)
-class ClockConfig:
+class ClockConfig(Params):
     camera: CameraClockConfig = CameraClockConfig()
     display: DisplayConfig = DisplayConfig()
     pad: PadClockConfig = PadClockConfig()

@@ -7,8 +7,10 @@
   reset, the sensor's fixed scale from params) and stacked left-over-right (``stack_pads``).
   ``obs = {"image": (S, S, 3) uint8 RGB, "tactile": (24, 32) float32, "pose": (7,) float32 camera
   pose (x, y, z, qx, qy, qz, qw, OpenCV axes, as the dataset's ``pose``), "gripper_width": float,
-  "time_s": float}``.
-- Actions (``touchwild.sim.actions``): (10,) target pose relative to the reference pose (xyz +
+  "time_s": float}``: one raw step. ``policy_observation()`` stacks the last ``obs_horizon`` of them
+  (the first repeated at an episode's start, as the dataset reader pads) into the policy's
+  observation through the reader's own converter (``touchwild.formats.observation``).
+- Actions (``touchwild.formats.actions``): (10,) target pose relative to the reference pose (xyz +
   rotation 6D) and a width command. The reference is the last commanded target (``commanded``,
   a robot controller's setpoint, the default) or the pose in the last observation (``observed``).
   Each step lasts ``1 / control_rate_hz``; the command is interpolated linearly over it.
@@ -20,15 +22,19 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from collections import deque
+from typing import Literal
 
 import numpy as np
+from pydantic import Field
 
+from touchwild.formats.actions import apply_action, mat_to_pose, pose_to_mat, relative_action
+from touchwild.formats.observation import policy_observation
+from touchwild.formats.params import Params
 from touchwild.formats.preprocess import (
     DEADBAND_COUNTS, IMAGE_SIZE, JPEG_QUALITY, QUIET_SHARE, SCALE_COUNTS, ImagePrep, PadCalibration, decode_jpeg, encode_jpeg,
     fit_baseline, prepare_image, stack_pads,
 )
-from touchwild.sim.actions import apply_action, mat_to_pose, pose_to_mat, relative_action
 from touchwild.sim.source import DemoSpec
 from touchwild.sim.world.camera import FisheyeCamera, FisheyeConfig
 from touchwild.sim.world.experts import Command, fit_to_duration
@@ -43,47 +49,25 @@ TICK_HZ = 100.0  # task physics bookkeeping (locks, liquid, ink) and expert refi
 TIME_LIMIT = "time_limit"
 
 
-@dataclass(frozen=True)
-class EnvConfig:
+class EnvConfig(Params):
+    """The `env:` section of a params/profile file (e.g. profiles/downstream.yaml): the closed-loop env."""
+
     environment: str = "lab"
-    control_rate_hz: float = 10.0
-    image_latency_ms: float = 0.0
-    tactile_latency_ms: float = 0.0
-    image_size_px: int = IMAGE_SIZE
-    crop_fraction: float = 1.0
-    jpeg_quality: int = JPEG_QUALITY
-    scale_counts: float = SCALE_COUNTS  # the dataset's calibration defaults
-    deadband_counts: float = DEADBAND_COUNTS
-    quiet_share: float = QUIET_SHARE
-    baseline_frames: int = 20  # unloaded readings at reset, for the per-taxel baseline
+    control_rate_hz: float = Field(10.0, gt=0, le=TICK_HZ)
+    image_latency_ms: float = Field(0.0, ge=0, le=1000)
+    tactile_latency_ms: float = Field(0.0, ge=0, le=1000)
+    image_size_px: int = Field(IMAGE_SIZE, gt=0, multiple_of=2)
+    crop_fraction: float = Field(1.0, gt=0, le=1)
+    jpeg_quality: int = Field(JPEG_QUALITY, ge=1, le=100)
+    scale_counts: float = Field(SCALE_COUNTS, gt=0)  # the dataset's calibration defaults
+    deadband_counts: float = Field(DEADBAND_COUNTS, ge=0)
+    quiet_share: float = Field(QUIET_SHARE, gt=0, le=1)
+    baseline_frames: int = Field(20, ge=1)  # unloaded readings at reset, for the per-taxel baseline
     sensor_ids: tuple[str, str] = ("pad-L0", "pad-R0")
-    action_reference: str = "commanded"  # or "observed"
-    max_duration_s: float | None = None  # default: the task's own limit
-    camera: FisheyeConfig = field(default_factory=FisheyeConfig)
-
-    @classmethod
-    def from_params(cls, path) -> "EnvConfig":
-        """The ``env:`` section of a params/profile file (e.g. profiles/downstream.yaml)."""
-        from pathlib import Path
-
-        import yaml
-
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"{path}: params file not found (see profiles/downstream.yaml)")
-        section = (yaml.safe_load(path.read_text()) or {}).get("env") or {}
-        unknown = set(section) - set(cls.__dataclass_fields__) - {"camera"}
-        if unknown:
-            raise ValueError(f"{path}: unknown env keys {sorted(unknown)}; known: {sorted(cls.__dataclass_fields__)}")
-        return cls(**{k: tuple(v) if k == "sensor_ids" else v for k, v in section.items() if k != "camera"})
-
-    def __post_init__(self):
-        if self.control_rate_hz <= 0 or self.control_rate_hz > TICK_HZ:
-            raise ValueError(f"control_rate_hz must be in (0, {TICK_HZ:g}], got {self.control_rate_hz}")
-        if min(self.image_latency_ms, self.tactile_latency_ms) < 0:
-            raise ValueError("latencies are >= 0 ms")
-        if self.action_reference not in ("commanded", "observed"):
-            raise ValueError(f"action_reference is 'commanded' or 'observed', got {self.action_reference!r}")
+    action_reference: Literal["commanded", "observed"] = "commanded"
+    obs_horizon: int = Field(2, ge=1)  # steps in ``policy_observation()``: the policy's obs horizon
+    max_duration_s: float | None = Field(None, gt=0)  # default: the task's own limit
+    camera: FisheyeConfig = FisheyeConfig()
 
 
 class Observer:
@@ -151,6 +135,7 @@ class DownstreamEnv:
         self._tick()
         self._capture_due()
         self.last_obs = self._observation(0)
+        self._window = deque([self.last_obs] * self.cfg.obs_horizon, maxlen=self.cfg.obs_horizon)
         self.done, self.end_reason = False, None
         return self.last_obs
 
@@ -168,11 +153,20 @@ class DownstreamEnv:
             self._advance_tick()
         self.k += 1
         self.last_obs = self._observation(self.k)
+        self._window.append(self.last_obs)
         reason = self.task.end_reason(self.scene)
         if reason is None and self.time_s >= self.max_duration_s - 1e-9:
             reason = TIME_LIMIT
         self.done, self.end_reason = reason is not None, reason
         return self.last_obs, self._info()
+
+    def policy_observation(self) -> dict[str, np.ndarray]:
+        """The last ``obs_horizon`` steps as the policy receives them: image (To, 3, S, S), tactile
+        (To, 1, 24, 32), pose (To, 9) in the current step's frame, gripper_width (To, 1), float32."""
+        steps = list(self._window)
+        stack = {key: np.stack([s[key] for s in steps])
+                 for key in ("image", "tactile", "pose", "gripper_width")}
+        return policy_observation(stack["tactile"], stack["pose"], stack["gripper_width"], stack["image"])
 
     @property
     def time_s(self) -> float:
@@ -259,4 +253,5 @@ class DownstreamEnv:
 
 def make(task: str, seed: int = 0, config: EnvConfig | None = None, **overrides) -> DownstreamEnv:
     """A closed-loop env of a downstream task; ``overrides`` set ``EnvConfig`` fields."""
-    return DownstreamEnv(task, seed, replace(config or EnvConfig(), **overrides))
+    base = config or EnvConfig()
+    return DownstreamEnv(task, seed, EnvConfig.model_validate({**base.model_dump(), **overrides}))

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from touchwild.formats.tactile_csv import ADC_MAX, PAD_COLS, PAD_ROWS
+from touchwild.formats.pads import ADC_MAX, PAD_COLS, PAD_ROWS
 from touchwild.sim.scene import (
     ENVIRONMENTS, FINGERTIP_CAM_M, Box, camera_rotation, quaternion_xyzw, render_scene, table_texture,
 )

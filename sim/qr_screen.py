@@ -12,7 +12,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 import qrcode
+from pydantic import Field
 
+from touchwild.formats.params import Params
 from touchwild.formats.qr_payload import encode_payload
 
 SCREEN_WH = (256, 340)  # phone screen image, pixels (portrait)
@@ -20,10 +22,9 @@ BEZEL_PX = 14
 QUIET_MODULES = 4
 
 
-@dataclass(frozen=True)
-class LeadInConfig:
+class LeadInConfig(Params):
     hold_s_range: tuple[float, float] = (1.0, 1.8)  # screen before the lens, from the first frame
-    remove_s: float = 0.35  # time to take it away
+    remove_s: float = Field(0.35, gt=0)  # time to take it away
     height_fraction_range: tuple[float, float] = (0.6, 0.8)  # screen height / frame height
     brightness_range: tuple[float, float] = (0.7, 1.05)
     tremor_px: float = 5.0  # hand tremor amplitude

@@ -19,9 +19,10 @@ import pyarrow as pa
 
 from touchwild.formats import ground_truth as gt
 from touchwild.formats.atomic import atomic_dir
+from touchwild.formats.pads import ADC_MAX, PAD_SHAPE
 from touchwild.formats.qr_payload import encode_payload
 from touchwild.formats.session import PAD_FILES, TRAJECTORY_FILE, SessionMeta, write_session_meta
-from touchwild.formats.tactile_csv import ADC_MAX, TACTILE_HEADER, format_tactile_row
+from touchwild.formats.tactile_csv import TACTILE_HEADER, format_tactile_row
 from touchwild.formats.trajectory import TRAJECTORY_COLUMNS, write_trajectory
 from touchwild.formats.video import VideoWriter
 from touchwild.sim.clocks import NS_PER_S, ClockConfig, PadSchedule, QrSchedule, SessionClocks, draw_clocks, pad_schedule
@@ -68,7 +69,7 @@ class _PadWriter:
         self.file.write(",".join(TACTILE_HEADER) + "\n")
         self.next = 0  # next sample index
         self.csv_row = np.full(len(schedule.sample_ns), -1, np.int64)
-        self.true_counts = np.zeros((len(schedule.sample_ns), 12, 32), np.uint16)
+        self.true_counts = np.zeros((len(schedule.sample_ns), *PAD_SHAPE), np.uint16)
         self.rows = 0
 
     def sample(self, counts: np.ndarray) -> None:

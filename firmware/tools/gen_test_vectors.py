@@ -15,6 +15,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from touchwild.capture import protocol as p  # noqa: E402
+from touchwild.formats.pads import PAD_SHAPE, PAD_TAXELS  # noqa: E402
 
 OUT = Path(__file__).resolve().parents[1] / "test_vectors.json"
 
@@ -28,15 +29,15 @@ def _frame_case(name: str, pad_id: int, seq: int, t_us: int, values: np.ndarray)
 
 def main() -> None:
     rng = np.random.default_rng(20260613)
-    ramp = (np.arange(p.N_VALUES) * 8 % 1024).reshape(12, 32)
+    ramp = (np.arange(PAD_TAXELS) * 8 % 1024).reshape(PAD_SHAPE)
     frames = [
-        _frame_case("zeros", 0, 0, 0, np.zeros((12, 32), int)),
-        _frame_case("full_scale", 1, 1, 1_000_000, np.full((12, 32), 1023)),
+        _frame_case("zeros", 0, 0, 0, np.zeros(PAD_SHAPE, int)),
+        _frame_case("full_scale", 1, 1, 1_000_000, np.full(PAD_SHAPE, 1023)),
         _frame_case("ramp", 0, 42, 43_478, ramp),
         _frame_case("max_seq_and_time", 1, 0xFFFFFFFF, 0xFFFFFFFF, 1023 - ramp),
-        _frame_case("random", 0, 123456, 2_147_483_648, rng.integers(0, 1024, (12, 32))),
+        _frame_case("random", 0, 123456, 2_147_483_648, rng.integers(0, 1024, PAD_SHAPE)),
         _frame_case("alternating_bits", 1, 7, 0x5A5AA5A5,
-                    np.tile([0x155, 0x2AA], p.N_VALUES // 2).reshape(12, 32)),
+                    np.tile([0x155, 0x2AA], PAD_TAXELS // 2).reshape(PAD_SHAPE)),
     ]
     good = bytes.fromhex(frames[2]["hex"])
     bad_crc = bytearray(good)

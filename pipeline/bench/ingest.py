@@ -164,7 +164,7 @@ def run_case(root: Path, seconds: float, sessions: int, demos: int, workers: int
     from touchwild.pipeline.commands.ingest import stage_commands
     from touchwild.pipeline.commands.stage import stage
     from touchwild.formats.video import probe_video
-    from touchwild.pipeline.dataset.handle import open_dataset
+    from touchwild.formats.dataset import open_dataset
 
     raw = root / (f"raw_{seconds:g}s" + (f"_{frame_size[0]}x{frame_size[1]}_{codec}" if frame_size else ""))
     videos = generate(raw, sessions, demos, seconds, workers)

@@ -4,10 +4,11 @@ On recorded (image, tactile) pairs from simulated sessions, fit linear (ridge) p
 variables that only the ground truth knows, and score them on held-out demos (R^2):
 - targets: grip force (both pads' normal force, N), contact position along the left pad
   (mm, frames in contact only), slip speed (m/s);
-- features: tactile (both pads' counts minus the session baseline, /1023: the dataset's
-  calibration), the image downsampled to 16x12 pixels, and a random-initialised 3-layer CNN's
-  pooled features of the image; each with its change since just before (the previous pad row,
-  the video frame 50 ms earlier), since slip is a change rather than a state.
+- features (``probe_features``): tactile (both pads through the dataset stage's calibration,
+  ``formats.preprocess``: a per-taxel baseline fitted on the session's quietest frames, the fixed
+  default scale and deadband), the image downsampled to 16x12 pixels, and a random-initialised
+  3-layer CNN's pooled features of the image; each with its change since just before (the
+  previous pad row, the video frame 50 ms earlier), since slip is a change rather than a state.
 Sessions are recorded through the session recorder (the MuJoCo source), or read from ``--raw``.
 Pairs follow the dataset's rule: each video frame takes the latest pad row sampled before it.
 ``--task`` may be repeated; tasks of other modules work as long as their source writes the
@@ -25,18 +26,21 @@ import click
 import numpy as np
 from tqdm import tqdm
 
+from touchwild.formats.pads import PAD_SIDES
+from touchwild.formats.preprocess import DEADBAND_COUNTS, QUIET_SHARE, SCALE_COUNTS, PadCalibration, fit_baseline
+from touchwild.pipeline.bench.probe_features import (cnn_features, pixel_features, probe_score, shrink,
+                                                     tactile_features)
+
 TARGETS = {"grip force [N]": "force_total_n", "contact z, left pad [mm]": "contact_z_left_mm",
            "slip speed [m/s]": "slip_m_s"}
 DEFAULT_TASKS = ("lift_box", "lift_ball", "squeeze_sponge", "wipe_table", "hand_over", "open_lid")
 SKIP_S = 2.0  # the QR lead-in and the expert's first hold
 FRAME_STRIDE = 3  # 20 Hz of the 59.94 Hz video
-ALPHAS = 10.0 ** np.arange(-4, 3)
-INNER_FOLDS = 4
 
 
 @dataclass
 class Pairs:
-    tactile: np.ndarray  # (N, 2, 768) float32 calibrated, in [~0, 1]: now and the previous pad row
+    tactile: np.ndarray  # (N, 2, 768) float32 calibrated, in [0, 1]: now and the previous pad row
     images: np.ndarray  # (N, 2, 72, 96, 3) uint8 BGR, downsampled: now and 3 frames (50 ms) before
     state: dict[str, np.ndarray]  # name -> (N,) float64
     demo: np.ndarray  # (N,) int64 group for the held-out split
@@ -68,16 +72,17 @@ def record(task: str, index: int, demos: int, duration_s: float, seed: int, root
 def session_pairs(session: Path) -> Pairs:
     """Every ``FRAME_STRIDE``-th frame after ``SKIP_S`` of each demo, with its pad rows and state."""
     from touchwild.formats import ground_truth as gt
-    from touchwild.formats.session import demo_videos
+    from touchwild.formats.session import PAD_FILES, demo_videos, read_session_meta
     from touchwild.formats.tactile_csv import read_tactile_csv
     from touchwild.formats.video import VideoStream
 
     truth = gt.read_ground_truth(session)
+    sensors = read_session_meta(session).sensors
     logs, times = {}, {}
-    for side in ("left", "right"):
-        log = read_tactile_csv(session / f"tactile_{side}.csv")
-        logs[side] = log.values.reshape(len(log), -1).astype(np.float32)  # (R, 384)
-        logs[side] -= np.median(logs[side][:20], axis=0)  # the dataset's per-taxel baseline
+    for side in PAD_SIDES:
+        log = read_tactile_csv(session / PAD_FILES[side])
+        calibration = session_calibration(getattr(sensors, side), log.values)
+        logs[side] = calibration.apply(log.values).reshape(len(log), -1)  # (R, 384) float32 in [0, 1]
         times[side] = truth.pads[side].sample_ns_by_csv_row()
     tactile, images, states, groups = [], [], [], []
     for group, video in enumerate(demo_videos(session)):
@@ -96,7 +101,7 @@ def session_pairs(session: Path) -> Pairs:
             if min(rows) < 1:
                 continue
             tactile.append(np.stack([np.concatenate([logs[s][r - lag] for s, r in zip(logs, rows)])
-                                     for lag in (0, 1)]) / 1023.0)  # (2, 768)
+                                     for lag in (0, 1)]))  # (2, 768)
             images.append(np.stack([small, before]))  # (2, 72, 96, 3)
             states.append({name: float(values[k]) for name, values in table.items()
                            if name not in gt.STATE_KEYS})
@@ -109,90 +114,10 @@ def session_pairs(session: Path) -> Pairs:
     return Pairs(np.stack(tactile), np.stack(images), state, np.array(groups))
 
 
-def shrink(image: np.ndarray) -> np.ndarray:
-    import cv2
-
-    return cv2.resize(image, (96, 72), interpolation=cv2.INTER_AREA)  # (72, 96, 3)
-
-
-def with_change(now: np.ndarray, before: np.ndarray) -> np.ndarray:
-    """Features of now and their change since just before: slip is a change, not a state."""
-    return np.concatenate([now, now - before], axis=1)
-
-
-def tactile_features(tactile: np.ndarray) -> np.ndarray:
-    """(N, 2, 768) -> (N, 1536)."""
-    return with_change(tactile[:, 0], tactile[:, 1])
-
-
-def pixel_features(images: np.ndarray) -> np.ndarray:
-    """(N, 2, 72, 96, 3) -> (N, 1152): 16x12 thumbnails, the simplest image feature."""
-    small = images.reshape(len(images), 2, 12, 6, 16, 6, 3).mean(axis=(3, 5))  # (N, 2, 12, 16, 3)
-    small = small.reshape(len(images), 2, -1) / 255.0
-    return with_change(small[:, 0], small[:, 1])
-
-
-def cnn_features(images: np.ndarray, seed: int = 0) -> np.ndarray:
-    """(N, 2, 72, 96, 3) -> (N, 1024): a random-init 3-layer CNN, pooled to 2x4 cells."""
-    import torch
-    from torch import nn
-
-    torch.manual_seed(seed)
-    net = nn.Sequential(nn.Conv2d(3, 16, 5, 2, 2), nn.ReLU(), nn.Conv2d(16, 32, 3, 2, 1), nn.ReLU(),
-                        nn.Conv2d(32, 64, 3, 2, 1), nn.ReLU(), nn.AdaptiveAvgPool2d((2, 4)), nn.Flatten())
-    with torch.no_grad():
-        x = torch.from_numpy(images.reshape(-1, 72, 96, 3)).permute(0, 3, 1, 2).float() / 255.0
-        # x: (2N, 3, 72, 96)
-        out = torch.cat([net(chunk) for chunk in x.split(256)]).numpy().reshape(len(images), 2, -1)
-    return with_change(out[:, 0], out[:, 1])  # (N, 1024)
-
-
-def ridge_fits(x: np.ndarray, y: np.ndarray, alphas) -> list[tuple[np.ndarray, float, np.ndarray, float]]:
-    """Closed-form ridge for several alphas from one eigendecomposition of the Gram (or, with
-    fewer rows than features, the kernel) matrix: [(weights, intercept, mean, scale)].
-
-    Features are centred and divided by one global scale (per-feature scaling would blow up
-    taxels that never moved in training); the penalty is ``alpha * n * |w|^2``.
-    """
-    mean = x.mean(axis=0)
-    scale = float(np.sqrt(((x - mean) ** 2).mean())) + 1e-9
-    z = (x - mean) / scale  # (n, d)
-    yc = y - y.mean()
-    if len(z) < z.shape[1]:  # dual form: the (n, n) kernel is the smaller matrix
-        eigval, eigvec = np.linalg.eigh(z @ z.T)
-        proj = eigvec.T @ yc
-        weights = [z.T @ (eigvec @ (proj / (np.maximum(eigval, 0) + a * len(z)))) for a in alphas]
-    else:
-        eigval, eigvec = np.linalg.eigh(z.T @ z)  # (d,), (d, d)
-        proj = eigvec.T @ (z.T @ yc)
-        weights = [eigvec @ (proj / (np.maximum(eigval, 0) + a * len(z))) for a in alphas]
-    return [(w, float(y.mean()), mean, scale) for w in weights]
-
-
-def ridge_fit(x: np.ndarray, y: np.ndarray, alpha: float) -> tuple[np.ndarray, float, np.ndarray, float]:
-    return ridge_fits(x, y, [alpha])[0]
-
-
-def ridge_predict(model, x: np.ndarray) -> np.ndarray:
-    weights, intercept, mean, scale = model
-    return ((x - mean) / scale) @ weights + intercept
-
-
-def r2(y: np.ndarray, prediction: np.ndarray) -> float:
-    return float(1.0 - np.sum((y - prediction) ** 2) / max(np.sum((y - y.mean()) ** 2), 1e-12))
-
-
-def probe_score(x: np.ndarray, y: np.ndarray, groups: np.ndarray, test: np.ndarray) -> float:
-    """Held-out R^2; alpha chosen by 4-fold (by demo) R^2 inside the training demos."""
-    train = ~test
-    scores = np.zeros(len(ALPHAS))
-    demos = np.unique(groups[train])
-    for fold in np.array_split(demos, min(INNER_FOLDS, len(demos))):
-        fit, val = train & ~np.isin(groups, fold), train & np.isin(groups, fold)
-        if fit.sum() > 5 and val.sum() > 2:
-            scores += [r2(y[val], ridge_predict(m, x[val])) for m in ridge_fits(x[fit], y[fit], ALPHAS)]
-    alpha = ALPHAS[int(np.argmax(scores))]
-    return r2(y[test], ridge_predict(ridge_fit(x[train], y[train], alpha), x[test]))
+def session_calibration(sensor_id: str, counts: np.ndarray) -> PadCalibration:
+    """(N, 12, 32) counts of one pad over a session -> its `PadCalibration`, fitted as the dataset
+    stage fits it by default (`pipeline.dataset.calibration.fit_pad` with default params)."""
+    return PadCalibration(sensor_id, fit_baseline(counts, QUIET_SHARE), SCALE_COUNTS, DEADBAND_COUNTS)
 
 
 def evaluate(pairs: Pairs, targets: dict[str, str], seed: int) -> list[tuple[str, int, dict[str, float]]]:

@@ -8,7 +8,7 @@ closed-loop env (``touchwild.sim.make``), so the features are exactly a policy's
 (the dataset's preprocessing: calibrated 24x32 tactile, 224 px JPEG-round-tripped image); episodes cycle
 through the world's environments; frames are kept while the object is in the hand (and, for the whiteboard, pressing the board). As a
 policy sees two observations (the paper's obs horizon), each feature is the frame now and its
-change since the previous step. Ridge probes (``probe.probe_score``: alpha by inner folds over
+change since the previous step. Ridge probes (``probe_features.probe_score``: alpha by inner folds over
 episodes, R^2 on held-out episodes) map tactile, a 16x12 thumbnail and a random-init CNN's
 features to the variable. The env's speed (simulated seconds per wall second, one core,
 rendering included) is printed beside.
@@ -23,7 +23,8 @@ import click
 import numpy as np
 from tqdm import tqdm
 
-from touchwild.pipeline.bench.probe import cnn_features, pixel_features, probe_score, shrink, tactile_features
+from touchwild.pipeline.bench.probe_features import (cnn_features, pixel_features, probe_score, shrink,
+                                                     tactile_features)
 
 DOWNSTREAM = frozenset({"test_tube_collection", "pencil_insertion", "fluid_transfer", "whiteboard_erasing"})
 SKIP_S = 1.0  # the expert's lead-in hold

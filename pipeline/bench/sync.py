@@ -125,7 +125,9 @@ def run_case(root: Path, refresh_hz: float, page: str, sessions: int, demos: int
               help="keep sessions and outputs here (reused by the next run); default: a temp folder")
 def sync(sessions: int, demos: int, duration_s: float, seed: int, workers: int, params_file: Path, out: Path | None) -> None:
     """Frame and tactile time errors vs ground truth: this pipeline beside the simple method."""
-    from touchwild.pipeline.stages.sync_params import AlignParams, QrDecodeParams, load_section
+    from touchwild.formats.params import load_section
+    from touchwild.pipeline.stages.align import AlignParams
+    from touchwild.pipeline.stages.qr_decode import QrDecodeParams
 
     params_path = params_file if params_file and Path(params_file).is_file() else None
     qr_params = load_section(QrDecodeParams, params_path, "qr_decode")

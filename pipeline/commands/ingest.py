@@ -1,9 +1,10 @@
 """`touchwild ingest --raw DIR --out DIR`: qr_decode, align and dataset on any folder of sessions, no DVC.
 
-It runs the very stage commands `dvc.yaml` runs (`touchwild stage qr-decode|align|dataset`,
-then `sync-report` for the figures), with outputs under `--out`: `qr/`, `align/`, `dataset/`,
-`dataset_cache/`, `reports/sync/` and `metrics/`. Per-session caching works the same, so a
-second ingest of a grown folder only processes the new sessions.
+It runs the very stage commands `dvc.yaml` runs for the stages whose record says `ingest="data"`
+(qr_decode, align, dataset) and, for the figures, `ingest="figures"` (sync_report), with every
+project path moved under `--out`: `qr/`, `align/`, `dataset/`, `dataset_cache/`, `reports/sync/`
+and `metrics/`. Per-session caching works the same, so a second ingest of a grown folder only
+processes the new sessions. It needs the project's `dvc.yaml` (run it inside the checkout).
 """
 
 from __future__ import annotations
@@ -15,20 +16,41 @@ import click
 
 from touchwild.pipeline.tracking import repo_root
 
+RAW_ROOT = "data/raw"  # the raw root in dvc.yaml's commands
+
+
+def _rebase(arg: str, raw: Path, out: Path, params: Path | None) -> str:
+    """A dvc.yaml command argument moved under `--out`: the raw root becomes `raw`, the params file
+    `params`, and every other project path goes below `out`."""
+    if arg == RAW_ROOT:
+        return str(raw)
+    if arg == "params.yaml":
+        return str(params)
+    if "/" in arg or arg == "out":
+        first, _, rest = arg.partition("/")
+        return str(out / rest) if first == "out" else str(out / arg)
+    return arg
+
 
 def stage_commands(raw: Path, out: Path, params: Path | None, figures: bool) -> list[list[str]]:
-    """The stage command lines of one ingest, in order (arguments of `touchwild stage`)."""
-    p = ["--params", str(params)] if params else []
-    m = out / "metrics"
-    commands = [
-        ["qr-decode", "--raw", str(raw), "--out", str(out / "qr"), *p, "--metrics", str(m / "qr_decode.json")],
-        ["align", "--raw", str(raw), "--qr", str(out / "qr"), "--out", str(out / "align"), *p, "--metrics", str(m / "align.json")],
-        ["dataset", "--raw", str(raw), "--align", str(out / "align"), "--qr", str(out / "qr"), "--out", str(out), *p,
-         "--metrics", str(m / "dataset.json")],
-    ]
-    if figures:
-        commands.append(["sync-report", "--raw", str(raw), "--qr", str(out / "qr"), "--align", str(out / "align"),
-                         "--dataset", str(out / "dataset"), "--out", str(out / "reports" / "sync"), *p, "--metrics", str(m / "sync_report.json")])
+    """The `touchwild stage` argument lists of one ingest, in dvc.yaml's order: the command of each
+    stage whose record joins the ingest, with its paths moved below `out`."""
+    import shlex
+
+    from touchwild.pipeline.dvc_graph import read_graph
+    from touchwild.pipeline.stage_record import stage_records
+
+    records = stage_records()
+    wanted = {"data", "figures"} if figures else {"data"}
+    commands = []
+    for stage in read_graph(repo_root()).stages.values():
+        record = records.get(stage.name.split("@")[0])
+        if record is None or record.ingest not in wanted:
+            continue
+        args = shlex.split(stage.cmd)[2:]  # after `touchwild stage`
+        if params is None and "--params" in args:  # the stage's defaults
+            del args[args.index("--params"):args.index("--params") + 2]
+        commands.append([_rebase(a, Path(raw), Path(out), params) for a in args])
     return commands
 
 
@@ -42,7 +64,7 @@ def run_ingest(raw: Path, out: Path, params: Path | None, figures: bool = True) 
 
 def summary_lines(dataset_dir: Path) -> list[str]:
     """Demos in, samples out, quarantined with reasons, read back from the dataset itself."""
-    from touchwild.pipeline.dataset.handle import open_dataset
+    from touchwild.formats.dataset import open_dataset
 
     handle = open_dataset(dataset_dir)
     episodes, quarantine = handle.episodes, handle.quarantine

@@ -1,19 +1,57 @@
-"""`touchwild stage <name>`: one subcommand per pipeline stage, each defined in its own module."""
+"""`touchwild stage <name>`: one subcommand per stage record (pipeline/stage_record.py).
+
+Each subcommand takes a `--<input>` folder per input the record names, then `--out`, `--params`,
+`--metrics` (and `--plots` where the record says so), and calls the record's `main`.
+"""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import click
 
-from touchwild.pipeline.cli import LazyGroup
+from touchwild.formats.params import ParamsError
 
-STAGES: dict[str, str] = {
-    "qr-decode": "touchwild.pipeline.commands.qr_decode:qr_decode",
-    "align": "touchwild.pipeline.commands.align:align",
-    "dataset": "touchwild.pipeline.commands.dataset:dataset",
-    "sync-report": "touchwild.pipeline.commands.sync_report:sync_report",
-}
+FOLDER = click.Path(path_type=Path, file_okay=False)
+FILE = click.Path(path_type=Path, dir_okay=False)
 
 
-@click.group(cls=LazyGroup, lazy=STAGES)
+def stage_command(record) -> click.Command:
+    from touchwild.pipeline.stage_record import StageRun
+
+    def run(out: Path, params_file: Path | None, metrics: Path | None, plots: Path | None = None, **inputs: Path):
+        try:
+            params = record.load_params(params_file)
+        except (ParamsError, FileNotFoundError) as error:
+            raise click.ClickException(str(error)) from error
+        record.main(StageRun(inputs, out, params, params_file, metrics, plots))
+
+    options = [click.Option([f"--{name}"], type=FOLDER, required=True, help=f"the {name} folder") for name in record.inputs]
+    options += [
+        click.Option(["--out"], type=FOLDER, required=True, help="where the stage writes"),
+        click.Option(["--params", "params_file"], type=FILE, default=None, help="params file (default: built-in defaults)"),
+        click.Option(["--metrics"], type=FILE, default=None, help="metrics JSON for `dvc metrics`"),
+    ]
+    if record.plots:
+        options.append(click.Option(["--plots"], type=FILE, default=None, help="plot CSV for `dvc plots`"))
+    return click.Command(record.cli_name, callback=run, params=options, help=record.help)
+
+
+class StageGroup(click.Group):
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        from touchwild.pipeline.stage_record import stage_records
+
+        return sorted(r.cli_name for r in stage_records().values())
+
+    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+        from touchwild.pipeline.stage_record import stage_record
+
+        try:
+            return stage_command(stage_record(name))
+        except KeyError:
+            return None
+
+
+@click.group(cls=StageGroup)
 def stage() -> None:
     """Run one pipeline stage (what each dvc.yaml stage calls)."""

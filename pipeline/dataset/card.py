@@ -89,7 +89,7 @@ def render_card(summary: DatasetSummary) -> str:
         "Aligned visuo-tactile samples (224x224 JPEG + calibrated 24x32 tactile, left pad rows 0-11, right 12-23), "
         "hive-partitioned by task under `samples/`; one row per demo in `episodes.parquet`; every quarantined demo "
         "with its stage and reason in `quarantine.parquet`; per-sensor calibration in `calibration/`. "
-        "Read it with `touchwild.pipeline.reader.open_dataset`.", "",
+        "Read it with `touchwild.formats.dataset.open_dataset` (training: `touchwild.models.reader`).", "",
         "## Counts", "",
         f"- sessions: {summary.sessions}",
         f"- demos: {summary.demos} = {summary.episodes} in the dataset + {summary.demos_quarantined} quarantined"

@@ -2,26 +2,25 @@
 
 from __future__ import annotations
 
-from pathlib import Path
+from pydantic import Field
 
-import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from touchwild.formats.params import Params
 
 from touchwild.formats.preprocess import DEADBAND_COUNTS, IMAGE_SIZE, JPEG_QUALITY, QUIET_SHARE, SCALE_COUNTS
 
 
-class CalibrationParams(BaseModel):
+class CalibrationParams(Params):
     """One fixed scale per sensor; a per-taxel baseline fitted per session from contact-free frames."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
     scale_counts: float = Field(SCALE_COUNTS, gt=0, description="counts above baseline that read 1.0 (saturation)")
     deadband_counts: float = Field(DEADBAND_COUNTS, ge=0, description="counts above baseline still read as no contact")
     quiet_share: float = Field(QUIET_SHARE, gt=0, le=1, description="share of a session's quietest pad frames taken as contact-free")
     sensor_scale_counts: dict[str, float] = Field(default_factory=dict, description="per-sensor scale overrides, by id")
 
 
-class DatasetParams(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+class DatasetParams(Params):
+    """The `dataset:` section of params.yaml (docs/dataset.md)."""
+
     image_size_px: int = Field(IMAGE_SIZE, gt=0, multiple_of=2, description="even: video frames are resized as 4:2:0 planes")
     crop_fraction: float = Field(1.0, gt=0, le=1)
     jpeg_quality: int = Field(JPEG_QUALITY, ge=1, le=100)
@@ -31,22 +30,3 @@ class DatasetParams(BaseModel):
     calibration: CalibrationParams = CalibrationParams()
     contact_sheet_frames: int = Field(8, ge=1, description="frames per demo on the contact sheet")
     workers: int = Field(0, ge=0, description="processes (one per demo); 0 = every core")
-
-
-def load_section(params_file: Path | None, section: str) -> dict:
-    """One section of params.yaml as a dict ({} when the file or section is absent)."""
-    if params_file is None:
-        return {}
-    path = Path(params_file)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: params file not found; pass --params params.yaml from the repo root")
-    data = yaml.safe_load(path.read_text()) or {}
-    return data.get(section) or {}
-
-
-def load_dataset_params(params_file: Path | None) -> DatasetParams:
-    try:
-        return DatasetParams.model_validate(load_section(params_file, "dataset"))
-    except ValidationError as error:
-        problems = "; ".join(f"dataset.{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in error.errors())
-        raise ValueError(f"{params_file}: {problems}; fix the `dataset:` section") from error

@@ -15,6 +15,7 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from touchwild.formats.atomic import atomic_path
+from touchwild.formats.pads import TACTILE_SHAPE
 from touchwild.formats.preprocess import colormap, decode_jpeg
 
 TACTILE_TILE_H = 168  # 24x32 upscaled by 7, under a 224-wide frame
@@ -50,7 +51,8 @@ def _tile(jpeg: bytes, tactile: np.ndarray, caption: str) -> np.ndarray:
 def demo_strip(samples_file: Path, count: int) -> np.ndarray:
     """(tile height, count * 224, 3) uint8 BGR strip of one demo's picked samples."""
     table = pq.read_table(samples_file, columns=["demo_id", "frame_index", "image_time_ns", "tactile_time_ns", "image_jpeg", "tactile"]).sort_by("frame_index")
-    tactile = np.asarray(table.column("tactile").combine_chunks().flatten(), np.float32).reshape(-1, 24, 32)  # (N, 24, 32)
+    tactile = np.asarray(table.column("tactile").combine_chunks().flatten(), np.float32)
+    tactile = tactile.reshape(-1, *TACTILE_SHAPE)  # (N, 24, 32)
     rows = pick_rows(tactile.sum(axis=(1, 2)), count)
     t0 = table.column("image_time_ns")[0].as_py()
     tiles = []

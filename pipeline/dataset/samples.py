@@ -14,8 +14,9 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from touchwild.formats.pads import TACTILE_TAXELS
 from touchwild.formats.preprocess import ImagePrep, encode_jpeg_i420, prepare_i420, stack_pads
-from touchwild.formats.schema import SAMPLES_SCHEMA, TACTILE_SIZE, check_schema
+from touchwild.formats.schema import SAMPLES_SCHEMA, check_schema
 from touchwild.formats.video import VideoStream
 from touchwild.pipeline.dataset.upstream import Pairs
 
@@ -103,7 +104,7 @@ class SamplesWriter:
             "image_time_ns": pa.array(rows["image_time_ns"], pa.int64()),
             "tactile_time_ns": pa.array(rows["tactile_time_ns"], pa.int64()),
             "image_jpeg": pa.array(rows["image_jpeg"], pa.binary()),
-            "tactile": pa.FixedSizeListArray.from_arrays(pa.array(tactile), TACTILE_SIZE),
+            "tactile": pa.FixedSizeListArray.from_arrays(pa.array(tactile), TACTILE_TAXELS),
             "pose": pa.FixedSizeListArray.from_arrays(pa.array(pose), 7, mask=pa.array(~has_pose)),
             "gripper_width": pa.array(rows["gripper_width"], pa.float32(), mask=~has_pose),
             "tactile_gap": pa.array(rows["tactile_gap"], pa.bool_()),

@@ -2,8 +2,8 @@
 
 `units` reads both pad logs once, fits the session's calibration and writes the calibrated pad
 frames for the demos to share; `unit` writes one demo's samples; `finish` collects the episode
-rows and every quarantine entry (qr_decode's, align's and its own) and checks that each video
-of the session is either an episode or quarantined.
+rows and every quarantine entry (qr_decode's, align's and its own, in that order, in its own
+`quarantine.json`) and checks that each video of the session is either an episode or quarantined.
 """
 
 from __future__ import annotations
@@ -15,20 +15,20 @@ from pathlib import Path
 import numpy as np
 
 from touchwild.formats.preprocess import ImagePrep
+from touchwild.formats.quarantine import QuarantineEntry, read_quarantine, write_quarantine
 from touchwild.formats.session import PAD_FILES, TRAJECTORY_FILE, demo_videos, read_session_meta
+from touchwild.formats.stage_files import CLOCK_SUFFIX, PADS_FILE, PAIRS_SUFFIX
 from touchwild.formats.tactile_csv import read_tactile_csv
 from touchwild.formats.trajectory import TrajectoryFormatError, demo_poses, read_trajectory
 from touchwild.formats.video import VideoFormatError
 from touchwild.pipeline.dataset.calibration import fit_pad, sensor_scale
 from touchwild.pipeline.dataset.config import DatasetParams
 from touchwild.pipeline.dataset.samples import DemoLabels, PoseTrack, write_demo_samples
+from touchwild.pipeline.dataset.upstream import (clock_summary, lead_in_end_frame, pad_summary, read_json,
+                                                 read_pairs)
 from touchwild.pipeline.session_cache import DONE_FILE
-from touchwild.pipeline.dataset.upstream import (
-    CLOCK_SUFFIX, PADS_FILE, PAIRS_SUFFIX, clock_summary, lead_in_end_frame, pad_summary, read_json, read_pairs, read_quarantine,
-)
 
 EPISODES_FILE = "episodes.json"
-QUARANTINE_FILE = "quarantine.json"
 CALIBRATION_FILE = "calibration.json"
 _PADS = {"left": "_left.npy", "right": "_right.npy"}  # calibrated (N, 12, 32) frames shared by demos
 
@@ -96,23 +96,22 @@ class DatasetSessionWork:
         session_id = session_dir.name
         for path in _PADS.values():
             (tmp / path).unlink(missing_ok=True)
-        quarantine = read_quarantine(self.qr_dir / session_id, "qr_decode") + read_quarantine(self.align_dir / session_id, "align")
+        quarantine = read_quarantine(self.qr_dir / session_id) + read_quarantine(self.align_dir / session_id)
         if not (self.align_dir / session_id).is_dir():
             quarantine.append(_entry("", "align", self.align_dir / session_id, "align wrote no output for this session; see its log"))
         episodes = [r["episode"] for r in results.values() if "episode" in r]
         quarantine += [r["quarantine"] for r in results.values() if "quarantine" in r]
         quarantine += [_entry(demo, "dataset", session_dir, error) for demo, error in errors.items()]
-        covered = {e["demo_id"] for e in quarantine} | {e["demo_id"] for e in episodes}
+        covered = {e.demo_id for e in quarantine} | {e["demo_id"] for e in episodes}
         whole_session = "" in covered
         for video in demo_videos(session_dir):
             if video.stem not in covered and not whole_session:
                 quarantine.append(_entry(video.stem, "dataset", video, "align wrote no pairs for this demo and gave no reason"))
-        for entry in quarantine:
-            entry["session_id"] = session_id
         (tmp / EPISODES_FILE).write_text(json.dumps(episodes))
-        (tmp / QUARANTINE_FILE).write_text(json.dumps(quarantine))
+        write_quarantine(tmp, quarantine, keep_order=True)
         demos = len(demo_videos(session_dir))
-        quarantined = demos if whole_session else len({e["demo_id"] for e in quarantine} - {e["demo_id"] for e in episodes})
+        kept = {e["demo_id"] for e in episodes}
+        quarantined = demos if whole_session else len({e.demo_id for e in quarantine} - kept)
         return {
             "demos": demos, "episodes": len(episodes), "demos_quarantined": quarantined,
             "samples": sum(e["samples"] for e in episodes),
@@ -159,5 +158,5 @@ class DatasetSessionWork:
         }
 
 
-def _entry(demo_id: str, stage: str, path: Path, reason: str) -> dict:
-    return {"demo_id": demo_id, "stage": stage, "path": str(path), "reason": reason}
+def _entry(demo_id: str, stage: str, path: Path, reason: str) -> QuarantineEntry:
+    return QuarantineEntry(demo_id, stage, str(path), reason)

@@ -17,10 +17,11 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from touchwild.formats.atomic import atomic_dir
+from touchwild.formats.dataset import EPISODES_TABLE, QUARANTINE_TABLE
+from touchwild.formats.quarantine import read_quarantine
 from touchwild.formats.schema import EPISODES_SCHEMA, QUARANTINE_SCHEMA, SAMPLES_SCHEMA, check_schema
 from touchwild.pipeline.dataset.calibration import merge_sensor_records
-from touchwild.pipeline.dataset.handle import EPISODES_TABLE, QUARANTINE_TABLE
-from touchwild.pipeline.dataset.session import CALIBRATION_FILE, EPISODES_FILE, QUARANTINE_FILE, samples_file
+from touchwild.pipeline.dataset.session import CALIBRATION_FILE, EPISODES_FILE, samples_file
 
 SAMPLES_DIR = "samples"
 CALIBRATION_DIR = "calibration"
@@ -59,17 +60,18 @@ def collect(cache_dir: Path, session_ids: list[str], failed: dict[str, str], ups
     """(episode rows, quarantine rows, calibration records) over the current sessions' cache folders.
 
     A session whose dataset work failed contributes a session-level quarantine entry with the
-    error, plus what qr_decode and align said about it (`upstream_quarantine(session_id)`).
+    error, plus what qr_decode and align said about it (`upstream_quarantine(session_id)`, a list
+    of `QuarantineEntry`).
     """
     episodes, quarantine, calibration = [], [], []
     for session_id in session_ids:
         if session_id in failed:
-            quarantine += [{**e, "session_id": session_id} for e in upstream_quarantine(session_id)]
+            quarantine += [e.row(session_id) for e in upstream_quarantine(session_id)]
             quarantine.append({"session_id": session_id, "demo_id": "", "stage": "dataset", "path": str(cache_dir / session_id), "reason": failed[session_id]})
             continue
         folder = cache_dir / session_id
         episodes += json.loads((folder / EPISODES_FILE).read_text())
-        quarantine += json.loads((folder / QUARANTINE_FILE).read_text())
+        quarantine += [e.row(session_id) for e in read_quarantine(folder)]
         calibration += json.loads((folder / CALIBRATION_FILE).read_text())
     for row in episodes:
         row["file"] = samples_path(row["task"], row["session_id"], row["demo_id"])

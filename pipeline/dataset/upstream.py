@@ -1,9 +1,7 @@
 """What qr_decode and align wrote for one session, read in one place.
 
-qr_decode: `<qr>/<session>/<demo>.clock.json` (the camera -> host clock fit) and `quarantine.json`.
-align: `<align>/<session>/pads.json` (per-pad clock fits and drops), `<demo>.pairs.parquet`
-(one row per sample: frame_index, image_time_ns, tactile_time_ns, left_row, right_row,
-left_dt_ms, right_dt_ms, tactile_gap) and `quarantine.json`.
+The files and their schemas are the contract of `touchwild.formats.stage_files` (clock.json,
+pads.json, pairs.parquet); their quarantine lists are read with `touchwild.formats.quarantine`.
 """
 
 from __future__ import annotations
@@ -15,9 +13,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
-from touchwild.pipeline.stages.align import PADS_FILE, PAIRS_SCHEMA, PAIRS_SUFFIX  # noqa: F401  (the contract, one place)
-from touchwild.pipeline.stages.qr_decode import CLOCK_SUFFIX  # noqa: F401
-from touchwild.pipeline.stages.quarantine import QUARANTINE_FILE
+from touchwild.formats.stage_files import PAIRS_SCHEMA
 
 
 class UpstreamError(ValueError):
@@ -65,23 +61,6 @@ def read_json(path: Path) -> dict | list | None:
         return None
     except ValueError as error:
         raise UpstreamError(f"{path}: not valid JSON ({error}); re-run the stage that wrote it") from error
-
-
-def read_quarantine(folder: Path, default_stage: str) -> list[dict]:
-    """Entries of `<folder>/quarantine.json` as dicts with demo_id, stage, path, reason."""
-    data = read_json(Path(folder) / QUARANTINE_FILE)
-    if data is None:
-        return []
-    entries = data.get("entries", []) if isinstance(data, dict) else data
-    return [
-        {
-            "demo_id": str(e.get("demo_id") or ""),
-            "stage": str(e.get("stage") or default_stage),
-            "path": str(e.get("path") or ""),
-            "reason": str(e.get("reason") or "no reason given"),
-        }
-        for e in entries
-    ]
 
 
 def lead_in_end_frame(clock: dict | None, margin_s: float) -> int:

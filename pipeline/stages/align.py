@@ -13,31 +13,33 @@ import json
 from dataclasses import asdict
 from pathlib import Path
 
+import click
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
+from pydantic import Field
 
 from touchwild.formats.atomic import atomic_path, atomic_write_text
-from touchwild.formats.session import PAD_FILES, SESSION_FILE, SessionFormatError, demo_videos, find_sessions, read_session_meta
+from touchwild.formats.params import Params
+from touchwild.formats.quarantine import QuarantineEntry, read_quarantine, whole_session, write_quarantine
+from touchwild.formats.session import PAD_FILES, SESSION_FILE, SessionFormatError, demo_videos, read_session_meta
+from touchwild.formats.stage_files import CLOCK_SUFFIX, PADS_FILE, PAIRS_SCHEMA, PAIRS_SUFFIX
 from touchwild.formats.tactile_csv import TactileFormatError, TactileLog, read_tactile_csv
-from touchwild.pipeline.session_cache import StageReport, run_sessions
-from touchwild.pipeline.stages.qr_decode import CLOCK_SUFFIX
-from touchwild.pipeline.stages.quarantine import QUARANTINE_FILE, QuarantineEntry, whole_session, write_quarantine
-from touchwild.pipeline.stages.sync_params import AlignParams, cache_key
-from touchwild.pipeline.sync.pad_clock import PadClockFit, fit_pad_clock
-from touchwild.pipeline.sync.pairing import Pairs, pair_frames
+from touchwild.pipeline.session_cache import StageReport, cache_key, fingerprint, run_sessions, session_metrics
+from touchwild.pipeline.stage_record import Stage, StageRun
+from touchwild.pipeline.sync.pad_clock import PadClockFit, PadClockParams, fit_pad_clock
+from touchwild.pipeline.sync.pairing import PairingParams, Pairs, pair_frames
 from touchwild.pipeline.sync.video_clock import clock_host_time_ns
 
-STAGE = "align"
-CODE = ("touchwild.pipeline.stages.align", "touchwild.pipeline.sync", "touchwild.formats")  # what makes a session's output
-PADS_FILE = "pads.json"
-PAIRS_SUFFIX = ".pairs.parquet"
-PAIRS_SCHEMA = pa.schema([
-    ("frame_index", pa.int32()), ("image_time_ns", pa.int64()), ("tactile_time_ns", pa.int64()),
-    ("left_row", pa.int32()), ("right_row", pa.int32()), ("left_dt_ms", pa.float32()), ("right_dt_ms", pa.float32()),
-    ("tactile_gap", pa.bool_()),
-])
 _FIGURE_POINTS = 1500
+
+
+class AlignParams(Params):
+    """The `align:` section of params.yaml (docs/sync.md)."""
+
+    pad_clock: PadClockParams = PadClockParams()
+    pairing: PairingParams = PairingParams()
+    workers: int = Field(0, ge=0, le=1024)  # processes; 0: one per core
 
 
 def frame_host_times(clock: dict) -> np.ndarray:
@@ -80,7 +82,7 @@ class AlignWork:
             logs = {side: read_tactile_csv(session_dir / name) for side, name in PAD_FILES.items()}
         except (SessionFormatError, TactileFormatError) as error:
             path = session_dir / (SESSION_FILE if isinstance(error, SessionFormatError) else "")
-            write_quarantine(tmp, whole_session(session_dir, STAGE, path, str(error), skip=skipped))
+            write_quarantine(tmp, whole_session(session_dir, STAGE.name, path, str(error), skip=skipped))
             return {"session_quarantined": True, "reason": str(error), "demos": 0}
         fits = {side: fit_pad_clock(log, side, self.params.pad_clock) for side, log in logs.items()}
         times = {side: fit.sample_time_ns for side, fit in fits.items()}
@@ -93,7 +95,7 @@ class AlignWork:
             video = session_dir / next(v.name for v in demo_videos(session_dir) if v.stem == demo_id)
             reason, metrics = self._demo(session_dir.name, demo_id, clock, times, logs, tmp)
             if reason is not None:
-                entries.append(QuarantineEntry(demo_id, STAGE, str(video), reason))
+                entries.append(QuarantineEntry(demo_id, STAGE.name, str(video), reason))
             else:
                 per_demo[demo_id] = metrics
         write_quarantine(tmp, entries)
@@ -105,10 +107,10 @@ class AlignWork:
     def _qr_quarantined(self, session_dir: Path) -> set[str]:
         """Demos qr_decode already quarantined (listed once, by the stage that found the problem)."""
         try:
-            entries = json.loads((self.qr_dir / session_dir.name / QUARANTINE_FILE).read_text())["entries"]
-        except (OSError, ValueError, KeyError, TypeError):
+            entries = read_quarantine(self.qr_dir / session_dir.name)
+        except (OSError, ValueError):
             return set()
-        return {str(e.get("demo_id", "")) for e in entries}
+        return {e.demo_id for e in entries}
 
     def _clocks(self, session_dir: Path) -> dict[str, dict | None]:
         out = {}
@@ -143,21 +145,49 @@ def _drops_between(log: TactileLog, times: np.ndarray, start_ns: int, end_ns: in
     return int((step[step > 1] - 1).sum())
 
 
-def session_jobs(raw: Path, qr: Path) -> dict[str, tuple[Path, list[Path]]]:
-    """Session id -> (folder, the files align reads: session.yaml, pad CSVs, qr_decode's outputs)."""
-    jobs: dict[str, tuple[Path, list[Path]]] = {}
-    for session_dir in find_sessions(raw):
-        if session_dir.name in jobs:
-            raise ValueError(f"{session_dir}: a second session folder named {session_dir.name!r}; rename one")
-        inputs = [session_dir / SESSION_FILE] + [session_dir / n for n in PAD_FILES.values() if (session_dir / n).is_file()]
-        qr_folder = Path(qr) / session_dir.name
-        inputs += sorted(qr_folder.glob(f"*{CLOCK_SUFFIX}")) if qr_folder.is_dir() else []
-        jobs[session_dir.name] = (session_dir, inputs)
-    return jobs
+def align_inputs(session_dir: Path, inputs: dict[str, Path]) -> list[Path]:
+    """The files align reads for one session: session.yaml, the pad CSVs and qr_decode's clock fits."""
+    files = [session_dir / SESSION_FILE] + [session_dir / n for n in PAD_FILES.values() if (session_dir / n).is_file()]
+    qr_folder = Path(inputs["qr"]) / session_dir.name
+    return files + (sorted(qr_folder.glob(f"*{CLOCK_SUFFIX}")) if qr_folder.is_dir() else [])
 
 
 def run_align(raw: Path, qr: Path, out: Path, params: AlignParams) -> StageReport:
     """Run the stage on every session under `raw`, writing `<out>/<session>/`."""
-    return run_sessions(STAGE, session_jobs(Path(raw), Path(qr)), Path(out), cache_key(params, CODE), AlignWork(Path(qr), params),
+    jobs = STAGE.session_jobs({"raw": Path(raw), "qr": Path(qr)})
+    return run_sessions(STAGE.name, jobs, Path(out), cache_key(params, STAGE.code), AlignWork(Path(qr), params),
                         workers=params.workers or None)
 
+
+def main(run: StageRun) -> None:
+    from touchwild.pipeline.commands.metrics_file import write_metrics
+    from touchwild.pipeline.tracking import stage_run
+
+    with stage_run(STAGE.name, params={STAGE.name: run.params.model_dump()}) as tracked:
+        report = run_align(run.inputs["raw"], run.inputs["qr"], run.out, run.params)
+        result = session_metrics(report, ("demos", "quarantined"))
+        tracked.tag_input("sessions", fingerprint([], dict(sorted(report.fingerprints.items()))))
+        tracked.log_metrics({k: v for k, v in result.items() if isinstance(v, (int, float))})
+    write_metrics(run.metrics, result)
+    click.echo(f"align: {result['demos']} demos paired, {result['quarantined']} quarantined "
+               f"({len(report.computed)} sessions computed, {len(report.cached)} cached) -> {run.out}")
+    for sid, m in result["sessions"].items():
+        if m.get("session_quarantined"):
+            click.echo(f"  {sid}: QUARANTINED: {m.get('reason')}")
+        for demo, d in m.get("per_demo", {}).items():
+            click.echo(f"  {sid}/{demo}: {d['pairs']} pairs, {d['gaps']} gaps, |dt| median {d['dt_ms_median']:.1f} ms, "
+                       f"drops L/R {d['drops_left']}/{d['drops_right']}")
+    for sid, error in sorted(report.failed.items()):
+        click.echo(f"  session {sid} failed: {error}", err=True)
+
+
+STAGE = Stage(
+    name="align",
+    help="Put both pads on the host clock and pair them with each demo's video frames.",
+    main=main,
+    inputs=("raw", "qr"),
+    params=AlignParams,
+    code=("touchwild.pipeline.stages.align", "touchwild.pipeline.sync", "touchwild.formats"),
+    session_files=align_inputs,
+    ingest="data",
+)

@@ -11,18 +11,21 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from touchwild.formats.session import demo_videos, find_sessions
+import click
+
+from touchwild.formats.quarantine import QuarantineEntry, read_quarantine
+from touchwild.formats.session import demo_videos
 from touchwild.pipeline.dataset.calibration import CALIBRATION_DIR
 from touchwild.pipeline.dataset.card import DatasetSummary, render_card, summarize
 from touchwild.pipeline.dataset.config import DatasetParams
 from touchwild.pipeline.dataset.session import DatasetSessionWork
 from touchwild.pipeline.dataset.tables import assemble, collect
-from touchwild.pipeline.dataset.upstream import read_quarantine
-from touchwild.pipeline.session_cache import StageReport, run_sessions, session_files, source_fingerprint
+from touchwild.pipeline.session_cache import StageReport, cache_key, fingerprint, run_sessions, session_files
+from touchwild.pipeline.dataset_checks import CHECKS, CheckParams, run_dataset_checks
+from touchwild.pipeline.stage_record import AssetChecks, Stage, StageRun
 
 DATASET_DIR = "dataset"
 CACHE_DIR = "dataset_cache"
-CODE = ("touchwild.pipeline.dataset", "touchwild.pipeline.stages.dataset", "touchwild.formats")  # what makes a session's output
 
 
 @dataclass(frozen=True)
@@ -39,30 +42,25 @@ class DatasetResult:
         }
 
 
-def session_jobs(raw: Path, qr: Path, align: Path) -> dict[str, tuple[Path, list[Path]]]:
-    """Session id (its folder name) -> (folder, every file its dataset work depends on)."""
-    shared = sorted((Path(raw) / CALIBRATION_DIR).glob("*.json"))
-    jobs: dict[str, tuple[Path, list[Path]]] = {}
-    for session_dir in find_sessions(raw):
-        if session_dir.name in jobs:
-            raise ValueError(f"{session_dir}: a second session folder named {session_dir.name!r} "
-                             f"(first: {jobs[session_dir.name][0]}); session folder names must be unique, rename one")
-        upstream = [p for folder in (Path(qr) / session_dir.name, Path(align) / session_dir.name) if folder.is_dir() for p in session_files(folder)]
-        jobs[session_dir.name] = (session_dir, session_files(session_dir) + upstream + shared)
-    return jobs
+def dataset_inputs(session_dir: Path, inputs: dict[str, Path]) -> list[Path]:
+    """Every file a session's dataset work depends on: its raw files, its qr_decode and align
+    outputs and the raw root's shared calibration files."""
+    upstream = [p for folder in (Path(inputs["qr"]) / session_dir.name, Path(inputs["align"]) / session_dir.name)
+                if folder.is_dir() for p in session_files(folder)]
+    shared = sorted((Path(inputs["raw"]) / CALIBRATION_DIR).glob("*.json"))
+    return session_files(session_dir) + upstream + shared
 
 
 def run_dataset(raw: Path, qr: Path, align: Path, out: Path, params: DatasetParams) -> DatasetResult:
     """Build `<out>/dataset/` (and its per-session cache `<out>/dataset_cache/`)."""
     raw, qr, align, out = map(Path, (raw, qr, align, out))
-    jobs = session_jobs(raw, qr, align)
+    jobs = STAGE.session_jobs({"raw": raw, "qr": qr, "align": align})
     cache = out / CACHE_DIR
     work = DatasetSessionWork(raw, qr, align, params)
-    key = {**params.model_dump(), "code": source_fingerprint(*CODE)}
-    report = run_sessions("dataset", jobs, cache, key, work, workers=params.workers or None)
+    report = run_sessions(STAGE.name, jobs, cache, cache_key(params, STAGE.code), work, workers=params.workers or None)
 
-    def upstream_quarantine(session_id: str) -> list[dict]:
-        return read_quarantine(qr / session_id, "qr_decode") + read_quarantine(align / session_id, "align")
+    def upstream_quarantine(session_id: str) -> list[QuarantineEntry]:
+        return read_quarantine(qr / session_id) + read_quarantine(align / session_id)
 
     sessions = sorted(jobs)
     episodes, quarantine, calibration = collect(cache, sessions, report.failed, upstream_quarantine)
@@ -71,3 +69,64 @@ def run_dataset(raw: Path, qr: Path, align: Path, out: Path, params: DatasetPara
     target = out / DATASET_DIR
     assemble(target, cache, episodes, quarantine, calibration, render_card(summary))
     return DatasetResult(target, summary, report)
+
+
+PLOT_COLUMNS = ["qr_codes", "qr_uncertainty_ms", "qr_residual_p99_ms", "pad_drops_left", "pad_drops_right",
+                "tactile_gap_samples", "samples"]
+
+
+def write_episode_plot(path: Path, dataset_dir: Path) -> None:
+    """Per-demo sync figures as CSV (`episode` = session/demo), for `dvc plots`."""
+    import pyarrow.csv as pacsv
+    import pyarrow.parquet as pq
+
+    from touchwild.formats.atomic import atomic_path
+
+    episodes = pq.read_table(dataset_dir / "episodes.parquet")
+    keys = [f"{s}/{d}" for s, d in zip(episodes["session_id"].to_pylist(), episodes["demo_id"].to_pylist())]
+    table = episodes.select(PLOT_COLUMNS).add_column(0, "episode", [keys])
+    with atomic_path(Path(path)) as tmp:
+        pacsv.write_csv(table, tmp)
+
+
+def run_dataset_stage(run: StageRun) -> DatasetResult:
+    """Run the stage inside its MLflow run; returns the DatasetResult."""
+    from touchwild.pipeline.commands.metrics_file import write_metrics
+    from touchwild.pipeline.tracking import stage_run
+
+    with stage_run(STAGE.name, params={STAGE.name: run.params.model_dump()}) as tracked:
+        result = run_dataset(run.inputs["raw"], run.inputs["qr"], run.inputs["align"], run.out, run.params)
+        sessions = result.report.fingerprints
+        tracked.tag_input("sessions", fingerprint([], {sid: sessions[sid] for sid in sorted(sessions)}))
+        tracked.log_metrics(result.metrics())
+        tracked.log_metrics({"session": result.report.metrics})
+        tracked.log_artifact(result.dataset_dir / "README.md")
+        write_metrics(run.metrics, result.metrics())
+        if run.plots is not None:
+            write_episode_plot(run.plots, result.dataset_dir)
+    return result
+
+
+def main(run: StageRun) -> None:
+    result = run_dataset_stage(run)
+    s = result.summary
+    click.echo(f"dataset: {s.demos} demos -> {s.episodes} episodes, {s.samples} samples, {s.demos_quarantined} "
+               f"quarantined ({len(result.report.computed)} sessions computed, {len(result.report.cached)} cached) "
+               f"-> {result.dataset_dir}")
+    for session_id, error in sorted(result.report.failed.items()):
+        click.echo(f"  session {session_id} quarantined: {error}", err=True)
+
+
+STAGE = Stage(
+    name="dataset",
+    help="Build the Parquet dataset from raw sessions and their qr_decode and align outputs.",
+    main=main,
+    inputs=("raw", "align", "qr"),
+    params=DatasetParams,
+    code=("touchwild.pipeline.stages.dataset", "touchwild.pipeline.dataset", "touchwild.formats"),
+    outputs=(DATASET_DIR, CACHE_DIR),
+    session_files=dataset_inputs,
+    checks=AssetChecks(CHECKS, run_dataset_checks, CheckParams, "checks"),
+    plots=True,
+    ingest="data",
+)

@@ -11,22 +11,33 @@ import json
 from dataclasses import asdict
 from pathlib import Path
 
+import click
 import numpy as np
+from pydantic import Field
 
 from touchwild.formats.atomic import atomic_write_text
-from touchwild.formats.session import SESSION_FILE, SessionFormatError, demo_videos, find_sessions, read_session_meta
+from touchwild.formats.params import Params
+from touchwild.formats.quarantine import QUARANTINE_FILE, QuarantineEntry, whole_session, write_quarantine
+from touchwild.formats.session import SESSION_FILE, SessionFormatError, demo_videos, read_session_meta
+from touchwild.formats.stage_files import CLOCK_SUFFIX
 from touchwild.formats.video import VideoFormatError
-from touchwild.pipeline.session_cache import StageReport, run_sessions
-from touchwild.pipeline.stages.quarantine import QuarantineEntry, whole_session, write_quarantine
-from touchwild.pipeline.stages.sync_params import QrDecodeParams, cache_key
-from touchwild.pipeline.sync.display_lattice import fit_lattice, switch_events
+from touchwild.pipeline.session_cache import StageReport, cache_key, fingerprint, run_sessions, session_metrics
+from touchwild.pipeline.stage_record import Stage, StageRun
+from touchwild.pipeline.sync.display_lattice import LatticeParams, fit_lattice, switch_events
 from touchwild.pipeline.sync.qr_blend import blend_shares
-from touchwild.pipeline.sync.qr_scan import QrScan, check_tail, scan_lead_in
-from touchwild.pipeline.sync.video_clock import ClockFitError, fit_switch_times, fit_video_clock
+from touchwild.pipeline.sync.qr_scan import QrScan, QrScanParams, check_tail, scan_lead_in
+from touchwild.pipeline.sync.video_clock import ClockFitError, VideoClockParams, fit_switch_times, fit_video_clock
 
-STAGE = "qr_decode"
-CLOCK_SUFFIX = ".clock.json"
-CODE = ("touchwild.pipeline.stages.qr_decode", "touchwild.pipeline.sync", "touchwild.formats")  # what makes a session's output
+
+class QrDecodeParams(Params):
+    """The `qr_decode:` section of params.yaml (docs/sync.md)."""
+
+    scan: QrScanParams = QrScanParams()
+    clock: VideoClockParams = VideoClockParams()
+    lattice: LatticeParams = LatticeParams()
+    use_lattice: bool = True  # refine with the display's refresh lattice where blends identify it
+    frame_time_tolerance_ms: float = Field(2.0, gt=0, le=1000)  # container times must be frame_index / fps within this
+    workers: int = Field(0, ge=0, le=1024)  # processes; 0: one per core
 
 
 def decode_demo(video: Path, display_latency_ms: float, params: QrDecodeParams) -> dict:
@@ -124,7 +135,7 @@ class QrDecodeWork:
         try:
             read_session_meta(session_dir)
         except SessionFormatError as error:
-            write_quarantine(tmp, whole_session(session_dir, STAGE, session_dir / SESSION_FILE, str(error)))
+            write_quarantine(tmp, whole_session(session_dir, STAGE.name, session_dir / SESSION_FILE, str(error)))
             return []
         return [v.name for v in demo_videos(session_dir)]
 
@@ -136,10 +147,10 @@ class QrDecodeWork:
                                            "drift_ppm", "consistent", "method", "lead_in_end_frame")}
 
     def finish(self, session_dir: Path, tmp: Path, results: dict[str, dict], errors: dict[str, str]) -> dict:
-        if (Path(tmp) / "quarantine.json").is_file():  # written by units(): the whole session
+        if (Path(tmp) / QUARANTINE_FILE).is_file():  # written by units(): the whole session
             return {"demos": 0, "quarantined": len(demo_videos(session_dir)), "session_quarantined": True, "per_demo": {}}
-        entries = [QuarantineEntry(Path(u).stem, STAGE, str(Path(session_dir) / u), f"qr_decode crashed: {e}") for u, e in errors.items()]
-        entries += [QuarantineEntry(Path(u).stem, STAGE, str(Path(session_dir) / u), r["reason"])
+        entries = [QuarantineEntry(Path(u).stem, STAGE.name, str(Path(session_dir) / u), f"qr_decode crashed: {e}") for u, e in errors.items()]
+        entries += [QuarantineEntry(Path(u).stem, STAGE.name, str(Path(session_dir) / u), r["reason"])
                     for u, r in results.items() if r["status"] != "ok"]
         write_quarantine(tmp, entries)
         per_demo = {Path(u).stem: r for u, r in sorted(results.items())}
@@ -149,18 +160,43 @@ class QrDecodeWork:
                 "codes_read_min": min((r["codes_read"] for r in ok), default=None), "per_demo": per_demo}
 
 
-def session_jobs(raw: Path) -> dict[str, tuple[Path, list[Path]]]:
-    """Session id (folder name) -> (folder, the files qr_decode reads: session.yaml and videos)."""
-    jobs: dict[str, tuple[Path, list[Path]]] = {}
-    for session_dir in find_sessions(raw):
-        if session_dir.name in jobs:
-            raise ValueError(f"{session_dir}: a second session folder named {session_dir.name!r}; rename one")
-        jobs[session_dir.name] = (session_dir, [session_dir / SESSION_FILE, *demo_videos(session_dir)])
-    return jobs
-
-
 def run_qr_decode(raw: Path, out: Path, params: QrDecodeParams) -> StageReport:
     """Run the stage on every session under `raw`, writing `<out>/<session>/`."""
-    return run_sessions(STAGE, session_jobs(Path(raw)), Path(out), cache_key(params, CODE), QrDecodeWork(params),
+    jobs = STAGE.session_jobs({"raw": Path(raw)})
+    return run_sessions(STAGE.name, jobs, Path(out), cache_key(params, STAGE.code), QrDecodeWork(params),
                         workers=params.workers or None)
 
+
+def main(run: StageRun) -> None:
+    from touchwild.pipeline.commands.metrics_file import write_metrics
+    from touchwild.pipeline.tracking import stage_run
+
+    with stage_run(STAGE.name, params={STAGE.name: run.params.model_dump()}) as tracked:
+        report = run_qr_decode(run.inputs["raw"], run.out, run.params)
+        result = session_metrics(report, ("demos", "quarantined"))
+        tracked.tag_input("sessions", fingerprint([], dict(sorted(report.fingerprints.items()))))
+        tracked.log_metrics({k: v for k, v in result.items() if isinstance(v, (int, float))})
+        tracked.log_metrics({"session": {sid: {k: v for k, v in m.items() if isinstance(v, (int, float))}
+                                         for sid, m in result["sessions"].items()}})
+    write_metrics(run.metrics, result)
+    click.echo(f"qr_decode: {result['demos']} demos, {result['quarantined']} quarantined "
+               f"({len(report.computed)} sessions computed, {len(report.cached)} cached) -> {run.out}")
+    for sid, m in result["sessions"].items():
+        for demo, d in m["per_demo"].items():
+            line = (f"{d['codes_read']} codes, ±{d['uncertainty_ms']:.1f} ms ({d['method']}), drift {d['drift_ppm']:.1f} ppm"
+                    if d["status"] == "ok" else f"QUARANTINED: {d['reason']}")
+            click.echo(f"  {sid}/{demo}: {line}")
+    for sid, error in sorted(report.failed.items()):
+        click.echo(f"  session {sid} failed: {error}", err=True)
+
+
+STAGE = Stage(
+    name="qr_decode",
+    help="Scan each demo's QR lead-in and fit its camera clock to the host clock.",
+    main=main,
+    inputs=("raw",),
+    params=QrDecodeParams,
+    code=("touchwild.pipeline.stages.qr_decode", "touchwild.pipeline.sync", "touchwild.formats"),
+    session_files=lambda session_dir, inputs: [session_dir / SESSION_FILE, *demo_videos(session_dir)],
+    ingest="data",
+)

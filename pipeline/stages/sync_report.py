@@ -12,14 +12,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from touchwild.formats.session import find_sessions
+import click
+
+from touchwild.formats.dataset import open_dataset
+from touchwild.pipeline.dataset.config import DatasetParams
 from touchwild.pipeline.dataset.contact_sheet import write_contact_sheet
-from touchwild.pipeline.dataset.handle import open_dataset
 from touchwild.pipeline.session_cache import StageReport, run_sessions, session_files, source_fingerprint
+from touchwild.pipeline.stage_record import Stage, StageRun
 
 CONTACT_SHEET = "contact_sheet.png"
 SYNC_FIGURE = "sync.png"  # QR fit per demo (sightings inside lit intervals) and both pads' clock fits
-CODE = ("touchwild.pipeline.stages.sync_report", "touchwild.pipeline.sync.figures", "touchwild.pipeline.dataset.contact_sheet")  # what draws
 
 
 @dataclass(frozen=True)
@@ -43,17 +45,59 @@ class SyncFigureWork:
         return {"figures": sorted(Path(p).name for p in written), "demos_on_sheet": len(demos)}
 
 
-def run_sync_report(raw: Path, qr: Path, align: Path, dataset: Path, out: Path, frames_per_demo: int) -> StageReport:
-    raw, qr, align, out = map(Path, (raw, qr, align, out))
+def dataset_samples(dataset: Path) -> dict[str, list[tuple[str, Path]]]:
+    """Session id -> [(demo id, samples file)] of the dataset at `dataset`."""
     handle = open_dataset(dataset)
     samples: dict[str, list[tuple[str, Path]]] = {}
     for key, path in zip(handle.keys, handle.files()):
         session_id, demo_id = key.split("/", 1)
         samples.setdefault(session_id, []).append((demo_id, path))
-    jobs = {}
-    for session_dir in find_sessions(raw):
-        sid = session_dir.name
-        inputs = [p for folder in (qr / sid, align / sid) if folder.is_dir() for p in session_files(folder)]
-        jobs[sid] = (session_dir, inputs + [p for _, p in samples.get(sid, [])])
-    work = SyncFigureWork(qr, align, samples, frames_per_demo)
-    return run_sessions("sync_report", jobs, out, {"frames_per_demo": frames_per_demo, "code": source_fingerprint(*CODE)}, work)
+    return samples
+
+
+def figure_inputs(session_dir: Path, inputs: dict[str, Path]) -> list[Path]:
+    """What a session's figures are drawn from: its qr_decode and align outputs and its samples."""
+    sid = session_dir.name
+    files = [p for folder in (Path(inputs["qr"]) / sid, Path(inputs["align"]) / sid) if folder.is_dir()
+             for p in session_files(folder)]
+    return files + [p for _, p in dataset_samples(Path(inputs["dataset"])).get(sid, [])]
+
+
+def run_sync_report(raw: Path, qr: Path, align: Path, dataset: Path, out: Path, frames_per_demo: int) -> StageReport:
+    inputs = {"raw": Path(raw), "qr": Path(qr), "align": Path(align), "dataset": Path(dataset)}
+    work = SyncFigureWork(inputs["qr"], inputs["align"], dataset_samples(inputs["dataset"]), frames_per_demo)
+    key = {"frames_per_demo": frames_per_demo, "code": source_fingerprint(*STAGE.code)}
+    return run_sessions(STAGE.name, STAGE.session_jobs(inputs), Path(out), key, work)
+
+
+def main(run: StageRun) -> None:
+    from touchwild.pipeline.commands.metrics_file import write_metrics
+    from touchwild.pipeline.tracking import stage_run
+
+    frames = run.params.contact_sheet_frames
+    with stage_run(STAGE.name, params={"contact_sheet_frames": frames}) as tracked:
+        report = run_sync_report(run.inputs["raw"], run.inputs["qr"], run.inputs["align"], run.inputs["dataset"],
+                                 run.out, frames)
+        summary = {"sessions": len(report.metrics), "sessions_computed": len(report.computed),
+                   "sessions_cached": len(report.cached), "sessions_failed": len(report.failed)}
+        tracked.log_metrics(summary)
+        for figure in sorted(Path(run.out).glob("*/*.png")):
+            tracked.log_artifact(figure, f"figures/{figure.parent.name}")
+        write_metrics(run.metrics, {**summary, "failed": report.failed})
+    click.echo(f"sync_report: {len(report.computed)} sessions drawn, {len(report.cached)} cached -> {run.out}")
+    for session_id, error in sorted(report.failed.items()):
+        click.echo(f"  session {session_id}: no figures ({error})", err=True)
+
+
+STAGE = Stage(
+    name="sync_report",
+    help="Draw each session's QR fit residuals, tactile clock fit and contact sheet.",
+    main=main,
+    inputs=("raw", "qr", "align", "dataset"),
+    params=DatasetParams,
+    section="dataset",
+    code=("touchwild.pipeline.stages.sync_report", "touchwild.pipeline.sync.figures",
+          "touchwild.pipeline.dataset.contact_sheet"),
+    session_files=figure_inputs,
+    ingest="figures",
+)

@@ -22,21 +22,25 @@ codes (`video_clock.fit_switch_times`).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Annotated
 
 import numpy as np
+from pydantic import Field
+
+from touchwild.formats.params import Params
 
 from touchwild.pipeline.sync.qr_blend import FrameShare
 
 
-@dataclass(frozen=True)
-class LatticeParams:
-    refresh_hz_candidates: tuple[float, ...] = (60.0, 75.0, 90.0, 120.0, 144.0, 165.0, 240.0)
-    phase_step_ms: float = 0.1
-    min_share: float = 0.05  # a neighbour's share above this makes a frame a blend
-    min_blends: int = 4
-    max_blend_rms_ms: float = 0.5  # blends must fit the lattice this well
-    min_margin_ms: float = 1.0  # total violation by which the best must beat any other offset
-    distinct_offset_ms: float = 1.0  # candidates whose offsets differ by more are rivals
+class LatticeParams(Params):
+    refresh_hz_candidates: tuple[Annotated[float, Field(gt=0, le=1000)], ...] = Field(
+        (60.0, 75.0, 90.0, 120.0, 144.0, 165.0, 240.0), min_length=1)
+    phase_step_ms: float = Field(0.1, gt=0, le=10)
+    min_share: float = Field(0.05, gt=0, lt=1)  # a neighbour's share above this makes a frame a blend
+    min_blends: int = Field(4, ge=1)
+    max_blend_rms_ms: float = Field(0.5, gt=0)  # blends must fit the lattice this well
+    min_margin_ms: float = Field(1.0, ge=0)  # total violation by which the best must beat any other offset
+    distinct_offset_ms: float = Field(1.0, gt=0)  # candidates whose offsets differ by more are rivals
 
 
 @dataclass(frozen=True)

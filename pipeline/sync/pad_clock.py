@@ -15,15 +15,17 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
+from pydantic import Field
+
+from touchwild.formats.params import Params
 
 from touchwild.formats.tactile_csv import TactileLog
 
 
-@dataclass(frozen=True)
-class PadClockParams:
-    min_latency_ms: float = 0.0  # fixed part of arrival - sample that the envelope cannot see
-    spike_ms: float = 5.0  # a frame arriving this much above the envelope counts as a spike
-    glitch_ms: float = 20.0  # a frame this far below the robust line has a corrupted device time
+class PadClockParams(Params):
+    min_latency_ms: float = Field(0.0, ge=0, le=1000)  # fixed part of arrival - sample the envelope cannot see
+    spike_ms: float = Field(5.0, gt=0)  # a frame arriving this much above the envelope counts as a spike
+    glitch_ms: float = Field(20.0, gt=0)  # a frame this far below the robust line has a corrupted device time
 
 
 @dataclass

@@ -11,20 +11,17 @@ The pair's `tactile_time_ns` is the mean of its two pad frames' times.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
+from pydantic import Field
 
-RATES = ("video", "tactile")
+from touchwild.formats.params import Params
 
 
-@dataclass(frozen=True)
-class PairingParams:
-    rate: str = "video"  # "video": every video frame; "tactile": every left-pad frame
-    gap_pad_periods: float = 1.0
-
-    def __post_init__(self):
-        if self.rate not in RATES:
-            raise ValueError(f"pairing rate {self.rate!r}: use one of {RATES} in params.yaml (align.rate)")
+class PairingParams(Params):
+    rate: Literal["video", "tactile"] = "video"  # "video": every video frame; "tactile": every left-pad frame
+    gap_pad_periods: float = Field(1.0, gt=0)
 
 
 @dataclass

@@ -23,24 +23,25 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from pydantic import Field
 from pyzbar import pyzbar
 
 from touchwild.formats.qr_payload import decode_payload
+from touchwild.formats.params import Params
 from touchwild.formats.video import VideoFormatError, VideoStream, last_frame_time, probe_video
 from touchwild.pipeline.sync.qr_blend import FrameCode, rectify
 
 
-@dataclass(frozen=True)
-class QrScanParams:
-    decode_width_px: int = 640  # frames wider than this are downscaled before decoding
-    stop_after_missing_frames: int = 30  # codes have stopped after this many frames without one
-    max_lead_in_s: float = 30.0  # give up looking for codes after this much video
+class QrScanParams(Params):
+    decode_width_px: int = Field(640, ge=64, le=8192)  # frames wider than this are downscaled before decoding
+    stop_after_missing_frames: int = Field(30, ge=1)  # codes have stopped after this many frames without one
+    max_lead_in_s: float = Field(30.0, gt=0, le=3600)  # give up looking for codes after this much video
     opencv_fallback: bool = True
-    roi_margin: float = 0.5  # window around the last code: this share of its size on each side
-    roi_code_px: int = 100  # the window is shrunk so the code spans at most this (>= 3 px per module to version 3)
-    full_frame_window: int = 3  # after this many frames without a code, search the whole frame ...
-    full_frame_every: int = 4  # ... only on every this-many-th frame (the window on every frame)
-    fallback_window_frames: int = 3  # OpenCV's detector: before the first code and this many frames after the last
+    roi_margin: float = Field(0.5, ge=0, le=10)  # window around the last code: this share of its size each side
+    roi_code_px: int = Field(100, ge=32)  # the window is shrunk so the code spans at most this (>= 3 px a module)
+    full_frame_window: int = Field(3, ge=1)  # after this many frames without a code, search the whole frame ...
+    full_frame_every: int = Field(4, ge=1)  # ... only on every this-many-th frame (the window on every frame)
+    fallback_window_frames: int = Field(3, ge=0)  # OpenCV detector: before the first code and this many after the last
 
 
 @dataclass

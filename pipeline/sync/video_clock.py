@@ -26,6 +26,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydantic import Field
+
+from touchwild.formats.params import Params
 
 from touchwild.pipeline.sync.qr_scan import CodeSighting
 
@@ -34,20 +37,19 @@ class ClockFitError(ValueError):
     """Too few codes to fit a clock."""
 
 
-@dataclass(frozen=True)
-class VideoClockParams:
-    code_period_ms: float = 1000.0 / 30.0  # nominal QR timer period; larger gaps mean a code was missed
-    trim_fraction: float = 0.03  # share of the tightest bounds on each side ignored (misreads)
-    drift_prior_ppm: float = 50.0  # std of the camera drift prior
-    consistency_tol_ms: float = 0.3  # the fit is consistent when its feasible interval is wider than -tol
-    min_codes: int = 2
+class VideoClockParams(Params):
+    code_period_ms: float = Field(1000.0 / 30.0, gt=0, le=1000)  # nominal QR timer period; larger gaps: a code missed
+    trim_fraction: float = Field(0.03, ge=0, lt=0.5)  # share of the tightest bounds on each side ignored (misreads)
+    drift_prior_ppm: float = Field(50.0, gt=0, le=10_000)  # std of the camera drift prior
+    consistency_tol_ms: float = Field(0.3, ge=0)  # consistent when the feasible interval is wider than -tol
+    min_codes: int = Field(2, ge=2)
     switch_fit: bool = True  # fit the switching times seen in blended frames where the lattice is not identified
-    switch_min_events: int = 4  # at least this many switches (after outliers) for a switch fit
-    switch_noise_ms: float = 0.5  # expected scatter of a switch time (timer lateness, share error)
-    switch_huber_ms: float = 1.0  # Huber threshold of the robust fit
-    switch_outlier_ms: float = 4.0  # residuals beyond this are dropped (a code lit one refresh late)
-    switch_max_rms_ms: float = 1.0  # robust scatter above this: the lit delay varies per code (a fast display), no fit
-    switch_max_from_interval_ms: float = 1.0  # beyond half the feasible width + this from the interval centre: rejected
+    switch_min_events: int = Field(4, ge=2)  # at least this many switches (after outliers) for a switch fit
+    switch_noise_ms: float = Field(0.5, gt=0)  # expected scatter of a switch time (timer lateness, share error)
+    switch_huber_ms: float = Field(1.0, gt=0)  # Huber threshold of the robust fit
+    switch_outlier_ms: float = Field(4.0, gt=0)  # residuals beyond this are dropped (a code lit one refresh late)
+    switch_max_rms_ms: float = Field(1.0, gt=0)  # more robust scatter: the lit delay varies per code, no fit
+    switch_max_from_interval_ms: float = Field(1.0, ge=0)  # beyond half the feasible width + this: rejected
 
 
 @dataclass

@@ -15,11 +15,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from touchwild.formats.pads import PAD_COLS, PAD_ROWS
 from touchwild.sim.world.mjcf import Part, vec
 from touchwild.sim.world.poses import axis_angle
 
-PAD_ROWS = 12
-PAD_COLS = 32
 PAD_PITCH_M = 0.002
 PAD_HALF_THICKNESS_M = 0.0008
 PAD_CENTER_Z_M = -0.085  # pad centre below the wrist origin, along the finger

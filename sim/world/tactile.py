@@ -25,9 +25,9 @@ from math import erf, sqrt
 import cv2
 import numpy as np
 
-from touchwild.sim.world.gripper import PAD_COLS, PAD_PITCH_M, PAD_ROWS
+from touchwild.formats.pads import ADC_MAX, PAD_COLS, PAD_ROWS, PAD_SHAPE
+from touchwild.sim.world.gripper import PAD_PITCH_M
 
-ADC_MAX = 1023
 _erf = np.vectorize(erf)  # 44 values per contact: no need for scipy
 
 
@@ -72,7 +72,7 @@ def force_map(yz_m: np.ndarray, normal_n: np.ndarray, groups: np.ndarray | None 
     edges otherwise.
     """
     groups = np.zeros(len(normal_n), int) if groups is None else np.asarray(groups)
-    out = np.zeros((PAD_ROWS, PAD_COLS))
+    out = np.zeros(PAD_SHAPE)
     for g in np.unique(groups):
         sel = (groups == g) & (np.asarray(normal_n) > 0)
         points, forces = np.asarray(yz_m)[sel], np.asarray(normal_n, dtype=float)[sel]
@@ -176,9 +176,9 @@ class TactileSensor:
         rng = np.random.default_rng(sensor_seed(sensor_id))
         electrodes = (rng.normal(0, cfg.electrode_sigma, (PAD_ROWS, 1))
                       + rng.normal(0, cfg.electrode_sigma, (1, PAD_COLS)))
-        self.gain = np.exp(rng.normal(0, cfg.gain_sigma, (PAD_ROWS, PAD_COLS)) + electrodes)  # (12, 32)
-        self.baseline = np.clip(rng.normal(cfg.baseline_counts, cfg.baseline_sigma_counts,
-                                           (PAD_ROWS, PAD_COLS)), 5, 80)  # (12, 32) counts
+        self.gain = np.exp(rng.normal(0, cfg.gain_sigma, PAD_SHAPE) + electrodes)  # (12, 32)
+        self.baseline = np.clip(rng.normal(cfg.baseline_counts, cfg.baseline_sigma_counts, PAD_SHAPE),
+                                5, 80)  # (12, 32) counts
 
     def response(self, forces_n: np.ndarray) -> np.ndarray:
         """Noise-free signal above baseline: (12, 32) newtons -> (12, 32) counts (float)."""

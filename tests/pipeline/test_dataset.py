@@ -10,10 +10,11 @@ import pyarrow.parquet as pq
 import pytest
 from _dataset_fixtures import HANDMADE_FRAMES, oracle_sync, write_handmade_session
 
+from touchwild.formats.dataset import open_dataset
+from touchwild.formats.pads import TACTILE_SHAPE
 from touchwild.formats.preprocess import PadCalibration, decode_jpeg
 from touchwild.formats.schema import SAMPLES_SCHEMA, check_schema
 from touchwild.pipeline.dataset.config import CalibrationParams, DatasetParams
-from touchwild.pipeline.reader import open_dataset
 from touchwild.pipeline.stages.dataset import run_dataset
 
 PARAMS = DatasetParams(calibration=CalibrationParams(scale_counts=600.0, deadband_counts=15.0), row_group_rows=4, workers=2)
@@ -37,9 +38,9 @@ def test_samples_have_closed_form_tactile_images_and_poses(handmade):
     handle, table = _samples(result.dataset_dir)
     assert table.num_rows == HANDMADE_FRAMES
     check_schema(table, SAMPLES_SCHEMA, "samples")
-    tactile = np.asarray(table.column("tactile").combine_chunks().flatten()).reshape(-1, 24, 32)
+    tactile = np.asarray(table.column("tactile").combine_chunks().flatten()).reshape(-1, *TACTILE_SHAPE)
     for i in range(HANDMADE_FRAMES):
-        expected = np.zeros((24, 32), np.float32)
+        expected = np.zeros(TACTILE_SHAPE, np.float32)
         expected[3, 4] = 0.1 * i  # left pad, absolute scale: (60 i) / 600
         expected[12, 0] = 1.0 if i >= 5 else 0.0  # right pad in rows 12-23, saturated at 1
         np.testing.assert_allclose(tactile[i], expected, atol=1e-6)
@@ -91,7 +92,7 @@ def test_sensor_calibration_file_sets_the_scale(handmade):
     (raw / "calibration" / "hand-L.json").write_text(json.dumps({"scale_counts": 300.0, "deadband_counts": 15.0}))
     result = run_dataset(*handmade, PARAMS)
     _, table = _samples(result.dataset_dir)
-    tactile = np.asarray(table.column("tactile").combine_chunks().flatten()).reshape(-1, 24, 32)
+    tactile = np.asarray(table.column("tactile").combine_chunks().flatten()).reshape(-1, *TACTILE_SHAPE)
     np.testing.assert_allclose(tactile[:, 3, 4], np.minimum(0.2 * np.arange(HANDMADE_FRAMES), 1.0), atol=1e-6)
     doc = json.loads((result.dataset_dir / "calibration" / "hand-L.json").read_text())
     assert doc["scale_counts"] == 300.0 and doc["scale_source"].endswith("hand-L.json")

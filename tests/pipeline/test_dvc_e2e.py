@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from touchwild.pipeline.reader import open_dataset
+from touchwild.formats.dataset import open_dataset
 
 REPO = Path(__file__).resolve().parents[2]
 MINI_SIM = {"sessions": 2, "demos_per_session": 1, "demo_duration_s": 3.5, "display_refresh_hz": [144.0],

@@ -7,12 +7,11 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from touchwild.formats.dataset import episode_key, open_dataset
 from touchwild.formats.ground_truth import read_ground_truth
 from touchwild.formats.video import VideoStream, probe_video
 from touchwild.pipeline.bench.ingest import _frame_size, reencode
 from touchwild.pipeline.cli import main
-from touchwild.pipeline.dataset.handle import episode_key
-from touchwild.pipeline.reader import open_dataset
 
 
 def test_reencode_keeps_every_frame_and_its_time(tmp_path, make_sessions, damage):

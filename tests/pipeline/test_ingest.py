@@ -6,7 +6,7 @@ import pyarrow.parquet as pq
 from click.testing import CliRunner
 
 from touchwild.pipeline.cli import main
-from touchwild.pipeline.reader import open_dataset
+from touchwild.formats.dataset import open_dataset
 
 
 def test_ingest_quarantines_damaged_demos_and_accounts_for_every_row(tmp_path, make_sessions, damage, monkeypatch):

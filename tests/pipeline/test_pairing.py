@@ -46,5 +46,5 @@ def test_tactile_rate_one_row_per_left_frame_inside_the_video():
 
 
 def test_rate_must_be_known():
-    with pytest.raises(ValueError, match="align.rate"):
+    with pytest.raises(ValueError, match="'video' or 'tactile'"):
         PairingParams(rate="sometimes")

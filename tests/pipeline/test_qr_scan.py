@@ -79,7 +79,7 @@ def test_h264_camera_file_is_read(tmp_path):
     from pathlib import Path
 
     from touchwild.pipeline.stages.qr_decode import decode_demo
-    from touchwild.pipeline.stages.sync_params import QrDecodeParams
+    from touchwild.pipeline.stages.qr_decode import QrDecodeParams
 
     video = Path(dagster_webserver.__file__).parent / "webapp" / "build" / "Dagster_world.mp4"
     if not video.is_file():

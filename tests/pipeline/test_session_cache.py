@@ -82,12 +82,15 @@ def test_source_fingerprint_covers_a_package():
 
 
 def test_changed_stage_code_recomputes_cached_sessions(make_sessions, tmp_path, monkeypatch):
+    import dataclasses
+
     from touchwild.pipeline.stages import qr_decode
-    from touchwild.pipeline.stages.sync_params import QrDecodeParams
+    from touchwild.pipeline.stages.qr_decode import QrDecodeParams
 
     (session,) = make_sessions(n_sessions=1, demos=1, duration_s=2.0, seed=4)
     params = QrDecodeParams(workers=1)
     assert qr_decode.run_qr_decode(session.parent, tmp_path, params).computed == [session.name]
     assert qr_decode.run_qr_decode(session.parent, tmp_path, params).cached == [session.name]
-    monkeypatch.setattr(qr_decode, "CODE", (*qr_decode.CODE, "touchwild.pipeline.stages.quarantine"))  # other source
+    other_code = (*qr_decode.STAGE.code, "touchwild.pipeline.stages.align")  # other source
+    monkeypatch.setattr(qr_decode, "STAGE", dataclasses.replace(qr_decode.STAGE, code=other_code))
     assert qr_decode.run_qr_decode(session.parent, tmp_path, params).computed == [session.name]

@@ -7,9 +7,10 @@ import pyarrow.parquet as pq
 import pytest
 
 from touchwild.formats.ground_truth import read_ground_truth
-from touchwild.pipeline.stages.align import PAIRS_SCHEMA, run_align
-from touchwild.pipeline.stages.qr_decode import run_qr_decode
-from touchwild.pipeline.stages.sync_params import AlignParams, QrDecodeParams, load_section
+from touchwild.formats.params import ParamsError, load_section
+from touchwild.formats.stage_files import PAIRS_SCHEMA
+from touchwild.pipeline.stages.align import AlignParams, run_align
+from touchwild.pipeline.stages.qr_decode import QrDecodeParams, run_qr_decode
 from touchwild.pipeline.sync.pad_clock import PadClockParams
 
 ALIGN = AlignParams(pad_clock=PadClockParams(min_latency_ms=2.0))  # the generator's fixed USB latency
@@ -127,13 +128,12 @@ def test_broken_session_is_quarantined_whole(make_sessions, damage, tmp_path, br
     assert not (out / "broken" / "demo_00.pairs.parquet").exists()
 
 
-def test_params_yaml_sections_load():
+def test_params_yaml_sections_load(tmp_path):
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[2]
     assert load_section(QrDecodeParams, root / "params.yaml", "qr_decode").scan.decode_width_px > 0
     assert load_section(AlignParams, root / "params.yaml", "align").pairing.rate in ("video", "tactile")
-    with pytest.raises(ValueError, match="unknown key"):
-        from touchwild.pipeline.stages.sync_params import from_dict
-
-        from_dict(AlignParams, {"pairing": {"rat": "video"}}, "params.yaml:align")
+    (tmp_path / "p.yaml").write_text("align: {pairing: {rat: video}}\n")
+    with pytest.raises(ParamsError, match=r"align.pairing.rat: unknown key; known keys here: gap_pad_periods, rate"):
+        load_section(AlignParams, tmp_path / "p.yaml", "align")

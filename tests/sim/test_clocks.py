@@ -1,12 +1,20 @@
 """Clock models against closed-form answers."""
 
-import dataclasses
 
 import numpy as np
 import pytest
 
 from touchwild.sim.clocks import (
-    NS_PER_S, CameraClock, ClockConfig, DisplayClock, DisplayConfig, PadClock, PadClockConfig, QrSchedule, draw_clocks, pad_schedule,
+    NS_PER_S,
+    CameraClock,
+    ClockConfig,
+    DisplayClock,
+    DisplayConfig,
+    PadClock,
+    PadClockConfig,
+    QrSchedule,
+    draw_clocks,
+    pad_schedule,
 )
 
 START = 1_780_000_000 * NS_PER_S
@@ -23,8 +31,8 @@ def test_camera_frame_times_closed_form():
 
 
 def _quiet_pad(**changes) -> PadClockConfig:
-    return dataclasses.replace(PadClockConfig(loop_jitter_us=0.0, usb_jitter_ms=0.0, spike_probability=0.0,
-                                              drop_probability=0.0), **changes)
+    return PadClockConfig(loop_jitter_us=0.0, usb_jitter_ms=0.0, spike_probability=0.0, drop_probability=0.0,
+                          **changes)
 
 
 def test_pad_device_clock_closed_form():

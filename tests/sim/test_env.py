@@ -1,30 +1,15 @@
-"""The closed-loop API: observations, UMI relative actions, latency, determinism, wrong actions."""
+"""The closed-loop API: observations, latency, determinism, wrong actions (the actions: tests/formats)."""
 
 import numpy as np
 import pytest
 
 import touchwild.sim as sim
-from touchwild.sim.actions import apply_action, relative_action
+from touchwild.formats.actions import apply_action, relative_action
+from touchwild.formats.observation import image_obs, observation_spec
 from touchwild.sim.env import EnvConfig
 from touchwild.sim.world.camera import FisheyeConfig
 
 SMALL = {"image_size_px": 64, "camera": FisheyeConfig(width_px=96, height_px=72, render_width_px=120, render_height_px=90)}
-
-
-def test_relative_action_closed_form_and_round_trip():
-    pose = np.array([0.1, -0.2, 0.3, 0.0, 0.0, 0.0, 1.0])
-    assert np.allclose(relative_action(pose, pose, 0.05), [0, 0, 0, 1, 0, 0, 0, 1, 0, 0.05])
-    s = np.sqrt(0.5)  # 90 degrees about z, 1 cm forward along the reference's x
-    target = np.array([0.11, -0.2, 0.3, 0.0, 0.0, s, s])
-    assert np.allclose(relative_action(pose, target, 0.0), [0.01, 0, 0, 0, 1, 0, -1, 0, 0, 0], atol=1e-12)
-    rng = np.random.default_rng(0)
-    for _ in range(5):
-        a, b = (np.concatenate([rng.normal(size=3), q / np.linalg.norm(q)]) for q in rng.normal(size=(2, 4)))
-        out, width = apply_action(a, relative_action(a, b, 0.02))
-        assert width == 0.02 and np.allclose(out[:3], b[:3])
-        assert np.isclose(abs(np.dot(out[3:], b[3:])), 1.0)
-    with pytest.raises(ValueError, match="10 finite floats"):
-        apply_action(pose, np.zeros(7))
 
 
 def test_observation_is_the_datasets_preprocessing_and_info_has_the_columns():
@@ -40,6 +25,22 @@ def test_observation_is_the_datasets_preprocessing_and_info_has_the_columns():
     assert info["time_s"] == pytest.approx(0.1)
     free = sim.make("test_tube_collection", seed=1, **SMALL).reset()
     assert free["tactile"].max() == 0.0  # open fingers: nothing above the deadband
+
+
+def test_policy_observation_is_the_readers_form_of_the_last_steps():
+    env = sim.make("pencil_insertion", seed=1, **SMALL)
+    first = env.reset()
+    obs = env.policy_observation()
+    for key, entry in observation_spec(64).items():  # the keys, shapes and dtypes the reader gives
+        assert obs[key].shape == (2, *entry.shape) and obs[key].dtype == entry.dtype, key
+    np.testing.assert_array_equal(obs["tactile"][0], obs["tactile"][1])  # the first step, repeated
+    second, _ = env.step(env.expert_action())
+    obs = env.policy_observation()
+    np.testing.assert_array_equal(obs["tactile"][:, 0], np.stack([first["tactile"], second["tactile"]]))
+    np.testing.assert_array_equal(obs["image"], image_obs(np.stack([first["image"], second["image"]])))
+    np.testing.assert_allclose(obs["pose"][1], [0, 0, 0, 1, 0, 0, 0, 1, 0], atol=1e-6)  # the current frame
+    moved = np.linalg.norm(first["pose"][:3] - second["pose"][:3])
+    assert np.linalg.norm(obs["pose"][0, :3]) == pytest.approx(moved, rel=1e-4, abs=1e-7)
 
 
 def test_a_fixed_seed_gives_the_same_episode_twice():

@@ -11,7 +11,7 @@ from touchwild.formats import ground_truth as gt
 from touchwild.formats.session import SessionMeta, Sensors
 from touchwild.formats.tactile_csv import read_tactile_csv
 from touchwild.pipeline.commands.ingest import run_ingest
-from touchwild.pipeline.dataset.handle import open_dataset
+from touchwild.formats.dataset import open_dataset
 from touchwild.sim.clocks import ClockConfig, DisplayConfig
 from touchwild.sim.recorder import RecorderConfig, record_session
 from touchwild.sim.source import DemoSpec

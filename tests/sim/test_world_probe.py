@@ -3,7 +3,9 @@
 import numpy as np
 import pytest
 
-from touchwild.pipeline.bench.probe import Pairs, evaluate, r2, ridge_fit, ridge_predict
+from touchwild.formats.pads import TACTILE_TAXELS
+from touchwild.pipeline.bench.probe import Pairs, evaluate
+from touchwild.pipeline.bench.probe_features import r2, ridge_fit, ridge_predict
 
 
 def test_ridge_recovers_a_linear_map_and_shrinks():
@@ -33,7 +35,7 @@ def test_evaluate_prefers_the_modality_that_carries_the_target():
     rng = np.random.default_rng(1)
     n, demos = 160, 8
     force = rng.uniform(0, 10, n)
-    tactile = rng.normal(0, 0.01, (n, 2, 768)).astype(np.float32)
+    tactile = rng.normal(0, 0.01, (n, 2, TACTILE_TAXELS)).astype(np.float32)
     tactile[:, :, :20] += (force[:, None, None] / 10) * rng.uniform(0.5, 1.5, 20)  # a pressed patch
     images = rng.integers(0, 255, (n, 2, 72, 96, 3), dtype=np.uint8)  # carries nothing
     state = {"force_total_n": force, "slip_m_s": rng.normal(size=n), "contact_z_left_mm": force * 2,

@@ -45,7 +45,6 @@ DVC_YAML = {
 }
 PARAMS = {
     "checks": {
-        "stage": "dataset",
         "sync": {"min_qr_codes": 3, "qr_residual_p99_ms_max": 5.0, "qr_uncertainty_ms_max": 2.0,
                  "tactile_gap_share_max": 0.05},
         "quarantine_share_max": 0.3,

@@ -10,10 +10,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+from webdriver import CHROMEDRIVER, CHROMIUM, Browser, free_port
 
 from touchwild.pipeline.commands.ui import dagster_argv, ensure_dagster_home, server_env, start, wait_http
 from touchwild.pipeline.dvc_run import stop_group
-from webdriver import CHROMEDRIVER, CHROMIUM, Browser, free_port
 
 REPO = Path(__file__).resolve().parents[3]
 SHOTS = REPO / "reports" / "dagster"

@@ -6,9 +6,16 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
+from touchwild.formats.params import ParamsError, load_section
 from touchwild.formats.schema import EPISODES_SCHEMA, QUARANTINE_SCHEMA, SAMPLES_SCHEMA
-from touchwild.pipeline.dataset_checks import (SyncThresholds, check_quarantine_share, check_sync_quality,
-                                               check_tables_schema, find_tables, load_check_params)
+from touchwild.pipeline.dataset_checks import (
+    CheckParams,
+    SyncThresholds,
+    check_quarantine_share,
+    check_sync_quality,
+    check_tables_schema,
+    find_tables,
+)
 from touchwild.pipeline.dvc_graph import DvcStage
 from touchwild.pipeline.stage_outputs import flatten, metrics_for, row_counts, table_files
 
@@ -83,11 +90,10 @@ def test_quarantine_share_against_its_budget(dataset):
 
 def test_check_params_from_the_repository_and_errors(tmp_path):
     repo_params = Path(__file__).resolve().parents[3] / "params.yaml"
-    assert load_check_params(repo_params).stage == "dataset"
-    assert load_check_params(tmp_path / "absent.yaml") is None
-    (tmp_path / "p.yaml").write_text("checks: {sync: {min_qr_codes: 3}}\n")
-    with pytest.raises(ValueError, match="p.yaml: bad `checks:` section"):
-        load_check_params(tmp_path / "p.yaml")
+    assert load_section(CheckParams, repo_params, "checks").sync.tactile_gap_share_max == 0.25
+    (tmp_path / "p.yaml").write_text("checks: {sync: {min_qr_codes: -3}}\n")
+    with pytest.raises(ParamsError, match=r"p.yaml: checks.sync.min_qr_codes = -3: .*\(allowed: >= 0\)"):
+        load_section(CheckParams, tmp_path / "p.yaml", "checks")
 
 
 def test_flatten_nested_metrics():

@@ -6,7 +6,8 @@ import dagster as dg
 import pytest
 import yaml
 
-from touchwild.pipeline.dagster_dvc import CHECKS, SESSIONS, build_definitions
+from touchwild.pipeline.dagster_dvc import SESSIONS, build_definitions
+from touchwild.pipeline.dataset_checks import CHECKS
 from touchwild.pipeline.dvc_graph import DvcGraphError, read_graph, stage_address
 
 REPO = Path(__file__).resolve().parents[3]

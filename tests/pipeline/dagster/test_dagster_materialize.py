@@ -9,8 +9,8 @@ from pathlib import Path
 
 import dagster as dg
 import pytest
-
 from conftest import add_session, dvc, make_toy_project
+
 from touchwild.pipeline.dagster_dvc import SESSIONS, build_definitions
 from touchwild.pipeline.dvc_run import RetryPolicy, StageRunError, repro_stage
 

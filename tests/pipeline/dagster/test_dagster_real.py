@@ -5,10 +5,11 @@ import shutil
 
 import dagster as dg
 import pytest
-
 from conftest import dvc
 from test_dagster_materialize import assert_same_tree, materialize, run_sensor
-from touchwild.pipeline.dagster_dvc import CHECKS, build_definitions
+
+from touchwild.pipeline.dagster_dvc import build_definitions
+from touchwild.pipeline.dataset_checks import CHECKS
 from touchwild.pipeline.dvc_graph import read_graph
 
 pytestmark = pytest.mark.slow

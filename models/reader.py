@@ -1,14 +1,16 @@
-"""The one reader of the processed dataset (DESIGN.md, "Training reads the dataset two ways").
+"""The training readers of the processed dataset (DESIGN.md, "Training reads the dataset two ways").
 
-- :func:`open_dataset`: schema-checked open of `<out>/dataset/` (episodes, quarantine, every
-  samples file's footer), with episode selection (by task, by key) and a seeded split. It lives
-  in `pipeline.dataset.handle` (no torch, for stages and tools) and is re-exported here.
+Both stand on the dataset handle of the ground floor (`touchwild.formats.dataset.open_dataset`:
+schema-checked open, episode selection by task or key, a seeded split by episode).
+
 - :class:`PairDataset`: random (image, tactile) pairs for stage 1. An iterable dataset over the
   row groups: each epoch permutes them (seeded), splits them over DDP ranks and DataLoader
   workers, reads a few at a time into a shuffle buffer and decodes the JPEGs in the worker.
 - :class:`EpisodeWindowDataset`: windows inside one episode for stage 2, `obs_horizon` rows up
   to an anchor and `action_horizon` rows from it, edge rows repeated at episode ends (as
-  diffusion_policy's SequenceSampler pads), with masks saying which rows are padding.
+  diffusion_policy's SequenceSampler pads), with masks saying which rows are padding. The
+  observation is the policy's (`touchwild.formats.observation.policy_observation`, the converter
+  the closed-loop env uses too).
 """
 
 from __future__ import annotations
@@ -24,24 +26,24 @@ import pyarrow.parquet as pq
 import torch
 from torch.utils.data import Dataset, IterableDataset, get_worker_info
 
+from touchwild.formats.actions import POSE_DIM
+from touchwild.formats.dataset import DatasetHandle
+from touchwild.formats.observation import image_obs, policy_observation, tactile_obs
+from touchwild.formats.pads import TACTILE_TAXELS
 from touchwild.formats.preprocess import decode_jpeg
-from touchwild.pipeline.dataset.handle import DatasetHandle, episode_key, open_dataset
 
-__all__ = ["DatasetHandle", "EpisodeWindowDataset", "PairDataset", "WindowSpec", "episode_key", "open_dataset", "window_rows"]
-
-TACTILE_SHAPE = (1, 24, 32)
+__all__ = ["EpisodeWindowDataset", "PairDataset", "WindowSpec", "window_rows"]
 
 
 def _image_tensor(jpeg: bytes) -> torch.Tensor:
     """JPEG bytes -> (3, H, W) float32 in [0, 1]."""
-    rgb = decode_jpeg(jpeg)  # (H, W, 3) uint8
-    return torch.from_numpy(rgb.transpose(2, 0, 1).astype(np.float32) * np.float32(1 / 255))  # numpy: far cheaper than torch for one image
+    return torch.from_numpy(image_obs(decode_jpeg(jpeg)))  # numpy: far cheaper than torch for one image
 
 
 def _tactile_array(column: pa.FixedSizeListArray | pa.ChunkedArray) -> np.ndarray:
     """A tactile column (N rows of 768) -> (N, 1, 24, 32) float32."""
     flat = pc.list_flatten(column).to_numpy(zero_copy_only=False)  # (N * 768,)
-    return flat.astype(np.float32, copy=False).reshape(-1, *TACTILE_SHAPE)
+    return tactile_obs(flat.reshape(-1, TACTILE_TAXELS))
 
 
 class PairDataset(IterableDataset):
@@ -51,8 +53,8 @@ class PairDataset(IterableDataset):
     groups between DDP processes, DataLoader workers split each rank's share again.
     """
 
-    def __init__(self, dataset: DatasetHandle, keys: Sequence[str] | None = None, shuffle: bool = True, seed: int = 42,
-                 buffer_row_groups: int = 4, rank: int = 0, world_size: int = 1):
+    def __init__(self, dataset: DatasetHandle, keys: Sequence[str] | None = None, shuffle: bool = True,
+                 seed: int = 42, buffer_row_groups: int = 4, rank: int = 0, world_size: int = 1):
         self.files = dataset.files(keys)
         self.groups = [(path, g, pq.ParquetFile(path).metadata.row_group(g).num_rows)
                        for path in self.files for g in range(pq.ParquetFile(path).metadata.num_row_groups)]
@@ -64,7 +66,10 @@ class PairDataset(IterableDataset):
         self.epoch = epoch
 
     def _rank_groups(self) -> list[tuple[Path, int, int]]:
-        order = np.random.default_rng([self.seed, self.epoch]).permutation(len(self.groups)) if self.shuffle else np.arange(len(self.groups))
+        if self.shuffle:
+            order = np.random.default_rng([self.seed, self.epoch]).permutation(len(self.groups))
+        else:
+            order = np.arange(len(self.groups))
         return [self.groups[i] for i in order[self.rank :: self.world_size]]
 
     def __len__(self) -> int:
@@ -76,12 +81,14 @@ class PairDataset(IterableDataset):
         mine = self._rank_groups()[worker_id::workers]
         rng = np.random.default_rng([self.seed, self.epoch, self.rank, worker_id])
         for start in range(0, len(mine), self.buffer_row_groups):
-            tables = [pq.ParquetFile(path).read_row_group(g, columns=["image_jpeg", "tactile"]) for path, g, _ in mine[start : start + self.buffer_row_groups]]
+            tables = [pq.ParquetFile(path).read_row_group(g, columns=["image_jpeg", "tactile"])
+                      for path, g, _ in mine[start : start + self.buffer_row_groups]]
             buffer = pa.concat_tables(tables)
             tactile = _tactile_array(buffer.column("tactile"))  # (B, 1, 24, 32)
             jpegs = buffer.column("image_jpeg")
             for i in (rng.permutation(len(buffer)) if self.shuffle else range(len(buffer))):
-                yield {"image": _image_tensor(jpegs[int(i)].as_py()), "tactile": torch.from_numpy(tactile[i].copy())}
+                yield {"image": _image_tensor(jpegs[int(i)].as_py()),
+                       "tactile": torch.from_numpy(tactile[i].copy())}
 
 
 @dataclass(frozen=True)
@@ -92,8 +99,10 @@ class WindowSpec:
     action_horizon: int = 16
 
 
-def window_rows(length: int, anchor: int, spec: WindowSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(obs rows (To,), obs is_pad (To,), action rows (Ta,), action is_pad (Ta,)) in an episode of `length`.
+def window_rows(length: int, anchor: int,
+                spec: WindowSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(obs rows (To,), obs is_pad (To,), action rows (Ta,), action is_pad (Ta,)) in an episode of
+    `length`.
 
     Rows outside the episode repeat its first or last row and are marked as padding.
     """
@@ -122,26 +131,31 @@ def _fill_nearest(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
 class EpisodeWindowDataset(Dataset):
     """Windows inside one episode for stage 2 (one per anchor row); episodes are loaded once.
 
-    Item: {"obs": {"image" (To, 3, 224, 224), "tactile" (To, 1, 24, 32), "pose" (To, 7),
-    "gripper_width" (To, 1)}, "action": {"pose" (Ta, 7), "gripper_width" (Ta, 1)},
+    Item: {"obs": the policy's observation (`formats.observation`: "image" (To, 3, 224, 224),
+    "tactile" (To, 1, 24, 32), "pose" (To, 9) in the anchor row's frame, "gripper_width" (To, 1)),
+    "action": {"pose" (Ta, 7) absolute, its first row the anchor's, "gripper_width" (Ta, 1)},
     "obs_is_pad" (To,), "action_is_pad" (Ta,), "pose_valid" (Ta,)}. Episodes without any pose
     are left out (counted in `skipped`).
     """
 
-    def __init__(self, dataset: DatasetHandle, keys: Sequence[str] | None = None, spec: WindowSpec = WindowSpec(), with_images: bool = True):
+    def __init__(self, dataset: DatasetHandle, keys: Sequence[str] | None = None,
+                 spec: WindowSpec = WindowSpec(), with_images: bool = True):
         self.spec, self.with_images = spec, with_images
         self.episodes: list[_Episode] = []
         self.skipped: list[str] = []
-        columns = ["frame_index", "tactile", "pose", "gripper_width"] + (["image_jpeg"] if with_images else [])
+        columns = ["frame_index", "tactile", "pose", "gripper_width"]
+        columns += ["image_jpeg"] if with_images else []
         for key in keys if keys is not None else dataset.keys:
             table = dataset.episode(key, columns)
             valid = pc.is_valid(table.column("pose")).to_numpy(zero_copy_only=False)
             if not valid.any():
                 self.skipped.append(key)
                 continue
-            pose = pc.list_flatten(pc.fill_null(table.column("pose"), pa.scalar([0.0] * 7, table.schema.field("pose").type)))
-            pose = pose.to_numpy(zero_copy_only=False).astype(np.float32).reshape(-1, 7)  # (L, 7)
-            width = pc.fill_null(table.column("gripper_width"), 0.0).to_numpy(zero_copy_only=False).astype(np.float32)[:, None]  # (L, 1)
+            no_pose = pa.scalar([0.0] * POSE_DIM, table.schema.field("pose").type)
+            pose = pc.list_flatten(pc.fill_null(table.column("pose"), no_pose))
+            pose = pose.to_numpy(zero_copy_only=False).astype(np.float32).reshape(-1, POSE_DIM)  # (L, 7)
+            width = pc.fill_null(table.column("gripper_width"), 0.0).to_numpy(zero_copy_only=False)
+            width = width.astype(np.float32)[:, None]  # (L, 1)
             self.episodes.append(_Episode(
                 table.column("image_jpeg") if with_images else None, _tactile_array(table.column("tactile")),
                 _fill_nearest(pose, valid), valid, _fill_nearest(width, valid),
@@ -155,16 +169,15 @@ class EpisodeWindowDataset(Dataset):
         e, anchor = self.index[item]
         episode = self.episodes[e]
         obs_rows, obs_pad, act_rows, act_pad = window_rows(len(episode.tactile), anchor, self.spec)
-        obs = {
-            "tactile": torch.from_numpy(episode.tactile[obs_rows]),  # (To, 1, 24, 32)
-            "pose": torch.from_numpy(episode.pose[obs_rows]),  # (To, 7)
-            "gripper_width": torch.from_numpy(episode.gripper_width[obs_rows]),  # (To, 1)
-        }
+        images = None
         if episode.jpeg is not None:
-            obs["image"] = torch.stack([_image_tensor(episode.jpeg[int(r)].as_py()) for r in obs_rows])  # (To, 3, 224, 224)
+            images = np.stack([decode_jpeg(episode.jpeg[int(r)].as_py()) for r in obs_rows])  # (To, H, W, 3)
+        obs = policy_observation(episode.tactile[obs_rows], episode.pose[obs_rows],
+                                 episode.gripper_width[obs_rows, 0], images)
         return {
-            "obs": obs,
-            "action": {"pose": torch.from_numpy(episode.pose[act_rows]), "gripper_width": torch.from_numpy(episode.gripper_width[act_rows])},
+            "obs": {key: torch.from_numpy(value) for key, value in obs.items()},
+            "action": {"pose": torch.from_numpy(episode.pose[act_rows]),
+                       "gripper_width": torch.from_numpy(episode.gripper_width[act_rows])},
             "obs_is_pad": torch.from_numpy(obs_pad), "action_is_pad": torch.from_numpy(act_pad),
             "pose_valid": torch.from_numpy(episode.pose_valid[act_rows]),
         }

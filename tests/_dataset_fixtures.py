@@ -13,8 +13,10 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from touchwild.formats.pads import PAD_SHAPE
+from touchwild.formats.quarantine import QuarantineEntry, write_quarantine
 from touchwild.formats.session import find_sessions
-from touchwild.pipeline.stages.align import PAIRS_SCHEMA
+from touchwild.formats.stage_files import PAIRS_SCHEMA
 
 
 def oracle_sync(raw: Path, qr: Path, align: Path, skip_demos: dict[str, str] | None = None) -> None:
@@ -32,7 +34,8 @@ def oracle_sync(raw: Path, qr: Path, align: Path, skip_demos: dict[str, str] | N
         for demo_id, rows in frames.groupby("demo_id"):
             key = f"{session.name}/{demo_id}"
             if key in skip_demos:
-                quarantine.append({"demo_id": demo_id, "stage": "align", "path": str(session / f"{demo_id}.MP4"), "reason": skip_demos[key]})
+                video = str(session / f"{demo_id}.MP4")
+                quarantine.append(QuarantineEntry(demo_id, "align", video, skip_demos[key]))
                 continue
             image_ns = rows["host_time_ns"].to_numpy(np.int64)  # (F,)
             picks = {}
@@ -49,8 +52,8 @@ def oracle_sync(raw: Path, qr: Path, align: Path, skip_demos: dict[str, str] | N
             pq.write_table(table, align_out / f"{demo_id}.pairs.parquet")
             (qr_out / f"{demo_id}.clock.json").write_text(json.dumps({"status": "ok", "codes_read": 40, "uncertainty_ms": 0.5, "drift_ppm": 10.0, "residual_p99_ms": 0.8}))
         (align_out / "pads.json").write_text(json.dumps({"left": {"drops": 1, "residual_p99_ms": 2.0}, "right": {"drops": 0, "residual_p99_ms": 2.5}}))
-        (align_out / "quarantine.json").write_text(json.dumps(quarantine))
-        (qr_out / "quarantine.json").write_text("[]")
+        write_quarantine(align_out, quarantine)
+        write_quarantine(qr_out, [])
 
 
 HANDMADE_FRAMES = 10
@@ -78,10 +81,10 @@ def write_handmade_session(raw: Path, qr: Path, align: Path, session_id: str = "
         for i in range(HANDMADE_FRAMES):
             writer.write(np.full((48, 64, 3), 20 * i, np.uint8))
     n_left, n_right = 20 + HANDMADE_FRAMES, HANDMADE_FRAMES
-    left = np.full((n_left, 12, 32), 100, np.int64)
+    left = np.full((n_left, *PAD_SHAPE), 100, np.int64)
     for k in range(HANDMADE_FRAMES):
         left[20 + k, 3, 4] = 100 + 15 + 60 * k
-    right = np.full((n_right, 12, 32), 200, np.int64)
+    right = np.full((n_right, *PAD_SHAPE), 200, np.int64)
     right[5:, 0, 0] = 1023
     t0 = 1_800_000_000_000_000_000
     for side, values in (("left", left), ("right", right)):
@@ -110,5 +113,5 @@ def write_handmade_session(raw: Path, qr: Path, align: Path, session_id: str = "
         {"status": "ok", "codes_read": 12, "uncertainty_ms": 0.25, "drift_ppm": 3.0, "residual_p99_ms": 0.5}))
     (Path(align) / session_id / "pads.json").write_text(json.dumps({"left": {"drops": 0, "residual_p99_ms": 1.0}, "right": {"drops": 2, "residual_p99_ms": 1.5}}))
     for folder in (Path(qr) / session_id, Path(align) / session_id):
-        (folder / "quarantine.json").write_text(json.dumps({"entries": []}))
+        write_quarantine(folder, [])
     return session

@@ -4,13 +4,17 @@ An action is a (10,) float vector: the target's position in the reference frame 
 the target's rotation in that frame as 6D (its matrix's first two columns, Zhou et al. 2019, as
 UMI and diffusion_policy use; decoded by Gram-Schmidt), and the gripper width command (metres).
 Poses are (7,) x, y, z, qx, qy, qz, qw, the dataset's ``pose`` column (the camera, OpenCV axes).
+A policy's proprioception uses the same form without the width: each observed pose in the
+current pose's frame (:func:`relative_pose`, (9,)). The dataset, the models and the env share it.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-ACTION_DIM = 10
+POSE_DIM = 7  # x, y, z, qx, qy, qz, qw
+RELATIVE_POSE_DIM = 9  # position (3) + rotation 6D (6)
+ACTION_DIM = RELATIVE_POSE_DIM + 1  # + gripper width
 
 
 def quat_xyzw_to_mat(q: np.ndarray) -> np.ndarray:
@@ -57,17 +61,23 @@ def rot6d_to_mat(r6: np.ndarray) -> np.ndarray:
     return np.stack([x, y, np.cross(x, y)], axis=1)
 
 
+def relative_pose(reference: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """(7,) reference and target poses -> (9,) target in the reference's frame: xyz, rotation 6D."""
+    rel = np.linalg.inv(pose_to_mat(reference)) @ pose_to_mat(target)  # (4, 4)
+    return np.concatenate([rel[:3, 3], rel[:3, 0], rel[:3, 1]])
+
+
 def relative_action(reference: np.ndarray, target: np.ndarray, width_m: float) -> np.ndarray:
     """(7,) reference and target poses -> (10,) action that reaches ``target`` from ``reference``."""
-    rel = np.linalg.inv(pose_to_mat(reference)) @ pose_to_mat(target)
-    return np.concatenate([rel[:3, 3], rel[:3, 0], rel[:3, 1], [width_m]])
+    return np.concatenate([relative_pose(reference, target), [width_m]])
 
 
 def apply_action(reference: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, float]:
     """(7,) reference pose and (10,) action -> target pose (7,) and width command."""
     action = np.asarray(action, dtype=float)
     if action.shape != (ACTION_DIM,) or not np.all(np.isfinite(action)):
-        raise ValueError(f"an action is {ACTION_DIM} finite floats (xyz, rot6d, width), got shape {action.shape}")
+        raise ValueError(f"an action is {ACTION_DIM} finite floats (xyz, rot6d, width), "
+                         f"got shape {action.shape}")
     rel = np.eye(4)
     rel[:3, :3] = rot6d_to_mat(action[3:9])
     rel[:3, 3] = action[:3]

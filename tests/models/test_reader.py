@@ -1,4 +1,4 @@
-"""The dataset reader: schema-checked open, shuffled stage-1 pairs, stage-2 episode windows."""
+"""The training readers: schema-checked open, shuffled stage-1 pairs, stage-2 episode windows."""
 
 from __future__ import annotations
 
@@ -8,9 +8,12 @@ import pytest
 import torch
 from _dataset_fixtures import HANDMADE_FRAMES, oracle_sync, write_handmade_session
 
+from touchwild.formats.dataset import open_dataset
+from touchwild.formats.observation import observation_spec
+from touchwild.formats.pads import TACTILE_SHAPE
 from touchwild.formats.schema import SchemaError
+from touchwild.models.reader import EpisodeWindowDataset, PairDataset, WindowSpec, window_rows
 from touchwild.pipeline.dataset.config import DatasetParams
-from touchwild.pipeline.reader import EpisodeWindowDataset, PairDataset, WindowSpec, open_dataset, window_rows
 from touchwild.pipeline.stages.dataset import run_dataset
 
 
@@ -38,7 +41,8 @@ def test_pairs_cover_every_row_once_in_a_new_order_each_epoch(dataset_dir):
     assert len(pairs) == total
     first = list(pairs)
     assert first[0]["image"].shape == (3, 224, 224) and first[0]["image"].dtype == torch.float32
-    assert first[0]["tactile"].shape == (1, 24, 32) and 0.0 <= float(first[0]["image"].min()) <= float(first[0]["image"].max()) <= 1.0
+    assert first[0]["tactile"].shape == (1, *TACTILE_SHAPE)
+    assert 0.0 <= float(first[0]["image"].min()) <= float(first[0]["image"].max()) <= 1.0
     pairs.set_epoch(1)
     second = list(pairs)
     assert len(first) == len(second) == total
@@ -56,15 +60,18 @@ def test_ranks_split_row_groups_and_workers_decode(dataset_dir):
     assert sorted(seen[0] + seen[1]) == pytest.approx(everything)
     loader = torch.utils.data.DataLoader(PairDataset(handle), batch_size=16, num_workers=2)
     batches = list(loader)
-    assert sum(len(b["image"]) for b in batches) == len(everything) and batches[0]["tactile"].shape[1:] == (1, 24, 32)
+    assert sum(len(b["image"]) for b in batches) == len(everything)
+    assert batches[0]["tactile"].shape[1:] == (1, *TACTILE_SHAPE)
 
 
 def test_window_rows_pad_by_repeating_the_episode_ends():
     spec = WindowSpec(obs_horizon=2, action_horizon=3)
     obs, obs_pad, act, act_pad = window_rows(5, 0, spec)
-    assert obs.tolist() == [0, 0] and obs_pad.tolist() == [True, False] and act.tolist() == [0, 1, 2] and not act_pad.any()
+    assert obs.tolist() == [0, 0] and obs_pad.tolist() == [True, False]
+    assert act.tolist() == [0, 1, 2] and not act_pad.any()
     obs, obs_pad, act, act_pad = window_rows(5, 4, spec)
-    assert obs.tolist() == [3, 4] and not obs_pad.any() and act.tolist() == [4, 4, 4] and act_pad.tolist() == [False, True, True]
+    assert obs.tolist() == [3, 4] and not obs_pad.any()
+    assert act.tolist() == [4, 4, 4] and act_pad.tolist() == [False, True, True]
 
 
 def test_episode_windows_hold_the_rows_of_one_episode(dataset_dir):
@@ -73,12 +80,18 @@ def test_episode_windows_hold_the_rows_of_one_episode(dataset_dir):
     windows = EpisodeWindowDataset(handle, [key], WindowSpec(obs_horizon=2, action_horizon=4))
     assert len(windows) == HANDMADE_FRAMES and windows.skipped == []
     item = windows[6]
-    assert item["obs"]["image"].shape == (2, 3, 224, 224) and item["obs"]["tactile"].shape == (2, 1, 24, 32)
-    assert item["obs"]["pose"][:, 0].tolist() == [4.0, 6.0]  # frame 5 was lost: filled from frame 4
+    for key, entry in observation_spec().items():  # the policy's observation, as the env gives it
+        assert tuple(item["obs"][key].shape) == (2, *entry.shape), key
+        assert item["obs"][key].dtype == torch.float32, key
+    # frame 5 was lost: filled from frame 4; poses are in the anchor's (frame 6's) frame, no rotation
+    identity = [1, 0, 0, 0, 1, 0]  # rotation 6D
+    np.testing.assert_allclose(item["obs"]["pose"].numpy(), [[-2, 0, 0, *identity], [0, 0, 0, *identity]])
+    np.testing.assert_allclose(item["obs"]["gripper_width"][:, 0].numpy(), [0.076, 0.074], rtol=1e-6)
     np.testing.assert_allclose(item["obs"]["tactile"][:, 0, 3, 4].numpy(), [0.5, 0.6], atol=1e-6)
     assert item["action"]["pose"][:, 0].tolist() == [6.0, 7.0, 8.0, 9.0] and not item["action_is_pad"].any()
     assert windows[9]["action_is_pad"].tolist() == [False, True, True, True]
-    assert windows[6]["pose_valid"].tolist() == [True, True, True, True] and windows[4]["pose_valid"].tolist() == [True, False, True, True]
+    assert windows[6]["pose_valid"].tolist() == [True, True, True, True]
+    assert windows[4]["pose_valid"].tolist() == [True, False, True, True]
 
 
 def test_selection_split_and_schema_errors(dataset_dir, tmp_path):

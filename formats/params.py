@@ -1,0 +1,126 @@
+"""The one config system: typed, frozen params sections read from params.yaml or a profile.
+
+Every section is a :class:`Params` model (pydantic, frozen, unknown keys rejected, ranges in the
+fields). :func:`load_section` reads one section; :func:`section_errors` lists every problem of one
+section at once, each naming the file, the dotted key, the value given and what is allowed.
+
+A profile is a params file that may start with ``extends: <path>`` (relative to the profile): the
+base file is read first and the profile's keys override it, section by section and key by key
+(lists and scalars replace, mappings merge). Without ``extends`` a profile stands alone, and the
+sections it omits take their defaults.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TypeVar
+
+import yaml
+from pydantic import BaseModel, ConfigDict, ValidationError
+
+EXTENDS = "extends"
+P = TypeVar("P", bound="Params")
+
+
+class Params(BaseModel):
+    """Base of every params section: frozen, unknown keys are errors, values checked against their type."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid", validate_default=True)
+
+
+class ParamsError(ValueError):
+    """A params file that does not validate; `problems` holds one line per bad key."""
+
+    def __init__(self, path: Path | None, problems: list[str]):
+        self.path, self.problems = path, problems
+        where = f"{path}: " if path else ""
+        super().__init__(where + "; ".join(problems))
+
+
+def _merge(base: dict, override: dict) -> dict:
+    merged = dict(base)
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key] = _merge(merged[key], value)
+        else:
+            merged[key] = value
+    return merged
+
+
+def read_params(path: Path, _seen: tuple[Path, ...] = ()) -> dict:
+    """The whole params mapping of `path`, with its ``extends`` chain resolved."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: params file not found; pass --params with the project's params.yaml "
+                                "or a file under profiles/")
+    if path.resolve() in _seen:
+        raise ParamsError(path, [f"`{EXTENDS}` chain loops back to {path}"])
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as error:
+        raise ParamsError(path, [f"not valid YAML ({error})"]) from error
+    if not isinstance(data, dict):
+        raise ParamsError(path, ["the file must be a mapping of sections"])
+    base = data.pop(EXTENDS, None)
+    if base is None:
+        return data
+    return _merge(read_params(path.parent / base, (*_seen, path.resolve())), data)
+
+
+def _describe(model: type[BaseModel], loc: tuple) -> str:
+    """The allowed range or meaning of the field at `loc`, from its metadata, where it has one."""
+    field = None
+    for part in loc:
+        fields = getattr(model, "model_fields", None)
+        if not fields or part not in fields:
+            return ""
+        field = fields[part]
+        model = field.annotation if isinstance(field.annotation, type) else None
+    if field is None:
+        return ""
+    bounds = [f"{name} {getattr(m, attr)}" for m in field.metadata
+              for attr, name in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")) if hasattr(m, attr)]
+    return ", ".join(bounds)
+
+
+def section_errors(model: type[Params], data: object, section: str) -> list[str]:
+    """Every problem of one section's mapping, one line each (empty when it validates)."""
+    try:
+        model.model_validate(data if data is not None else {})
+    except ValidationError as error:
+        lines = []
+        for problem in error.errors():
+            loc = tuple(p for p in problem["loc"] if not isinstance(p, int))
+            key = ".".join([section, *map(str, problem["loc"])])
+            allowed = _describe(model, loc)
+            given = "(missing)" if problem["type"] == "missing" else repr(problem.get("input"))
+            if problem["type"] == "extra_forbidden":
+                known = ", ".join(_known_keys(model, loc[:-1]))
+                lines.append(f"{key}: unknown key; known keys here: {known}")
+            else:
+                lines.append(f"{key} = {given}: {problem['msg']}" + (f" (allowed: {allowed})" if allowed else ""))
+        return lines
+    return []
+
+
+def _known_keys(model: type[BaseModel], loc: tuple) -> list[str]:
+    for part in loc:
+        annotation = model.model_fields[part].annotation
+        if not (isinstance(annotation, type) and issubclass(annotation, BaseModel)):
+            return []
+        model = annotation
+    return sorted(model.model_fields)
+
+
+def load_section(model: type[P], params_file: Path | None, section: str, required: bool = False) -> P:
+    """Section `section` of `params_file` as `model` (its defaults when the file is None or the
+    section absent, unless `required`); a bad section raises ParamsError naming every bad key."""
+    if params_file is None:
+        return model()
+    data = read_params(Path(params_file))
+    if section not in data and required:
+        raise ParamsError(Path(params_file), [f"no `{section}:` section; add one (see docs/)"])
+    problems = section_errors(model, data.get(section), section)
+    if problems:
+        raise ParamsError(Path(params_file), problems)
+    return model.model_validate(data.get(section) or {})

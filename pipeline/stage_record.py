@@ -1,0 +1,122 @@
+"""The stage record: what one module in `pipeline/stages/` declares about its stage.
+
+`dvc.yaml` says where a stage reads and writes; the record says what the stage is: its params
+model, the folders it reads, the function that runs it, the code that makes its outputs and what
+it writes. The CLI (`touchwild stage <name>`), `touchwild ingest`, the per-session job lists and
+the Dagster checks are derived from these records and `dvc.yaml`; nothing else lists the stages.
+`tests/pipeline/test_stage_records.py` fails where a record and `dvc.yaml` disagree.
+"""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+from typing import Callable, Literal
+
+from touchwild.formats.params import Params, load_section
+from touchwild.formats.session import find_sessions
+
+# (session folder, the stage's input folders by name) -> the files its work on that session reads
+SessionFiles = Callable[[Path, dict[str, Path]], list[Path]]
+
+
+@dataclass(frozen=True)
+class StageRun:
+    """What the CLI hands a stage's `main`: its folders, its params and where its reports go."""
+
+    inputs: dict[str, Path]  # input name -> folder (see Stage.inputs)
+    out: Path
+    params: Params | None
+    params_file: Path | None
+    metrics: Path | None = None  # metrics JSON for `dvc metrics`
+    plots: Path | None = None  # plot CSV for `dvc plots`, for stages with `plots=True`
+
+
+@dataclass(frozen=True)
+class AssetChecks:
+    """Checks run on a stage's outputs right after it (Dagster asset checks)."""
+
+    specs: dict[str, tuple[str, str]]  # check name -> (description, failure severity: "error" | "warn")
+    run: Callable[[list[Path], set[str] | None, Path], dict]  # (outs, sessions or None, params file) -> outcomes
+    params: type[Params] | None = None  # the model of their thresholds' section
+    section: str | None = None  # that section's key in params.yaml
+
+
+@dataclass(frozen=True)
+class Stage:
+    name: str  # the dvc.yaml stage name; the CLI name is the same with "-" for "_"
+    help: str  # one line, shown by `touchwild stage --help`
+    main: Callable[[StageRun], None]  # runs the stage and prints what it did
+    inputs: tuple[str, ...] = ()  # folders it reads, each a `--<name>` option (e.g. "raw", "qr")
+    params: type[Params] | None = None  # the model of its params section
+    section: str | None = None  # that section's key in params.yaml (default: the stage name)
+    code: tuple[str, ...] = ()  # modules whose source makes its outputs (dvc.yaml deps list them)
+    outputs: tuple[str, ...] = ("",)  # what it writes, relative to --out ("" = --out itself)
+    session_files: SessionFiles | None = None  # per-session stages: the files each session's work reads
+    checks: AssetChecks | None = None  # the Dagster asset checks on its outputs
+    plots: bool = False  # takes --plots
+    ingest: Literal["data", "figures"] | None = None  # `touchwild ingest` runs it (figures: unless --no-figures)
+
+    @property
+    def cli_name(self) -> str:
+        return self.name.replace("_", "-")
+
+    @property
+    def params_section(self) -> str:
+        return self.section or self.name
+
+    def load_params(self, params_file: Path | None) -> Params | None:
+        return load_section(self.params, params_file, self.params_section) if self.params else None
+
+    def session_jobs(self, inputs: dict[str, Path]) -> dict[str, tuple[Path, list[Path]]]:
+        """Session id -> (folder, the files its work reads), for every session under inputs["raw"]."""
+        return session_jobs(Path(inputs["raw"]), lambda folder: self.session_files(folder, inputs))
+
+
+def params_sections() -> dict[str, type[Params]]:
+    """Every params.yaml section a stage record reads (its own or its checks'), with its model."""
+    sections: dict[str, type[Params]] = {}
+    for record in stage_records().values():
+        if record.params:
+            sections[record.params_section] = record.params
+        if record.checks and record.checks.params:
+            sections[record.checks.section] = record.checks.params
+    return sections
+
+
+def session_jobs(raw: Path, files: Callable[[Path], list[Path]]) -> dict[str, tuple[Path, list[Path]]]:
+    """Session id (its folder name) -> (folder, files(folder)); two folders of one name are an error."""
+    jobs: dict[str, tuple[Path, list[Path]]] = {}
+    for session_dir in find_sessions(raw):
+        if session_dir.name in jobs:
+            raise ValueError(f"{session_dir}: a second session folder named {session_dir.name!r} "
+                             f"(first: {jobs[session_dir.name][0]}); session folder names must be unique, rename one")
+        jobs[session_dir.name] = (session_dir, files(session_dir))
+    return jobs
+
+
+@cache
+def stage_records() -> dict[str, Stage]:
+    """Every stage record, by dvc.yaml name: the `STAGE` of each module in `pipeline/stages/`."""
+    from touchwild.pipeline import stages
+
+    records: dict[str, Stage] = {}
+    for info in sorted(pkgutil.iter_modules(stages.__path__), key=lambda i: i.name):
+        module = importlib.import_module(f"{stages.__name__}.{info.name}")
+        record = getattr(module, "STAGE", None)
+        if not isinstance(record, Stage):
+            raise TypeError(f"{module.__file__}: a module in pipeline/stages/ declares `STAGE = Stage(...)`")
+        records[record.name] = record
+    return records
+
+
+def stage_record(name: str) -> Stage:
+    """The record of stage `name` (dvc.yaml or CLI spelling)."""
+    records = stage_records()
+    key = name.replace("-", "_")
+    if key not in records:
+        raise KeyError(f"no stage {name!r}; stages: {', '.join(sorted(records))}")
+    return records[key]

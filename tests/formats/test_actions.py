@@ -1,0 +1,42 @@
+"""UMI's relative actions and poses (formats.actions): closed forms and round trips."""
+
+import numpy as np
+import pytest
+
+from touchwild.formats.actions import (ACTION_DIM, apply_action, mat_to_pose, mat_to_quat_xyzw, pose_to_mat,
+                                       quat_xyzw_to_mat, relative_action, relative_pose, rot6d_to_mat)
+
+
+def test_relative_action_closed_form_and_round_trip():
+    pose = np.array([0.1, -0.2, 0.3, 0.0, 0.0, 0.0, 1.0])
+    assert np.allclose(relative_action(pose, pose, 0.05), [0, 0, 0, 1, 0, 0, 0, 1, 0, 0.05])
+    s = np.sqrt(0.5)  # 90 degrees about z, 1 cm forward along the reference's x
+    target = np.array([0.11, -0.2, 0.3, 0.0, 0.0, s, s])
+    assert np.allclose(relative_action(pose, target, 0.0), [0.01, 0, 0, 0, 1, 0, -1, 0, 0, 0], atol=1e-12)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        a, b = (np.concatenate([rng.normal(size=3), q / np.linalg.norm(q)]) for q in rng.normal(size=(2, 4)))
+        out, width = apply_action(a, relative_action(a, b, 0.02))
+        assert width == 0.02 and np.allclose(out[:3], b[:3])
+        assert np.isclose(abs(np.dot(out[3:], b[3:])), 1.0)
+    with pytest.raises(ValueError, match="10 finite floats"):
+        apply_action(pose, np.zeros(7))
+
+
+def test_relative_pose_is_the_action_without_its_width():
+    rng = np.random.default_rng(1)
+    a, b = (np.concatenate([rng.normal(size=3), q / np.linalg.norm(q)]) for q in rng.normal(size=(2, 4)))
+    assert relative_pose(a, b).shape == (ACTION_DIM - 1,)
+    np.testing.assert_array_equal(relative_action(a, b, 0.03), np.append(relative_pose(a, b), 0.03))
+
+
+def test_rotation_helpers_invert_each_other():
+    rng = np.random.default_rng(2)
+    q = rng.normal(size=4)
+    q /= np.linalg.norm(q)
+    q = q if q[3] >= 0 else -q
+    m = quat_xyzw_to_mat(q)
+    np.testing.assert_allclose(mat_to_quat_xyzw(m), q, atol=1e-12)
+    np.testing.assert_allclose(rot6d_to_mat(np.concatenate([m[:, 0], m[:, 1]])), m, atol=1e-12)
+    pose = np.concatenate([rng.normal(size=3), q])
+    np.testing.assert_allclose(mat_to_pose(pose_to_mat(pose)), pose, atol=1e-12)
