@@ -72,7 +72,8 @@ class PadContinuity:
             return self._accept(Verdict.GAP, seq, device_time_us, host_time_ns, unwrapped, missing)
         return self._accept(Verdict.OK, seq, device_time_us, host_time_ns, unwrapped)
 
-    def _accept(self, verdict: Verdict, seq: int, raw_us: int, host_ns: int, unwrapped: int,
-                missing: int = 0) -> Step:
+    def _accept(
+        self, verdict: Verdict, seq: int, raw_us: int, host_ns: int, unwrapped: int, missing: int = 0
+    ) -> Step:
         self._seq, self._raw_us, self._host_ns, self._unwrapped_us = seq, raw_us, host_ns, unwrapped
         return Step(verdict, unwrapped, missing)

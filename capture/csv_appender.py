@@ -53,8 +53,10 @@ class TactileCsvAppender:
             f.seek(-1, os.SEEK_END)
             last = f.read(1)
         if first != _HEADER_LINE:
-            raise CsvAppendError(f"{self.path}: exists with a different header; record into a new "
-                                 "session folder or move the file away")
+            raise CsvAppendError(
+                f"{self.path}: exists with a different header; record into a new "
+                "session folder or move the file away"
+            )
         if last != b"\n":
             self.repaired_torn_tail = True
             self._write(b"\n")
@@ -68,7 +70,7 @@ class TactileCsvAppender:
     def _write(self, data: bytes) -> None:
         view = memoryview(data)
         while view:
-            view = view[os.write(self._fd, view):]
+            view = view[os.write(self._fd, view) :]
         if self.fsync:
             os.fsync(self._fd)
 

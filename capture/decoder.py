@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass
 
 from touchwild.capture import protocol as p
 
+
 @dataclass
 class DecoderStats:
     """What the decoder saw; every byte is in a good frame, a rejected frame or skipped."""
@@ -89,8 +90,8 @@ class FrameDecoder:
             end = pos + p.HEADER_LEN + length + p.CRC_LEN
             if end > n:
                 return pos
-            crc = int.from_bytes(buf[end - 2:end], "little")
-            if p.crc16(buf[pos + 2:end - 2]) != crc:
+            crc = int.from_bytes(buf[end - 2 : end], "little")
+            if p.crc16(buf[pos + 2 : end - 2]) != crc:
                 if version == p.VERSION and length == p.PAYLOAD_LEN:
                     stats.crc_errors += 1
                     stats.skipped_bytes += 1
@@ -102,7 +103,7 @@ class FrameDecoder:
                 stats.version_errors += 1
                 pos = end
                 continue
-            values = p.unpack_values(buf[pos + p.HEADER_LEN:end - 2])
+            values = p.unpack_values(buf[pos + p.HEADER_LEN : end - 2])
             stats.frames += 1
             out.append(Received(self._stamp(self._base + end), p.Frame(pad_id, seq, t_us, values)))
             pos = end

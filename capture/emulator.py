@@ -81,7 +81,9 @@ class PadEmulator:
         self.linked = threading.Event()  # set while a pty is linked
         self._fd = -1
         self._ready_since: float | None = None
-        self._pending_truncated: list[int] = []  # bytes each partial frame still needs before its CRC is checked
+        self._pending_truncated: list[
+            int
+        ] = []  # bytes each partial frame still needs before its CRC is checked
 
     def run(self, stop: threading.Event) -> EmulatorCounts:
         cfg, c = self.config, self.counts
@@ -95,7 +97,8 @@ class PadEmulator:
             while not stop.is_set():
                 now = time.monotonic()
                 if (cfg.duration_s is not None and now - began >= cfg.duration_s) or (
-                        cfg.max_frames is not None and c.made >= cfg.max_frames):
+                    cfg.max_frames is not None and c.made >= cfg.max_frames
+                ):
                     time.sleep(QUIET_BEFORE_DISCONNECT_S)  # the host reads what is in flight
                     break
                 if down_until is None and now >= next_disconnect:
@@ -121,17 +124,23 @@ class PadEmulator:
                 device_us = start_us + round((now - clock0) * 1e6 * (1 + cfg.drift_ppm * 1e-6))
                 values = PATTERNS[cfg.pattern](frame_seq, now - clock0, rng)  # (12, 32)
                 if cfg.baud > 0:  # the wire idles only when the transmit queue ran dry
-                    wire_s = p.FRAME_LEN * p.WIRE_BITS_PER_BYTE / cfg.baud  # made frames pace the pad, sent or not
+                    wire_s = (
+                        p.FRAME_LEN * p.WIRE_BITS_PER_BYTE / cfg.baud
+                    )  # made frames pace the pad, sent or not
                     wire_free = max(wire_free, now - cfg.tx_queue_frames * wire_s) + wire_s
                 quiet = down_until is not None or now >= next_disconnect - QUIET_BEFORE_DISCONNECT_S
-                sent = self._emit(frame_seq, device_us, values, rng, ready=not quiet and self._host_ready(now))
+                sent = self._emit(
+                    frame_seq, device_us, values, rng, ready=not quiet and self._host_ready(now)
+                )
                 if cfg.baud > 0:
                     wire_free += (sent - p.FRAME_LEN) * p.WIRE_BITS_PER_BYTE / cfg.baud if sent else 0.0
         finally:
             self._close_link()
         return c
 
-    def _emit(self, seq: int, device_us: int, values: np.ndarray, rng: np.random.Generator, ready: bool) -> int:
+    def _emit(
+        self, seq: int, device_us: int, values: np.ndarray, rng: np.random.Generator, ready: bool
+    ) -> int:
         """Apply the drawn faults to one frame and send it; returns the bytes sent (0: none)."""
         cfg, c = self.config, self.counts
         draw = rng.random(6)  # the same draws whatever happens, so a seed fixes the whole run
@@ -217,7 +226,7 @@ class PadEmulator:
         deadline = time.monotonic() + timeout_s
         while view:
             try:
-                view = view[os.write(self._fd, view):]
+                view = view[os.write(self._fd, view) :]
             except BlockingIOError:
                 if time.monotonic() > deadline:
                     self.counts.torn += 1

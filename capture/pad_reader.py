@@ -41,8 +41,9 @@ class LinkStats:
 class PadReader(threading.Thread):
     """Reads one pad until ``stop`` is set; counters are readable while it runs."""
 
-    def __init__(self, config: PadReaderConfig, writer: TactileCsvAppender, log: CaptureLog,
-                 stop: threading.Event) -> None:
+    def __init__(
+        self, config: PadReaderConfig, writer: TactileCsvAppender, log: CaptureLog, stop: threading.Event
+    ) -> None:
         super().__init__(name=f"pad-{config.side}", daemon=True)
         self.config, self.writer, self.log, self.stop = config, writer, log, stop
         self.decoder = FrameDecoder()
@@ -116,8 +117,13 @@ class PadReader(threading.Thread):
             if self.config.expected_pad_id is not None and f.pad_id != self.config.expected_pad_id:
                 self.link.pad_id_mismatches += 1
                 if self.link.pad_id_mismatches == 1:
-                    self.log.event("pad_id_mismatch", side, got=f.pad_id, expected=self.config.expected_pad_id,
-                                   remedy="the cables may be swapped: check --left/--right or the udev names")
+                    self.log.event(
+                        "pad_id_mismatch",
+                        side,
+                        got=f.pad_id,
+                        expected=self.config.expected_pad_id,
+                        remedy="the cables may be swapped: check --left/--right or the udev names",
+                    )
             rows.append((item.host_time_ns, step.device_time_us, f.seq, f.values))
         self.writer.append(rows)
 
@@ -129,9 +135,14 @@ class PadReader(threading.Thread):
         after = self._rejections()
         if after != before:
             crc, version, false_sync = (a - b for a, b in zip(after, before))
-            self.log.event("rejected", self.config.side, crc_errors=crc, version_errors=version,
-                           false_syncs=false_sync)
+            self.log.event(
+                "rejected", self.config.side, crc_errors=crc, version_errors=version, false_syncs=false_sync
+            )
 
     def counters(self) -> dict[str, int]:
-        return {**self.decoder.stats.as_dict(), **self.continuity.stats.as_dict(),
-                **vars(self.link), "rows_written": self.writer.rows_written}
+        return {
+            **self.decoder.stats.as_dict(),
+            **self.continuity.stats.as_dict(),
+            **vars(self.link),
+            "rows_written": self.writer.rows_written,
+        }

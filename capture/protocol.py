@@ -69,12 +69,12 @@ class Frame:
     values: np.ndarray
 
 
-def encode_frame(pad_id: int, seq: int, device_time_us: int, values: np.ndarray,
-                 version: int = VERSION) -> bytes:
+def encode_frame(
+    pad_id: int, seq: int, device_time_us: int, values: np.ndarray, version: int = VERSION
+) -> bytes:
     """Encode one frame as the firmware does (``version`` other than 1 only for tests)."""
     payload = pack_values(values)
-    head = HEADER.pack(SYNC, version, pad_id, len(payload), seq & 0xFFFFFFFF,
-                       device_time_us & 0xFFFFFFFF)
+    head = HEADER.pack(SYNC, version, pad_id, len(payload), seq & 0xFFFFFFFF, device_time_us & 0xFFFFFFFF)
     crc = crc16(head[2:] + payload)
     return head + payload + struct.pack("<H", crc)
 

@@ -21,7 +21,7 @@ PAGE = (Path(__file__).with_name("qr_clock.html")).read_bytes()
 class _Handler(BaseHTTPRequestHandler):
     server_version = "touchwild-qr-clock"
 
-    def do_GET(self) -> None:  # noqa: N802 (http.server's naming)
+    def do_GET(self) -> None:
         if self.path == "/now":
             body = json.dumps({"host_time_ns": str(time.time_ns())}).encode()
             self._reply(body, "application/json")
@@ -38,7 +38,7 @@ class _Handler(BaseHTTPRequestHandler):
         self.end_headers()
         self.wfile.write(body)
 
-    def log_message(self, format: str, *args) -> None:  # noqa: A002 (quiet: /now is polled)
+    def log_message(self, format: str, *args) -> None:
         pass
 
 
@@ -55,7 +55,7 @@ class QrClockServer:
         host, port = self.httpd.server_address[:2]
         return f"http://{host}:{port}/"
 
-    def __enter__(self) -> "QrClockServer":
+    def __enter__(self) -> QrClockServer:
         self._thread.start()
         return self
 

@@ -36,8 +36,9 @@ class RecordConfig:
     reconnect_interval_s: float = 0.2
 
 
-def record(config: RecordConfig, stop: threading.Event | None = None,
-           status_stream: TextIO | None = sys.stderr) -> dict[str, dict[str, int]]:
+def record(
+    config: RecordConfig, stop: threading.Event | None = None, status_stream: TextIO | None = sys.stderr
+) -> dict[str, dict[str, int]]:
     unknown = set(config.ports) - set(PAD_FILES)
     if unknown or not config.ports:
         raise ValueError(f"pads must be some of {sorted(PAD_FILES)}, got {sorted(config.ports)}")
@@ -45,15 +46,22 @@ def record(config: RecordConfig, stop: threading.Event | None = None,
     session.mkdir(parents=True, exist_ok=True)
     stop = stop or threading.Event()
     log = CaptureLog(session / LOG_FILE)
-    log.event("start", ports=config.ports, baud=config.baud, has_session_yaml=(session / SESSION_FILE).is_file())
+    log.event(
+        "start", ports=config.ports, baud=config.baud, has_session_yaml=(session / SESSION_FILE).is_file()
+    )
     writers, readers = {}, {}
     try:
         for side, port in config.ports.items():
             writers[side] = TactileCsvAppender(session / PAD_FILES[side], fsync=config.fsync_every_batch)
             if writers[side].repaired_torn_tail:
                 log.event("torn_tail_closed", side, path=str(writers[side].path))
-            reader_cfg = PadReaderConfig(side, port, config.baud, PAD_IDS[side] if config.check_pad_ids else None,
-                                         reconnect_interval_s=config.reconnect_interval_s)
+            reader_cfg = PadReaderConfig(
+                side,
+                port,
+                config.baud,
+                PAD_IDS[side] if config.check_pad_ids else None,
+                reconnect_interval_s=config.reconnect_interval_s,
+            )
             readers[side] = PadReader(reader_cfg, writers[side], log, stop)
         for reader in readers.values():
             reader.start()
@@ -73,8 +81,13 @@ def record(config: RecordConfig, stop: threading.Event | None = None,
     return final
 
 
-def _supervise(config: RecordConfig, readers: dict[str, PadReader], log: CaptureLog, stop: threading.Event,
-               status_stream: TextIO | None) -> None:
+def _supervise(
+    config: RecordConfig,
+    readers: dict[str, PadReader],
+    log: CaptureLog,
+    stop: threading.Event,
+    status_stream: TextIO | None,
+) -> None:
     start = last_log = time.monotonic()
     status = StatusLine()
     try:

@@ -16,7 +16,9 @@ class StatusLine:
             rate_hz = (c["rows_written"] - rows0) / (now_s - t0) if now_s > t0 else 0.0
             self._last[side] = (now_s, c["rows_written"])
             link = "up" if connected[side] else "DOWN"
-            parts.append(f"{side[0].upper()} {link} {rate_hz:5.1f} Hz {c['rows_written']} rows "
-                         f"drop {c['drops']} crc {c['crc_errors']} ver {c['version_errors']} "
-                         f"skip {c['skipped_bytes']} B reconn {max(0, c['connects'] - 1)}")
+            parts.append(
+                f"{side[0].upper()} {link} {rate_hz:5.1f} Hz {c['rows_written']} rows "
+                f"drop {c['drops']} crc {c['crc_errors']} ver {c['version_errors']} "
+                f"skip {c['skipped_bytes']} B reconn {max(0, c['connects'] - 1)}"
+            )
         return " | ".join(parts)

@@ -19,9 +19,13 @@ ACTION_DIM = RELATIVE_POSE_DIM + 1  # + gripper width
 
 def quat_xyzw_to_mat(q: np.ndarray) -> np.ndarray:
     x, y, z, w = np.asarray(q, dtype=float) / np.linalg.norm(q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def mat_to_quat_xyzw(m: np.ndarray) -> np.ndarray:
@@ -76,8 +80,9 @@ def apply_action(reference: np.ndarray, action: np.ndarray) -> tuple[np.ndarray,
     """(7,) reference pose and (10,) action -> target pose (7,) and width command."""
     action = np.asarray(action, dtype=float)
     if action.shape != (ACTION_DIM,) or not np.all(np.isfinite(action)):
-        raise ValueError(f"an action is {ACTION_DIM} finite floats (xyz, rot6d, width), "
-                         f"got shape {action.shape}")
+        raise ValueError(
+            f"an action is {ACTION_DIM} finite floats (xyz, rot6d, width), got shape {action.shape}"
+        )
     rel = np.eye(4)
     rel[:3, :3] = rot6d_to_mat(action[3:9])
     rel[:3, 3] = action[:3]

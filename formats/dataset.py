@@ -7,16 +7,21 @@ episodes by key (:func:`episode_key`, "session/demo") and read one episode's row
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from touchwild.formats.schema import (EPISODES_SCHEMA, QUARANTINE_SCHEMA, SAMPLES_SCHEMA, SchemaError,
-                                      check_schema)
+from touchwild.formats.schema import (
+    EPISODES_SCHEMA,
+    QUARANTINE_SCHEMA,
+    SAMPLES_SCHEMA,
+    SchemaError,
+    check_schema,
+)
 
 EPISODES_TABLE = "episodes.parquet"
 QUARANTINE_TABLE = "quarantine.parquet"
@@ -39,14 +44,20 @@ class DatasetHandle:
         sessions, demos = self.episodes["session_id"].to_pylist(), self.episodes["demo_id"].to_pylist()
         return [episode_key(s, d) for s, d in zip(sessions, demos)]
 
-    def select(self, tasks: Sequence[str] | None = None, exclude_tasks: Sequence[str] = (),
-               keys: Sequence[str] | None = None) -> list[str]:
+    def select(
+        self,
+        tasks: Sequence[str] | None = None,
+        exclude_tasks: Sequence[str] = (),
+        keys: Sequence[str] | None = None,
+    ) -> list[str]:
         """Episode keys ("session/demo") with a task in `tasks` (all when None), not in
         `exclude_tasks`, within `keys`."""
         wanted = set(keys) if keys is not None else None
         return [
-            key for key, task in zip(self.keys, self.episodes["task"].to_pylist())
-            if (tasks is None or task in tasks) and task not in exclude_tasks
+            key
+            for key, task in zip(self.keys, self.episodes["task"].to_pylist())
+            if (tasks is None or task in tasks)
+            and task not in exclude_tasks
             and (wanted is None or key in wanted)
         ]
 
@@ -74,22 +85,28 @@ def open_dataset(root: Path) -> DatasetHandle:
     if not (root / EPISODES_TABLE).is_file() and (root / "dataset" / EPISODES_TABLE).is_file():
         root = root / "dataset"
     if not (root / EPISODES_TABLE).is_file():
-        raise FileNotFoundError(f"{root / EPISODES_TABLE}: not found; build the dataset with "
-                                "`touchwild ingest` or `dvc repro dataset`")
+        raise FileNotFoundError(
+            f"{root / EPISODES_TABLE}: not found; build the dataset with "
+            "`touchwild ingest` or `dvc repro dataset`"
+        )
     episodes = check_schema(pq.read_table(root / EPISODES_TABLE), EPISODES_SCHEMA, root / EPISODES_TABLE)
-    quarantine = check_schema(pq.read_table(root / QUARANTINE_TABLE), QUARANTINE_SCHEMA,
-                              root / QUARANTINE_TABLE)
+    quarantine = check_schema(
+        pq.read_table(root / QUARANTINE_TABLE), QUARANTINE_SCHEMA, root / QUARANTINE_TABLE
+    )
     if "file" not in episodes.column_names:
-        raise SchemaError(f"{root / EPISODES_TABLE}: no `file` column; rebuild it with "
-                          "`touchwild ingest` or `dvc repro`")
+        raise SchemaError(
+            f"{root / EPISODES_TABLE}: no `file` column; rebuild it with `touchwild ingest` or `dvc repro`"
+        )
     for path, rows in zip(episodes["file"].to_pylist(), episodes["samples"].to_pylist()):
         full = root / path
         if not full.is_file():
-            raise FileNotFoundError(f"{full}: listed in {root / EPISODES_TABLE} but missing; "
-                                    "rebuild the dataset")
+            raise FileNotFoundError(
+                f"{full}: listed in {root / EPISODES_TABLE} but missing; rebuild the dataset"
+            )
         meta = pq.ParquetFile(full).metadata
         check_schema(meta.schema.to_arrow_schema().empty_table(), SAMPLES_SCHEMA, full)
         if meta.num_rows != rows:
-            raise SchemaError(f"{full}: {meta.num_rows} rows, {EPISODES_TABLE} says {rows}; "
-                              "rebuild the dataset")
+            raise SchemaError(
+                f"{full}: {meta.num_rows} rows, {EPISODES_TABLE} says {rows}; rebuild the dataset"
+            )
     return DatasetHandle(root, episodes, quarantine)

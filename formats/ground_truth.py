@@ -32,41 +32,47 @@ import pyarrow.parquet as pq
 import yaml
 
 from touchwild.formats.atomic import atomic_path, atomic_write_text
-from touchwild.formats.session import GROUND_TRUTH_DIR
 from touchwild.formats.pads import PAD_SHAPE, PAD_TAXELS
+from touchwild.formats.session import GROUND_TRUTH_DIR
 
 GROUND_TRUTH_VERSION = 1
 TRUTH_FILE = "truth.yaml"
 
-FRAMES_SCHEMA = pa.schema([
-    ("demo_id", pa.string()),
-    ("frame_index", pa.int32()),
-    ("camera_time_s", pa.float64()),
-    ("host_time_ns", pa.int64()),
-    ("exposure_start_ns", pa.int64()),
-    ("exposure_end_ns", pa.int64()),
-    ("qr_in_view", pa.bool_()),
-    ("qr_payload", pa.string()),
-    ("qr_weight", pa.float32()),
-    ("qr_second_payload", pa.string()),
-    ("qr_second_weight", pa.float32()),
-])
-CODES_SCHEMA = pa.schema([
-    ("code_index", pa.int32()),
-    ("payload", pa.string()),
-    ("drawn_ns", pa.int64()),
-    ("lit_ns", pa.int64()),
-    ("unlit_ns", pa.int64()),
-])
-PAD_SCHEMA = pa.schema([
-    ("csv_row", pa.int64()),
-    ("seq", pa.int64()),
-    ("device_time_us", pa.int64()),
-    ("boot", pa.int32()),
-    ("sample_ns", pa.int64()),
-    ("arrival_ns", pa.int64()),
-    ("true_counts", pa.list_(pa.uint16(), PAD_TAXELS)),
-])
+FRAMES_SCHEMA = pa.schema(
+    [
+        ("demo_id", pa.string()),
+        ("frame_index", pa.int32()),
+        ("camera_time_s", pa.float64()),
+        ("host_time_ns", pa.int64()),
+        ("exposure_start_ns", pa.int64()),
+        ("exposure_end_ns", pa.int64()),
+        ("qr_in_view", pa.bool_()),
+        ("qr_payload", pa.string()),
+        ("qr_weight", pa.float32()),
+        ("qr_second_payload", pa.string()),
+        ("qr_second_weight", pa.float32()),
+    ]
+)
+CODES_SCHEMA = pa.schema(
+    [
+        ("code_index", pa.int32()),
+        ("payload", pa.string()),
+        ("drawn_ns", pa.int64()),
+        ("lit_ns", pa.int64()),
+        ("unlit_ns", pa.int64()),
+    ]
+)
+PAD_SCHEMA = pa.schema(
+    [
+        ("csv_row", pa.int64()),
+        ("seq", pa.int64()),
+        ("device_time_us", pa.int64()),
+        ("boot", pa.int32()),
+        ("sample_ns", pa.int64()),
+        ("arrival_ns", pa.int64()),
+        ("true_counts", pa.list_(pa.uint16(), PAD_TAXELS)),
+    ]
+)
 STATE_KEYS = ["demo_id", "frame_index", "host_time_ns"]
 
 
@@ -139,7 +145,9 @@ def _write_table(path: Path, table: pa.Table) -> None:
 
 
 def write_truth_meta(gt_dir: Path, meta: dict) -> None:
-    atomic_write_text(Path(gt_dir) / TRUTH_FILE, yaml.safe_dump({"version": GROUND_TRUTH_VERSION, **meta}, sort_keys=False))
+    atomic_write_text(
+        Path(gt_dir) / TRUTH_FILE, yaml.safe_dump({"version": GROUND_TRUTH_VERSION, **meta}, sort_keys=False)
+    )
 
 
 def write_frames(gt_dir: Path, columns: dict[str, list | np.ndarray]) -> None:
@@ -161,7 +169,11 @@ def write_pad(gt_dir: Path, side: str, columns: dict[str, list | np.ndarray]) ->
 def write_state(gt_dir: Path, rows: list[dict[str, float | int | str]]) -> None:
     """One dict per video frame: STATE_KEYS plus the source's float state."""
     names = sorted({k for row in rows for k in row} - set(STATE_KEYS))
-    fields = [FRAMES_SCHEMA.field("demo_id"), FRAMES_SCHEMA.field("frame_index"), FRAMES_SCHEMA.field("host_time_ns")]
+    fields = [
+        FRAMES_SCHEMA.field("demo_id"),
+        FRAMES_SCHEMA.field("frame_index"),
+        FRAMES_SCHEMA.field("host_time_ns"),
+    ]
     schema = pa.schema(fields + [pa.field(n, pa.float64()) for n in names])
     table = pa.table({n: [row.get(n) for row in rows] for n in schema.names}, schema=schema)
     _write_table(Path(gt_dir) / "state.parquet", table)
@@ -183,7 +195,9 @@ def read_ground_truth(session_dir: Path) -> GroundTruth:
         raise GroundTruthError(f"{meta_path}: missing; only simulated sessions have ground truth")
     meta = yaml.safe_load(meta_path.read_text())
     if meta.get("version") != GROUND_TRUTH_VERSION:
-        raise GroundTruthError(f"{meta_path}: version {meta.get('version')}, expected {GROUND_TRUTH_VERSION}; regenerate")
+        raise GroundTruthError(
+            f"{meta_path}: version {meta.get('version')}, expected {GROUND_TRUTH_VERSION}; regenerate"
+        )
     frames = _read_table(gt_dir / "frames.parquet", FRAMES_SCHEMA)
     demos = {}
     for demo_id in sorted(set(frames.column("demo_id").to_pylist())):

@@ -67,8 +67,10 @@ def tactile_obs(tactile: np.ndarray) -> np.ndarray:
     """(N, 24, 32) stacked pads or (N, 768) dataset rows -> (N, 1, 24, 32) float32."""
     tactile = np.asarray(tactile)
     if tactile.shape[-2:] != TACTILE_SHAPE and tactile.shape[-1:] != (TACTILE_TAXELS,):
-        raise ValueError(f"tactile is (N, {TACTILE_SHAPE[0]}, {TACTILE_SHAPE[1]}) or (N, {TACTILE_TAXELS}), "
-                         f"got {tactile.shape}")
+        raise ValueError(
+            f"tactile is (N, {TACTILE_SHAPE[0]}, {TACTILE_SHAPE[1]}) or (N, {TACTILE_TAXELS}), "
+            f"got {tactile.shape}"
+        )
     return tactile.astype(np.float32, copy=False).reshape(-1, 1, *TACTILE_SHAPE)
 
 
@@ -82,8 +84,9 @@ def proprio_obs(pose: np.ndarray, gripper_width: np.ndarray) -> tuple[np.ndarray
     return relative, width
 
 
-def policy_observation(tactile: np.ndarray, pose: np.ndarray, gripper_width: np.ndarray,
-                       image: np.ndarray | None = None) -> dict[str, np.ndarray]:
+def policy_observation(
+    tactile: np.ndarray, pose: np.ndarray, gripper_width: np.ndarray, image: np.ndarray | None = None
+) -> dict[str, np.ndarray]:
     """To raw steps, oldest first -> the policy's observation (keys of :func:`observation_spec`).
 
     `tactile` (To, 24, 32) or (To, 768); `pose` (To, 7); `gripper_width` (To,); `image`

@@ -51,8 +51,10 @@ def read_params(path: Path, _seen: tuple[Path, ...] = ()) -> dict:
     """The whole params mapping of `path`, with its ``extends`` chain resolved."""
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"{path}: params file not found; pass --params with the project's params.yaml "
-                                "or a file under profiles/")
+        raise FileNotFoundError(
+            f"{path}: params file not found; pass --params with the project's params.yaml "
+            "or a file under profiles/"
+        )
     if path.resolve() in _seen:
         raise ParamsError(path, [f"`{EXTENDS}` chain loops back to {path}"])
     try:
@@ -78,8 +80,12 @@ def _describe(model: type[BaseModel], loc: tuple) -> str:
         model = field.annotation if isinstance(field.annotation, type) else None
     if field is None:
         return ""
-    bounds = [f"{name} {getattr(m, attr)}" for m in field.metadata
-              for attr, name in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")) if hasattr(m, attr)]
+    bounds = [
+        f"{name} {getattr(m, attr)}"
+        for m in field.metadata
+        for attr, name in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<="))
+        if hasattr(m, attr)
+    ]
     return ", ".join(bounds)
 
 
@@ -98,7 +104,9 @@ def section_errors(model: type[Params], data: object, section: str) -> list[str]
                 known = ", ".join(_known_keys(model, loc[:-1]))
                 lines.append(f"{key}: unknown key; known keys here: {known}")
             else:
-                lines.append(f"{key} = {given}: {problem['msg']}" + (f" (allowed: {allowed})" if allowed else ""))
+                lines.append(
+                    f"{key} = {given}: {problem['msg']}" + (f" (allowed: {allowed})" if allowed else "")
+                )
         return lines
     return []
 

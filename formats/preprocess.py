@@ -47,7 +47,9 @@ def prepare_i420(planes: np.ndarray, prep: ImagePrep = ImagePrep()) -> np.ndarra
     """
     size = prep.size_px
     if size % 2:
-        raise ValueError(f"image size {size} px is odd; 4:2:0 frames resize to even sizes only (use e.g. {size + 1})")
+        raise ValueError(
+            f"image size {size} px is odd; 4:2:0 frames resize to even sizes only (use e.g. {size + 1})"
+        )
     height, width = planes.shape[0] * 2 // 3, planes.shape[1]
     top, left, side = _center_square(height, width, prep.crop_fraction, even=True)
     chroma = planes[height:].reshape(2, height // 2, width // 2)  # (2, H/2, W/2) U, V
@@ -78,7 +80,9 @@ def _downscale(square: np.ndarray, size_px: int, out: np.ndarray | None = None) 
 
 
 def encode_jpeg(image_rgb: np.ndarray, quality: int = JPEG_QUALITY) -> bytes:
-    ok, data = cv2.imencode(".jpg", cv2.cvtColor(image_rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])
+    ok, data = cv2.imencode(
+        ".jpg", cv2.cvtColor(image_rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality]
+    )
     if not ok:
         raise ValueError("JPEG encoding failed")
     return data.tobytes()
@@ -91,12 +95,18 @@ def encode_jpeg_i420(planes: np.ndarray, quality: int = JPEG_QUALITY) -> bytes:
     size = planes.shape[1]
     y = cv2.LUT(planes[:size], _LUMA_TO_FULL)  # (S, S)
     u, v = cv2.LUT(planes[size:], _CHROMA_TO_FULL).reshape(2, size // 2, size // 2)
-    return simplejpeg.encode_jpeg_yuv_planes(y, np.ascontiguousarray(u), np.ascontiguousarray(v), quality=quality)
+    return simplejpeg.encode_jpeg_yuv_planes(
+        y, np.ascontiguousarray(u), np.ascontiguousarray(v), quality=quality
+    )
 
 
 _LEVELS = np.arange(256, dtype=np.float64)
-_LUMA_TO_FULL = np.clip(np.round((_LEVELS - 16) * 255 / 219), 0, 255).astype(np.uint8)  # video range 16..235 -> 0..255
-_CHROMA_TO_FULL = np.clip(np.round((_LEVELS - 128) * 255 / 224 + 128), 0, 255).astype(np.uint8)  # 16..240 -> 0..255
+_LUMA_TO_FULL = np.clip(np.round((_LEVELS - 16) * 255 / 219), 0, 255).astype(
+    np.uint8
+)  # video range 16..235 -> 0..255
+_CHROMA_TO_FULL = np.clip(np.round((_LEVELS - 128) * 255 / 224 + 128), 0, 255).astype(
+    np.uint8
+)  # 16..240 -> 0..255
 
 
 def decode_jpeg(data: bytes) -> np.ndarray:
@@ -134,7 +144,7 @@ class PadCalibration:
         }
 
     @classmethod
-    def from_dict(cls, data: dict) -> "PadCalibration":
+    def from_dict(cls, data: dict) -> PadCalibration:
         baseline = np.asarray(data["baseline"], np.float32).reshape(PAD_SHAPE)
         return cls(data["sensor_id"], baseline, float(data["scale_counts"]), float(data["deadband_counts"]))
 
@@ -158,8 +168,10 @@ def stack_pads(left: np.ndarray, right: np.ndarray) -> np.ndarray:
 
 
 def _viridis_lut() -> np.ndarray:
-    bgr = cv2.applyColorMap(np.arange(256, dtype=np.uint8).reshape(256, 1), cv2.COLORMAP_VIRIDIS)  # (256, 1, 3)
-    return (bgr[:, 0, ::-1].astype(np.float32) / 255.0)  # (256, 3) RGB in [0, 1]
+    bgr = cv2.applyColorMap(
+        np.arange(256, dtype=np.uint8).reshape(256, 1), cv2.COLORMAP_VIRIDIS
+    )  # (256, 1, 3)
+    return bgr[:, 0, ::-1].astype(np.float32) / 255.0  # (256, 3) RGB in [0, 1]
 
 
 COLORMAP_LUT = _viridis_lut()

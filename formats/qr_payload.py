@@ -6,7 +6,7 @@ Ours is Unix epoch nanoseconds in decimal. The official recorder's ISO-8601 UTC 
 
 from __future__ import annotations
 
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 
 
 def encode_payload(host_time_ns: int) -> str:
@@ -19,7 +19,7 @@ def decode_payload(text: str) -> int | None:
     if text.isdigit() and 15 <= len(text) <= 20:
         return int(text)
     try:
-        moment = datetime.strptime(text, "%Y-%m-%dT%H:%M:%S.%fZ").replace(tzinfo=timezone.utc)
+        moment = datetime.strptime(text, "%Y-%m-%dT%H:%M:%S.%fZ").replace(tzinfo=UTC)
     except ValueError:
         return None
     whole = int(moment.replace(microsecond=0).timestamp())

@@ -54,8 +54,9 @@ def read_quarantine(folder: Path) -> list[QuarantineEntry]:
     except FileNotFoundError:
         return []
     except ValueError as error:
-        raise QuarantineFormatError(f"{path}: not valid JSON ({error}); "
-                                    "re-run the stage that wrote it") from error
+        raise QuarantineFormatError(
+            f"{path}: not valid JSON ({error}); re-run the stage that wrote it"
+        ) from error
     entries = document.get("entries") if isinstance(document, dict) else None
     if not isinstance(entries, list) or not all(_is_entry(e) for e in entries):
         shape = '{"entries": [{' + ", ".join(_KEYS) + "} strings, ...]}"
@@ -67,8 +68,9 @@ def _is_entry(entry: object) -> bool:
     return isinstance(entry, dict) and all(isinstance(entry.get(key), str) for key in _KEYS)
 
 
-def whole_session(session_dir: Path, stage: str, path: Path, reason: str,
-                  skip: set[str] = frozenset()) -> list[QuarantineEntry]:
+def whole_session(
+    session_dir: Path, stage: str, path: Path, reason: str, skip: set[str] = frozenset()
+) -> list[QuarantineEntry]:
     """One entry per demo video of a session that cannot be used at all (or one for the session)."""
     demos = [v.stem for v in demo_videos(session_dir) if v.stem not in skip]
     if not demos and not skip:

@@ -40,9 +40,13 @@ class SessionMeta(BaseModel):
     environment: str
     gripper: str
     sensors: Sensors
-    qr_display_latency_ms: float = Field(0.0, ge=0.0, description="mean delay from a code's time to it being lit")
+    qr_display_latency_ms: float = Field(
+        0.0, ge=0.0, description="mean delay from a code's time to it being lit"
+    )
     notes: str = ""
-    demo_tasks: dict[str, str] = Field(default_factory=dict, description="per-demo task overrides, by video stem")
+    demo_tasks: dict[str, str] = Field(
+        default_factory=dict, description="per-demo task overrides, by video stem"
+    )
 
     def task_of(self, demo_id: str) -> str:
         return self.demo_tasks.get(demo_id, self.task)
@@ -62,7 +66,9 @@ def read_session_meta(session_dir: Path) -> SessionMeta:
         return SessionMeta.model_validate(raw)
     except ValidationError as error:
         problems = "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in error.errors())
-        raise SessionFormatError(f"{path}: {problems}; add or correct these fields (see DESIGN.md)") from error
+        raise SessionFormatError(
+            f"{path}: {problems}; add or correct these fields (see DESIGN.md)"
+        ) from error
 
 
 def write_session_meta(meta: SessionMeta, session_dir: Path) -> Path:
@@ -86,6 +92,7 @@ def find_sessions(raw_root: Path) -> list[Path]:
         raise SessionFormatError(f"{raw_root}: raw root not found; record or generate sessions there first")
     found = (p.relative_to(raw_root) for p in raw_root.rglob(SESSION_FILE))
     return sorted(
-        raw_root / p.parent for p in found
+        raw_root / p.parent
+        for p in found
         if GROUND_TRUTH_DIR not in p.parts and not any(part.startswith(".") for part in p.parts)
     )

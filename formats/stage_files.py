@@ -13,13 +13,15 @@ import pyarrow as pa
 CLOCK_SUFFIX = ".clock.json"
 PADS_FILE = "pads.json"
 PAIRS_SUFFIX = ".pairs.parquet"
-PAIRS_SCHEMA = pa.schema([
-    ("frame_index", pa.int32()),  # the video frame, in decode order
-    ("image_time_ns", pa.int64()),  # its host time (the QR clock fit)
-    ("tactile_time_ns", pa.int64()),  # host time of the pad samples paired with it
-    ("left_row", pa.int32()),  # data row of tactile_left.csv
-    ("right_row", pa.int32()),
-    ("left_dt_ms", pa.float32()),  # image time - that pad sample's time
-    ("right_dt_ms", pa.float32()),
-    ("tactile_gap", pa.bool_()),  # a pad frame was missing near this sample
-])
+PAIRS_SCHEMA = pa.schema(
+    [
+        ("frame_index", pa.int32()),  # the video frame, in decode order
+        ("image_time_ns", pa.int64()),  # its host time (the QR clock fit)
+        ("tactile_time_ns", pa.int64()),  # host time of the pad samples paired with it
+        ("left_row", pa.int32()),  # data row of tactile_left.csv
+        ("right_row", pa.int32()),
+        ("left_dt_ms", pa.float32()),  # image time - that pad sample's time
+        ("right_dt_ms", pa.float32()),
+        ("tactile_gap", pa.bool_()),  # a pad frame was missing near this sample
+    ]
+)

@@ -80,7 +80,9 @@ def read_tactile_csv(path: Path) -> TactileLog:
     """Read a pad log, removing and counting bad rows (see the module docstring)."""
     path = Path(path)
     if not path.is_file():
-        raise TactileFormatError(f"{path}: tactile CSV missing; record both pads (tactile_left.csv, tactile_right.csv)")
+        raise TactileFormatError(
+            f"{path}: tactile CSV missing; record both pads (tactile_left.csv, tactile_right.csv)"
+        )
     text = path.read_bytes().decode("utf-8", errors="replace")
     report = TactileReadReport(path=str(path))
     header, _, body = text.partition("\n")
@@ -136,7 +138,9 @@ def _read(lines: list[str]) -> pa.Table:
     if not lines:
         return pa.table({name: pa.array([], pa.int64()) for name in TACTILE_HEADER})
     data = ("\n".join(lines) + "\n").encode()
-    convert = pacsv.ConvertOptions(column_types={name: pa.int64() for name in TACTILE_HEADER}, null_values=[])  # an empty field is unreadable
+    convert = pacsv.ConvertOptions(
+        column_types={name: pa.int64() for name in TACTILE_HEADER}, null_values=[]
+    )  # an empty field is unreadable
     read = pacsv.ReadOptions(column_names=TACTILE_HEADER)
     return pacsv.read_csv(io.BytesIO(data), read_options=read, convert_options=convert)
 

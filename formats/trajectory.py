@@ -17,11 +17,23 @@ from touchwild.formats.atomic import atomic_path
 
 POSE_COLUMNS = ["x", "y", "z", "q_x", "q_y", "q_z", "q_w"]
 TRAJECTORY_COLUMNS = [
-    "demo_id", "frame_idx", "timestamp", "state", "is_lost", "is_keyframe", *POSE_COLUMNS, "gripper_width",
+    "demo_id",
+    "frame_idx",
+    "timestamp",
+    "state",
+    "is_lost",
+    "is_keyframe",
+    *POSE_COLUMNS,
+    "gripper_width",
 ]
 _TYPES = {
-    "demo_id": pa.string(), "frame_idx": pa.int32(), "timestamp": pa.float64(), "state": pa.int32(),
-    "is_lost": pa.bool_(), "is_keyframe": pa.bool_(), "gripper_width": pa.float32(),
+    "demo_id": pa.string(),
+    "frame_idx": pa.int32(),
+    "timestamp": pa.float64(),
+    "state": pa.int32(),
+    "is_lost": pa.bool_(),
+    "is_keyframe": pa.bool_(),
+    "gripper_width": pa.float32(),
     **{c: pa.float64() for c in POSE_COLUMNS},
 }
 
@@ -45,10 +57,14 @@ def read_trajectory(path: Path) -> pa.Table:
     try:
         table = pacsv.read_csv(path, convert_options=pacsv.ConvertOptions(column_types=_TYPES))
     except (pa.ArrowInvalid, OSError) as error:
-        raise TrajectoryFormatError(f"{path}: unreadable ({error}); re-export it from SLAM or mocap") from error
+        raise TrajectoryFormatError(
+            f"{path}: unreadable ({error}); re-export it from SLAM or mocap"
+        ) from error
     missing = set(TRAJECTORY_COLUMNS) - set(table.column_names)
     if missing:
-        raise TrajectoryFormatError(f"{path}: missing columns {sorted(missing)}; expected {TRAJECTORY_COLUMNS}")
+        raise TrajectoryFormatError(
+            f"{path}: missing columns {sorted(missing)}; expected {TRAJECTORY_COLUMNS}"
+        )
     return table
 
 
@@ -56,7 +72,9 @@ def demo_poses(table: pa.Table, demo_id: str) -> tuple[np.ndarray, np.ndarray, n
     """(frame_idx (N,), pose (N, 7) xyz+quat, gripper_width (N,), valid (N,)) of one demo."""
     rows = table.filter(pc.equal(table.column("demo_id"), demo_id))
     frames = rows.column("frame_idx").to_numpy()
-    pose = np.stack([rows.column(c).to_numpy() for c in POSE_COLUMNS], axis=1) if len(rows) else np.zeros((0, 7))
+    pose = (
+        np.stack([rows.column(c).to_numpy() for c in POSE_COLUMNS], axis=1) if len(rows) else np.zeros((0, 7))
+    )
     width = rows.column("gripper_width").to_numpy(zero_copy_only=False)
     valid = ~rows.column("is_lost").to_numpy(zero_copy_only=False)
     return frames, pose.astype(np.float32), width.astype(np.float32), valid

@@ -10,10 +10,11 @@ at 640x480 is as dear as the decoding itself.
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
-from typing import Iterator, Literal, get_args
+from typing import Literal, get_args
 
 import av
 import cv2
@@ -53,7 +54,9 @@ def probe_video(path: Path) -> VideoInfo:
         fps = _rate(stream)
         frames = stream.frames or int(round(float(_duration_s(stream) or 0.0) * fps))
         context = stream.codec_context
-        return VideoInfo(fps=fps, frame_count=frames, width=context.width, height=context.height, codec=context.name)
+        return VideoInfo(
+            fps=fps, frame_count=frames, width=context.width, height=context.height, codec=context.name
+        )
 
 
 class VideoStream:
@@ -76,7 +79,10 @@ class VideoStream:
     def __iter__(self) -> Iterator[VideoFrame]:
         with _open(self.path) as container:
             stream = container.streams.video[0]
-            stream.thread_type, stream.thread_count = "NONE", 1  # least CPU where every core runs a stream of its own (the stages)
+            stream.thread_type, stream.thread_count = (
+                "NONE",
+                1,
+            )  # least CPU where every core runs a stream of its own (the stages)
             fps, origin = _rate(stream), stream.start_time or 0
             expected = stream.frames  # as the container claims it (0: unknown)
             reformatter = VideoReformatter()  # this stream's own: see _pixels
@@ -85,15 +91,21 @@ class VideoStream:
                 try:
                     frame = next(frames, None)
                 except av.FFmpegError as error:  # a damaged packet: what follows cannot be timed by index
-                    self.error = (f"frame {self.frames_read} of {expected or '?'} cannot be decoded ({error}): "
-                                  "the file is truncated or damaged from there on")
+                    self.error = (
+                        f"frame {self.frames_read} of {expected or '?'} cannot be decoded ({error}): "
+                        "the file is truncated or damaged from there on"
+                    )
                     break
                 if frame is None:
                     if self.stop is None and expected and self.frames_read < expected - 1:
                         self.error = f"video ended after {self.frames_read} of {expected} frames (truncated?)"
                     break
                 if self.frames_read >= self.start:
-                    time_s = float((frame.pts - origin) * stream.time_base) if frame.pts is not None else self.frames_read / fps
+                    time_s = (
+                        float((frame.pts - origin) * stream.time_base)
+                        if frame.pts is not None
+                        else self.frames_read / fps
+                    )
                     yield VideoFrame(self.frames_read, time_s, _pixels(frame, self.pixels, reformatter))
                 self.frames_read += 1
 
@@ -115,9 +127,13 @@ def last_frame_time(path: Path) -> float:
             for frame in container.decode(stream):
                 last = frame.pts if frame.pts is not None else last
         except av.FFmpegError as error:
-            raise VideoFormatError(f"{path}: its last frames cannot be decoded ({error}); truncated or damaged end") from error
+            raise VideoFormatError(
+                f"{path}: its last frames cannot be decoded ({error}); truncated or damaged end"
+            ) from error
         if last is None:
-            raise VideoFormatError(f"{path}: no frame decodes after its last keyframe; truncated or damaged end")
+            raise VideoFormatError(
+                f"{path}: no frame decodes after its last keyframe; truncated or damaged end"
+            )
         return float((last - origin) * stream.time_base)
 
 
@@ -126,7 +142,9 @@ def _pixels(frame: av.VideoFrame, pixels: str, reformatter: VideoReformatter) ->
     stream's own reformatter: stage workers are forked, and a worker that reuses swscale state
     inherited with its slice threads (PyAV's shared reformatter, after any conversion in the
     parent) hangs freeing threads that do not exist in it."""
-    target = "bgr24" if pixels == "bgr" else "yuv420p"  # 4:2:0 needs even sides: an odd one is rescaled to the even size below
+    target = (
+        "bgr24" if pixels == "bgr" else "yuv420p"
+    )  # 4:2:0 needs even sides: an odd one is rescaled to the even size below
     width, height = (frame.width, frame.height) if pixels == "bgr" else (frame.width & ~1, frame.height & ~1)
     if (frame.format.name, frame.width, frame.height) != (target, width, height):
         frame = reformatter.reformat(frame, width=width, height=height, format=target, threads=1)
@@ -153,7 +171,9 @@ def _open(path: Path) -> av.container.InputContainer:
     try:
         container = av.open(str(path))
     except av.FFmpegError as error:
-        raise VideoFormatError(f"{path}: cannot be decoded (damaged or not an MP4: {error}); re-copy it from the camera") from error
+        raise VideoFormatError(
+            f"{path}: cannot be decoded (damaged or not an MP4: {error}); re-copy it from the camera"
+        ) from error
     if not container.streams.video:
         container.close()
         raise VideoFormatError(f"{path}: holds no video stream; is it the camera's MP4?")
@@ -166,7 +186,9 @@ class VideoWriter:
     def __init__(self, path: Path, fps: float, size_wh: tuple[int, int]):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._partial = self.path.with_name(f".{self.path.stem}.partial.mp4")  # OpenCV picks the container by suffix
+        self._partial = self.path.with_name(
+            f".{self.path.stem}.partial.mp4"
+        )  # OpenCV picks the container by suffix
         self._writer = cv2.VideoWriter(str(self._partial), cv2.VideoWriter_fourcc(*"mp4v"), fps, size_wh)
         if not self._writer.isOpened():
             raise VideoFormatError(f"{path}: OpenCV cannot write MP4 here (no mp4v encoder)")
@@ -175,7 +197,7 @@ class VideoWriter:
         """Append one (H, W, 3) uint8 BGR frame."""
         self._writer.write(image_bgr)
 
-    def __enter__(self) -> "VideoWriter":
+    def __enter__(self) -> VideoWriter:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:

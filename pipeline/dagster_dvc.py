@@ -92,7 +92,9 @@ def materialization_metadata(stage: DvcStage, sessions: list[str], root: Path, r
     metadata: dict = {"dvc/attempts": run.attempts, "dvc/duration_s": round(run.duration_s, 2)}
     metrics = stage_outputs.metrics_for(stage, sessions)
     if len(sessions) == 1:
-        metrics.update({f"session.{k}": v for k, v in stage_outputs.session_metrics(stage, sessions[0]).items()})
+        metrics.update(
+            {f"session.{k}": v for k, v in stage_outputs.session_metrics(stage, sessions[0]).items()}
+        )
     for key, value in list(metrics.items())[:MAX_METRICS]:
         metadata[f"metrics/{key}"] = _scalar(value)
     if len(sessions) > 1:
@@ -117,21 +119,32 @@ def check_results(stage: DvcStage, checks: AssetChecks, sessions: list[str], par
     outcomes = checks.run(list(stage.data_outs), set(sessions) if sessions else None, params_file)
     for name, outcome in outcomes.items():
         yield dg.AssetCheckResult(
-            check_name=name, passed=outcome.passed, description=outcome.description,
+            check_name=name,
+            passed=outcome.passed,
+            description=outcome.description,
             severity=SEVERITY[checks.specs[name][1]],
-            metadata={**outcome.stats, "sessions": ", ".join(sessions) or "all",
-                      "failures": dg.MetadataValue.md("\n".join(f"- {f}" for f in outcome.failures) or "none")},
+            metadata={
+                **outcome.stats,
+                "sessions": ", ".join(sessions) or "all",
+                "failures": dg.MetadataValue.md("\n".join(f"- {f}" for f in outcome.failures) or "none"),
+            },
         )
 
 
 def stage_asset(stage: DvcStage, graph: DvcGraph, checks: AssetChecks | None) -> dg.AssetsDefinition:
     """The asset whose materialization is `dvc repro --single-item <stage>`."""
     spec = stage_spec(stage, graph)
-    check_specs = ([dg.AssetCheckSpec(n, asset=spec.key, description=d) for n, (d, _) in checks.specs.items()]
-                   if checks else None)
+    check_specs = (
+        [dg.AssetCheckSpec(n, asset=spec.key, description=d) for n, (d, _) in checks.specs.items()]
+        if checks
+        else None
+    )
 
     @dg.multi_asset(
-        name=f"dvc_{stage.asset_name}", specs=[spec], check_specs=check_specs, pool=POOL,
+        name=f"dvc_{stage.asset_name}",
+        specs=[spec],
+        check_specs=check_specs,
+        pool=POOL,
         backfill_policy=dg.BackfillPolicy.single_run() if stage.per_session else None,
     )
     def _materialize(context: dg.AssetExecutionContext):
@@ -148,7 +161,9 @@ def stage_asset(stage: DvcStage, graph: DvcGraph, checks: AssetChecks | None) ->
 def sessions_sensor(graph: DvcGraph) -> dg.SensorDefinition:
     """Adds a `sessions` partition for each new session folder under the per-session stages' roots."""
 
-    @dg.sensor(name="new_sessions", minimum_interval_seconds=15, default_status=dg.DefaultSensorStatus.RUNNING)
+    @dg.sensor(
+        name="new_sessions", minimum_interval_seconds=15, default_status=dg.DefaultSensorStatus.RUNNING
+    )
     def new_sessions(context: dg.SensorEvaluationContext):
         known = set(context.instance.get_dynamic_partitions(SESSIONS.name))
         new = sorted(session_ids(graph) - known)
@@ -164,7 +179,10 @@ def build_definitions(root: Path) -> dg.Definitions:
     """Every stage of the DVC project at `root` as an asset, plus the dataset checks and the sensor."""
     graph = read_graph(root)
     records = stage_records()
-    assets = [stage_asset(s, graph, records[s.name].checks if s.name in records else None) for s in graph.stages.values()]
+    assets = [
+        stage_asset(s, graph, records[s.name].checks if s.name in records else None)
+        for s in graph.stages.values()
+    ]
     return dg.Definitions(assets=assets, sensors=[sessions_sensor(graph)])
 
 

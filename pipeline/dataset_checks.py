@@ -14,8 +14,13 @@ import pyarrow as pa
 from pydantic import Field
 
 from touchwild.formats.params import Params, load_section
-
-from touchwild.formats.schema import EPISODES_SCHEMA, QUARANTINE_SCHEMA, SAMPLES_SCHEMA, SchemaError, check_schema
+from touchwild.formats.schema import (
+    EPISODES_SCHEMA,
+    QUARANTINE_SCHEMA,
+    SAMPLES_SCHEMA,
+    SchemaError,
+    check_schema,
+)
 from touchwild.pipeline.stage_outputs import TableFile, table_files
 
 TABLES = {"samples": SAMPLES_SCHEMA, "episodes": EPISODES_SCHEMA, "quarantine": QUARANTINE_SCHEMA}
@@ -26,8 +31,12 @@ MAX_LISTED = 20
 class SyncThresholds(Params):
     min_qr_codes: int = Field(3, ge=0, description="fewest QR codes decoded per demo")
     qr_residual_p99_ms_max: float = Field(5.0, gt=0, description="largest p99 residual of the QR clock fit")
-    qr_uncertainty_ms_max: float = Field(10.0, gt=0, description="largest uncertainty of a demo's frame times")
-    tactile_gap_share_max: float = Field(0.25, ge=0, le=1, description="largest share of samples near a missing pad frame")
+    qr_uncertainty_ms_max: float = Field(
+        10.0, gt=0, description="largest uncertainty of a demo's frame times"
+    )
+    tactile_gap_share_max: float = Field(
+        0.25, ge=0, le=1, description="largest share of samples near a missing pad frame"
+    )
 
 
 class CheckParams(Params):
@@ -40,19 +49,25 @@ class CheckParams(Params):
 CHECKS = {  # name -> (description, severity of a failure: "error" or "warn")
     "schema_valid": ("samples, episodes and quarantine tables match touchwild.formats.schema", "error"),
     "sync_quality": ("each demo's QR clock fit and tactile gaps within params.yaml checks.sync", "warn"),
-    "quarantine_budget": ("share of quarantined demos within params.yaml checks.quarantine_share_max", "error"),
+    "quarantine_budget": (
+        "share of quarantined demos within params.yaml checks.quarantine_share_max",
+        "error",
+    ),
 }
 
 
-def run_dataset_checks(folders: list[Path], sessions: set[str] | None, params_file: Path) -> dict[str, "CheckOutcome"]:
+def run_dataset_checks(
+    folders: list[Path], sessions: set[str] | None, params_file: Path
+) -> dict[str, CheckOutcome]:
     """Every check of CHECKS on the tables under `folders` (only `sessions`' rows, where given)."""
     params = load_section(CheckParams, params_file if Path(params_file).is_file() else None, "checks")
     tables = find_tables(folders, sessions)
     return {
         "schema_valid": check_tables_schema(tables, sessions),
         "sync_quality": check_sync_quality(tables["episodes"], params.sync, sessions),
-        "quarantine_budget": check_quarantine_share(tables["episodes"], tables["quarantine"],
-                                                    params.quarantine_share_max, sessions),
+        "quarantine_budget": check_quarantine_share(
+            tables["episodes"], tables["quarantine"], params.quarantine_share_max, sessions
+        ),
     }
 
 
@@ -104,11 +119,15 @@ def check_tables_schema(tables: dict[str, list[TableFile]], sessions: set[str] |
     for kind, expected in TABLES.items():
         if not tables[kind]:
             outcome.failures.append(f"no {kind} table found")
-        files = [f for f in tables[kind] if sessions is None or kind != "samples" or _file_sessions(f) & sessions]
+        files = [
+            f for f in tables[kind] if sessions is None or kind != "samples" or _file_sessions(f) & sessions
+        ]
         for file in files:
             schema = pq.read_schema(file.path)
             for key in (k for k in file.partition if k not in schema.names):  # hive keys are columns too
-                schema = schema.append(expected.field(key) if key in expected.names else pa.field(key, pa.string()))
+                schema = schema.append(
+                    expected.field(key) if key in expected.names else pa.field(key, pa.string())
+                )
             try:
                 check_schema(schema.empty_table(), expected, file.path)
             except SchemaError as error:
@@ -122,22 +141,43 @@ def _rows(files: list[TableFile], columns: list[str], sessions: set[str] | None)
     return [row for file in files for row in file.read(columns, sessions).to_pylist()]
 
 
-def check_sync_quality(episodes: list[TableFile], limits: SyncThresholds, sessions: set[str] | None = None) -> CheckOutcome:
+def check_sync_quality(
+    episodes: list[TableFile], limits: SyncThresholds, sessions: set[str] | None = None
+) -> CheckOutcome:
     """Every demo's QR clock fit and tactile gaps are within `limits`; failures name session and demo."""
-    rows = _rows(episodes, ["session_id", "demo_id", "samples", "qr_codes", "qr_residual_p99_ms",
-                            "qr_uncertainty_ms", "tactile_gap_samples"], sessions)
-    outcome = CheckOutcome(passed=True, stats={"demos": len(rows), "sessions": len({r["session_id"] for r in rows})})
+    rows = _rows(
+        episodes,
+        [
+            "session_id",
+            "demo_id",
+            "samples",
+            "qr_codes",
+            "qr_residual_p99_ms",
+            "qr_uncertainty_ms",
+            "tactile_gap_samples",
+        ],
+        sessions,
+    )
+    outcome = CheckOutcome(
+        passed=True, stats={"demos": len(rows), "sessions": len({r["session_id"] for r in rows})}
+    )
     for row in rows:
         where = f"session {row['session_id']}, demo {row['demo_id']}"
         gap_share = row["tactile_gap_samples"] / max(row["samples"], 1)
         tests = [
             (row["qr_codes"] >= limits.min_qr_codes, f"{row['qr_codes']} QR codes < {limits.min_qr_codes}"),
-            (row["qr_residual_p99_ms"] <= limits.qr_residual_p99_ms_max,
-             f"QR residual p99 {row['qr_residual_p99_ms']:.2f} ms > {limits.qr_residual_p99_ms_max} ms"),
-            (row["qr_uncertainty_ms"] <= limits.qr_uncertainty_ms_max,
-             f"QR uncertainty {row['qr_uncertainty_ms']:.2f} ms > {limits.qr_uncertainty_ms_max} ms"),
-            (gap_share <= limits.tactile_gap_share_max,
-             f"tactile gap share {gap_share:.3f} > {limits.tactile_gap_share_max}"),
+            (
+                row["qr_residual_p99_ms"] <= limits.qr_residual_p99_ms_max,
+                f"QR residual p99 {row['qr_residual_p99_ms']:.2f} ms > {limits.qr_residual_p99_ms_max} ms",
+            ),
+            (
+                row["qr_uncertainty_ms"] <= limits.qr_uncertainty_ms_max,
+                f"QR uncertainty {row['qr_uncertainty_ms']:.2f} ms > {limits.qr_uncertainty_ms_max} ms",
+            ),
+            (
+                gap_share <= limits.tactile_gap_share_max,
+                f"tactile gap share {gap_share:.3f} > {limits.tactile_gap_share_max}",
+            ),
         ]
         outcome.failures += [f"{where}: {reason}" for ok, reason in tests if not ok]
     if rows:
@@ -146,8 +186,9 @@ def check_sync_quality(episodes: list[TableFile], limits: SyncThresholds, sessio
     return outcome
 
 
-def check_quarantine_share(episodes: list[TableFile], quarantine: list[TableFile], share_max: float,
-                           sessions: set[str] | None = None) -> CheckOutcome:
+def check_quarantine_share(
+    episodes: list[TableFile], quarantine: list[TableFile], share_max: float, sessions: set[str] | None = None
+) -> CheckOutcome:
     """Quarantined demos / all demos <= `share_max`; a failure lists each quarantined demo's reason."""
     kept = {(r["session_id"], r["demo_id"]) for r in _rows(episodes, ["session_id", "demo_id"], sessions)}
     reasons: dict[tuple[str, str], str] = {}
@@ -155,10 +196,14 @@ def check_quarantine_share(episodes: list[TableFile], quarantine: list[TableFile
         reasons.setdefault((row["session_id"], row["demo_id"]), f"{row['stage']}: {row['reason']}")
     total = len(kept | set(reasons))
     share = len(reasons) / total if total else 0.0
-    outcome = CheckOutcome(passed=share <= share_max,
-                           stats={"demos": total, "quarantined": len(reasons), "quarantined_share": share})
+    outcome = CheckOutcome(
+        passed=share <= share_max,
+        stats={"demos": total, "quarantined": len(reasons), "quarantined_share": share},
+    )
     if not outcome.passed:
         outcome.failures.append(f"{share:.1%} of demos quarantined > budget {share_max:.1%}")
-        outcome.failures += [f"session {s}" + (f", demo {d}" if d else " (whole session)") + f": {reason}"
-                             for (s, d), reason in sorted(reasons.items())]
+        outcome.failures += [
+            f"session {s}" + (f", demo {d}" if d else " (whole session)") + f": {reason}"
+            for (s, d), reason in sorted(reasons.items())
+        ]
     return outcome

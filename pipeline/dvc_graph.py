@@ -137,8 +137,10 @@ def read_graph(root: Path) -> DvcGraph:
             found = [s for s in repo.index.stages if isinstance(s, PipelineStage)]
             stages = {stage.name: stage for stage in (_from_dvc_stage(s, root) for s in found)}
     except DvcException as error:
-        raise DvcGraphError(f"{root / 'dvc.yaml'}: DVC cannot read its stages ({error}); fix the file "
-                            "until `dvc stage list` succeeds") from error
+        raise DvcGraphError(
+            f"{root / 'dvc.yaml'}: DVC cannot read its stages ({error}); fix the file "
+            "until `dvc stage list` succeeds"
+        ) from error
     return DvcGraph(root=root, stages=stages, edges=stage_edges(stages))
 
 

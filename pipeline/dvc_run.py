@@ -16,9 +16,9 @@ import subprocess
 import sys
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 LOCK_MESSAGE = "Unable to acquire lock"
 _TAIL_LINES = 40
@@ -84,9 +84,17 @@ def stop_group(proc: subprocess.Popen, grace_s: float = 10.0) -> None:
 def _stream(argv: list[str], cwd: Path, log: Callable[[str], None], tail: deque) -> tuple[int, int]:
     """Run `argv`, passing each output line to `log`; return (exit code, lines)."""
     proc = subprocess.Popen(
-        argv, cwd=cwd, env=child_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-        stdin=subprocess.DEVNULL, text=True, errors="replace", bufsize=1,
-        start_new_session=True, preexec_fn=reset_signals,
+        argv,
+        cwd=cwd,
+        env=child_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        stdin=subprocess.DEVNULL,
+        text=True,
+        errors="replace",
+        bufsize=1,
+        start_new_session=True,
+        preexec_fn=reset_signals,
     )
     lines = 0
     try:
@@ -124,9 +132,14 @@ def repro_stage(
         locked = any(LOCK_MESSAGE in line for line in tail)
         if not locked or attempt > len(waits):
             last = "\n".join(tail)
-            hint = ("another DVC process kept the repository lock; wait for it or remove a stale "
-                    ".dvc/tmp/lock" if locked else f"fix the stage and rerun `dvc repro {stage}`")
-            raise StageRunError(f"dvc repro {stage} in {root} exited with {code} after {attempt} "
-                                f"attempt(s); {hint}. Last output:\n{last}")
+            hint = (
+                "another DVC process kept the repository lock; wait for it or remove a stale .dvc/tmp/lock"
+                if locked
+                else f"fix the stage and rerun `dvc repro {stage}`"
+            )
+            raise StageRunError(
+                f"dvc repro {stage} in {root} exited with {code} after {attempt} "
+                f"attempt(s); {hint}. Last output:\n{last}"
+            )
         log(f"DVC repository locked by another process; retrying in {waits[attempt - 1]:.0f} s")
         sleep(waits[attempt - 1])

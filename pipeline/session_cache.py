@@ -21,11 +21,12 @@ import hashlib
 import json
 import os
 import shutil
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Iterable, Iterator, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 from tqdm import tqdm
 
@@ -50,7 +51,9 @@ class SplitWork(Protocol):
 
     def unit(self, session_dir: Path, tmp: Path, unit: str) -> dict: ...
 
-    def finish(self, session_dir: Path, tmp: Path, results: dict[str, dict], errors: dict[str, str]) -> dict: ...
+    def finish(
+        self, session_dir: Path, tmp: Path, results: dict[str, dict], errors: dict[str, str]
+    ) -> dict: ...
 
 
 @dataclass
@@ -106,11 +109,19 @@ def cache_key(params, code: tuple[str, ...]) -> dict:
 
 def session_metrics(report: StageReport, keys: tuple[str, ...]) -> dict:
     """Stage totals of `keys` plus per-session metrics (what `dvc metrics show` and MLflow get)."""
-    sessions = {sid: {k: v for k, v in m.items() if k != "per_demo"} | {"per_demo": m.get("per_demo", {})}
-                for sid, m in sorted(report.metrics.items())}
+    sessions = {
+        sid: {k: v for k, v in m.items() if k != "per_demo"} | {"per_demo": m.get("per_demo", {})}
+        for sid, m in sorted(report.metrics.items())
+    }
     totals = {k: sum(int(m.get(k) or 0) for m in report.metrics.values()) for k in keys}
-    return {**totals, "sessions_computed": len(report.computed), "sessions_cached": len(report.cached),
-            "sessions_failed": len(report.failed), "failed": report.failed, "sessions": sessions}
+    return {
+        **totals,
+        "sessions_computed": len(report.computed),
+        "sessions_cached": len(report.cached),
+        "sessions_failed": len(report.failed),
+        "failed": report.failed,
+        "sessions": sessions,
+    }
 
 
 def session_files(session_dir: Path) -> list[Path]:
@@ -252,7 +263,9 @@ def _run_split(name, pool, work: SplitWork, todo, out_dir: Path, report: StageRe
 def _finish(session_id: str, state: _Pending, work: SplitWork, pending: dict, report: StageReport) -> None:
     try:
         metrics = work.finish(state.session_dir, state.tmp, state.results, state.errors)
-        (state.tmp / DONE_FILE).write_text(json.dumps({"fingerprint": state.key, "metrics": metrics}, indent=1, sort_keys=True))
+        (state.tmp / DONE_FILE).write_text(
+            json.dumps({"fingerprint": state.key, "metrics": metrics}, indent=1, sort_keys=True)
+        )
     except Exception as error:
         _abandon(session_id, state, error, pending, report)
         return
@@ -271,7 +284,9 @@ def _abandon(session_id: str, state: _Pending, error: Exception, pending: dict, 
 def _run_one(work: SessionWork, session_dir: Path, target: Path, key: str) -> dict:
     with atomic_dir(target) as tmp:
         metrics = work(session_dir, tmp)
-        (tmp / DONE_FILE).write_text(json.dumps({"fingerprint": key, "metrics": metrics}, indent=1, sort_keys=True))
+        (tmp / DONE_FILE).write_text(
+            json.dumps({"fingerprint": key, "metrics": metrics}, indent=1, sort_keys=True)
+        )
     return metrics
 
 

@@ -14,7 +14,7 @@ from pathlib import Path
 from urllib.parse import unquote
 
 import pyarrow as pa
-import pyarrow.compute  # noqa: F401  (pa.compute)
+import pyarrow.compute
 import yaml
 
 from touchwild.pipeline.dvc_graph import DvcStage, rel_posix
@@ -40,7 +40,9 @@ def read_metrics(stage: DvcStage) -> dict[str, object]:
     metrics: dict[str, object] = {}
     for path in stage.metrics:
         if path.is_file():
-            loaded = json.loads(path.read_text()) if path.suffix == ".json" else yaml.safe_load(path.read_text())
+            loaded = (
+                json.loads(path.read_text()) if path.suffix == ".json" else yaml.safe_load(path.read_text())
+            )
             metrics.update(flatten(loaded, path.stem))
     return metrics
 
@@ -48,6 +50,7 @@ def read_metrics(stage: DvcStage) -> dict[str, object]:
 def metrics_for(stage: DvcStage, sessions: list[str]) -> dict[str, object]:
     """`read_metrics`, without other sessions' entries (keys `<file>.sessions.<id>.…`) where
     `sessions` are named."""
+
     def wanted(key: str) -> bool:
         parts = key.split(".")
         at = parts.index("sessions") if "sessions" in parts[:-1] else None
@@ -95,13 +98,17 @@ class TableFile:
         for key, value in ((k, v) for k, v in self.partition.items() if k not in table.column_names):
             table = table.append_column(key, pa.array([value] * table.num_rows, pa.string()))
         if sessions is not None and "session_id" in table.column_names:
-            table = table.filter(pa.compute.is_in(table["session_id"], pa.array(sorted(sessions), pa.string())))
+            table = table.filter(
+                pa.compute.is_in(table["session_id"], pa.array(sorted(sessions), pa.string()))
+            )
         return table.select(columns) if columns else table
 
 
 def _describe(base: Path, path: Path) -> TableFile:
     parts = path.relative_to(base).parts
-    cache = next((i for i in range(len(parts) - 1) if (base.joinpath(*parts[: i + 1]) / DONE_FILE).is_file()), None)
+    cache = next(
+        (i for i in range(len(parts) - 1) if (base.joinpath(*parts[: i + 1]) / DONE_FILE).is_file()), None
+    )
     if cache is not None:  # <out>/[...]/<session>/<file>: named after the folder holding the sessions
         return TableFile(parts[cache - 1] if cache else base.name, path, {}, parts[cache])
     hive = [p for p in parts[:-1] if "=" in p]
@@ -149,8 +156,14 @@ def figures(stage: DvcStage, session_id: str | None = None) -> list[Path]:
         candidates = sorted(plot.rglob("*")) if plot.is_dir() else [plot]
         found += [p for p in candidates if p.is_file() and p.suffix.lower() in FIGURE_SUFFIXES]
     if session_id is not None:
-        found = [p for p in found if any(part == session_id or part.startswith((f"{session_id}_", f"{session_id}."))
-                                         for part in rel_posix(p, stage.wdir).split("/"))]
+        found = [
+            p
+            for p in found
+            if any(
+                part == session_id or part.startswith((f"{session_id}_", f"{session_id}."))
+                for part in rel_posix(p, stage.wdir).split("/")
+            )
+        ]
     return found
 
 
@@ -162,8 +175,9 @@ def thumbnail_data_uri(path: Path, width_px: int = 480) -> str | None:
     if image is None:
         return None
     scale = min(1.0, width_px / image.shape[1])
-    small = cv2.resize(image, (round(image.shape[1] * scale), round(image.shape[0] * scale)),
-                       interpolation=cv2.INTER_AREA)
+    small = cv2.resize(
+        image, (round(image.shape[1] * scale), round(image.shape[0] * scale)), interpolation=cv2.INTER_AREA
+    )
     ok, jpeg = cv2.imencode(".jpg", small, [cv2.IMWRITE_JPEG_QUALITY, 80])
     return "data:image/jpeg;base64," + base64.b64encode(jpeg.tobytes()).decode() if ok else None
 
@@ -182,8 +196,12 @@ def mlflow_run_link(root: Path, stage_name: str) -> str | None:
     experiment = client.get_experiment_by_name(EXPERIMENT)
     if experiment is None:
         return None
-    runs = client.search_runs([experiment.experiment_id], filter_string=f"tags.stage = '{stage_name}'",
-                              order_by=["attributes.start_time DESC"], max_results=1)
+    runs = client.search_runs(
+        [experiment.experiment_id],
+        filter_string=f"tags.stage = '{stage_name}'",
+        order_by=["attributes.start_time DESC"],
+        max_results=1,
+    )
     if not runs:
         return None
     ui = os.environ.get(MLFLOW_UI_ENV, DEFAULT_MLFLOW_UI).rstrip("/")

@@ -11,10 +11,11 @@ from __future__ import annotations
 
 import importlib
 import pkgutil
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
-from typing import Callable, Literal
+from typing import Literal
 
 from touchwild.formats.params import Params, load_section
 from touchwild.formats.session import find_sessions
@@ -40,7 +41,9 @@ class AssetChecks:
     """Checks run on a stage's outputs right after it (Dagster asset checks)."""
 
     specs: dict[str, tuple[str, str]]  # check name -> (description, failure severity: "error" | "warn")
-    run: Callable[[list[Path], set[str] | None, Path], dict]  # (outs, sessions or None, params file) -> outcomes
+    run: Callable[
+        [list[Path], set[str] | None, Path], dict
+    ]  # (outs, sessions or None, params file) -> outcomes
     params: type[Params] | None = None  # the model of their thresholds' section
     section: str | None = None  # that section's key in params.yaml
 
@@ -58,7 +61,9 @@ class Stage:
     session_files: SessionFiles | None = None  # per-session stages: the files each session's work reads
     checks: AssetChecks | None = None  # the Dagster asset checks on its outputs
     plots: bool = False  # takes --plots
-    ingest: Literal["data", "figures"] | None = None  # `touchwild ingest` runs it (figures: unless --no-figures)
+    ingest: Literal["data", "figures"] | None = (
+        None  # `touchwild ingest` runs it (figures: unless --no-figures)
+    )
 
     @property
     def cli_name(self) -> str:
@@ -92,8 +97,10 @@ def session_jobs(raw: Path, files: Callable[[Path], list[Path]]) -> dict[str, tu
     jobs: dict[str, tuple[Path, list[Path]]] = {}
     for session_dir in find_sessions(raw):
         if session_dir.name in jobs:
-            raise ValueError(f"{session_dir}: a second session folder named {session_dir.name!r} "
-                             f"(first: {jobs[session_dir.name][0]}); session folder names must be unique, rename one")
+            raise ValueError(
+                f"{session_dir}: a second session folder named {session_dir.name!r} "
+                f"(first: {jobs[session_dir.name][0]}); session folder names must be unique, rename one"
+            )
         jobs[session_dir.name] = (session_dir, files(session_dir))
     return jobs
 

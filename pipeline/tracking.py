@@ -22,9 +22,10 @@ import re
 import subprocess
 import time
 import warnings
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, Iterator, Sequence
+from typing import Any
 
 EXPERIMENT = "touchwild"
 _CHUNK = 1 << 20
@@ -47,8 +48,12 @@ def tracking_uri(root: Path) -> str:
 def git_commit(root: Path) -> str:
     """HEAD's hash, with `-dirty` when tracked files changed; "unknown" outside git."""
     try:
-        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root, capture_output=True, text=True).stdout.strip()
+        head = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"], cwd=root, capture_output=True, text=True
+        ).stdout.strip()
         return head + ("-dirty" if dirty else "")
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
@@ -58,7 +63,13 @@ def tree_hash(path: Path) -> str:
     """sha256 over every file under `path` (relative name and bytes), or of the file itself."""
     path = Path(path)
     digest = hashlib.sha256()
-    files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path] if path.is_file() else []
+    files = (
+        sorted(p for p in path.rglob("*") if p.is_file())
+        if path.is_dir()
+        else [path]
+        if path.is_file()
+        else []
+    )
     for file in files:
         digest.update(file.relative_to(path).as_posix().encode() if path.is_dir() else file.name.encode())
         with open(file, "rb") as handle:
@@ -101,7 +112,12 @@ class StageRun:
         from mlflow.entities import Param
 
         items = [Param(_key(k), str(v)[:6000]) for k, v in flatten(params).items()]
-        self._call(lambda: [self._client.log_batch(self.run_id, params=items[i : i + 100]) for i in range(0, len(items), 100)])
+        self._call(
+            lambda: [
+                self._client.log_batch(self.run_id, params=items[i : i + 100])
+                for i in range(0, len(items), 100)
+            ]
+        )
 
     def log_metrics(self, metrics: dict, step: int = 0) -> None:
         """Every finite number in (nested) `metrics`; booleans count as 0/1."""
@@ -111,13 +127,21 @@ class StageRun:
 
         now = int(time.time() * 1000)
         items = [
-            Metric(_key(k), float(v), now, step) for k, v in flatten(metrics).items()
+            Metric(_key(k), float(v), now, step)
+            for k, v in flatten(metrics).items()
             if isinstance(v, (int, float)) and math.isfinite(float(v))
         ]
-        self._call(lambda: [self._client.log_batch(self.run_id, metrics=items[i : i + 1000]) for i in range(0, len(items), 1000)])
+        self._call(
+            lambda: [
+                self._client.log_batch(self.run_id, metrics=items[i : i + 1000])
+                for i in range(0, len(items), 1000)
+            ]
+        )
 
     def set_tags(self, tags: dict[str, str]) -> None:
-        self._call(lambda: [self._client.set_tag(self.run_id, _key(k), str(v)[:5000]) for k, v in tags.items()])
+        self._call(
+            lambda: [self._client.set_tag(self.run_id, _key(k), str(v)[:5000]) for k, v in tags.items()]
+        )
 
     def tag_input(self, name: str, digest: str) -> None:
         """Record an input's data hash, e.g. one the stage computed anyway (session fingerprints)."""
@@ -161,8 +185,10 @@ def _start(stage: str, params: dict, inputs: Sequence[Path]) -> StageRun:
 
         client = MlflowClient(tracking_uri(root))
         experiment = client.get_experiment_by_name(EXPERIMENT)
-        experiment_id = experiment.experiment_id if experiment else client.create_experiment(
-            EXPERIMENT, artifact_location=(root / "mlruns").as_uri()
+        experiment_id = (
+            experiment.experiment_id
+            if experiment
+            else client.create_experiment(EXPERIMENT, artifact_location=(root / "mlruns").as_uri())
         )
         commit = git_commit(root)
         tags = {"stage": stage, "git_commit": commit, "mlflow.source.git.commit": commit}
@@ -180,4 +206,7 @@ def _warn(error: Exception) -> None:
     global _warned
     if not _warned:
         _warned = True
-        warnings.warn(f"MLflow tracking is off for this process ({type(error).__name__}: {error}); the stage goes on", stacklevel=3)
+        warnings.warn(
+            f"MLflow tracking is off for this process ({type(error).__name__}: {error}); the stage goes on",
+            stacklevel=3,
+        )

@@ -24,7 +24,7 @@ from pydantic import Field
 
 from touchwild.formats.ground_truth import TRUTH_FILE, ground_truth_dir
 from touchwild.formats.params import Params
-from touchwild.formats.session import SessionMeta, Sensors
+from touchwild.formats.session import Sensors, SessionMeta
 from touchwild.sim.clocks import ClockConfig
 from touchwild.sim.qr_screen import LeadInConfig
 from touchwild.sim.recorder import RecorderConfig, record_session
@@ -57,10 +57,14 @@ class SimParams(Params):
     tasks: list[str] = Field(default_factory=lambda: ["cube_pick", "test_tube_collection"])
     environments: list[str] = Field(default_factory=lambda: ["lab", "kitchen"])
     sessions_per_combination: int = Field(1, ge=1, description="sessions per (task, environment)")
-    sessions: int | None = Field(None, ge=1, description="instead: this many sessions, cycling over the combinations")
+    sessions: int | None = Field(
+        None, ge=1, description="instead: this many sessions, cycling over the combinations"
+    )
     demos_per_session: int = Field(2, ge=1)
     demo_duration_s: float = Field(6.0, gt=0.1)
-    display_refresh_hz: list[float] = Field(default_factory=lambda: [60.0, 144.0], description="cycled over sessions")
+    display_refresh_hz: list[float] = Field(
+        default_factory=lambda: [60.0, 144.0], description="cycled over sessions"
+    )
     pad_reset_every: int = Field(0, ge=0, description="every n-th session has a pad reset (0: never)")
     gripper: str = "tw-sim"
     seed: int = 0
@@ -104,8 +108,14 @@ def recorder_config(params: SimParams, job: SessionJob) -> RecorderConfig:
     clocks = params.clocks
     pad = clocks.pad.model_copy(update={"reset_probability": 1.0 if job.pad_reset else 0.0})
     display = clocks.display.model_copy(update={"refresh_hz": job.display_refresh_hz})
-    return RecorderConfig(ClockConfig(camera=clocks.camera, display=display, pad=pad), params.lead_in, params.preroll_s,
-                          tuple(params.gap_s_range), params.postroll_s, params.adc_noise_counts)
+    return RecorderConfig(
+        ClockConfig(camera=clocks.camera, display=display, pad=pad),
+        params.lead_in,
+        params.preroll_s,
+        tuple(params.gap_s_range),
+        params.postroll_s,
+        params.adc_noise_counts,
+    )
 
 
 def _plain(config: RecorderConfig) -> dict:
@@ -115,9 +125,16 @@ def _plain(config: RecorderConfig) -> dict:
 
 
 def fingerprint(params: SimParams, job: SessionJob) -> str:
-    content = {"version": GENERATOR_VERSION, "code": code_fingerprint(params.source), "job": dataclasses.asdict(job), "source": params.source,
-               "demos": params.demos_per_session, "duration_s": params.demo_duration_s, "gripper": params.gripper,
-               "recorder": _plain(recorder_config(params, job))}
+    content = {
+        "version": GENERATOR_VERSION,
+        "code": code_fingerprint(params.source),
+        "job": dataclasses.asdict(job),
+        "source": params.source,
+        "demos": params.demos_per_session,
+        "duration_s": params.demo_duration_s,
+        "gripper": params.gripper,
+        "recorder": _plain(recorder_config(params, job)),
+    }
     return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -134,13 +151,27 @@ def stored_fingerprint(session_dir: Path) -> str | None:
 
 def run_job(params: SimParams, job: SessionJob, out_dir: Path) -> Path:
     """Record one planned session (the process-pool worker)."""
-    meta = SessionMeta(session_id=job.session_id, task=job.task, environment=job.environment, gripper=params.gripper,
-                       sensors=Sensors(left=f"pad-L{job.seed % 97:02d}", right=f"pad-R{job.seed % 89:02d}"),
-                       notes=f"simulated ({params.source} source), display {job.display_refresh_hz:g} Hz")
-    specs = [DemoSpec(job.task, job.environment, (job.seed + 7919 * i) % 2**31, params.demo_duration_s)
-             for i in range(params.demos_per_session)]
-    return record_session(out_dir, meta, specs, get_source_factory(params.source), recorder_config(params, job),
-                          seed=job.seed, extra_truth={"fingerprint": fingerprint(params, job)})
+    meta = SessionMeta(
+        session_id=job.session_id,
+        task=job.task,
+        environment=job.environment,
+        gripper=params.gripper,
+        sensors=Sensors(left=f"pad-L{job.seed % 97:02d}", right=f"pad-R{job.seed % 89:02d}"),
+        notes=f"simulated ({params.source} source), display {job.display_refresh_hz:g} Hz",
+    )
+    specs = [
+        DemoSpec(job.task, job.environment, (job.seed + 7919 * i) % 2**31, params.demo_duration_s)
+        for i in range(params.demos_per_session)
+    ]
+    return record_session(
+        out_dir,
+        meta,
+        specs,
+        get_source_factory(params.source),
+        recorder_config(params, job),
+        seed=job.seed,
+        extra_truth={"fingerprint": fingerprint(params, job)},
+    )
 
 
 def stale_sessions(params: SimParams, out_dir: Path) -> tuple[list[SessionJob], list[Path]]:
@@ -154,7 +185,11 @@ def stale_sessions(params: SimParams, out_dir: Path) -> tuple[list[SessionJob], 
         return todo, []
     folders = [p for p in out_dir.iterdir() if p.is_dir()]
     leftovers = [p for p in folders if _LEFTOVER.match(p.name)]
-    unplanned = [p for p in folders if p.name not in planned and p not in leftovers and stored_fingerprint(p) is not None]
+    unplanned = [
+        p
+        for p in folders
+        if p.name not in planned and p not in leftovers and stored_fingerprint(p) is not None
+    ]
     return todo, sorted(leftovers + unplanned)
 
 

@@ -62,10 +62,14 @@ VSYNC_SLACK_MS = 4.0  # qr_clock.html redraws once 1000 / 30 - 4 ms have passed 
 class DisplayConfig(Params):
     refresh_hz: float = Field(60.0, gt=0, le=1000)
     timer_hz: float = Field(30.0, gt=0, le=1000)
-    timer_late_ms: float = Field(0.5, ge=0)  # mean lateness of the redraw timer or animation-frame callback (exp.)
+    timer_late_ms: float = Field(
+        0.5, ge=0
+    )  # mean lateness of the redraw timer or animation-frame callback (exp.)
     latency_ms: float = Field(8.0, ge=0, le=1000)  # compositor + panel, from refresh to lit
     drift_ppm_range: tuple[float, float] = (-100.0, 100.0)  # display refresh clock vs host
-    page: Literal["timer", "vsync"] = "timer"  # "timer": the release's 1/30 s timer page; "vsync": touchwild's
+    page: Literal["timer", "vsync"] = (
+        "timer"  # "timer": the release's 1/30 s timer page; "vsync": touchwild's
+    )
 
 
 @dataclass(frozen=True)
@@ -86,7 +90,7 @@ class DisplayClock:
             return self.latency_ms + 1000.0 / self.refresh_hz - self.timer_late_ms
         return self.latency_ms + 500.0 / self.refresh_hz
 
-    def schedule(self, start_ns: int, end_ns: int, rng: np.random.Generator) -> "QrSchedule":
+    def schedule(self, start_ns: int, end_ns: int, rng: np.random.Generator) -> QrSchedule:
         """Every code drawn between `start_ns` and `end_ns`."""
         if self.page == "vsync":
             return self._vsync_schedule(start_ns, end_ns, rng)
@@ -100,14 +104,18 @@ class DisplayClock:
         lit = self.phase_ns + np.rint(refresh * period + self.latency_ms * 1e6).astype(np.int64)
         return QrSchedule(drawn, lit)
 
-    def _vsync_schedule(self, start_ns: int, end_ns: int, rng: np.random.Generator) -> "QrSchedule":
+    def _vsync_schedule(self, start_ns: int, end_ns: int, rng: np.random.Generator) -> QrSchedule:
         period = NS_PER_S / self.refresh_hz * (1.0 + self.drift_ppm * 1e-6)
         every = int(np.ceil((1e9 / self.timer_hz - VSYNC_SLACK_MS * 1e6) / period))  # refreshes between draws
         first = int(np.ceil((start_ns - self.phase_ns) / period))
         refresh = first + every * np.arange(int(np.ceil((end_ns - start_ns) / (every * period))) + 1)  # (n,)
         vsync = refresh * period  # (n,) float ns after phase_ns (epoch ns do not fit a float's mantissa)
-        drawn = self.phase_ns + np.rint(vsync + rng.exponential(self.timer_late_ms * 1e6, len(refresh))).astype(np.int64)
-        lit = self.phase_ns + np.rint(vsync + period + self.latency_ms * 1e6).astype(np.int64)  # shown at the next refresh
+        drawn = self.phase_ns + np.rint(
+            vsync + rng.exponential(self.timer_late_ms * 1e6, len(refresh))
+        ).astype(np.int64)
+        lit = self.phase_ns + np.rint(vsync + period + self.latency_ms * 1e6).astype(
+            np.int64
+        )  # shown at the next refresh
         return QrSchedule(drawn, lit)
 
 
@@ -137,7 +145,10 @@ class QrSchedule:
 class PadClockConfig(Params):
     rate_hz: float = Field(23.0, gt=0, le=1000)
     drift_ppm_range: tuple[float, float] = (-100.0, 100.0)
-    device_offset_s_range: tuple[Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)]] = (5.0, 600.0)  # uptime
+    device_offset_s_range: tuple[Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)]] = (
+        5.0,
+        600.0,
+    )  # uptime
     loop_jitter_us: float = Field(150.0, ge=0)  # std of the sampling moment about its schedule
     usb_latency_ms: float = Field(2.0, ge=0)  # fixed part: transfer of one frame
     usb_jitter_ms: float = Field(1.0, ge=0)  # mean of the exponential extra delay
@@ -188,29 +199,46 @@ def _uniform(rng: np.random.Generator, bounds: tuple[float, float]) -> float:
 
 def draw_clocks(config: ClockConfig, start_ns: int, end_ns: int, rng: np.random.Generator) -> SessionClocks:
     """Draw one session's clock parameters."""
-    cam = CameraClock(config.camera.fps, _uniform(rng, config.camera.drift_ppm_range), _uniform(rng, config.camera.exposure_ms_range))
+    cam = CameraClock(
+        config.camera.fps,
+        _uniform(rng, config.camera.drift_ppm_range),
+        _uniform(rng, config.camera.exposure_ms_range),
+    )
     disp = config.display
-    display = DisplayClock(disp.refresh_hz, disp.timer_hz, disp.timer_late_ms, disp.latency_ms,
-                           _uniform(rng, disp.drift_ppm_range), start_ns + int(rng.integers(0, NS_PER_S)),
-                           start_ns + int(rng.integers(0, NS_PER_S)), disp.page)
+    display = DisplayClock(
+        disp.refresh_hz,
+        disp.timer_hz,
+        disp.timer_late_ms,
+        disp.latency_ms,
+        _uniform(rng, disp.drift_ppm_range),
+        start_ns + int(rng.integers(0, NS_PER_S)),
+        start_ns + int(rng.integers(0, NS_PER_S)),
+        disp.page,
+    )
     pads = {}
     for side in ("left", "right"):
         pad = config.pad
         reset = None
         if rng.random() < pad.reset_probability:
             reset = int(start_ns + rng.uniform(0.3, 0.7) * (end_ns - start_ns))
-        pads[side] = PadClock(pad, _uniform(rng, pad.drift_ppm_range), _uniform(rng, pad.device_offset_s_range) * 1e6, reset)
+        pads[side] = PadClock(
+            pad, _uniform(rng, pad.drift_ppm_range), _uniform(rng, pad.device_offset_s_range) * 1e6, reset
+        )
     return SessionClocks(cam, display, pads)
 
 
-def _boot_samples(clock: PadClock, boot_ns: int, device_at_boot_us: float, end_ns: int, rng: np.random.Generator):
+def _boot_samples(
+    clock: PadClock, boot_ns: int, device_at_boot_us: float, end_ns: int, rng: np.random.Generator
+):
     """Samples of one power cycle: (sample_ns, device_time_us) from `boot_ns` to `end_ns`."""
     rate = 1.0 + clock.drift_ppm * 1e-6
     period_us = round(1e6 / clock.config.rate_hz)  # the firmware's integer sampling period
     first_us = np.ceil(device_at_boot_us / period_us) * period_us
     last_us = device_at_boot_us + (end_ns - boot_ns) / 1e3 * rate
     device_us = np.arange(first_us, last_us, period_us, dtype=np.float64)  # (n,)
-    jitter = np.clip(rng.normal(0.0, clock.config.loop_jitter_us, len(device_us)), -period_us / 4, period_us / 4)
+    jitter = np.clip(
+        rng.normal(0.0, clock.config.loop_jitter_us, len(device_us)), -period_us / 4, period_us / 4
+    )
     device_us = device_us + jitter
     sample_ns = boot_ns + np.rint((device_us - device_at_boot_us) * 1e3 / rate).astype(np.int64)
     return sample_ns, np.floor(device_us).astype(np.int64) % (1 << clock.config.device_clock_bits)

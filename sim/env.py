@@ -32,8 +32,18 @@ from touchwild.formats.actions import apply_action, mat_to_pose, pose_to_mat, re
 from touchwild.formats.observation import policy_observation
 from touchwild.formats.params import Params
 from touchwild.formats.preprocess import (
-    DEADBAND_COUNTS, IMAGE_SIZE, JPEG_QUALITY, QUIET_SHARE, SCALE_COUNTS, ImagePrep, PadCalibration, decode_jpeg, encode_jpeg,
-    fit_baseline, prepare_image, stack_pads,
+    DEADBAND_COUNTS,
+    IMAGE_SIZE,
+    JPEG_QUALITY,
+    QUIET_SHARE,
+    SCALE_COUNTS,
+    ImagePrep,
+    PadCalibration,
+    decode_jpeg,
+    encode_jpeg,
+    fit_baseline,
+    prepare_image,
+    stack_pads,
 )
 from touchwild.sim.source import DemoSpec
 from touchwild.sim.world.camera import FisheyeCamera, FisheyeConfig
@@ -91,7 +101,9 @@ def unloaded_calibration(sensor: TactileSensor, cfg: EnvConfig, rng: np.random.G
     """A pad's calibration from unloaded readings, fitted as the dataset stage fits a session's."""
     zeros = np.zeros_like(sensor.baseline)
     frames = np.stack([sensor.read(zeros, rng) for _ in range(cfg.baseline_frames)])  # (N, 12, 32)
-    return PadCalibration(sensor.sensor_id, fit_baseline(frames, cfg.quiet_share), cfg.scale_counts, cfg.deadband_counts)
+    return PadCalibration(
+        sensor.sensor_id, fit_baseline(frames, cfg.quiet_share), cfg.scale_counts, cfg.deadband_counts
+    )
 
 
 class DownstreamEnv:
@@ -100,8 +112,10 @@ class DownstreamEnv:
     def __init__(self, task: str, seed: int = 0, config: EnvConfig = EnvConfig()):
         self.task = get_task(task)
         if not hasattr(self.task, "stages"):
-            raise ValueError(f"{task!r} has no staged success; closed-loop tasks: the downstream ones "
-                             "(touchwild.sim.world.downstream.STAGES)")
+            raise ValueError(
+                f"{task!r} has no staged success; closed-loop tasks: the downstream ones "
+                "(touchwild.sim.world.downstream.STAGES)"
+            )
         self.task_name, self.seed, self.cfg = task, int(seed), config
         self.max_duration_s = config.max_duration_s or self.task.max_duration_s
         self._episode = -1
@@ -113,16 +127,24 @@ class DownstreamEnv:
         self.close()
         self._episode += 1
         self.episode_seed = int(seed) if seed is not None else self.seed + self._episode
-        spec = DemoSpec(self.task_name, self.cfg.environment, self.episode_seed, self.max_duration_s, self.cfg.sensor_ids)
+        spec = DemoSpec(
+            self.task_name, self.cfg.environment, self.episode_seed, self.max_duration_s, self.cfg.sensor_ids
+        )
         layout_rng, env_rng, expert_rng, *noise = demo_rngs(spec, 5)  # the recorder source's streams
         self.scene = self.task.build(layout_rng)
-        self.world = World([self.scene.part], spec.environment, self.scene.start, self.scene.start_width_m, env_rng)
+        self.world = World(
+            [self.scene.part], spec.environment, self.scene.start, self.scene.start_width_m, env_rng
+        )
         self.world.lift_m(self.scene.target)
-        self.plan = fit_to_duration(self.task.expert(self.world, self.scene, expert_rng), self.max_duration_s, expert_rng)
+        self.plan = fit_to_duration(
+            self.task.expert(self.world, self.scene, expert_rng), self.max_duration_s, expert_rng
+        )
         self.sensors = [TactileSensor(sid) for sid in spec.sensor_ids]
         self._noise = noise
         calib_rng = np.random.default_rng([self.episode_seed, 77])
-        self.observer = Observer(self.cfg, tuple(unloaded_calibration(s, self.cfg, calib_rng) for s in self.sensors))
+        self.observer = Observer(
+            self.cfg, tuple(unloaded_calibration(s, self.cfg, calib_rng) for s in self.sensors)
+        )
         self._dt = float(self.world.model.opt.timestep)
         self._tick_steps = int(round(1.0 / (TICK_HZ * self._dt)))
         self._step_ticks = int(round(TICK_HZ / self.cfg.control_rate_hz))
@@ -142,14 +164,21 @@ class DownstreamEnv:
     def step(self, action) -> tuple[dict, dict]:
         if self.done:
             return self.last_obs, self._info()
-        reference = self.commanded_pose() if self.cfg.action_reference == "commanded" else self.last_obs["pose"].astype(float)
+        reference = (
+            self.commanded_pose()
+            if self.cfg.action_reference == "commanded"
+            else self.last_obs["pose"].astype(float)
+        )
         target_cam, width = apply_action(reference, action)
         target = self._wrist_command(target_cam, width)
         start = self._command
         for j in range(1, self._step_ticks + 1):
             s = j / self._step_ticks
-            self._command = Command(start.pos_m + s * (target.pos_m - start.pos_m), slerp(start.quat_wxyz, target.quat_wxyz, s),
-                                    start.width_m + s * (target.width_m - start.width_m))
+            self._command = Command(
+                start.pos_m + s * (target.pos_m - start.pos_m),
+                slerp(start.quat_wxyz, target.quat_wxyz, s),
+                start.width_m + s * (target.width_m - start.width_m),
+            )
             self._advance_tick()
         self.k += 1
         self.last_obs = self._observation(self.k)
@@ -164,8 +193,9 @@ class DownstreamEnv:
         """The last ``obs_horizon`` steps as the policy receives them: image (To, 3, S, S), tactile
         (To, 1, 24, 32), pose (To, 9) in the current step's frame, gripper_width (To, 1), float32."""
         steps = list(self._window)
-        stack = {key: np.stack([s[key] for s in steps])
-                 for key in ("image", "tactile", "pose", "gripper_width")}
+        stack = {
+            key: np.stack([s[key] for s in steps]) for key in ("image", "tactile", "pose", "gripper_width")
+        }
         return policy_observation(stack["tactile"], stack["pose"], stack["gripper_width"], stack["image"])
 
     @property
@@ -173,8 +203,12 @@ class DownstreamEnv:
         return self._steps * self._dt
 
     def _info(self) -> dict:
-        return {"stages": self.task.results(self.scene), "done": self.done, "end_reason": self.end_reason,
-                "time_s": self.time_s}
+        return {
+            "stages": self.task.results(self.scene),
+            "done": self.done,
+            "end_reason": self.end_reason,
+            "time_s": self.time_s,
+        }
 
     # -- physics ----------------------------------------------------------------------------
     def _tick(self) -> None:
@@ -192,9 +226,12 @@ class DownstreamEnv:
     def _capture_due(self) -> None:
         """Sample each channel for every future step whose (latency-shifted) time is now."""
         period = 1.0 / self.cfg.control_rate_hz
-        for channel, latency_ms in (("image", self.cfg.image_latency_ms), ("tactile", self.cfg.tactile_latency_ms)):
+        for channel, latency_ms in (
+            ("image", self.cfg.image_latency_ms),
+            ("tactile", self.cfg.tactile_latency_ms),
+        ):
             lag = int(round(latency_ms / 1000 / self._dt))
-            step_for = lambda k: max(int(round(k * period / self._dt)) - lag, 0)  # noqa: E731
+            step_for = lambda k: max(int(round(k * period / self._dt)) - lag, 0)
             while step_for(self._next_capture[channel]) <= self._steps:
                 self._captured[channel][self._next_capture[channel]] = self._read(channel)
                 self._next_capture[channel] += 1
@@ -206,8 +243,13 @@ class DownstreamEnv:
 
     def _observation(self, k: int) -> dict:
         image, tactile = self._captured["image"].pop(k), self._captured["tactile"].pop(k)
-        return {"image": image, "tactile": tactile, "pose": self.world.camera_pose().astype(np.float32),
-                "gripper_width": float(self.world.gripper_width()), "time_s": self.time_s}
+        return {
+            "image": image,
+            "tactile": tactile,
+            "pose": self.world.camera_pose().astype(np.float32),
+            "gripper_width": float(self.world.gripper_width()),
+            "time_s": self.time_s,
+        }
 
     # -- the scene as the recorder's sources expose it ----------------------------------------
     def render(self) -> np.ndarray:
@@ -218,8 +260,12 @@ class DownstreamEnv:
     def tactile_counts(self) -> np.ndarray:
         """(2, 12, 32) uint16 counts now, with each pad's read noise."""
         loads = (self.world.pad_load(0), self.world.pad_load(1))
-        return np.stack([s.read(force_map(load.yz_m, load.normal_n), rng)
-                         for s, load, rng in zip(self.sensors, loads, self._noise)])
+        return np.stack(
+            [
+                s.read(force_map(load.yz_m, load.normal_n), rng)
+                for s, load, rng in zip(self.sensors, loads, self._noise)
+            ]
+        )
 
     def close(self) -> None:
         if self._camera is not None:
@@ -228,7 +274,9 @@ class DownstreamEnv:
 
     # -- poses ------------------------------------------------------------------------------
     def _wrist_mat(self) -> np.ndarray:
-        return pose_to_mat(np.concatenate([self.world.body_pos(WRIST_BODY), to_xyzw(self.world.body_quat(WRIST_BODY))]))
+        return pose_to_mat(
+            np.concatenate([self.world.body_pos(WRIST_BODY), to_xyzw(self.world.body_quat(WRIST_BODY))])
+        )
 
     def _wrist_command(self, camera_pose: np.ndarray, width_m: float) -> Command:
         wrist = mat_to_pose(pose_to_mat(camera_pose) @ np.linalg.inv(self._cam_in_wrist))
@@ -247,7 +295,11 @@ class DownstreamEnv:
         command = self.task.refine(self.world, self.scene, self.plan.command(t_next), self.plan.phase(t_next))
         wrist = np.concatenate([command.pos_m, to_xyzw(command.quat_wxyz)])
         target = mat_to_pose(pose_to_mat(wrist) @ self._cam_in_wrist)
-        reference = self.commanded_pose() if self.cfg.action_reference == "commanded" else self.last_obs["pose"].astype(float)
+        reference = (
+            self.commanded_pose()
+            if self.cfg.action_reference == "commanded"
+            else self.last_obs["pose"].astype(float)
+        )
         return relative_action(reference, target, command.width_m)
 
 

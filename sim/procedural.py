@@ -15,7 +15,13 @@ import numpy as np
 
 from touchwild.formats.pads import ADC_MAX, PAD_COLS, PAD_ROWS
 from touchwild.sim.scene import (
-    ENVIRONMENTS, FINGERTIP_CAM_M, Box, camera_rotation, quaternion_xyzw, render_scene, table_texture,
+    ENVIRONMENTS,
+    FINGERTIP_CAM_M,
+    Box,
+    camera_rotation,
+    quaternion_xyzw,
+    render_scene,
+    table_texture,
 )
 from touchwild.sim.source import DemoSpec
 
@@ -51,17 +57,31 @@ class ProceduralDemo:
 
     def __init__(self, spec: DemoSpec):
         if spec.task not in TASKS or spec.environment not in ENVIRONMENTS:
-            raise ValueError(f"procedural source knows tasks {sorted(TASKS)} and environments {sorted(ENVIRONMENTS)}; "
-                             f"got task {spec.task!r}, environment {spec.environment!r}; fix the sim: section of params.yaml")
+            raise ValueError(
+                f"procedural source knows tasks {sorted(TASKS)} and environments {sorted(ENVIRONMENTS)}; "
+                f"got task {spec.task!r}, environment {spec.environment!r}; fix the sim: section of params.yaml"
+            )
         rng = np.random.default_rng(spec.seed)
         self.spec, self.duration_s, self.task = spec, spec.duration_s, TASKS[spec.task]
         self._texture = table_texture(spec.environment, rng)
         size = np.array(self.task.object_size_m)
-        self._target = Box(np.array([rng.uniform(-0.1, 0.1), rng.uniform(0.25, 0.4), size[2] / 2]), size, self.task.color_bgr)
-        self._others = [Box(np.array([rng.uniform(-0.35, 0.35), rng.uniform(0.1, 0.6), s / 2]), np.array([s * 1.3, s, s]),
-                            tuple(int(c) for c in rng.integers(30, 230, 3))) for s in rng.uniform(0.03, 0.07, 3)]
+        self._target = Box(
+            np.array([rng.uniform(-0.1, 0.1), rng.uniform(0.25, 0.4), size[2] / 2]), size, self.task.color_bgr
+        )
+        self._others = [
+            Box(
+                np.array([rng.uniform(-0.35, 0.35), rng.uniform(0.1, 0.6), s / 2]),
+                np.array([s * 1.3, s, s]),
+                tuple(int(c) for c in rng.integers(30, 230, 3)),
+            )
+            for s in rng.uniform(0.03, 0.07, 3)
+        ]
         self._place = self._target.center_m + [rng.uniform(-0.15, 0.15), rng.uniform(-0.1, 0.05), 0.0]
-        self._angles = (rng.uniform(-0.15, 0.15), rng.uniform(0.95, 1.1), rng.uniform(-0.08, 0.08))  # yaw, pitch, roll
+        self._angles = (
+            rng.uniform(-0.15, 0.15),
+            rng.uniform(0.95, 1.1),
+            rng.uniform(-0.08, 0.08),
+        )  # yaw, pitch, roll
         rotation = camera_rotation(*self._angles)
         self._grasp_cam = self._target.center_m - rotation @ FINGERTIP_CAM_M
         self._start_cam = self._grasp_cam + [rng.uniform(-0.08, 0.08), -0.12, 0.12]
@@ -71,7 +91,14 @@ class ProceduralDemo:
         self._blob_center = rng.uniform([4.0, 10.0], [8.0, 22.0])  # rows, cols on the pad
         self._force_balance = rng.uniform(0.85, 1.15)  # left / right
         d = spec.duration_s
-        self._phases = {"approach": 0.3 * d, "close": 0.55 * d, "move": 0.63 * d, "place": 0.85 * d, "release": 0.9 * d, "release_end": d}
+        self._phases = {
+            "approach": 0.3 * d,
+            "close": 0.55 * d,
+            "move": 0.63 * d,
+            "place": 0.85 * d,
+            "release": 0.9 * d,
+            "release_end": d,
+        }
         self._t = 0.0
 
     # --- kinematics -------------------------------------------------------------------------
@@ -88,7 +115,11 @@ class ProceduralDemo:
         position = self._start_cam + (self._grasp_cam - self._start_cam) * self._progress("approach", "close")
         if self._t > p["move"]:
             carry = self._progress("move", "place")
-            position = position + (self._place - self._target.center_m) * carry + [0, 0, 0.08 * np.sin(np.pi * carry)]
+            position = (
+                position
+                + (self._place - self._target.center_m) * carry
+                + [0, 0, 0.08 * np.sin(np.pi * carry)]
+            )
         if self._t > p["release"]:
             position = position + np.array([0, -0.05, 0.06]) * self._progress("release", "release_end")
         freq, phase = self._tremor
@@ -104,7 +135,9 @@ class ProceduralDemo:
         force = STIFFNESS_N_PER_M * squeeze
         if force > 0 and self._phases["move"] < self._t < self._phases["release"]:
             wave = np.sin(2 * np.pi * self._pattern_hz * (self._t - self._phases["move"]))
-            force *= {"steady": 1.0, "push": 1.0 + 0.6 * max(wave, 0.0), "pulse": 1.0 + 0.35 * wave}[self.task.pattern]
+            force *= {"steady": 1.0, "push": 1.0 + 0.6 * max(wave, 0.0), "pulse": 1.0 + 0.35 * wave}[
+                self.task.pattern
+            ]
         return float(force)
 
     def _grasped(self) -> bool:
@@ -120,8 +153,14 @@ class ProceduralDemo:
     # --- DemoSource -------------------------------------------------------------------------
     def render(self) -> np.ndarray:
         target = Box(self._object_center(), self._target.size_m, self._target.color_bgr)
-        return render_scene(self._texture, self.spec.environment, self._camera_position(), camera_rotation(*self._angles),
-                            [*self._others, target], self.gripper_width())
+        return render_scene(
+            self._texture,
+            self.spec.environment,
+            self._camera_position(),
+            camera_rotation(*self._angles),
+            [*self._others, target],
+            self.gripper_width(),
+        )
 
     def tactile_counts(self) -> np.ndarray:
         force = self._force_n()
@@ -142,9 +181,13 @@ class ProceduralDemo:
         force = self._force_n()
         center = self._object_center()
         return {
-            "contact_force_left_n": force * self._force_balance, "contact_force_right_n": force / self._force_balance,
-            "gripper_width_m": self.gripper_width(), "grasped": float(self._grasped()),
-            "object_x_m": float(center[0]), "object_y_m": float(center[1]), "object_z_m": float(center[2]),
+            "contact_force_left_n": force * self._force_balance,
+            "contact_force_right_n": force / self._force_balance,
+            "gripper_width_m": self.gripper_width(),
+            "grasped": float(self._grasped()),
+            "object_x_m": float(center[0]),
+            "object_y_m": float(center[1]),
+            "object_z_m": float(center[2]),
         }
 
 

@@ -7,8 +7,6 @@ perspective that wobbles like a hand, scaled in brightness, and slides out at th
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import cv2
 import numpy as np
 import qrcode
@@ -45,7 +43,9 @@ def code_image(host_time_ns: int) -> np.ndarray:
     screen[BEZEL_PX : height - BEZEL_PX, BEZEL_PX : width - BEZEL_PX] = 0.92  # lit page
     top, left = BEZEL_PX + 20, (width - len(code)) // 2
     screen[top : top + len(code), left : left + len(code)] = code
-    cv2.rectangle(screen, (left + 10, top + len(code) + 24), (width - left - 10, top + len(code) + 34), 0.35, -1)  # a caption
+    cv2.rectangle(
+        screen, (left + 10, top + len(code) + 24), (width - left - 10, top + len(code) + 34), 0.35, -1
+    )  # a caption
     return screen
 
 
@@ -56,7 +56,11 @@ def code_region(screen_corners: np.ndarray) -> np.ndarray:
     homography = cv2.getPerspectiveTransform(src, screen_corners.astype(np.float32))
     modules = 21 + 2 * QUIET_MODULES  # version 1 fits a 19-digit payload
     box = (width - 2 * BEZEL_PX) // modules
-    left, top, side = (width - modules * box) // 2 + QUIET_MODULES * box, BEZEL_PX + 20 + QUIET_MODULES * box, 21 * box
+    left, top, side = (
+        (width - modules * box) // 2 + QUIET_MODULES * box,
+        BEZEL_PX + 20 + QUIET_MODULES * box,
+        21 * box,
+    )
     pts = np.float32([[left, top], [left + side, top], [left + side, top + side], [left, top + side]])
     return cv2.perspectiveTransform(pts[None], homography)[0]
 
@@ -110,10 +114,14 @@ class QrScreen:
             if len(self._cache) > 4:
                 self._cache.pop(min(self._cache))
             sigma = self.config.defocus_sigma_px
-            self._cache[code_index] = cv2.GaussianBlur(code_image(drawn_ns), (0, 0), sigma) if sigma > 0 else code_image(drawn_ns)
+            self._cache[code_index] = (
+                cv2.GaussianBlur(code_image(drawn_ns), (0, 0), sigma) if sigma > 0 else code_image(drawn_ns)
+            )
         return self._cache[code_index]
 
-    def composite(self, frame: np.ndarray, t_s: float, lit: list[tuple[int, int, float]], exposure_s: float = 0.0) -> np.ndarray:
+    def composite(
+        self, frame: np.ndarray, t_s: float, lit: list[tuple[int, int, float]], exposure_s: float = 0.0
+    ) -> np.ndarray:
         """Draw the screen into (H, W, 3) uint8 `frame`, exposed for `exposure_s` around demo time `t_s`.
 
         `lit`: (code_index, drawn_ns, share of the exposure) of each code lit during it; they are
@@ -122,7 +130,11 @@ class QrScreen:
         """
         if not lit:
             return frame
-        ends = [c for c in (self.corners(t_s - exposure_s / 2), self.corners(t_s + exposure_s / 2)) if c is not None]
+        ends = [
+            c
+            for c in (self.corners(t_s - exposure_s / 2), self.corners(t_s + exposure_s / 2))
+            if c is not None
+        ]
         motion_px = float(np.abs(ends[0] - ends[-1]).max()) if ends else 0.0
         n_sub = int(np.clip(np.ceil(motion_px), 1, 8))
         times = t_s + np.linspace(-exposure_s / 2, exposure_s / 2, n_sub) if n_sub > 1 else [t_s]
@@ -140,11 +152,17 @@ class QrScreen:
             return frame
         width, height = SCREEN_WH
         src = np.float32([[0, 0], [width, 0], [width, height], [0, height]])
-        layers = np.dstack([screen * (255.0 * self.brightness), np.ones_like(screen)])  # (h, w, 2) light, coverage
+        layers = np.dstack(
+            [screen * (255.0 * self.brightness), np.ones_like(screen)]
+        )  # (h, w, 2) light, coverage
         warped = np.zeros((int(y1 - y0), int(x1 - x0), 2), np.float32)
         for corners in present:
-            homography = cv2.getPerspectiveTransform(src, (corners - [x0, y0]).astype(np.float32))  # into the box
-            warped += cv2.warpPerspective(layers, homography, (int(x1 - x0), int(y1 - y0)), flags=cv2.INTER_LINEAR)
+            homography = cv2.getPerspectiveTransform(
+                src, (corners - [x0, y0]).astype(np.float32)
+            )  # into the box
+            warped += cv2.warpPerspective(
+                layers, homography, (int(x1 - x0), int(y1 - y0)), flags=cv2.INTER_LINEAR
+            )
         warped /= len(poses)
         light, mask = warped[..., :1], warped[..., 1:]  # (bh, bw, 1)
         tint = np.float32([1.0, 0.98, 0.95])  # a slightly warm screen, BGR

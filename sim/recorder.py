@@ -25,7 +25,15 @@ from touchwild.formats.session import PAD_FILES, TRAJECTORY_FILE, SessionMeta, w
 from touchwild.formats.tactile_csv import TACTILE_HEADER, format_tactile_row
 from touchwild.formats.trajectory import TRAJECTORY_COLUMNS, write_trajectory
 from touchwild.formats.video import VideoWriter
-from touchwild.sim.clocks import NS_PER_S, ClockConfig, PadSchedule, QrSchedule, SessionClocks, draw_clocks, pad_schedule
+from touchwild.sim.clocks import (
+    NS_PER_S,
+    ClockConfig,
+    PadSchedule,
+    QrSchedule,
+    SessionClocks,
+    draw_clocks,
+    pad_schedule,
+)
 from touchwild.sim.qr_screen import LeadInConfig, QrScreen
 from touchwild.sim.source import DemoSource, DemoSpec, SourceFactory
 
@@ -77,7 +85,9 @@ class _PadWriter:
         i, s = self.next, self.schedule
         self.true_counts[i] = counts
         if not s.dropped[i]:
-            noisy = np.clip(np.rint(counts + self.rng.normal(0.0, self.noise, counts.shape)), 0, ADC_MAX).astype(np.int64)
+            noisy = np.clip(
+                np.rint(counts + self.rng.normal(0.0, self.noise, counts.shape)), 0, ADC_MAX
+            ).astype(np.int64)
             self.file.write(format_tactile_row(s.arrival_ns[i], s.device_time_us[i], s.seq[i], noisy))
             self.csv_row[i] = self.rows
             self.rows += 1
@@ -85,8 +95,15 @@ class _PadWriter:
 
     def truth(self) -> dict:
         s = self.schedule
-        return {"csv_row": self.csv_row, "seq": s.seq, "device_time_us": s.device_time_us, "boot": s.boot,
-                "sample_ns": s.sample_ns, "arrival_ns": s.arrival_ns, "true_counts": self.true_counts}
+        return {
+            "csv_row": self.csv_row,
+            "seq": s.seq,
+            "device_time_us": s.device_time_us,
+            "boot": s.boot,
+            "sample_ns": s.sample_ns,
+            "arrival_ns": s.arrival_ns,
+            "true_counts": self.true_counts,
+        }
 
 
 def _plan(meta: SessionMeta, specs: list[DemoSpec], config: RecorderConfig, rng: np.random.Generator):
@@ -96,22 +113,33 @@ def _plan(meta: SessionMeta, specs: list[DemoSpec], config: RecorderConfig, rng:
     fps = config.clocks.camera.fps
     n_frames = [int(np.floor(spec.duration_s * fps)) for spec in specs]
     if min(n_frames) < 2:
-        raise ValueError(f"demo durations {[s.duration_s for s in specs]} s: each needs at least 2 video frames")
+        raise ValueError(
+            f"demo durations {[s.duration_s for s in specs]} s: each needs at least 2 video frames"
+        )
     gaps_s = rng.uniform(*config.gap_s_range, len(specs))  # (D,) the last one is unused
     total_s = config.preroll_s + sum(n / fps for n in n_frames) + gaps_s[:-1].sum() + config.postroll_s
     clocks = draw_clocks(config.clocks, start, start + int(total_s * NS_PER_S), rng)
     plans, t = [], start + int(config.preroll_s * NS_PER_S)
     for index, (spec, n) in enumerate(zip(specs, n_frames)):
         frame_ns = clocks.camera.frame_host_ns(t, n)
-        plans.append(_DemoPlan(f"demo_{index:02d}", dataclasses.replace(spec, sensor_ids=sensor_ids), frame_ns))
+        plans.append(
+            _DemoPlan(f"demo_{index:02d}", dataclasses.replace(spec, sensor_ids=sensor_ids), frame_ns)
+        )
         t = int(frame_ns[-1]) + int(gaps_s[index] * NS_PER_S)
     end = plans[-1].end_ns + int(config.postroll_s * NS_PER_S)
     return start, plans, end, clocks
 
 
-def _record_demo(session_dir: Path, plan: _DemoPlan, source: DemoSource, pads: dict[str, _PadWriter],
-                 lead_in: tuple[LeadInConfig, np.random.Generator] | None, qr: QrSchedule, clocks: SessionClocks,
-                 truth: dict[str, list]) -> None:
+def _record_demo(
+    session_dir: Path,
+    plan: _DemoPlan,
+    source: DemoSource,
+    pads: dict[str, _PadWriter],
+    lead_in: tuple[LeadInConfig, np.random.Generator] | None,
+    qr: QrSchedule,
+    clocks: SessionClocks,
+    truth: dict[str, list],
+) -> None:
     """Walk one demo's frames and the pad samples up to its last frame, in true-time order.
 
     `lead_in`: how to draw this demo's QR screen (None: the demo has no lead-in).
@@ -128,22 +156,50 @@ def _record_demo(session_dir: Path, plan: _DemoPlan, source: DemoSource, pads: d
             image = source.render()  # (H, W, 3) uint8
             if k == 0 and lead_in is not None:
                 screen = QrScreen(lead_in[0], (image.shape[1], image.shape[0]), lead_in[1])
-            lit = [(j, int(qr.drawn_ns[j]), share) for j, share in qr.lit_during(int(exp_start[k]), int(exp_end[k]))]
+            lit = [
+                (j, int(qr.drawn_ns[j]), share)
+                for j, share in qr.lit_during(int(exp_start[k]), int(exp_end[k]))
+            ]
             shown, in_view = screen.code_visibility(t_s) if screen is not None else (False, False)
             if screen is not None:
                 image = screen.composite(image, t_s, lit, camera.exposure_ms / 1000)
             if writer is None:
                 size_wh = (image.shape[1], image.shape[0])
-                writer = stack.enter_context(VideoWriter(session_dir / f"{plan.demo_id}.MP4", camera.fps, size_wh))
+                writer = stack.enter_context(
+                    VideoWriter(session_dir / f"{plan.demo_id}.MP4", camera.fps, size_wh)
+                )
             writer.write(image)
             shown = lit if shown else []
             pose = source.pose()
-            truth["frames"].append((plan.demo_id, k, k / camera.fps, int(host_ns), int(exp_start[k]), int(exp_end[k]), in_view,
-                                    *_payload_and_share(shown, 0), *_payload_and_share(shown, 1)))
+            truth["frames"].append(
+                (
+                    plan.demo_id,
+                    k,
+                    k / camera.fps,
+                    int(host_ns),
+                    int(exp_start[k]),
+                    int(exp_end[k]),
+                    in_view,
+                    *_payload_and_share(shown, 0),
+                    *_payload_and_share(shown, 1),
+                )
+            )
             tracking = screen is None or screen.corners(t_s) is None
-            truth["trajectory"].append((plan.demo_id, k, k / camera.fps, SLAM_TRACKING if tracking else SLAM_LOST,
-                                        not tracking, k % 10 == 0, *pose.tolist(), source.gripper_width()))
-            truth["state"].append({"demo_id": plan.demo_id, "frame_index": k, "host_time_ns": int(host_ns), **source.state()})
+            truth["trajectory"].append(
+                (
+                    plan.demo_id,
+                    k,
+                    k / camera.fps,
+                    SLAM_TRACKING if tracking else SLAM_LOST,
+                    not tracking,
+                    k % 10 == 0,
+                    *pose.tolist(),
+                    source.gripper_width(),
+                )
+            )
+            truth["state"].append(
+                {"demo_id": plan.demo_id, "frame_index": k, "host_time_ns": int(host_ns), **source.state()}
+            )
 
 
 def _payload_and_share(lit: list[tuple[int, int, float]], rank: int) -> tuple[str, float]:
@@ -153,7 +209,11 @@ def _payload_and_share(lit: list[tuple[int, int, float]], rank: int) -> tuple[st
 def _sample_pads(pads: dict[str, _PadWriter], source: DemoSource, plan: _DemoPlan, until_ns: int) -> None:
     """Take every pad sample due before `until_ns`, in time order, advancing the source to each."""
     while True:
-        due = [(p.schedule.sample_ns[p.next], side) for side, p in pads.items() if p.next < len(p.schedule.sample_ns)]
+        due = [
+            (p.schedule.sample_ns[p.next], side)
+            for side, p in pads.items()
+            if p.next < len(p.schedule.sample_ns)
+        ]
         due = [d for d in due if d[0] < until_ns]
         if not due:
             return
@@ -163,8 +223,15 @@ def _sample_pads(pads: dict[str, _PadWriter], source: DemoSource, plan: _DemoPla
         pads[side].sample(source.tactile_counts()[SIDES.index(side)])  # (12, 32)
 
 
-def record_session(out_dir: Path, meta: SessionMeta, demo_specs: list[DemoSpec], source_factory: SourceFactory,
-                   config: RecorderConfig = RecorderConfig(), seed: int = 0, extra_truth: dict | None = None) -> Path:
+def record_session(
+    out_dir: Path,
+    meta: SessionMeta,
+    demo_specs: list[DemoSpec],
+    source_factory: SourceFactory,
+    config: RecorderConfig = RecorderConfig(),
+    seed: int = 0,
+    extra_truth: dict | None = None,
+) -> Path:
     """Write `out_dir/<session_id>/` (raw format + ground_truth/) and return its path.
 
     `extra_truth`: more keys for ground_truth/truth.yaml (e.g. the batch's cache fingerprint).
@@ -176,14 +243,25 @@ def record_session(out_dir: Path, meta: SessionMeta, demo_specs: list[DemoSpec],
     qr = clocks.display.schedule(start - NS_PER_S, end, np.random.default_rng([seed, 1]))
     target = Path(out_dir) / meta.session_id
     with atomic_dir(target) as tmp:
-        pads = {side: _PadWriter(tmp / PAD_FILES[side], pad_schedule(clocks.pads[side], start, end, np.random.default_rng([seed, 2, i])),
-                                 config.adc_noise_counts, np.random.default_rng([seed, 3, i])) for i, side in enumerate(SIDES)}
+        pads = {
+            side: _PadWriter(
+                tmp / PAD_FILES[side],
+                pad_schedule(clocks.pads[side], start, end, np.random.default_rng([seed, 2, i])),
+                config.adc_noise_counts,
+                np.random.default_rng([seed, 3, i]),
+            )
+            for i, side in enumerate(SIDES)
+        }
         truth: dict[str, list] = {"frames": [], "trajectory": [], "state": []}
         source = None
         try:
             for index, plan in enumerate(plans):
                 source = source_factory(plan.spec)
-                lead_in = None if index in config.no_qr_demos else (config.lead_in, np.random.default_rng([seed, 4, index]))
+                lead_in = (
+                    None
+                    if index in config.no_qr_demos
+                    else (config.lead_in, np.random.default_rng([seed, 4, index]))
+                )
                 _record_demo(tmp, plan, source, pads, lead_in, qr, clocks, truth)
             _sample_pads(pads, source, plans[-1], end + 1)  # post-roll: the last demo's final state
         finally:
@@ -193,34 +271,75 @@ def record_session(out_dir: Path, meta: SessionMeta, demo_specs: list[DemoSpec],
     return target
 
 
-def _write_outputs(tmp: Path, meta: SessionMeta, plans: list[_DemoPlan], clocks: SessionClocks, qr: QrSchedule,
-                   pads: dict[str, _PadWriter], truth: dict[str, list], seed: int, config: RecorderConfig,
-                   extra_truth: dict) -> None:
+def _write_outputs(
+    tmp: Path,
+    meta: SessionMeta,
+    plans: list[_DemoPlan],
+    clocks: SessionClocks,
+    qr: QrSchedule,
+    pads: dict[str, _PadWriter],
+    truth: dict[str, list],
+    seed: int,
+    config: RecorderConfig,
+    extra_truth: dict,
+) -> None:
     """Trajectory, ground truth, then session.yaml last: a folder left half-written by a kill
     has no session.yaml, so no reader takes it for a session."""
     traj_columns = list(zip(*truth["trajectory"]))
     write_trajectory(tmp / TRAJECTORY_FILE, pa.table(dict(zip(TRAJECTORY_COLUMNS, traj_columns))))
     gt_dir = gt.ground_truth_dir(tmp)
     gt.write_frames(gt_dir, dict(zip(gt.FRAMES_SCHEMA.names, map(list, zip(*truth["frames"])))))
-    gt.write_codes(gt_dir, {"code_index": np.arange(len(qr.drawn_ns)), "payload": [encode_payload(d) for d in qr.drawn_ns],
-                            "drawn_ns": qr.drawn_ns, "lit_ns": qr.lit_ns, "unlit_ns": qr.unlit_ns})
+    gt.write_codes(
+        gt_dir,
+        {
+            "code_index": np.arange(len(qr.drawn_ns)),
+            "payload": [encode_payload(d) for d in qr.drawn_ns],
+            "drawn_ns": qr.drawn_ns,
+            "lit_ns": qr.lit_ns,
+            "unlit_ns": qr.unlit_ns,
+        },
+    )
     for side, pad in pads.items():
         gt.write_pad(gt_dir, side, pad.truth())
     gt.write_state(gt_dir, truth["state"])
-    gt.write_truth_meta(gt_dir, {
-        "session_id": meta.session_id, "seed": seed,
-        "camera": dataclasses.asdict(clocks.camera),
-        "display": {**dataclasses.asdict(clocks.display), "mean_delay_ms": clocks.display.mean_delay_ms},
-        "pads": {side: {"sensor_id": sid, "drift_ppm": clocks.pads[side].drift_ppm, "device_offset_us": clocks.pads[side].device_offset_us,
-                        "reset_ns": clocks.pads[side].reset_ns, "received": pads[side].rows,
-                        "dropped": int(pads[side].schedule.dropped.sum())}
-                 for side, sid in zip(SIDES, (meta.sensors.left, meta.sensors.right))},
-        "demos": [{"demo_id": p.demo_id, "task": p.spec.task, "environment": p.spec.environment, "seed": p.spec.seed,
-                   "video_start_ns": p.start_ns, "frames": len(p.frame_ns), "qr_lead_in": i not in config.no_qr_demos}
-                  for i, p in enumerate(plans)],
-        **extra_truth,
-    })
+    gt.write_truth_meta(
+        gt_dir,
+        {
+            "session_id": meta.session_id,
+            "seed": seed,
+            "camera": dataclasses.asdict(clocks.camera),
+            "display": {**dataclasses.asdict(clocks.display), "mean_delay_ms": clocks.display.mean_delay_ms},
+            "pads": {
+                side: {
+                    "sensor_id": sid,
+                    "drift_ppm": clocks.pads[side].drift_ppm,
+                    "device_offset_us": clocks.pads[side].device_offset_us,
+                    "reset_ns": clocks.pads[side].reset_ns,
+                    "received": pads[side].rows,
+                    "dropped": int(pads[side].schedule.dropped.sum()),
+                }
+                for side, sid in zip(SIDES, (meta.sensors.left, meta.sensors.right))
+            },
+            "demos": [
+                {
+                    "demo_id": p.demo_id,
+                    "task": p.spec.task,
+                    "environment": p.spec.environment,
+                    "seed": p.spec.seed,
+                    "video_start_ns": p.start_ns,
+                    "frames": len(p.frame_ns),
+                    "qr_lead_in": i not in config.no_qr_demos,
+                }
+                for i, p in enumerate(plans)
+            ],
+            **extra_truth,
+        },
+    )
     overrides = {p.demo_id: p.spec.task for p in plans if p.spec.task != meta.task}
-    meta = meta.model_copy(update={"qr_display_latency_ms": round(clocks.display.mean_delay_ms, 3),
-                                   "demo_tasks": {**meta.demo_tasks, **overrides}})
+    meta = meta.model_copy(
+        update={
+            "qr_display_latency_ms": round(clocks.display.mean_delay_ms, 3),
+            "demo_tasks": {**meta.demo_tasks, **overrides},
+        }
+    )
     write_session_meta(meta, tmp)

@@ -40,7 +40,9 @@ def intrinsics() -> np.ndarray:
 
 def camera_rotation(yaw_rad: float, pitch_rad: float, roll_rad: float) -> np.ndarray:
     """(3, 3) camera -> world; columns: image right, image down, optical axis. Pitch is downwards."""
-    forward = np.array([np.sin(yaw_rad) * np.cos(pitch_rad), np.cos(yaw_rad) * np.cos(pitch_rad), -np.sin(pitch_rad)])
+    forward = np.array(
+        [np.sin(yaw_rad) * np.cos(pitch_rad), np.cos(yaw_rad) * np.cos(pitch_rad), -np.sin(pitch_rad)]
+    )
     right = np.array([np.cos(yaw_rad), -np.sin(yaw_rad), 0.0])
     down = np.cross(forward, right)
     c, s = np.cos(roll_rad), np.sin(roll_rad)
@@ -62,7 +64,9 @@ def table_texture(environment: str, rng: np.random.Generator) -> np.ndarray:
     """(T, T, 3) uint8 BGR texture of the table for `environment`, with printed clutter."""
     base, pattern, _, _ = ENVIRONMENTS[environment]
     n = TEXTURE_PX
-    low = cv2.resize(rng.normal(0, 1, (n // 32, n // 32)).astype(np.float32), (n, n), interpolation=cv2.INTER_CUBIC)
+    low = cv2.resize(
+        rng.normal(0, 1, (n // 32, n // 32)).astype(np.float32), (n, n), interpolation=cv2.INTER_CUBIC
+    )
     fine = rng.normal(0, 1, (n, n)).astype(np.float32)
     yy, xx = np.mgrid[0:n, 0:n].astype(np.float32)
     if pattern == "wood":
@@ -99,8 +103,12 @@ def project(points_m: np.ndarray, position_m: np.ndarray, rotation: np.ndarray) 
     return np.stack([k[0, 0] * cam[:, 0] / depth + k[0, 2], k[1, 1] * cam[:, 1] / depth + k[1, 2]], axis=1)
 
 
-def _draw_box(image: np.ndarray, box: Box, position_m: np.ndarray, rotation: np.ndarray, light: float) -> None:
-    signs = np.array([[sx, sy, sz] for sz in (-1, 1) for sy in (-1, 1) for sx in (-1, 1)], np.float64)  # (8, 3)
+def _draw_box(
+    image: np.ndarray, box: Box, position_m: np.ndarray, rotation: np.ndarray, light: float
+) -> None:
+    signs = np.array(
+        [[sx, sy, sz] for sz in (-1, 1) for sy in (-1, 1) for sx in (-1, 1)], np.float64
+    )  # (8, 3)
     corners = box.center_m + signs * box.size_m / 2  # (8, 3)
     pixels = project(corners, position_m, rotation).astype(np.int32)  # (8, 2)
     color = np.float32(box.color_bgr) * light
@@ -114,15 +122,30 @@ def _draw_fingers(image: np.ndarray, width_m: float) -> None:
     k = intrinsics()
     for side in (-1.0, 1.0):
         x = side * width_m / 2
-        cam = np.array([[x, 0.045, 0.16], [x + side * 0.012, 0.045, 0.16], [x + side * 0.03, 0.09, 0.04], [x + side * 0.005, 0.09, 0.04]])
-        pixels = np.stack([k[0, 0] * cam[:, 0] / cam[:, 2] + k[0, 2], k[1, 1] * cam[:, 1] / cam[:, 2] + k[1, 2]], axis=1)
+        cam = np.array(
+            [
+                [x, 0.045, 0.16],
+                [x + side * 0.012, 0.045, 0.16],
+                [x + side * 0.03, 0.09, 0.04],
+                [x + side * 0.005, 0.09, 0.04],
+            ]
+        )
+        pixels = np.stack(
+            [k[0, 0] * cam[:, 0] / cam[:, 2] + k[0, 2], k[1, 1] * cam[:, 1] / cam[:, 2] + k[1, 2]], axis=1
+        )
         cv2.fillConvexPoly(image, pixels.astype(np.int32), (35, 35, 40), cv2.LINE_AA)
         pad = pixels[[0, 3]].mean(axis=0) * 0.3 + pixels[0] * 0.7
         cv2.circle(image, tuple(int(v) for v in pad), 6, (40, 150, 220), -1, cv2.LINE_AA)  # the tactile pad
 
 
-def render_scene(texture: np.ndarray, environment: str, position_m: np.ndarray, rotation: np.ndarray,
-                 boxes: list[Box], width_m: float) -> np.ndarray:
+def render_scene(
+    texture: np.ndarray,
+    environment: str,
+    position_m: np.ndarray,
+    rotation: np.ndarray,
+    boxes: list[Box],
+    width_m: float,
+) -> np.ndarray:
     """(H, W, 3) uint8 BGR wrist-camera view."""
     _, _, wall, light = ENVIRONMENTS[environment]
     plane = intrinsics() @ np.column_stack([rotation.T[:, 0], rotation.T[:, 1], -rotation.T @ position_m])

@@ -42,16 +42,40 @@ def oracle_sync(raw: Path, qr: Path, align: Path, skip_demos: dict[str, str] | N
             for side, pad in pads.items():
                 sample_ns = pad["sample_ns"].to_numpy(np.int64)
                 at = np.clip(np.searchsorted(sample_ns, image_ns, side="right") - 1, 0, len(sample_ns) - 1)
-                picks[side] = (pad["csv_row"].to_numpy()[at].astype(np.int32), (image_ns - sample_ns[at]) / 1e6)
-            table = pa.table({
-                "frame_index": rows["frame_index"].to_numpy(np.int32), "image_time_ns": image_ns,
-                "tactile_time_ns": image_ns, "left_row": picks["left"][0], "right_row": picks["right"][0],
-                "left_dt_ms": picks["left"][1].astype(np.float32), "right_dt_ms": picks["right"][1].astype(np.float32),
-                "tactile_gap": np.abs(picks["left"][1]) > 100,
-            }, schema=PAIRS_SCHEMA)
+                picks[side] = (
+                    pad["csv_row"].to_numpy()[at].astype(np.int32),
+                    (image_ns - sample_ns[at]) / 1e6,
+                )
+            table = pa.table(
+                {
+                    "frame_index": rows["frame_index"].to_numpy(np.int32),
+                    "image_time_ns": image_ns,
+                    "tactile_time_ns": image_ns,
+                    "left_row": picks["left"][0],
+                    "right_row": picks["right"][0],
+                    "left_dt_ms": picks["left"][1].astype(np.float32),
+                    "right_dt_ms": picks["right"][1].astype(np.float32),
+                    "tactile_gap": np.abs(picks["left"][1]) > 100,
+                },
+                schema=PAIRS_SCHEMA,
+            )
             pq.write_table(table, align_out / f"{demo_id}.pairs.parquet")
-            (qr_out / f"{demo_id}.clock.json").write_text(json.dumps({"status": "ok", "codes_read": 40, "uncertainty_ms": 0.5, "drift_ppm": 10.0, "residual_p99_ms": 0.8}))
-        (align_out / "pads.json").write_text(json.dumps({"left": {"drops": 1, "residual_p99_ms": 2.0}, "right": {"drops": 0, "residual_p99_ms": 2.5}}))
+            (qr_out / f"{demo_id}.clock.json").write_text(
+                json.dumps(
+                    {
+                        "status": "ok",
+                        "codes_read": 40,
+                        "uncertainty_ms": 0.5,
+                        "drift_ppm": 10.0,
+                        "residual_p99_ms": 0.8,
+                    }
+                )
+            )
+        (align_out / "pads.json").write_text(
+            json.dumps(
+                {"left": {"drops": 1, "residual_p99_ms": 2.0}, "right": {"drops": 0, "residual_p99_ms": 2.5}}
+            )
+        )
         write_quarantine(align_out, quarantine)
         write_quarantine(qr_out, [])
 
@@ -59,7 +83,9 @@ def oracle_sync(raw: Path, qr: Path, align: Path, skip_demos: dict[str, str] | N
 HANDMADE_FRAMES = 10
 
 
-def write_handmade_session(raw: Path, qr: Path, align: Path, session_id: str = "hand-00", trajectory: bool = True) -> Path:
+def write_handmade_session(
+    raw: Path, qr: Path, align: Path, session_id: str = "hand-00", trajectory: bool = True
+) -> Path:
     """A session whose every sample has a closed-form expected value.
 
     Video: frame i is flat gray 20 * i. Left pad: rows 0-19 read 100 everywhere (no contact),
@@ -68,15 +94,23 @@ def write_handmade_session(raw: Path, qr: Path, align: Path, session_id: str = "
     x = i, frame 5 lost. With scale 600 and deadband 15, sample i has left (3, 4) = 0.1 i, right
     (0, 0) = 1 (saturated) for i >= 5, and every other taxel 0.
     """
-    from touchwild.formats.session import SessionMeta, Sensors, write_session_meta
+    from touchwild.formats.session import Sensors, SessionMeta, write_session_meta
     from touchwild.formats.tactile_csv import write_tactile_csv
     from touchwild.formats.trajectory import write_trajectory
     from touchwild.formats.video import VideoWriter
 
     session = Path(raw) / session_id
     session.mkdir(parents=True)
-    write_session_meta(SessionMeta(session_id=session_id, task="hand task", environment="bench", gripper="g",
-                                   sensors=Sensors(left="hand-L", right="hand-R")), session)
+    write_session_meta(
+        SessionMeta(
+            session_id=session_id,
+            task="hand task",
+            environment="bench",
+            gripper="g",
+            sensors=Sensors(left="hand-L", right="hand-R"),
+        ),
+        session,
+    )
     with VideoWriter(session / "demo_00.MP4", 30.0, (64, 48)) as writer:
         for i in range(HANDMADE_FRAMES):
             writer.write(np.full((48, 64, 3), 20 * i, np.uint8))
@@ -93,25 +127,62 @@ def write_handmade_session(raw: Path, qr: Path, align: Path, session_id: str = "
         write_tactile_csv(session / f"tactile_{side}.csv", times, np.arange(n) * 43_000, np.arange(n), values)
     if trajectory:
         frames = np.arange(HANDMADE_FRAMES)
-        write_trajectory(session / "trajectory.csv", pa.table({
-            "demo_id": ["demo_00"] * HANDMADE_FRAMES, "frame_idx": frames.astype(np.int32), "timestamp": frames / 30.0,
-            "state": np.full(HANDMADE_FRAMES, 2, np.int32), "is_lost": frames == 5, "is_keyframe": np.zeros(HANDMADE_FRAMES, bool),
-            "x": frames.astype(float), "y": np.zeros(HANDMADE_FRAMES), "z": np.zeros(HANDMADE_FRAMES), "q_x": np.zeros(HANDMADE_FRAMES),
-            "q_y": np.zeros(HANDMADE_FRAMES), "q_z": np.zeros(HANDMADE_FRAMES), "q_w": np.ones(HANDMADE_FRAMES),
-            "gripper_width": (0.08 - 0.001 * frames).astype(np.float32),
-        }))
+        write_trajectory(
+            session / "trajectory.csv",
+            pa.table(
+                {
+                    "demo_id": ["demo_00"] * HANDMADE_FRAMES,
+                    "frame_idx": frames.astype(np.int32),
+                    "timestamp": frames / 30.0,
+                    "state": np.full(HANDMADE_FRAMES, 2, np.int32),
+                    "is_lost": frames == 5,
+                    "is_keyframe": np.zeros(HANDMADE_FRAMES, bool),
+                    "x": frames.astype(float),
+                    "y": np.zeros(HANDMADE_FRAMES),
+                    "z": np.zeros(HANDMADE_FRAMES),
+                    "q_x": np.zeros(HANDMADE_FRAMES),
+                    "q_y": np.zeros(HANDMADE_FRAMES),
+                    "q_z": np.zeros(HANDMADE_FRAMES),
+                    "q_w": np.ones(HANDMADE_FRAMES),
+                    "gripper_width": (0.08 - 0.001 * frames).astype(np.float32),
+                }
+            ),
+        )
     image_ns = t0 + 20 * 43_000_000 + np.arange(HANDMADE_FRAMES) * 33_333_333
     for folder in (Path(qr) / session_id, Path(align) / session_id):
         folder.mkdir(parents=True, exist_ok=True)
-    pq.write_table(pa.table({
-        "frame_index": np.arange(HANDMADE_FRAMES, dtype=np.int32), "image_time_ns": image_ns.astype(np.int64),
-        "tactile_time_ns": image_ns.astype(np.int64), "left_row": (20 + np.arange(HANDMADE_FRAMES)).astype(np.int32),
-        "right_row": np.arange(HANDMADE_FRAMES, dtype=np.int32), "left_dt_ms": np.zeros(HANDMADE_FRAMES, np.float32),
-        "right_dt_ms": np.zeros(HANDMADE_FRAMES, np.float32), "tactile_gap": np.arange(HANDMADE_FRAMES) == 7,
-    }, schema=PAIRS_SCHEMA), Path(align) / session_id / "demo_00.pairs.parquet")
-    (Path(qr) / session_id / "demo_00.clock.json").write_text(json.dumps(
-        {"status": "ok", "codes_read": 12, "uncertainty_ms": 0.25, "drift_ppm": 3.0, "residual_p99_ms": 0.5}))
-    (Path(align) / session_id / "pads.json").write_text(json.dumps({"left": {"drops": 0, "residual_p99_ms": 1.0}, "right": {"drops": 2, "residual_p99_ms": 1.5}}))
+    pq.write_table(
+        pa.table(
+            {
+                "frame_index": np.arange(HANDMADE_FRAMES, dtype=np.int32),
+                "image_time_ns": image_ns.astype(np.int64),
+                "tactile_time_ns": image_ns.astype(np.int64),
+                "left_row": (20 + np.arange(HANDMADE_FRAMES)).astype(np.int32),
+                "right_row": np.arange(HANDMADE_FRAMES, dtype=np.int32),
+                "left_dt_ms": np.zeros(HANDMADE_FRAMES, np.float32),
+                "right_dt_ms": np.zeros(HANDMADE_FRAMES, np.float32),
+                "tactile_gap": np.arange(HANDMADE_FRAMES) == 7,
+            },
+            schema=PAIRS_SCHEMA,
+        ),
+        Path(align) / session_id / "demo_00.pairs.parquet",
+    )
+    (Path(qr) / session_id / "demo_00.clock.json").write_text(
+        json.dumps(
+            {
+                "status": "ok",
+                "codes_read": 12,
+                "uncertainty_ms": 0.25,
+                "drift_ppm": 3.0,
+                "residual_p99_ms": 0.5,
+            }
+        )
+    )
+    (Path(align) / session_id / "pads.json").write_text(
+        json.dumps(
+            {"left": {"drops": 0, "residual_p99_ms": 1.0}, "right": {"drops": 2, "residual_p99_ms": 1.5}}
+        )
+    )
     for folder in (Path(qr) / session_id, Path(align) / session_id):
         write_quarantine(folder, [])
     return session

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import yaml
 
-from touchwild.formats.session import PAD_FILES, SESSION_FILE, SessionMeta, Sensors
+from touchwild.formats.session import PAD_FILES, SESSION_FILE, Sensors, SessionMeta
 from touchwild.formats.video import VideoStream, VideoWriter, probe_video
 from touchwild.sim.clocks import ClockConfig, DisplayConfig, PadClockConfig
 from touchwild.sim.procedural import make_source
@@ -21,15 +21,37 @@ from touchwild.sim.recorder import RecorderConfig, record_session
 from touchwild.sim.source import DemoSpec
 
 
-def _record(root: Path, n_sessions: int, demos: int, duration_s: float, display_hz: float, task: str,
-            environment: str, seed: int, pad_reset: bool, no_qr_demos: tuple[int, ...], pad: dict, page: str) -> list[Path]:
+def _record(
+    root: Path,
+    n_sessions: int,
+    demos: int,
+    duration_s: float,
+    display_hz: float,
+    task: str,
+    environment: str,
+    seed: int,
+    pad_reset: bool,
+    no_qr_demos: tuple[int, ...],
+    pad: dict,
+    page: str,
+) -> list[Path]:
     pad_config = PadClockConfig(reset_probability=1.0 if pad_reset else 0.0, **pad)
-    config = RecorderConfig(ClockConfig(display=DisplayConfig(refresh_hz=display_hz, page=page), pad=pad_config),
-                            preroll_s=0.5, gap_s_range=(0.5, 1.0), postroll_s=0.5, no_qr_demos=no_qr_demos)
+    config = RecorderConfig(
+        ClockConfig(display=DisplayConfig(refresh_hz=display_hz, page=page), pad=pad_config),
+        preroll_s=0.5,
+        gap_s_range=(0.5, 1.0),
+        postroll_s=0.5,
+        no_qr_demos=no_qr_demos,
+    )
     sessions = []
     for i in range(n_sessions):
-        meta = SessionMeta(session_id=f"sim-test-{i:02d}", task=task, environment=environment, gripper="tw-sim",
-                           sensors=Sensors(left=f"pad-L{i}", right=f"pad-R{i}"))
+        meta = SessionMeta(
+            session_id=f"sim-test-{i:02d}",
+            task=task,
+            environment=environment,
+            gripper="tw-sim",
+            sensors=Sensors(left=f"pad-L{i}", right=f"pad-R{i}"),
+        )
         specs = [DemoSpec(task, environment, seed * 1000 + i * 10 + d, duration_s) for d in range(demos)]
         sessions.append(record_session(root, meta, specs, make_source, config, seed=seed * 1000 + i))
     return sessions
@@ -46,16 +68,50 @@ def make_sessions(tmp_path_factory):
     """
     cache: dict[tuple, list[Path]] = {}
 
-    def make(n_sessions: int = 1, demos: int = 1, duration_s: float = 3.0, display_hz: float = 144.0, *,
-             task: str = "cube_pick", environment: str = "lab", seed: int = 0, pad_reset: bool = False,
-             no_qr_demos: tuple[int, ...] = (), pad: dict | None = None, page: str = "timer") -> list[Path]:
+    def make(
+        n_sessions: int = 1,
+        demos: int = 1,
+        duration_s: float = 3.0,
+        display_hz: float = 144.0,
+        *,
+        task: str = "cube_pick",
+        environment: str = "lab",
+        seed: int = 0,
+        pad_reset: bool = False,
+        no_qr_demos: tuple[int, ...] = (),
+        pad: dict | None = None,
+        page: str = "timer",
+    ) -> list[Path]:
         pad = dict(pad or {})
-        key = (n_sessions, demos, duration_s, display_hz, task, environment, seed, pad_reset, tuple(no_qr_demos),
-               tuple(sorted(pad.items())), page)
+        key = (
+            n_sessions,
+            demos,
+            duration_s,
+            display_hz,
+            task,
+            environment,
+            seed,
+            pad_reset,
+            tuple(no_qr_demos),
+            tuple(sorted(pad.items())),
+            page,
+        )
         if key not in cache:
             root = tmp_path_factory.mktemp("sim_sessions")
-            cache[key] = _record(root, n_sessions, demos, duration_s, display_hz, task, environment, seed, pad_reset,
-                                 tuple(no_qr_demos), pad, page)
+            cache[key] = _record(
+                root,
+                n_sessions,
+                demos,
+                duration_s,
+                display_hz,
+                task,
+                environment,
+                seed,
+                pad_reset,
+                tuple(no_qr_demos),
+                pad,
+                page,
+            )
         return cache[key]
 
     return make
@@ -110,7 +166,13 @@ class Damage:
         """Insert `n` unparseable lines at random places; returns their line indices (data rows)."""
         rng = np.random.default_rng(seed)
         header, rows = cls._rows(csv)
-        garbage = ["\x00\x17garbage", "1,2,3", "x" * 50, ",".join(["nan"] * 387), "12,34,5," + ",".join(["7"] * 100)]
+        garbage = [
+            "\x00\x17garbage",
+            "1,2,3",
+            "x" * 50,
+            ",".join(["nan"] * 387),
+            "12,34,5," + ",".join(["7"] * 100),
+        ]
         where = sorted(int(w) for w in rng.choice(len(rows), n, replace=False))
         for offset, index in enumerate(where):
             rows.insert(index + offset, garbage[offset % len(garbage)])

@@ -37,7 +37,9 @@ def imports(path: Path) -> set[str]:
         elif isinstance(node, ast.ImportFrom):
             base = node.module or ""
             if node.level:
-                base = ".".join(package.split(".")[: len(package.split(".")) - node.level + 1] + ([base] if base else []))
+                base = ".".join(
+                    package.split(".")[: len(package.split(".")) - node.level + 1] + ([base] if base else [])
+                )
             names.add(base)
             names.update(f"{base}.{alias.name}" for alias in node.names)
     return {name for name in names if name in MODULES}
@@ -61,8 +63,11 @@ def test_pipeline_library_never_imports_its_doors():
         if parts[1] == "pipeline" and len(parts) > 2 and parts[2] in PIPELINE_LIBRARY:
             for target in imports(path):
                 target_parts = target.split(".")
-                assert not (target_parts[1] == "pipeline" and len(target_parts) > 2
-                            and target_parts[2] in PIPELINE_DOORS), f"{module} imports {target}"
+                assert not (
+                    target_parts[1] == "pipeline"
+                    and len(target_parts) > 2
+                    and target_parts[2] in PIPELINE_DOORS
+                ), f"{module} imports {target}"
 
 
 def _cycle() -> list[str] | None:
@@ -75,7 +80,7 @@ def _cycle() -> list[str] | None:
         stack.append(node)
         for target in sorted(graph[node]):
             if state.get(target) == 1:
-                return stack[stack.index(target):] + [target]
+                return stack[stack.index(target) :] + [target]
             if target not in state and (found := visit(target)):
                 return found
         stack.pop()
@@ -101,8 +106,22 @@ def test_floors_sit_at_the_repository_root():
 
 @pytest.mark.slow
 def test_wheel_installs_only_namespaced_packages(tmp_path):
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(tmp_path),
-                    str(REPO)], check=True, capture_output=True)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--no-deps",
+            "--no-build-isolation",
+            "-q",
+            "-w",
+            str(tmp_path),
+            str(REPO),
+        ],
+        check=True,
+        capture_output=True,
+    )
     (wheel,) = tmp_path.glob("touchwild-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
     top = {name.split("/")[0] for name in names if not name.split("/")[0].endswith(".dist-info")}

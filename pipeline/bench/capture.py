@@ -59,7 +59,10 @@ def _timed(fn, *args, repeats: int = 3) -> tuple[float, float, object]:
     for _ in range(repeats):
         wall, cpu = time.perf_counter(), time.process_time()
         result = fn(*args)
-        best_wall, best_cpu = min(best_wall, time.perf_counter() - wall), min(best_cpu, time.process_time() - cpu)
+        best_wall, best_cpu = (
+            min(best_wall, time.perf_counter() - wall),
+            min(best_cpu, time.process_time() - cpu),
+        )
     return best_wall, best_cpu, result
 
 
@@ -69,7 +72,7 @@ def _decode(stream: bytes, with_rows: bool) -> int:
 
     decoder, n = FrameDecoder(), 0
     for start in range(0, len(stream), 4096):
-        for r in decoder.feed(stream[start:start + 4096], start):
+        for r in decoder.feed(stream[start : start + 4096], start):
             if with_rows:
                 format_tactile_row(r.host_time_ns, r.frame.device_time_us, r.frame.seq, r.frame.values)
             n += 1
@@ -83,14 +86,23 @@ def _measure_link(baud: int, seconds: float) -> tuple[float, int, dict]:
     from touchwild.formats.tactile_csv import read_tactile_csv
 
     with tempfile.TemporaryDirectory() as tmp:
-        emulator = PadEmulator(EmulatorConfig(rate_hz=0.0, baud=baud, pattern="press", duration_s=seconds + 1.0),
-                               Path(tmp) / "pad")
+        emulator = PadEmulator(
+            EmulatorConfig(rate_hz=0.0, baud=baud, pattern="press", duration_s=seconds + 1.0),
+            Path(tmp) / "pad",
+        )
         stop = threading.Event()
         thread = threading.Thread(target=emulator.run, args=(stop,))
         thread.start()
         try:
-            final = record(RecordConfig(Path(tmp) / "s", {"left": str(emulator.link)}, duration_s=seconds + 0.5,
-                                        status_interval_s=0.1), status_stream=None)
+            final = record(
+                RecordConfig(
+                    Path(tmp) / "s",
+                    {"left": str(emulator.link)},
+                    duration_s=seconds + 0.5,
+                    status_interval_s=0.1,
+                ),
+                status_stream=None,
+            )
         finally:
             stop.set()
             thread.join()
@@ -114,23 +126,33 @@ def capture(frames: int, baud: int, seconds: float) -> None:
     binary = _binary_stream(values, rng)
     text = b"".join(_ascii_frame(v) for v in values)
     rows = []
-    for name, fn, args, size in [("binary decoder (ours)", _decode, (binary, False), len(binary)),
-                                 ("binary decoder + CSV row", _decode, (binary, True), len(binary)),
-                                 ("ASCII parser (release baseline)", _ascii_parse, (text,), len(text))]:
+    for name, fn, args, size in [
+        ("binary decoder (ours)", _decode, (binary, False), len(binary)),
+        ("binary decoder + CSV row", _decode, (binary, True), len(binary)),
+        ("ASCII parser (release baseline)", _ascii_parse, (text,), len(text)),
+    ]:
         wall, cpu, n = _timed(fn, *args)
         assert n == frames, f"{name} decoded {n} of {frames} frames"
         rows.append((name, n / wall, cpu / n * 1e6, size / n))
-    click.echo(f"{'decoder':34s} {'frames/s':>10s} {'CPU us/frame':>13s} {'frames/CPU-s':>13s} {'bytes/frame':>12s}")
+    click.echo(
+        f"{'decoder':34s} {'frames/s':>10s} {'CPU us/frame':>13s} {'frames/CPU-s':>13s} {'bytes/frame':>12s}"
+    )
     for name, fps, cpu_us, bpf in rows:
         click.echo(f"{name:34s} {fps:10.0f} {cpu_us:13.1f} {1e6 / cpu_us:13.0f} {bpf:12.1f}")
-    click.echo(f"binary decoder vs the ASCII baseline: {rows[2][2] / rows[0][2]:.1f}x less CPU a frame "
-               f"({rows[0][1] / rows[2][1]:.1f}x the wall-clock rate; wall figures move with other load)")
+    click.echo(
+        f"binary decoder vs the ASCII baseline: {rows[2][2] / rows[0][2]:.1f}x less CPU a frame "
+        f"({rows[0][1] / rows[2][1]:.1f}x the wall-clock rate; wall figures move with other load)"
+    )
 
     computed = max_frame_rate_hz(baud)
     ascii_rate = baud / (WIRE_BITS_PER_BYTE * rows[2][3])
     measured, n_rows, counters = _measure_link(baud, seconds)
     click.echo(f"\nlink at {baud} baud, 8N1 ({baud // WIRE_BITS_PER_BYTE} bytes/s), {FRAME_LEN}-byte frames:")
-    click.echo(f"  computed max pad rate        {computed:8.1f} Hz  ({computed / PAPER_RATE_HZ:.1f}x the paper's 23 Hz)")
-    click.echo(f"  measured on the emulator     {measured:8.1f} Hz  ({measured / computed:.1%} of computed; "
-               f"{n_rows} frames, {counters['drops']} drops, {counters['crc_errors']} CRC errors)")
+    click.echo(
+        f"  computed max pad rate        {computed:8.1f} Hz  ({computed / PAPER_RATE_HZ:.1f}x the paper's 23 Hz)"
+    )
+    click.echo(
+        f"  measured on the emulator     {measured:8.1f} Hz  ({measured / computed:.1%} of computed; "
+        f"{n_rows} frames, {counters['drops']} drops, {counters['crc_errors']} CRC errors)"
+    )
     click.echo(f"  ASCII format, computed       {ascii_rate:8.1f} Hz  ({rows[2][3]:.0f} bytes a frame)")

@@ -26,11 +26,11 @@ import shutil
 import tempfile
 import threading
 import time
+from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Iterator
 
 import click
 from tqdm import tqdm
@@ -73,7 +73,9 @@ def measure(period_s: float = 0.05) -> Iterator[Usage]:
             total, busy = 0, 0
             for process in [me, *me.children(recursive=True)]:
                 try:
-                    total += process.memory_full_info().pss  # shared pages split between sharers: sums to the truth
+                    total += (
+                        process.memory_full_info().pss
+                    )  # shared pages split between sharers: sums to the truth
                     busy += process.status() == psutil.STATUS_RUNNING
                 except psutil.Error:  # exited between listing and reading
                     pass
@@ -106,7 +108,11 @@ def decode_all(video: Path) -> int:
 
 CODECS = {  # --codec -> (encoder, pixel format, its options): what cameras record, encoded fast
     "h264": ("libx264", "yuv420p", {"preset": "ultrafast", "crf": "20"}),
-    "hevc10": ("libx265", "yuv420p10le", {"preset": "ultrafast", "crf": "22", "x265-params": "log-level=error"}),  # GoPro HERO9+
+    "hevc10": (
+        "libx265",
+        "yuv420p10le",
+        {"preset": "ultrafast", "crf": "22", "x265-params": "log-level=error"},
+    ),  # GoPro HERO9+
 }
 
 
@@ -123,7 +129,9 @@ def reencode(video: Path, size_wh: tuple[int, int], codec: str = "h264") -> Path
         out.width, out.height, out.pix_fmt = *size_wh, pixel_format
         out.options = dict(options)
         for index, frame in enumerate(source.decode(stream)):
-            scaled = frame.reformat(width=size_wh[0], height=size_wh[1], format=pixel_format, interpolation="BILINEAR")
+            scaled = frame.reformat(
+                width=size_wh[0], height=size_wh[1], format=pixel_format, interpolation="BILINEAR"
+            )
             scaled.pts, scaled.time_base = index, 1 / rate
             target.mux(out.encode(scaled))
         target.mux(out.encode())
@@ -136,8 +144,15 @@ def generate(root: Path, sessions: int, demos: int, duration_s: float, workers: 
     from touchwild.formats.session import demo_videos, find_sessions
     from touchwild.sim.batch import SimParams, run_job, stale_sessions
 
-    params = SimParams(tasks=["cube_pick"], environments=["lab"], sessions_per_combination=sessions,
-                       demos_per_session=demos, demo_duration_s=duration_s, display_refresh_hz=[144.0], workers=workers)
+    params = SimParams(
+        tasks=["cube_pick"],
+        environments=["lab"],
+        sessions_per_combination=sessions,
+        demos_per_session=demos,
+        demo_duration_s=duration_s,
+        display_refresh_hz=[144.0],
+        workers=workers,
+    )
     todo, _ = stale_sessions(params, root)
     with ProcessPoolExecutor(max_workers=max(1, min(workers, len(todo) or 1))) as pool:
         list(pool.map(run_job, [params] * len(todo), todo, [root] * len(todo)))
@@ -159,28 +174,43 @@ class Case:
         return self.plain.wall_s / self.ingest.wall_s
 
 
-def run_case(root: Path, seconds: float, sessions: int, demos: int, workers: int, params: Path | None,
-             frame_size: tuple[int, int] | None = None, codec: str = "h264") -> Case:
+def run_case(
+    root: Path,
+    seconds: float,
+    sessions: int,
+    demos: int,
+    workers: int,
+    params: Path | None,
+    frame_size: tuple[int, int] | None = None,
+    codec: str = "h264",
+) -> Case:
+    from touchwild.formats.dataset import open_dataset
+    from touchwild.formats.video import probe_video
     from touchwild.pipeline.commands.ingest import stage_commands
     from touchwild.pipeline.commands.stage import stage
-    from touchwild.formats.video import probe_video
-    from touchwild.formats.dataset import open_dataset
 
     raw = root / (f"raw_{seconds:g}s" + (f"_{frame_size[0]}x{frame_size[1]}_{codec}" if frame_size else ""))
     videos = generate(raw, sessions, demos, seconds, workers)
     if frame_size:
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            list(tqdm(pool.map(reencode, videos, [frame_size] * len(videos), [codec] * len(videos)), total=len(videos),
-                      desc=f"{codec} {frame_size[0]}x{frame_size[1]}", unit="video"))
+            list(
+                tqdm(
+                    pool.map(reencode, videos, [frame_size] * len(videos), [codec] * len(videos)),
+                    total=len(videos),
+                    desc=f"{codec} {frame_size[0]}x{frame_size[1]}",
+                    unit="video",
+                )
+            )
     decode_all(videos[0])  # warm the page cache for both contenders alike
-    with measure() as plain:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            frames = sum(pool.map(decode_all, videos))
+    with measure() as plain, ProcessPoolExecutor(max_workers=workers) as pool:
+        frames = sum(pool.map(decode_all, videos))
     out = root / f"out_{seconds:g}s"
     shutil.rmtree(out, ignore_errors=True)
     stages: dict[str, Usage] = {}
     with measure() as ingest:
-        for args in stage_commands(raw, out, params, figures=False):  # what `touchwild ingest` runs, in-process
+        for args in stage_commands(
+            raw, out, params, figures=False
+        ):  # what `touchwild ingest` runs, in-process
             with measure() as stages[args[0]]:
                 stage.main(args, prog_name="touchwild stage", standalone_mode=False)
     samples = sum(open_dataset(out / "dataset").episodes["samples"].to_pylist())
@@ -189,21 +219,33 @@ def run_case(root: Path, seconds: float, sessions: int, demos: int, workers: int
 
 
 def report(cases: list[Case], workers: int) -> dict:
-    lines = [f"videos: {', '.join(sorted({c.video for c in cases}))}",
-             f"{'demo s':>7} {'frames':>7} {'plain fps':>10} {'ingest fps':>11} {'ratio':>6} {'cpu ratio':>9} "
-             f"{'plain MB':>9} {'ingest MB':>10} {'plain cores':>12} {'ingest cores':>13}"]
+    lines = [
+        f"videos: {', '.join(sorted({c.video for c in cases}))}",
+        f"{'demo s':>7} {'frames':>7} {'plain fps':>10} {'ingest fps':>11} {'ratio':>6} {'cpu ratio':>9} "
+        f"{'plain MB':>9} {'ingest MB':>10} {'plain cores':>12} {'ingest cores':>13}",
+    ]
     for c in cases:
-        lines.append(f"{c.seconds:7g} {c.frames:7d} {c.frames / c.plain.wall_s:10.0f} {c.frames / c.ingest.wall_s:11.0f} "
-                     f"{c.ratio:6.2f} {c.plain.cpu_s / c.ingest.cpu_s:9.2f} {c.plain.peak_mb:9.0f} {c.ingest.peak_mb:10.0f} {c.plain.cores:12.2f} {c.ingest.cores:13.2f}")
-        lines.append("        stages: " + ", ".join(f"{name} {u.wall_s:.1f} s ({c.plain.wall_s / u.wall_s:.2f}x plain alone, {u.cores:.2f} cores, "
-                                                   f"{u.peak_busy_processes} processes running at once, {u.peak_mb:.0f} MB)"
-                                                   for name, u in c.stages.items()))
+        lines.append(
+            f"{c.seconds:7g} {c.frames:7d} {c.frames / c.plain.wall_s:10.0f} {c.frames / c.ingest.wall_s:11.0f} "
+            f"{c.ratio:6.2f} {c.plain.cpu_s / c.ingest.cpu_s:9.2f} {c.plain.peak_mb:9.0f} {c.ingest.peak_mb:10.0f} {c.plain.cores:12.2f} {c.ingest.cores:13.2f}"
+        )
+        lines.append(
+            "        stages: "
+            + ", ".join(
+                f"{name} {u.wall_s:.1f} s ({c.plain.wall_s / u.wall_s:.2f}x plain alone, {u.cores:.2f} cores, "
+                f"{u.peak_busy_processes} processes running at once, {u.peak_mb:.0f} MB)"
+                for name, u in c.stages.items()
+            )
+        )
     growth = cases[-1].ingest.peak_mb / cases[0].ingest.peak_mb
     longest = cases[-1]
     verdict = {
-        "ratio_longest": round(longest.ratio, 3), "ratio_ok": longest.ratio >= RATIO_TARGET,
-        "memory_growth": round(growth, 3), "memory_flat": growth <= MEMORY_GROWTH_TARGET,
-        "ingest_cores_longest": round(longest.ingest.cores, 2), "cores_ok": longest.ingest.cores >= min(CORES_TARGET, workers - 0.5),
+        "ratio_longest": round(longest.ratio, 3),
+        "ratio_ok": longest.ratio >= RATIO_TARGET,
+        "memory_growth": round(growth, 3),
+        "memory_flat": growth <= MEMORY_GROWTH_TARGET,
+        "ingest_cores_longest": round(longest.ingest.cores, 2),
+        "cores_ok": longest.ingest.cores >= min(CORES_TARGET, workers - 0.5),
     }
     lines += [
         f"ingest / plain decode at {longest.seconds:g} s demos: {longest.ratio:.2f}x (target >= {RATIO_TARGET}): "
@@ -213,28 +255,62 @@ def report(cases: list[Case], workers: int) -> dict:
         f"ingest CPU: {longest.ingest.cores:.2f} cores busy of {workers} workers (target >= {min(CORES_TARGET, workers - 0.5)}): "
         f"{'ok' if verdict['cores_ok'] else 'BELOW TARGET'}",
     ]
-    lines.append(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the end "
-                 "(other jobs on the same cores slow both contenders and cut the cores this run gets)")
+    lines.append(
+        f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the end "
+        "(other jobs on the same cores slow both contenders and cut the cores this run gets)"
+    )
     for line in lines:
         click.echo(line)
     return {"cases": [{**asdict(c), "ratio": c.ratio} for c in cases], **verdict}
 
 
 @click.command("ingest")
-@click.option("--seconds", "seconds", multiple=True, type=float, default=(8.0, 32.0), show_default=True,
-              help="demo lengths to compare (repeat the option)")
+@click.option(
+    "--seconds",
+    "seconds",
+    multiple=True,
+    type=float,
+    default=(8.0, 32.0),
+    show_default=True,
+    help="demo lengths to compare (repeat the option)",
+)
 @click.option("--sessions", default=2, show_default=True)
 @click.option("--demos", default=2, show_default=True, help="demos per session")
-@click.option("--workers", default=2, show_default=True, help="processes for plain decode and for every stage")
-@click.option("--params", "params", type=click.Path(path_type=Path, dir_okay=False, exists=True), default=None,
-              help="params file (default: built-in defaults); `workers` of every stage section is overridden")
-@click.option("--workdir", type=click.Path(path_type=Path, file_okay=False), default=None, help="keep sessions and outputs here")
-@click.option("--frame-size", "frame_size", default="1920x1440", show_default=True, metavar="WxH|native",
-              help="re-encode the generated videos at this size first (a GoPro's 4:3 1440p by default; codec: --codec); "
-                   "native: the generator's 640x480 MPEG-4 as it is")
-@click.option("--codec", type=click.Choice(sorted(CODECS)), default="h264", show_default=True,
-              help="codec of the re-encoded videos (hevc10: 10-bit HEVC, as GoPro HERO9 and later record)")
-@click.option("--mlflow/--no-mlflow", default=False, show_default=True, help="log MLflow runs during the ingest")
+@click.option(
+    "--workers", default=2, show_default=True, help="processes for plain decode and for every stage"
+)
+@click.option(
+    "--params",
+    "params",
+    type=click.Path(path_type=Path, dir_okay=False, exists=True),
+    default=None,
+    help="params file (default: built-in defaults); `workers` of every stage section is overridden",
+)
+@click.option(
+    "--workdir",
+    type=click.Path(path_type=Path, file_okay=False),
+    default=None,
+    help="keep sessions and outputs here",
+)
+@click.option(
+    "--frame-size",
+    "frame_size",
+    default="1920x1440",
+    show_default=True,
+    metavar="WxH|native",
+    help="re-encode the generated videos at this size first (a GoPro's 4:3 1440p by default; codec: --codec); "
+    "native: the generator's 640x480 MPEG-4 as it is",
+)
+@click.option(
+    "--codec",
+    type=click.Choice(sorted(CODECS)),
+    default="h264",
+    show_default=True,
+    help="codec of the re-encoded videos (hevc10: 10-bit HEVC, as GoPro HERO9 and later record)",
+)
+@click.option(
+    "--mlflow/--no-mlflow", default=False, show_default=True, help="log MLflow runs during the ingest"
+)
 @click.option("--json", "json_out", type=click.Path(path_type=Path, dir_okay=False), default=None)
 def ingest(seconds, sessions, demos, workers, params, workdir, frame_size, codec, mlflow, json_out) -> None:
     """Throughput, peak memory and CPU use of the whole ingest against plain OpenCV decoding."""
@@ -252,7 +328,9 @@ def ingest(seconds, sessions, demos, workers, params, workdir, frame_size, codec
     bench_params = root / "params.yaml"
     bench_params.write_text(yaml.safe_dump(data))
     try:
-        cases = [run_case(root, s, sessions, demos, workers, bench_params, size_wh, codec) for s in sorted(seconds)]
+        cases = [
+            run_case(root, s, sessions, demos, workers, bench_params, size_wh, codec) for s in sorted(seconds)
+        ]
         result = report(cases, workers)
         if json_out:
             Path(json_out).write_text(json.dumps(result, indent=2))

@@ -27,12 +27,26 @@ import numpy as np
 from tqdm import tqdm
 
 from touchwild.formats.pads import PAD_SIDES
-from touchwild.formats.preprocess import DEADBAND_COUNTS, QUIET_SHARE, SCALE_COUNTS, PadCalibration, fit_baseline
-from touchwild.pipeline.bench.probe_features import (cnn_features, pixel_features, probe_score, shrink,
-                                                     tactile_features)
+from touchwild.formats.preprocess import (
+    DEADBAND_COUNTS,
+    QUIET_SHARE,
+    SCALE_COUNTS,
+    PadCalibration,
+    fit_baseline,
+)
+from touchwild.pipeline.bench.probe_features import (
+    cnn_features,
+    pixel_features,
+    probe_score,
+    shrink,
+    tactile_features,
+)
 
-TARGETS = {"grip force [N]": "force_total_n", "contact z, left pad [mm]": "contact_z_left_mm",
-           "slip speed [m/s]": "slip_m_s"}
+TARGETS = {
+    "grip force [N]": "force_total_n",
+    "contact z, left pad [mm]": "contact_z_left_mm",
+    "slip speed [m/s]": "slip_m_s",
+}
 DEFAULT_TASKS = ("lift_box", "lift_ball", "squeeze_sponge", "wipe_table", "hand_over", "open_lid")
 SKIP_S = 2.0  # the QR lead-in and the expert's first hold
 FRAME_STRIDE = 3  # 20 Hz of the 59.94 Hz video
@@ -46,25 +60,33 @@ class Pairs:
     demo: np.ndarray  # (N,) int64 group for the held-out split
 
     @staticmethod
-    def concat(parts: list["Pairs"]) -> "Pairs":
+    def concat(parts: list[Pairs]) -> Pairs:
         keys = set.intersection(*(set(p.state) for p in parts))
         offsets = np.cumsum([0] + [p.demo.max() + 1 for p in parts[:-1]])
-        return Pairs(np.concatenate([p.tactile for p in parts]), np.concatenate([p.images for p in parts]),
-                     {k: np.concatenate([p.state[k] for p in parts]) for k in keys},
-                     np.concatenate([p.demo + o for p, o in zip(parts, offsets)]))
+        return Pairs(
+            np.concatenate([p.tactile for p in parts]),
+            np.concatenate([p.images for p in parts]),
+            {k: np.concatenate([p.state[k] for p in parts]) for k in keys},
+            np.concatenate([p.demo + o for p, o in zip(parts, offsets)]),
+        )
 
 
 def record(task: str, index: int, demos: int, duration_s: float, seed: int, root: str) -> Path:
     """One session of ``demos`` demos of ``task`` (environments cycle), via the recorder."""
-    from touchwild.formats.session import SessionMeta, Sensors
+    from touchwild.formats.session import Sensors, SessionMeta
     from touchwild.sim.recorder import RecorderConfig, record_session
     from touchwild.sim.source import DemoSpec
     from touchwild.sim.world import ENVIRONMENTS
     from touchwild.sim.world.source import make_source
 
     envs = [ENVIRONMENTS[(index + d) % len(ENVIRONMENTS)] for d in range(demos)]
-    meta = SessionMeta(session_id=f"probe-{task}", task=task, environment=envs[0], gripper="tw-sim",
-                       sensors=Sensors(left=f"pad-L{index}", right=f"pad-R{index}"))
+    meta = SessionMeta(
+        session_id=f"probe-{task}",
+        task=task,
+        environment=envs[0],
+        gripper="tw-sim",
+        sensors=Sensors(left=f"pad-L{index}", right=f"pad-R{index}"),
+    )
     specs = [DemoSpec(task, env, seed * 1000 + index * 50 + d, duration_s) for d, env in enumerate(envs)]
     return record_session(Path(root), meta, specs, make_source, RecorderConfig(), seed=seed + index)
 
@@ -100,11 +122,13 @@ def session_pairs(session: Path) -> Pairs:
             rows = [np.searchsorted(times[s], frames.host_time_ns[k], side="right") - 1 for s in logs]
             if min(rows) < 1:
                 continue
-            tactile.append(np.stack([np.concatenate([logs[s][r - lag] for s, r in zip(logs, rows)])
-                                     for lag in (0, 1)]))  # (2, 768)
+            tactile.append(
+                np.stack([np.concatenate([logs[s][r - lag] for s, r in zip(logs, rows)]) for lag in (0, 1)])
+            )  # (2, 768)
             images.append(np.stack([small, before]))  # (2, 72, 96, 3)
-            states.append({name: float(values[k]) for name, values in table.items()
-                           if name not in gt.STATE_KEYS})
+            states.append(
+                {name: float(values[k]) for name, values in table.items() if name not in gt.STATE_KEYS}
+            )
             groups.append(group)
     if not tactile:
         raise click.ClickException(f"{session}: no usable frames (demos shorter than {SKIP_S} s?)")
@@ -122,23 +146,30 @@ def session_calibration(sensor_id: str, counts: np.ndarray) -> PadCalibration:
 
 def evaluate(pairs: Pairs, targets: dict[str, str], seed: int) -> list[tuple[str, int, dict[str, float]]]:
     """R^2 per target and feature; a quarter of the demos (at least one) are held out."""
-    features = {"tactile": tactile_features(pairs.tactile), "image pixels": pixel_features(pairs.images),
-                "image CNN": cnn_features(pairs.images, seed)}
+    features = {
+        "tactile": tactile_features(pairs.tactile),
+        "image pixels": pixel_features(pairs.images),
+        "image CNN": cnn_features(pairs.images, seed),
+    }
     demos = np.unique(pairs.demo)
     held = np.random.default_rng(seed).choice(demos, max(1, len(demos) // 4), replace=False)
     results = []
     for label, key in targets.items():
         if key not in pairs.state:
-            raise click.ClickException(f"state key {key!r} not in the ground truth; "
-                                       f"known: {sorted(pairs.state)}")
+            raise click.ClickException(
+                f"state key {key!r} not in the ground truth; known: {sorted(pairs.state)}"
+            )
         y = pairs.state[key]
         rows = _rows_for(key, pairs.state)
         test = np.isin(pairs.demo, held) & rows
         if test.sum() < 3 or (rows & ~test).sum() < 10:
-            raise click.ClickException(f"too few pairs for {label!r} ({int(test.sum())} held out, "
-                                       f"{int((rows & ~test).sum())} to fit): record more demos (--demos)")
-        scores = {name: probe_score(x[rows], y[rows], pairs.demo[rows], test[rows])
-                  for name, x in features.items()}
+            raise click.ClickException(
+                f"too few pairs for {label!r} ({int(test.sum())} held out, "
+                f"{int((rows & ~test).sum())} to fit): record more demos (--demos)"
+            )
+        scores = {
+            name: probe_score(x[rows], y[rows], pairs.demo[rows], test[rows]) for name, x in features.items()
+        }
         results.append((label, int(rows.sum()), scores))
     return results
 
@@ -152,12 +183,19 @@ def _rows_for(key: str, state: dict[str, np.ndarray]) -> np.ndarray:
 
 
 @click.command("probe")
-@click.option("--task", "tasks", multiple=True,
-              help=f"Task to record (repeat). Default: {', '.join(DEFAULT_TASKS)}.")
-@click.option("--raw", type=click.Path(exists=True, file_okay=False, path_type=Path),
-              help="Use the sessions (with ground_truth/) in this folder instead of recording.")
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path),
-              help="Keep the recorded sessions here (reuse them later with --raw).")
+@click.option(
+    "--task", "tasks", multiple=True, help=f"Task to record (repeat). Default: {', '.join(DEFAULT_TASKS)}."
+)
+@click.option(
+    "--raw",
+    type=click.Path(exists=True, file_okay=False, path_type=Path),
+    help="Use the sessions (with ground_truth/) in this folder instead of recording.",
+)
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Keep the recorded sessions here (reuse them later with --raw).",
+)
 @click.option("--demos", default=4, show_default=True, help="Demos per task.")
 @click.option("--duration-s", default=8.0, show_default=True)
 @click.option("--seed", default=0, show_default=True)
@@ -174,23 +212,35 @@ def probe(tasks, raw, out, demos, duration_s, seed, workers, extra) -> None:
         if raw is not None:
             sessions = sorted(p for p in raw.iterdir() if (p / "ground_truth").is_dir())
             if not sessions:
-                raise click.ClickException(f"{raw}: no session folders with ground_truth/ "
-                                           "(record some with `touchwild sim record`)")
+                raise click.ClickException(
+                    f"{raw}: no session folders with ground_truth/ (record some with `touchwild sim record`)"
+                )
         else:
             tasks = tasks or DEFAULT_TASKS
             click.echo(f"recording {len(tasks)} tasks x {demos} demos x {duration_s:g} s ...")
             root = str(out or tmp)
             Path(root).mkdir(parents=True, exist_ok=True)
             with ProcessPoolExecutor(max_workers=workers) as pool:
-                jobs = pool.map(record, tasks, range(len(tasks)), [demos] * len(tasks),
-                                [duration_s] * len(tasks), [seed] * len(tasks), [root] * len(tasks))
+                jobs = pool.map(
+                    record,
+                    tasks,
+                    range(len(tasks)),
+                    [demos] * len(tasks),
+                    [duration_s] * len(tasks),
+                    [seed] * len(tasks),
+                    [root] * len(tasks),
+                )
                 sessions = list(tqdm(jobs, total=len(tasks), desc="record", unit="session"))
         pairs = Pairs.concat([session_pairs(s) for s in tqdm(sessions, desc="pairs", unit="session")])
-    click.echo(f"{len(pairs.demo)} pairs from {len(np.unique(pairs.demo))} demos in {len(sessions)} sessions; "
-               f"R^2 on held-out demos (1 = perfect, 0 = the mean)")
+    click.echo(
+        f"{len(pairs.demo)} pairs from {len(np.unique(pairs.demo))} demos in {len(sessions)} sessions; "
+        f"R^2 on held-out demos (1 = perfect, 0 = the mean)"
+    )
     click.echo(f"{'target':28s}{'pairs':>7s}{'tactile':>10s}{'pixels':>10s}{'CNN':>10s}  verdict")
     for label, n, scores in evaluate(pairs, targets, seed):
         image = max(scores["image pixels"], scores["image CNN"])
         verdict = "tactile better" if scores["tactile"] > image + 0.1 else "NOT clearly better"
-        click.echo(f"{label:28s}{n:7d}{scores['tactile']:10.3f}{scores['image pixels']:10.3f}"
-                   f"{scores['image CNN']:10.3f}  {verdict}")
+        click.echo(
+            f"{label:28s}{n:7d}{scores['tactile']:10.3f}{scores['image pixels']:10.3f}"
+            f"{scores['image CNN']:10.3f}  {verdict}"
+        )

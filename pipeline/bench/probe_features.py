@@ -46,8 +46,16 @@ def cnn_features(images: np.ndarray, seed: int = 0) -> np.ndarray:
     from torch import nn
 
     torch.manual_seed(seed)
-    net = nn.Sequential(nn.Conv2d(3, 16, 5, 2, 2), nn.ReLU(), nn.Conv2d(16, 32, 3, 2, 1), nn.ReLU(),
-                        nn.Conv2d(32, 64, 3, 2, 1), nn.ReLU(), nn.AdaptiveAvgPool2d((2, 4)), nn.Flatten())
+    net = nn.Sequential(
+        nn.Conv2d(3, 16, 5, 2, 2),
+        nn.ReLU(),
+        nn.Conv2d(16, 32, 3, 2, 1),
+        nn.ReLU(),
+        nn.Conv2d(32, 64, 3, 2, 1),
+        nn.ReLU(),
+        nn.AdaptiveAvgPool2d((2, 4)),
+        nn.Flatten(),
+    )
     with torch.no_grad():
         x = torch.from_numpy(images.reshape(-1, 72, 96, 3)).permute(0, 3, 1, 2).float() / 255.0
         # x: (2N, 3, 72, 96)

@@ -23,8 +23,13 @@ import click
 import numpy as np
 from tqdm import tqdm
 
-from touchwild.pipeline.bench.probe_features import (cnn_features, pixel_features, probe_score, shrink,
-                                                     tactile_features)
+from touchwild.pipeline.bench.probe_features import (
+    cnn_features,
+    pixel_features,
+    probe_score,
+    shrink,
+    tactile_features,
+)
 
 DOWNSTREAM = frozenset({"test_tube_collection", "pencil_insertion", "fluid_transfer", "whiteboard_erasing"})
 SKIP_S = 1.0  # the expert's lead-in hold
@@ -53,8 +58,15 @@ def episode(task: str, seed: int, environment: str = "lab") -> dict:
             break
     wall = time.perf_counter() - start
     env.close()
-    return {"tactile": np.stack(tactile), "images": np.stack(images), "y": np.array(ys), "sim_s": info["time_s"],
-            "wall_s": wall, "whole": info["stages"]["Whole Task"], "key": key}
+    return {
+        "tactile": np.stack(tactile),
+        "images": np.stack(images),
+        "y": np.array(ys),
+        "sim_s": info["time_s"],
+        "wall_s": wall,
+        "whole": info["stages"]["Whole Task"],
+        "key": key,
+    }
 
 
 def probe_task(task: str, episodes: int, seed: int, workers: int) -> dict:
@@ -63,17 +75,28 @@ def probe_task(task: str, episodes: int, seed: int, workers: int) -> dict:
     seeds = [seed * 1000 + i for i in range(episodes)]
     places = [ENVIRONMENTS[i % len(ENVIRONMENTS)] for i in range(episodes)]  # the image must generalise
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        runs = list(tqdm(pool.map(episode, [task] * episodes, seeds, places), total=episodes, desc=task, unit="episode"))
+        runs = list(
+            tqdm(
+                pool.map(episode, [task] * episodes, seeds, places), total=episodes, desc=task, unit="episode"
+            )
+        )
     y = np.concatenate([r["y"] for r in runs])
     groups = np.concatenate([np.full(len(r["y"]), i) for i, r in enumerate(runs)])
     images = np.concatenate([r["images"] for r in runs])  # (N, 2, 72, 96, 3)
-    features = {"tactile": tactile_features(np.concatenate([r["tactile"] for r in runs])),
-                "pixels": pixel_features(images), "CNN": cnn_features(images, seed)}
+    features = {
+        "tactile": tactile_features(np.concatenate([r["tactile"] for r in runs])),
+        "pixels": pixel_features(images),
+        "CNN": cnn_features(images, seed),
+    }
     test = np.isin(groups, np.random.default_rng(seed).choice(episodes, max(1, episodes // 4), replace=False))
     scores = {name: probe_score(x, y, groups, test) for name, x in features.items()}
-    return {"key": runs[0]["key"], "pairs": len(y), "scores": scores,
-            "realtime": sum(r["sim_s"] for r in runs) / sum(r["wall_s"] for r in runs),
-            "expert": float(np.mean([r["whole"] for r in runs]))}
+    return {
+        "key": runs[0]["key"],
+        "pairs": len(y),
+        "scores": scores,
+        "realtime": sum(r["sim_s"] for r in runs) / sum(r["wall_s"] for r in runs),
+        "expert": float(np.mean([r["whole"] for r in runs])),
+    }
 
 
 def probe_downstream(tasks, episodes: int, seed: int, workers: int) -> None:
@@ -81,11 +104,17 @@ def probe_downstream(tasks, episodes: int, seed: int, workers: int) -> None:
     if episodes < 4:
         raise click.ClickException("--demos must be at least 4 (a quarter of the episodes is held out)")
     click.echo(f"{episodes} expert episodes per task through touchwild.sim.make; R^2 on held-out episodes")
-    click.echo(f"{'task':22s}{'hidden variable':22s}{'pairs':>7s}{'tactile':>9s}{'pixels':>9s}{'CNN':>9s}"
-               f"{'expert':>8s}{'x realtime':>11s}  verdict")
+    click.echo(
+        f"{'task':22s}{'hidden variable':22s}{'pairs':>7s}{'tactile':>9s}{'pixels':>9s}{'CNN':>9s}"
+        f"{'expert':>8s}{'x realtime':>11s}  verdict"
+    )
     for task in tasks:
         r = probe_task(task, episodes, seed, workers)
         s = r["scores"]
-        verdict = "tactile better" if s["tactile"] > max(s["pixels"], s["CNN"]) + 0.1 else "NOT clearly better"
-        click.echo(f"{task:22s}{r['key']:22s}{r['pairs']:7d}{s['tactile']:9.3f}{s['pixels']:9.3f}{s['CNN']:9.3f}"
-                   f"{r['expert']:8.2f}{r['realtime']:11.2f}  {verdict}")
+        verdict = (
+            "tactile better" if s["tactile"] > max(s["pixels"], s["CNN"]) + 0.1 else "NOT clearly better"
+        )
+        click.echo(
+            f"{task:22s}{r['key']:22s}{r['pairs']:7d}{s['tactile']:9.3f}{s['pixels']:9.3f}{s['CNN']:9.3f}"
+            f"{r['expert']:8.2f}{r['realtime']:11.2f}  {verdict}"
+        )

@@ -76,12 +76,17 @@ def _with_sensors(spec, timer: Timer) -> tuple[int, int]:
 
 
 def _record(spec, out: Path, timer: Timer) -> None:
-    from touchwild.formats.session import SessionMeta, Sensors
+    from touchwild.formats.session import Sensors, SessionMeta
     from touchwild.sim.recorder import RecorderConfig, record_session
     from touchwild.sim.world.source import make_source
 
-    meta = SessionMeta(session_id="bench-sim", task=spec.task, environment=spec.environment,
-                       gripper="tw-sim", sensors=Sensors(left=spec.sensor_ids[0], right=spec.sensor_ids[1]))
+    meta = SessionMeta(
+        session_id="bench-sim",
+        task=spec.task,
+        environment=spec.environment,
+        gripper="tw-sim",
+        sensors=Sensors(left=spec.sensor_ids[0], right=spec.sensor_ids[1]),
+    )
     config = RecorderConfig(preroll_s=0.0, postroll_s=0.0)
     with timer():
         record_session(out, meta, [spec], make_source, config, seed=spec.seed)
@@ -89,8 +94,10 @@ def _record(spec, out: Path, timer: Timer) -> None:
 
 def _line(label: str, duration_s: float, timer: Timer, steps: int | None = None) -> str:
     rate = f"{steps / timer.cpu_s:9.0f} steps/s" if steps else " " * 17
-    return (f"  {label:32s}{rate}   real-time factor {duration_s / timer.wall_s:6.1f}x wall, "
-            f"{duration_s / timer.cpu_s:6.1f}x CPU")
+    return (
+        f"  {label:32s}{rate}   real-time factor {duration_s / timer.wall_s:6.1f}x wall, "
+        f"{duration_s / timer.cpu_s:6.1f}x CPU"
+    )
 
 
 @click.command("sim")
@@ -105,22 +112,30 @@ def sim(task: str, environment: str, duration_s: float, seed: int, skip_record: 
     from touchwild.sim.source import DemoSpec
 
     spec = DemoSpec(task, environment, seed, duration_s)
-    click.echo(f"bench sim: {task} in {environment}, {duration_s:g} s demo, one core (cpu {core}, "
-               f"load average {os.getloadavg()[0]:.1f})")
+    click.echo(
+        f"bench sim: {task} in {environment}, {duration_s:g} s demo, one core (cpu {core}, "
+        f"load average {os.getloadavg()[0]:.1f})"
+    )
     physics, sensed, recorded = Timer(), Timer(), Timer()
     steps = _physics_only(spec, physics)
     click.echo(_line("physics only (baseline)", duration_s, physics, steps))
     steps, frames = _with_sensors(spec, sensed)
-    click.echo(_line("+ camera 59.94 Hz, pads 23 Hz", duration_s, sensed, steps)
-               + f"   ({1e3 * sensed.cpu_s / frames:.1f} ms CPU per frame)")
+    click.echo(
+        _line("+ camera 59.94 Hz, pads 23 Hz", duration_s, sensed, steps)
+        + f"   ({1e3 * sensed.cpu_s / frames:.1f} ms CPU per frame)"
+    )
     click.echo(f"  sensing costs {sensed.cpu_s / physics.cpu_s:.1f}x the physics alone (CPU)")
     if skip_record:
         return
     with tempfile.TemporaryDirectory(prefix="touchwild-bench-sim-") as tmp:
         _record(spec, Path(tmp), recorded)
-    click.echo(_line("record one demo (recorder)", duration_s, recorded)
-               + f"   ({recorded.wall_s:.2f} s wall, {recorded.cpu_s:.2f} s CPU)")
+    click.echo(
+        _line("record one demo (recorder)", duration_s, recorded)
+        + f"   ({recorded.wall_s:.2f} s wall, {recorded.cpu_s:.2f} s CPU)"
+    )
     ratio = duration_s / recorded.cpu_s
     verdict = "PASS" if ratio > 1.0 else "FAIL"
-    click.echo(f"target: recording faster than real time on one core: {verdict} ({ratio:.2f}x on CPU time, "
-               f"{duration_s / recorded.wall_s:.2f}x on wall time)")
+    click.echo(
+        f"target: recording faster than real time on one core: {verdict} ({ratio:.2f}x on CPU time, "
+        f"{duration_s / recorded.wall_s:.2f}x on wall time)"
+    )

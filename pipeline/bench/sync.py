@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import tempfile
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import click
@@ -50,14 +50,32 @@ class Errors:
         return float(np.median(values)), float(np.percentile(values, 99)), len(values)
 
 
-def generate(root: Path, refresh_hz: float, page: str, sessions: int, demos: int, duration_s: float, seed: int, workers: int) -> Path:
+def generate(
+    root: Path,
+    refresh_hz: float,
+    page: str,
+    sessions: int,
+    demos: int,
+    duration_s: float,
+    seed: int,
+    workers: int,
+) -> Path:
     """Simulated sessions for one display case under `root` (kept and reused while unchanged)."""
     from touchwild.sim.batch import SimParams, run_job, stale_sessions
     from touchwild.sim.clocks import ClockConfig, DisplayConfig
 
-    params = SimParams(tasks=["cube_pick"], environments=["lab"], sessions_per_combination=sessions,
-                       demos_per_session=demos, demo_duration_s=duration_s, display_refresh_hz=[refresh_hz],
-                       pad_reset_every=2, seed=seed, workers=workers, clocks=ClockConfig(display=DisplayConfig(page=page)))
+    params = SimParams(
+        tasks=["cube_pick"],
+        environments=["lab"],
+        sessions_per_combination=sessions,
+        demos_per_session=demos,
+        demo_duration_s=duration_s,
+        display_refresh_hz=[refresh_hz],
+        pad_reset_every=2,
+        seed=seed,
+        workers=workers,
+        clocks=ClockConfig(display=DisplayConfig(page=page)),
+    )
     todo, _ = stale_sessions(params, root)
     with ProcessPoolExecutor(max_workers=max(1, min(workers, len(todo) or 1))) as pool:
         list(pool.map(run_job, [params] * len(todo), todo, [root] * len(todo)))
@@ -101,15 +119,25 @@ def evaluate(raw: Path, qr: Path, align: Path, align_params) -> tuple[Errors, Er
     return ours, simple, quarantined
 
 
-def run_case(root: Path, refresh_hz: float, page: str, sessions: int, demos: int, duration_s: float, seed: int, workers: int,
-             qr_params, align_params):
+def run_case(
+    root: Path,
+    refresh_hz: float,
+    page: str,
+    sessions: int,
+    demos: int,
+    duration_s: float,
+    seed: int,
+    workers: int,
+    qr_params,
+    align_params,
+):
     from touchwild.pipeline.stages.align import run_align
     from touchwild.pipeline.stages.qr_decode import run_qr_decode
 
     case = root / f"display_{refresh_hz:g}hz_{page}"
     raw = generate(case / "raw", refresh_hz, page, sessions, demos, duration_s, seed, workers)
-    run_qr_decode(raw, case / "qr", replace(qr_params, workers=workers))
-    run_align(raw, case / "qr", case / "align", replace(align_params, workers=workers))
+    run_qr_decode(raw, case / "qr", qr_params.model_copy(update={"workers": workers}))
+    run_align(raw, case / "qr", case / "align", align_params.model_copy(update={"workers": workers}))
     return evaluate(raw, case / "qr", case / "align", align_params)
 
 
@@ -119,11 +147,23 @@ def run_case(root: Path, refresh_hz: float, page: str, sessions: int, demos: int
 @click.option("--duration-s", default=8.0, show_default=True, help="length of each demo")
 @click.option("--seed", default=1, show_default=True)
 @click.option("--workers", default=2, show_default=True)
-@click.option("--params", "params_file", type=click.Path(path_type=Path, dir_okay=False), default="params.yaml",
-              show_default=True, help="qr_decode/align sections are read from it when it exists")
-@click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=None,
-              help="keep sessions and outputs here (reused by the next run); default: a temp folder")
-def sync(sessions: int, demos: int, duration_s: float, seed: int, workers: int, params_file: Path, out: Path | None) -> None:
+@click.option(
+    "--params",
+    "params_file",
+    type=click.Path(path_type=Path, dir_okay=False),
+    default="params.yaml",
+    show_default=True,
+    help="qr_decode/align sections are read from it when it exists",
+)
+@click.option(
+    "--out",
+    type=click.Path(path_type=Path, file_okay=False),
+    default=None,
+    help="keep sessions and outputs here (reused by the next run); default: a temp folder",
+)
+def sync(
+    sessions: int, demos: int, duration_s: float, seed: int, workers: int, params_file: Path, out: Path | None
+) -> None:
     """Frame and tactile time errors vs ground truth: this pipeline beside the simple method."""
     from touchwild.formats.params import load_section
     from touchwild.pipeline.stages.align import AlignParams
@@ -134,18 +174,29 @@ def sync(sessions: int, demos: int, duration_s: float, seed: int, workers: int, 
     align_params = load_section(AlignParams, params_path, "align")
     with tempfile.TemporaryDirectory(prefix="bench-sync-") as tmp:
         root = Path(out) if out else Path(tmp)
-        results = {(hz, page): run_case(root, hz, page, sessions, demos, duration_s, seed + int(hz), workers, qr_params, align_params)
-                   for hz, page in CASES}
-    click.echo(f"\nbench sync: {sessions} sessions x {demos} demos x {duration_s:g} s per display case, camera {CAMERA_FPS} fps")
+        results = {
+            (hz, page): run_case(
+                root, hz, page, sessions, demos, duration_s, seed + int(hz), workers, qr_params, align_params
+            )
+            for hz, page in CASES
+        }
+    click.echo(
+        f"\nbench sync: {sessions} sessions x {demos} demos x {duration_s:g} s per display case, camera {CAMERA_FPS} fps"
+    )
     click.echo(f"{'display':>14} {'quantity':>8} {'method':>22} {'median ms':>10} {'p99 ms':>8} {'n':>7}")
     for (hz, page), (ours, simple, quarantined) in results.items():
         for what in ("frame", "tactile"):
             for label, errors in (("ours", ours), ("simple", simple)):
-                name = {"frame": {"ours": "QR fit (ours)", "simple": "first code + latency"},
-                        "tactile": {"ours": "pad clock envelope", "simple": "host arrival"}}[what][label]
+                name = {
+                    "frame": {"ours": "QR fit (ours)", "simple": "first code + latency"},
+                    "tactile": {"ours": "pad clock envelope", "simple": "host arrival"},
+                }[what][label]
                 med, p99, n = errors.stats(what)
                 click.echo(f"{f'{hz:g}Hz {page}':>14} {what:>8} {name:>22} {med:>10.3f} {p99:>8.3f} {n:>7}")
-        click.echo(f"  {hz:g} Hz {page} page clock methods (demos): " + ", ".join(f"{m} {n}" for m, n in sorted(ours.methods.items())))
+        click.echo(
+            f"  {hz:g} Hz {page} page clock methods (demos): "
+            + ", ".join(f"{m} {n}" for m, n in sorted(ours.methods.items()))
+        )
         for line in quarantined:
             click.echo(f"  quarantined {line}")
     click.echo("\ntargets:")
@@ -157,5 +208,7 @@ def sync(sessions: int, demos: int, duration_s: float, seed: int, workers: int, 
         ok = value <= limit
         failed += not ok
         where = f"{case[0]:g} Hz {case[1]} page" if case is not None else "all displays"
-        click.echo(f"  {'PASS' if ok else 'FAIL'}  {where:>17} {what} time {stat} {value:.3f} ms <= {limit:.3f} ms")
+        click.echo(
+            f"  {'PASS' if ok else 'FAIL'}  {where:>17} {what} time {stat} {value:.3f} ms <= {limit:.3f} ms"
+        )
     click.echo(f"{len(TARGETS) - failed}/{len(TARGETS)} targets met")

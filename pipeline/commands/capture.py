@@ -6,7 +6,7 @@ import json
 import signal
 import threading
 import time
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import click
@@ -14,8 +14,10 @@ import click
 
 def _stop_on_sigterm() -> None:
     """Make SIGTERM stop like Ctrl-C, so a service manager also gets a clean stop."""
+
     def handler(signum, frame):
         raise KeyboardInterrupt
+
     signal.signal(signal.SIGTERM, handler)
 
 
@@ -27,8 +29,13 @@ def capture() -> None:
 @capture.command()
 @click.option("--left", "left_port", help="serial port of the left pad, e.g. /dev/touchwild-pad-left")
 @click.option("--right", "right_port", help="serial port of the right pad")
-@click.option("--session", "session_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
-              help="session folder (made by `capture session new`)")
+@click.option(
+    "--session",
+    "session_dir",
+    required=True,
+    type=click.Path(file_okay=False, path_type=Path),
+    help="session folder (made by `capture session new`)",
+)
 @click.option("--baud", default=2_000_000, show_default=True, help="nominal (the pads' USB CDC ignores it)")
 @click.option("--duration-s", type=float, help="stop after this long (default: until Ctrl-C)")
 @click.option("--no-fsync", is_flag=True, help="skip fsync per batch (faster, not power-cut safe)")
@@ -36,25 +43,36 @@ def capture() -> None:
 def record(left_port, right_port, session_dir, baud, duration_s, no_fsync, no_pad_id_check) -> None:
     """Record tactile_left.csv / tactile_right.csv until Ctrl-C; reconnects replugged pads."""
     from touchwild.capture.csv_appender import CsvAppendError
-    from touchwild.capture.recorder import RecordConfig, record as run_record
+    from touchwild.capture.recorder import RecordConfig
+    from touchwild.capture.recorder import record as run_record
 
     ports = {side: port for side, port in (("left", left_port), ("right", right_port)) if port}
     if not ports:
         raise click.UsageError("give --left and/or --right serial ports")
     if not (session_dir / "session.yaml").is_file():
-        click.echo(f"warning: {session_dir}/session.yaml missing; create it with `touchwild capture session new`",
-                   err=True)
+        click.echo(
+            f"warning: {session_dir}/session.yaml missing; create it with `touchwild capture session new`",
+            err=True,
+        )
     _stop_on_sigterm()
-    config = RecordConfig(session_dir, ports, baud, fsync_every_batch=not no_fsync,
-                          check_pad_ids=not no_pad_id_check, duration_s=duration_s)
+    config = RecordConfig(
+        session_dir,
+        ports,
+        baud,
+        fsync_every_batch=not no_fsync,
+        check_pad_ids=not no_pad_id_check,
+        duration_s=duration_s,
+    )
     try:
         final = run_record(config)
     except (CsvAppendError, RuntimeError, ValueError) as error:
         raise click.ClickException(str(error)) from error
     for side, c in final.items():
-        click.echo(f"{side}: {c['rows_written']} rows, {c['drops']} dropped, {c['crc_errors']} CRC errors, "
-                   f"{c['version_errors']} version errors, {c['skipped_bytes']} bytes skipped, "
-                   f"{c['disconnects']} disconnects")
+        click.echo(
+            f"{side}: {c['rows_written']} rows, {c['drops']} dropped, {c['crc_errors']} CRC errors, "
+            f"{c['version_errors']} version errors, {c['skipped_bytes']} bytes skipped, "
+            f"{c['disconnects']} disconnects"
+        )
 
 
 @capture.group()
@@ -73,18 +91,36 @@ def session() -> None:
 @click.option("--qr-display-latency-ms", default=0.0, show_default=True, type=float)
 @click.option("--notes", default="")
 @click.option("--force", is_flag=True, help="overwrite an existing session.yaml")
-def session_new(root, session_id, task, environment, gripper, left_sensor, right_sensor,
-                qr_display_latency_ms, notes, force) -> None:
+def session_new(
+    root,
+    session_id,
+    task,
+    environment,
+    gripper,
+    left_sensor,
+    right_sensor,
+    qr_display_latency_ms,
+    notes,
+    force,
+) -> None:
     """Create <root>/<session_id>/session.yaml and print the folder."""
-    from touchwild.formats.session import SESSION_FILE, SessionMeta, Sensors, write_session_meta
+    from touchwild.formats.session import SESSION_FILE, Sensors, SessionMeta, write_session_meta
 
-    session_id = session_id or datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    session_id = session_id or datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
     folder = root / session_id
     if (folder / SESSION_FILE).exists() and not force:
-        raise click.ClickException(f"{folder / SESSION_FILE} exists; pick another --session-id or pass --force")
-    meta = SessionMeta(session_id=session_id, task=task, environment=environment, gripper=gripper,
-                       sensors=Sensors(left=left_sensor, right=right_sensor),
-                       qr_display_latency_ms=qr_display_latency_ms, notes=notes)
+        raise click.ClickException(
+            f"{folder / SESSION_FILE} exists; pick another --session-id or pass --force"
+        )
+    meta = SessionMeta(
+        session_id=session_id,
+        task=task,
+        environment=environment,
+        gripper=gripper,
+        sensors=Sensors(left=left_sensor, right=right_sensor),
+        qr_display_latency_ms=qr_display_latency_ms,
+        notes=notes,
+    )
     folder.mkdir(parents=True, exist_ok=True)
     write_session_meta(meta, folder)
     click.echo(str(folder))
@@ -118,8 +154,11 @@ def emulate(left_link, right_link, summary, seed, **options) -> None:
         raise click.UsageError("give --left and/or --right symlink paths")
     stop = threading.Event()
     try:
-        emulators = {side: PadEmulator(EmulatorConfig(pad_id=i, seed=seed + i, **options), links[side])
-                     for i, side in enumerate(("left", "right")) if side in links}
+        emulators = {
+            side: PadEmulator(EmulatorConfig(pad_id=i, seed=seed + i, **options), links[side])
+            for i, side in enumerate(("left", "right"))
+            if side in links
+        }
     except ValueError as error:
         raise click.UsageError(str(error)) from error
     threads = [threading.Thread(target=e.run, args=(stop,), daemon=True) for e in emulators.values()]
@@ -142,6 +181,7 @@ def emulate(left_link, right_link, summary, seed, **options) -> None:
         click.echo(f"{side}: " + ", ".join(f"{k} {v}" for k, v in c.items() if k != "good"), err=True)
     if summary:
         from touchwild.formats.atomic import atomic_write_text
+
         atomic_write_text(summary, json.dumps(counts))
 
 

@@ -49,7 +49,7 @@ def stage_commands(raw: Path, out: Path, params: Path | None, figures: bool) -> 
             continue
         args = shlex.split(stage.cmd)[2:]  # after `touchwild stage`
         if params is None and "--params" in args:  # the stage's defaults
-            del args[args.index("--params"):args.index("--params") + 2]
+            del args[args.index("--params") : args.index("--params") + 2]
         commands.append([_rebase(a, Path(raw), Path(out), params) for a in args])
     return commands
 
@@ -81,10 +81,25 @@ def summary_lines(dataset_dir: Path) -> list[str]:
 
 
 @click.command("ingest")
-@click.option("--raw", type=click.Path(path_type=Path, file_okay=False, exists=True), required=True, help="folder of sessions (any depth)")
-@click.option("--out", type=click.Path(path_type=Path, file_okay=False), required=True, help="where qr/, align/, dataset/ ... go")
-@click.option("--params", "params", type=click.Path(path_type=Path, dir_okay=False, exists=True), default=None,
-              help="params file (default: params.yaml at the repo root, if any)")
+@click.option(
+    "--raw",
+    type=click.Path(path_type=Path, file_okay=False, exists=True),
+    required=True,
+    help="folder of sessions (any depth)",
+)
+@click.option(
+    "--out",
+    type=click.Path(path_type=Path, file_okay=False),
+    required=True,
+    help="where qr/, align/, dataset/ ... go",
+)
+@click.option(
+    "--params",
+    "params",
+    type=click.Path(path_type=Path, dir_okay=False, exists=True),
+    default=None,
+    help="params file (default: params.yaml at the repo root, if any)",
+)
 @click.option("--figures/--no-figures", default=True, help="also draw reports/sync/ figures under --out")
 def ingest(raw: Path, out: Path, params: Path | None, figures: bool) -> None:
     """Turn a folder of raw sessions into the dataset, without DVC, and print what happened."""

@@ -30,7 +30,11 @@ def params_problems(path: Path) -> list[str]:
     except ParamsError as error:
         return error.problems
     sections = known_sections()
-    problems = [f"{name}: unknown section; known: {', '.join(sorted(sections))}" for name in data if name not in sections]
+    problems = [
+        f"{name}: unknown section; known: {', '.join(sorted(sections))}"
+        for name in data
+        if name not in sections
+    ]
     for name, model in sorted(sections.items()):
         if name in data:
             problems += section_errors(model, data[name], name)
@@ -43,8 +47,14 @@ def params() -> None:
 
 
 @params.command()
-@click.option("--params", "path", type=click.Path(path_type=Path, dir_okay=False, exists=True),
-              default="params.yaml", show_default=True, help="params file or profile")
+@click.option(
+    "--params",
+    "path",
+    type=click.Path(path_type=Path, dir_okay=False, exists=True),
+    default="params.yaml",
+    show_default=True,
+    help="params file or profile",
+)
 def check(path: Path) -> None:
     """Validate every section of a params file; exit 1 listing each bad key."""
     problems = params_problems(path)

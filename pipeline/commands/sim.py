@@ -13,10 +13,22 @@ def sim() -> None:
 
 
 @sim.command()
-@click.option("--params", "params_path", default="params.yaml", show_default=True,
-              type=click.Path(dir_okay=False, path_type=Path), help="params file with a `sim:` section")
-@click.option("--out", "out_dir", default="data/raw/sim", show_default=True,
-              type=click.Path(file_okay=False, path_type=Path), help="raw root to write the sessions into")
+@click.option(
+    "--params",
+    "params_path",
+    default="params.yaml",
+    show_default=True,
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="params file with a `sim:` section",
+)
+@click.option(
+    "--out",
+    "out_dir",
+    default="data/raw/sim",
+    show_default=True,
+    type=click.Path(file_okay=False, path_type=Path),
+    help="raw root to write the sessions into",
+)
 @click.option("--workers", type=click.IntRange(min=1), help="processes (default: sim.workers)")
 def record(params_path: Path, out_dir: Path, workers: int | None) -> None:
     """Generate the planned sessions; unchanged ones are kept, unplanned generated ones removed."""

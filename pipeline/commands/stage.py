@@ -19,17 +19,27 @@ FILE = click.Path(path_type=Path, dir_okay=False)
 def stage_command(record) -> click.Command:
     from touchwild.pipeline.stage_record import StageRun
 
-    def run(out: Path, params_file: Path | None, metrics: Path | None, plots: Path | None = None, **inputs: Path):
+    def run(
+        out: Path, params_file: Path | None, metrics: Path | None, plots: Path | None = None, **inputs: Path
+    ):
         try:
             params = record.load_params(params_file)
         except (ParamsError, FileNotFoundError) as error:
             raise click.ClickException(str(error)) from error
         record.main(StageRun(inputs, out, params, params_file, metrics, plots))
 
-    options = [click.Option([f"--{name}"], type=FOLDER, required=True, help=f"the {name} folder") for name in record.inputs]
+    options = [
+        click.Option([f"--{name}"], type=FOLDER, required=True, help=f"the {name} folder")
+        for name in record.inputs
+    ]
     options += [
         click.Option(["--out"], type=FOLDER, required=True, help="where the stage writes"),
-        click.Option(["--params", "params_file"], type=FILE, default=None, help="params file (default: built-in defaults)"),
+        click.Option(
+            ["--params", "params_file"],
+            type=FILE,
+            default=None,
+            help="params file (default: built-in defaults)",
+        ),
         click.Option(["--metrics"], type=FILE, default=None, help="metrics JSON for `dvc metrics`"),
     ]
     if record.plots:

@@ -62,21 +62,42 @@ def ensure_dagster_home(home: Path, root: Path) -> Path:
 
 def dagster_argv(home: Path, port: int) -> list[str]:
     """`dagster dev` (webserver + daemon) on the workspace that `ensure_dagster_home` wrote."""
-    return [str(Path(sys.executable).parent / "dagster"), "dev", "-h", HOST, "-p", str(port),
-            "-w", str(home / "workspace.yaml")]
+    return [
+        str(Path(sys.executable).parent / "dagster"),
+        "dev",
+        "-h",
+        HOST,
+        "-p",
+        str(port),
+        "-w",
+        str(home / "workspace.yaml"),
+    ]
 
 
 def mlflow_argv(root: Path, port: int) -> list[str]:
     from touchwild.pipeline.tracking import tracking_uri
 
-    return [str(Path(sys.executable).parent / "mlflow"), "ui", "--host", HOST, "--port", str(port),
-            "--backend-store-uri", tracking_uri(root), "--default-artifact-root", (root / "mlruns").as_uri()]
+    return [
+        str(Path(sys.executable).parent / "mlflow"),
+        "ui",
+        "--host",
+        HOST,
+        "--port",
+        str(port),
+        "--backend-store-uri",
+        tracking_uri(root),
+        "--default-artifact-root",
+        (root / "mlruns").as_uri(),
+    ]
 
 
 def server_env(root: Path, dagster_home: Path, mlflow_port: int) -> dict[str, str]:
     env = child_env()
-    env.update(DAGSTER_HOME=str(dagster_home), TOUCHWILD_DVC_ROOT=str(root),
-               TOUCHWILD_MLFLOW_UI=f"http://{HOST}:{mlflow_port}")
+    env.update(
+        DAGSTER_HOME=str(dagster_home),
+        TOUCHWILD_DVC_ROOT=str(root),
+        TOUCHWILD_MLFLOW_UI=f"http://{HOST}:{mlflow_port}",
+    )
     return env
 
 
@@ -84,9 +105,16 @@ def start(argv: list[str], cwd: Path, env: dict[str, str], log: Path | None = No
     """Start a server in its own process group, default signal handlers, output to `log` if given."""
     out = open(log, "ab") if log else None
     try:
-        return subprocess.Popen(argv, cwd=cwd, env=env, stdin=subprocess.DEVNULL, stdout=out,
-                                stderr=subprocess.STDOUT if out else None,
-                                start_new_session=True, preexec_fn=reset_signals)
+        return subprocess.Popen(
+            argv,
+            cwd=cwd,
+            env=env,
+            stdin=subprocess.DEVNULL,
+            stdout=out,
+            stderr=subprocess.STDOUT if out else None,
+            start_new_session=True,
+            preexec_fn=reset_signals,
+        )
     finally:
         if out:
             out.close()
@@ -97,18 +125,26 @@ def wait_http(url: str, proc: subprocess.Popen, timeout_s: float) -> None:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if proc.poll() is not None:
-            raise click.ClickException(f"{' '.join(proc.args[:2])} exited with {proc.returncode} before {url} answered")
+            raise click.ClickException(
+                f"{' '.join(proc.args[:2])} exited with {proc.returncode} before {url} answered"
+            )
         try:
             urllib.request.urlopen(url, timeout=2).close()
             return
         except (urllib.error.URLError, OSError):
             time.sleep(0.5)
-    raise click.ClickException(f"{url} did not answer within {timeout_s:.0f} s; see the server's output above")
+    raise click.ClickException(
+        f"{url} did not answer within {timeout_s:.0f} s; see the server's output above"
+    )
 
 
 @click.command("ui")
-@click.option("--root", type=click.Path(file_okay=False, path_type=Path), default=None,
-              help="The DVC project (default: the repository around the current folder).")
+@click.option(
+    "--root",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="The DVC project (default: the repository around the current folder).",
+)
 @click.option("--dagster-port", default=3000, show_default=True)
 @click.option("--mlflow-port", default=5000, show_default=True)
 @click.option("--startup-timeout-s", default=180.0, show_default=True)

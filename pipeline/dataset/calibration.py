@@ -39,9 +39,15 @@ def sensor_scale(raw_root: Path, sensor_id: str, params: CalibrationParams) -> S
     if path.is_file():
         try:
             data = json.loads(path.read_text())
-            return SensorScale(float(data["scale_counts"]), float(data.get("deadband_counts", params.deadband_counts)), str(path))
+            return SensorScale(
+                float(data["scale_counts"]),
+                float(data.get("deadband_counts", params.deadband_counts)),
+                str(path),
+            )
         except (ValueError, KeyError, TypeError) as error:
-            raise ValueError(f"{path}: expected JSON with a numeric `scale_counts` ({error}); fix or remove the file") from error
+            raise ValueError(
+                f"{path}: expected JSON with a numeric `scale_counts` ({error}); fix or remove the file"
+            ) from error
     scale = params.sensor_scale_counts.get(sensor_id, params.scale_counts)
     return SensorScale(float(scale), params.deadband_counts, "params")
 

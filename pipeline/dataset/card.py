@@ -35,22 +35,41 @@ class DatasetSummary:
         return data
 
 
-def summarize(episodes: list[dict], quarantine: list[dict], demos_per_session: dict[str, int]) -> DatasetSummary:
+def summarize(
+    episodes: list[dict], quarantine: list[dict], demos_per_session: dict[str, int]
+) -> DatasetSummary:
     in_dataset = {(e["session_id"], e["demo_id"]) for e in episodes}
     whole = {q["session_id"] for q in quarantine if not q["demo_id"]}
-    quarantined = {(q["session_id"], q["demo_id"]) for q in quarantine if q["demo_id"] and q["session_id"] not in whole} - in_dataset
+    quarantined = {
+        (q["session_id"], q["demo_id"]) for q in quarantine if q["demo_id"] and q["session_id"] not in whole
+    } - in_dataset
     demos_quarantined = len(quarantined) + sum(demos_per_session.get(s, 0) for s in whole)
     demos = sum(demos_per_session.values())
     return DatasetSummary(
-        sessions=len(demos_per_session), demos=demos, episodes=len(episodes), demos_quarantined=demos_quarantined,
-        demos_unaccounted=demos - len(episodes) - demos_quarantined, samples=sum(e["samples"] for e in episodes),
+        sessions=len(demos_per_session),
+        demos=demos,
+        episodes=len(episodes),
+        demos_quarantined=demos_quarantined,
+        demos_unaccounted=demos - len(episodes) - demos_quarantined,
+        samples=sum(e["samples"] for e in episodes),
         rows_dropped=sum(e["rows_without_frame"] + e["rows_without_tactile"] for e in episodes),
         rows_in_lead_in=sum(e["rows_in_lead_in"] for e in episodes),
-        by_task=_group(episodes, "task"), by_environment=_group(episodes, "environment"), sync=_sync(episodes),
+        by_task=_group(episodes, "task"),
+        by_environment=_group(episodes, "environment"),
+        sync=_sync(episodes),
         quarantine_by_stage=dict(Counter(q["stage"] for q in quarantine)),
-        quarantine_reasons=[(stage, reason, n) for (stage, reason), n in Counter((q["stage"], _short(q["reason"])) for q in quarantine).most_common(20)],
+        quarantine_reasons=[
+            (stage, reason, n)
+            for (stage, reason), n in Counter(
+                (q["stage"], _short(q["reason"])) for q in quarantine
+            ).most_common(20)
+        ],
         flags=dict(sorted(Counter(flag for e in episodes for flag in e["flags"]).items())),
-        notes=[f"{e['session_id']}/{e['demo_id']}: {e['trajectory_problem']}" for e in episodes if e.get("trajectory_problem")],
+        notes=[
+            f"{e['session_id']}/{e['demo_id']}: {e['trajectory_problem']}"
+            for e in episodes
+            if e.get("trajectory_problem")
+        ],
     )
 
 
@@ -67,7 +86,12 @@ def _group(episodes: list[dict], key: str) -> dict[str, dict]:
 def _sync(episodes: list[dict]) -> dict[str, float]:
     """Median and worst of the per-demo sync figures (NaN-free: demos without a figure are skipped)."""
     out: dict[str, float] = {}
-    for name in ("qr_residual_p99_ms", "qr_uncertainty_ms", "pad_residual_p99_ms_left", "pad_residual_p99_ms_right"):
+    for name in (
+        "qr_residual_p99_ms",
+        "qr_uncertainty_ms",
+        "pad_residual_p99_ms_left",
+        "pad_residual_p99_ms_right",
+    ):
         values = np.array([e[name] for e in episodes if e.get(name) is not None], float)
         values = values[np.isfinite(values)]
         if len(values):
@@ -85,24 +109,41 @@ def _short(reason: str) -> str:
 def render_card(summary: DatasetSummary) -> str:
     """Markdown dataset card."""
     lines = [
-        "# touchwild dataset", "",
+        "# touchwild dataset",
+        "",
         "Aligned visuo-tactile samples (224x224 JPEG + calibrated 24x32 tactile, left pad rows 0-11, right 12-23), "
         "hive-partitioned by task under `samples/`; one row per demo in `episodes.parquet`; every quarantined demo "
         "with its stage and reason in `quarantine.parquet`; per-sensor calibration in `calibration/`. "
-        "Read it with `touchwild.formats.dataset.open_dataset` (training: `touchwild.models.reader`).", "",
-        "## Counts", "",
+        "Read it with `touchwild.formats.dataset.open_dataset` (training: `touchwild.models.reader`).",
+        "",
+        "## Counts",
+        "",
         f"- sessions: {summary.sessions}",
         f"- demos: {summary.demos} = {summary.episodes} in the dataset + {summary.demos_quarantined} quarantined"
         + (f" + {summary.demos_unaccounted} UNACCOUNTED" if summary.demos_unaccounted else ""),
         f"- samples: {summary.samples} (pair rows left out of kept demos: {summary.rows_in_lead_in} in the QR lead-in, "
-        f"{summary.rows_dropped} without a frame or tactile row)", "",
+        f"{summary.rows_dropped} without a frame or tactile row)",
+        "",
     ]
     for title, groups in (("task", summary.by_task), ("environment", summary.by_environment)):
-        lines += [f"### Per {title}", "", f"| {title} | episodes | samples | duration (s) |", "| --- | ---: | ---: | ---: |"]
-        lines += [f"| {name} | {g['episodes']} | {g['samples']} | {g['duration_s']:.1f} |" for name, g in groups.items()]
+        lines += [
+            f"### Per {title}",
+            "",
+            f"| {title} | episodes | samples | duration (s) |",
+            "| --- | ---: | ---: | ---: |",
+        ]
+        lines += [
+            f"| {name} | {g['episodes']} | {g['samples']} | {g['duration_s']:.1f} |"
+            for name, g in groups.items()
+        ]
         lines.append("")
     if summary.flags:
-        lines += ["### Flags on kept episodes", "", *[f"- {flag}: {n}" for flag, n in summary.flags.items()], ""]
+        lines += [
+            "### Flags on kept episodes",
+            "",
+            *[f"- {flag}: {n}" for flag, n in summary.flags.items()],
+            "",
+        ]
     lines += [f"- {note}" for note in summary.notes] + ([""] if summary.notes else [])
     lines += ["## Sync quality", "", "| figure | value |", "| --- | ---: |"]
     lines += [f"| {name} | {value} |" for name, value in summary.sync.items()]
@@ -110,7 +151,15 @@ def render_card(summary: DatasetSummary) -> str:
     if not summary.quarantine_reasons:
         lines.append("Nothing quarantined.")
     else:
-        lines += [f"- by stage: " + ", ".join(f"{stage}: {n}" for stage, n in sorted(summary.quarantine_by_stage.items())), "",
-                  "| stage | reason | entries |", "| --- | --- | ---: |"]
-        lines += [f"| {stage} | {reason.replace('|', '/')} | {n} |" for stage, reason, n in summary.quarantine_reasons]
+        lines += [
+            "- by stage: "
+            + ", ".join(f"{stage}: {n}" for stage, n in sorted(summary.quarantine_by_stage.items())),
+            "",
+            "| stage | reason | entries |",
+            "| --- | --- | ---: |",
+        ]
+        lines += [
+            f"| {stage} | {reason.replace('|', '/')} | {n} |"
+            for stage, reason, n in summary.quarantine_reasons
+        ]
     return "\n".join(lines) + "\n"

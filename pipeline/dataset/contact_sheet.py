@@ -41,8 +41,12 @@ def _tile(jpeg: bytes, tactile: np.ndarray, caption: str) -> np.ndarray:
     image = cv2.cvtColor(decode_jpeg(jpeg), cv2.COLOR_RGB2BGR)  # (224, 224, 3)
     width = image.shape[1]
     rgb = (np.moveaxis(colormap(tactile), 0, -1) * 255).astype(np.uint8)  # (24, 32, 3)
-    touch = cv2.resize(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), (width, TACTILE_TILE_H), interpolation=cv2.INTER_NEAREST)
-    cv2.line(touch, (0, TACTILE_TILE_H // 2), (width, TACTILE_TILE_H // 2), (255, 255, 255), 1)  # left | right pad
+    touch = cv2.resize(
+        cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), (width, TACTILE_TILE_H), interpolation=cv2.INTER_NEAREST
+    )
+    cv2.line(
+        touch, (0, TACTILE_TILE_H // 2), (width, TACTILE_TILE_H // 2), (255, 255, 255), 1
+    )  # left | right pad
     label = np.full((CAPTION_H, width, 3), 255, np.uint8)
     cv2.putText(label, caption, (3, CAPTION_H - 5), cv2.FONT_HERSHEY_SIMPLEX, 0.38, (0, 0, 0), 1, cv2.LINE_AA)
     return np.vstack([label, image, touch])
@@ -50,7 +54,10 @@ def _tile(jpeg: bytes, tactile: np.ndarray, caption: str) -> np.ndarray:
 
 def demo_strip(samples_file: Path, count: int) -> np.ndarray:
     """(tile height, count * 224, 3) uint8 BGR strip of one demo's picked samples."""
-    table = pq.read_table(samples_file, columns=["demo_id", "frame_index", "image_time_ns", "tactile_time_ns", "image_jpeg", "tactile"]).sort_by("frame_index")
+    table = pq.read_table(
+        samples_file,
+        columns=["demo_id", "frame_index", "image_time_ns", "tactile_time_ns", "image_jpeg", "tactile"],
+    ).sort_by("frame_index")
     tactile = np.asarray(table.column("tactile").combine_chunks().flatten(), np.float32)
     tactile = tactile.reshape(-1, *TACTILE_SHAPE)  # (N, 24, 32)
     rows = pick_rows(tactile.sum(axis=(1, 2)), count)
@@ -73,7 +80,9 @@ def write_contact_sheet(samples_files: list[tuple[str, Path]], count: int, out_p
         cv2.putText(title, demo_id, (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
         strips.append(np.vstack([title, strip]))
     width = max(s.shape[1] for s in strips)
-    sheet = np.vstack([np.pad(s, ((0, 0), (0, width - s.shape[1]), (0, 0)), constant_values=255) for s in strips])
+    sheet = np.vstack(
+        [np.pad(s, ((0, 0), (0, width - s.shape[1]), (0, 0)), constant_values=255) for s in strips]
+    )
     with atomic_path(Path(out_png)) as tmp:
         ok, data = cv2.imencode(".png", sheet)
         if not ok:

@@ -47,7 +47,11 @@ class PoseTrack:
         sorted_frames = self.frame_index[order]
         at = np.clip(np.searchsorted(sorted_frames, frames), 0, max(len(order) - 1, 0))
         if len(order) == 0:
-            return np.zeros((len(frames), 7), np.float32), np.zeros(len(frames), np.float32), np.zeros(len(frames), bool)
+            return (
+                np.zeros((len(frames), 7), np.float32),
+                np.zeros(len(frames), np.float32),
+                np.zeros(len(frames), bool),
+            )
         rows = order[at]
         found = (sorted_frames[at] == frames) & self.valid[rows]
         return self.pose[rows], self.gripper_width[rows], found
@@ -77,15 +81,46 @@ class SamplesWriter:
         self.labels = labels
         self.row_group_rows = row_group_rows
         self._writer: pq.ParquetWriter | None = None
-        self._rows: dict[str, list] = {name: [] for name in ("frame_index", "image_time_ns", "tactile_time_ns", "image_jpeg", "tactile", "pose", "has_pose", "gripper_width", "tactile_gap")}
+        self._rows: dict[str, list] = {
+            name: []
+            for name in (
+                "frame_index",
+                "image_time_ns",
+                "tactile_time_ns",
+                "image_jpeg",
+                "tactile",
+                "pose",
+                "has_pose",
+                "gripper_width",
+                "tactile_gap",
+            )
+        }
         self.rows_written = 0
 
-    def add(self, frame_index: int, image_time_ns: int, tactile_time_ns: int, jpeg: bytes, tactile: np.ndarray,
-            pose: np.ndarray, has_pose: bool, gripper_width: float, tactile_gap: bool) -> None:
+    def add(
+        self,
+        frame_index: int,
+        image_time_ns: int,
+        tactile_time_ns: int,
+        jpeg: bytes,
+        tactile: np.ndarray,
+        pose: np.ndarray,
+        has_pose: bool,
+        gripper_width: float,
+        tactile_gap: bool,
+    ) -> None:
         """Buffer one sample; `tactile` is (24, 32) float32, `pose` (7,) float32."""
-        for name, value in (("frame_index", frame_index), ("image_time_ns", image_time_ns), ("tactile_time_ns", tactile_time_ns),
-                            ("image_jpeg", jpeg), ("tactile", tactile), ("pose", pose), ("has_pose", has_pose),
-                            ("gripper_width", gripper_width), ("tactile_gap", tactile_gap)):
+        for name, value in (
+            ("frame_index", frame_index),
+            ("image_time_ns", image_time_ns),
+            ("tactile_time_ns", tactile_time_ns),
+            ("image_jpeg", jpeg),
+            ("tactile", tactile),
+            ("pose", pose),
+            ("has_pose", has_pose),
+            ("gripper_width", gripper_width),
+            ("tactile_gap", tactile_gap),
+        ):
             self._rows[name].append(value)
         if len(self._rows["frame_index"]) >= self.row_group_rows:
             self.flush()
@@ -98,20 +133,26 @@ class SamplesWriter:
         has_pose = np.asarray(rows["has_pose"], bool)
         tactile = np.stack(rows["tactile"]).astype(np.float32).reshape(-1)  # (count * 768,)
         pose = np.stack(rows["pose"]).astype(np.float32).reshape(-1)  # (count * 7,)
-        columns = {name: pa.array([getattr(self.labels, name)] * count, pa.string()) for name in _STRING_COLUMNS}
-        columns.update({
-            "frame_index": pa.array(rows["frame_index"], pa.int32()),
-            "image_time_ns": pa.array(rows["image_time_ns"], pa.int64()),
-            "tactile_time_ns": pa.array(rows["tactile_time_ns"], pa.int64()),
-            "image_jpeg": pa.array(rows["image_jpeg"], pa.binary()),
-            "tactile": pa.FixedSizeListArray.from_arrays(pa.array(tactile), TACTILE_TAXELS),
-            "pose": pa.FixedSizeListArray.from_arrays(pa.array(pose), 7, mask=pa.array(~has_pose)),
-            "gripper_width": pa.array(rows["gripper_width"], pa.float32(), mask=~has_pose),
-            "tactile_gap": pa.array(rows["tactile_gap"], pa.bool_()),
-        })
+        columns = {
+            name: pa.array([getattr(self.labels, name)] * count, pa.string()) for name in _STRING_COLUMNS
+        }
+        columns.update(
+            {
+                "frame_index": pa.array(rows["frame_index"], pa.int32()),
+                "image_time_ns": pa.array(rows["image_time_ns"], pa.int64()),
+                "tactile_time_ns": pa.array(rows["tactile_time_ns"], pa.int64()),
+                "image_jpeg": pa.array(rows["image_jpeg"], pa.binary()),
+                "tactile": pa.FixedSizeListArray.from_arrays(pa.array(tactile), TACTILE_TAXELS),
+                "pose": pa.FixedSizeListArray.from_arrays(pa.array(pose), 7, mask=pa.array(~has_pose)),
+                "gripper_width": pa.array(rows["gripper_width"], pa.float32(), mask=~has_pose),
+                "tactile_gap": pa.array(rows["tactile_gap"], pa.bool_()),
+            }
+        )
         table = check_schema(pa.table(columns), SAMPLES_SCHEMA, self.path)
         if self._writer is None:
-            self._writer = pq.ParquetWriter(self.path, SAMPLES_SCHEMA, compression=_COMPRESSION, use_dictionary=_STRING_COLUMNS)
+            self._writer = pq.ParquetWriter(
+                self.path, SAMPLES_SCHEMA, compression=_COMPRESSION, use_dictionary=_STRING_COLUMNS
+            )
         self._writer.write_table(table, row_group_size=count)
         self.rows_written += count
         for values in rows.values():
@@ -141,17 +182,28 @@ def write_demo_samples(
     counts = DemoCounts(pair_rows=len(pairs))
     pairs = pairs.from_frame(first_frame)
     counts.rows_in_lead_in = counts.pair_rows - len(pairs)
-    tactile_ok = (pairs.left_row >= 0) & (pairs.left_row < len(left)) & (pairs.right_row >= 0) & (pairs.right_row < len(right))
+    tactile_ok = (
+        (pairs.left_row >= 0)
+        & (pairs.left_row < len(left))
+        & (pairs.right_row >= 0)
+        & (pairs.right_row < len(right))
+    )
     counts.rows_without_tactile = int((~tactile_ok).sum())
     keep = np.flatnonzero(tactile_ok)  # pair rows that can become samples, in frame order
     if poses is not None:
         pose, width, has_pose = poses.lookup(pairs.frame_index[keep])
     else:
-        pose, width, has_pose = np.zeros((len(keep), 7), np.float32), np.zeros(len(keep), np.float32), np.zeros(len(keep), bool)
+        pose, width, has_pose = (
+            np.zeros((len(keep), 7), np.float32),
+            np.zeros(len(keep), np.float32),
+            np.zeros(len(keep), bool),
+        )
     first_needed = int(pairs.frame_index[keep].min()) if len(keep) else 0
     last_needed = int(pairs.frame_index[keep].max()) if len(keep) else -1
     writer = SamplesWriter(out_path, labels, row_group_rows)
-    stream = VideoStream(video, start=first_needed, stop=last_needed + 1, pixels="i420")  # lead-in decoded only; nothing after the last pair
+    stream = VideoStream(
+        video, start=first_needed, stop=last_needed + 1, pixels="i420"
+    )  # lead-in decoded only; nothing after the last pair
     cursor = 0
     try:
         for frame in stream:
@@ -163,8 +215,17 @@ def write_demo_samples(
                 row = keep[cursor]
                 jpeg = jpeg or encode_jpeg_i420(prepare_i420(frame.image, prep), jpeg_quality)
                 tactile = stack_pads(left[pairs.left_row[row]], right[pairs.right_row[row]])  # (24, 32)
-                writer.add(int(frame.index), int(pairs.image_time_ns[row]), int(pairs.tactile_time_ns[row]), jpeg, tactile,
-                           pose[cursor], bool(has_pose[cursor]), float(width[cursor]), bool(pairs.tactile_gap[row]))
+                writer.add(
+                    int(frame.index),
+                    int(pairs.image_time_ns[row]),
+                    int(pairs.tactile_time_ns[row]),
+                    jpeg,
+                    tactile,
+                    pose[cursor],
+                    bool(has_pose[cursor]),
+                    float(width[cursor]),
+                    bool(pairs.tactile_gap[row]),
+                )
                 counts.tactile_gap_samples += bool(pairs.tactile_gap[row])
                 counts.samples_without_pose += not has_pose[cursor]
                 cursor += 1

@@ -24,8 +24,13 @@ from touchwild.formats.video import VideoFormatError
 from touchwild.pipeline.dataset.calibration import fit_pad, sensor_scale
 from touchwild.pipeline.dataset.config import DatasetParams
 from touchwild.pipeline.dataset.samples import DemoLabels, PoseTrack, write_demo_samples
-from touchwild.pipeline.dataset.upstream import (clock_summary, lead_in_end_frame, pad_summary, read_json,
-                                                 read_pairs)
+from touchwild.pipeline.dataset.upstream import (
+    clock_summary,
+    lead_in_end_frame,
+    pad_summary,
+    read_json,
+    read_pairs,
+)
 from touchwild.pipeline.session_cache import DONE_FILE
 
 EPISODES_FILE = "episodes.json"
@@ -53,11 +58,16 @@ class DatasetSessionWork:
             log = read_tactile_csv(session_dir / PAD_FILES[side])
             calibration = fit_pad(self.raw_root, sensor_id, log.values, self.params.calibration)
             np.save(tmp / _PADS[side], calibration.apply(log.values))  # (N, 12, 32) float32 in [0, 1]
-            records.append({
-                **calibration.to_dict(), "session_id": session_dir.name, "side": side,
-                "scale_source": sensor_scale(self.raw_root, sensor_id, self.params.calibration).source,
-                "rows_kept": log.report.rows_kept, "rows_removed": log.report.rows_removed,
-            })
+            records.append(
+                {
+                    **calibration.to_dict(),
+                    "session_id": session_dir.name,
+                    "side": side,
+                    "scale_source": sensor_scale(self.raw_root, sensor_id, self.params.calibration).source,
+                    "rows_kept": log.report.rows_kept,
+                    "rows_removed": log.report.rows_removed,
+                }
+            )
         (tmp / CALIBRATION_FILE).write_text(json.dumps(records))
         align = self.align_dir / session_dir.name
         return [v.stem for v in demo_videos(session_dir) if (align / f"{v.stem}{PAIRS_SUFFIX}").is_file()]
@@ -72,17 +82,29 @@ class DatasetSessionWork:
         out = tmp / samples_file(demo_id)
         poses, trajectory_problem = self._poses(session_dir, demo_id)
         clock = read_json(self.qr_dir / session_id / f"{demo_id}{CLOCK_SUFFIX}")
-        first_frame = lead_in_end_frame(clock, self.params.lead_in_margin_s) if self.params.skip_lead_in else 0
+        first_frame = (
+            lead_in_end_frame(clock, self.params.lead_in_margin_s) if self.params.skip_lead_in else 0
+        )
         try:
             counts = write_demo_samples(
-                out, labels, video, pairs, left, right, poses,
-                ImagePrep(self.params.image_size_px, self.params.crop_fraction), self.params.jpeg_quality, self.params.row_group_rows,
+                out,
+                labels,
+                video,
+                pairs,
+                left,
+                right,
+                poses,
+                ImagePrep(self.params.image_size_px, self.params.crop_fraction),
+                self.params.jpeg_quality,
+                self.params.row_group_rows,
                 first_frame,
             )
         except VideoFormatError as error:
             out.unlink(missing_ok=True)
             return {"quarantine": _entry(demo_id, "dataset", video, str(error))}
-        reason = counts.video_error or (None if counts.samples else f"none of align's {counts.pair_rows} pair rows gave a sample")
+        reason = counts.video_error or (
+            None if counts.samples else f"none of align's {counts.pair_rows} pair rows gave a sample"
+        )
         if reason:
             out.unlink(missing_ok=True)
             return {"quarantine": _entry(demo_id, "dataset", video, reason)}
@@ -98,7 +120,14 @@ class DatasetSessionWork:
             (tmp / path).unlink(missing_ok=True)
         quarantine = read_quarantine(self.qr_dir / session_id) + read_quarantine(self.align_dir / session_id)
         if not (self.align_dir / session_id).is_dir():
-            quarantine.append(_entry("", "align", self.align_dir / session_id, "align wrote no output for this session; see its log"))
+            quarantine.append(
+                _entry(
+                    "",
+                    "align",
+                    self.align_dir / session_id,
+                    "align wrote no output for this session; see its log",
+                )
+            )
         episodes = [r["episode"] for r in results.values() if "episode" in r]
         quarantine += [r["quarantine"] for r in results.values() if "quarantine" in r]
         quarantine += [_entry(demo, "dataset", session_dir, error) for demo, error in errors.items()]
@@ -106,14 +135,20 @@ class DatasetSessionWork:
         whole_session = "" in covered
         for video in demo_videos(session_dir):
             if video.stem not in covered and not whole_session:
-                quarantine.append(_entry(video.stem, "dataset", video, "align wrote no pairs for this demo and gave no reason"))
+                quarantine.append(
+                    _entry(
+                        video.stem, "dataset", video, "align wrote no pairs for this demo and gave no reason"
+                    )
+                )
         (tmp / EPISODES_FILE).write_text(json.dumps(episodes))
         write_quarantine(tmp, quarantine, keep_order=True)
         demos = len(demo_videos(session_dir))
         kept = {e["demo_id"] for e in episodes}
         quarantined = demos if whole_session else len({e.demo_id for e in quarantine} - kept)
         return {
-            "demos": demos, "episodes": len(episodes), "demos_quarantined": quarantined,
+            "demos": demos,
+            "episodes": len(episodes),
+            "demos_quarantined": quarantined,
             "samples": sum(e["samples"] for e in episodes),
             "rows_dropped": sum(e["rows_without_frame"] + e["rows_without_tactile"] for e in episodes),
             "qr_uncertainty_ms_max": max((e["qr_uncertainty_ms"] for e in episodes), default=None),
@@ -138,22 +173,36 @@ class DatasetSessionWork:
         pads = read_json(self.align_dir / labels.session_id / PADS_FILE)
         done = read_json(self.align_dir / labels.session_id / DONE_FILE)
         left, right = (pad_summary(pads, done, labels.demo_id, side) for side in ("left", "right"))
-        flags = [name for name, on in (
-            ("tactile_gap", counts.tactile_gap_samples > 0),
-            ("pad_drops", left["drops"] + right["drops"] > 0),
-            ("rows_dropped", counts.rows_without_frame + counts.rows_without_tactile > 0),
-            ("pose_partial", 0 < counts.samples_without_pose < counts.samples),
-        ) if on]
+        flags = [
+            name
+            for name, on in (
+                ("tactile_gap", counts.tactile_gap_samples > 0),
+                ("pad_drops", left["drops"] + right["drops"] > 0),
+                ("rows_dropped", counts.rows_without_frame + counts.rows_without_tactile > 0),
+                ("pose_partial", 0 < counts.samples_without_pose < counts.samples),
+            )
+            if on
+        ]
         return {
-            **vars(labels), "samples": counts.samples, "video_frames": counts.video_frames,
-            "qr_codes": clock["qr_codes"], "qr_residual_p99_ms": clock["qr_residual_p99_ms"],
-            "qr_uncertainty_ms": clock["qr_uncertainty_ms"], "qr_drift_ppm": clock["qr_drift_ppm"],
-            "pad_drops_left": left["drops"], "pad_drops_right": right["drops"],
-            "pad_residual_p99_ms_left": left["residual_p99_ms"], "pad_residual_p99_ms_right": right["residual_p99_ms"],
-            "tactile_gap_samples": counts.tactile_gap_samples, "has_pose": counts.samples_without_pose < counts.samples,
-            "flags": flags, "pair_rows": counts.pair_rows, "rows_in_lead_in": counts.rows_in_lead_in,
+            **vars(labels),
+            "samples": counts.samples,
+            "video_frames": counts.video_frames,
+            "qr_codes": clock["qr_codes"],
+            "qr_residual_p99_ms": clock["qr_residual_p99_ms"],
+            "qr_uncertainty_ms": clock["qr_uncertainty_ms"],
+            "qr_drift_ppm": clock["qr_drift_ppm"],
+            "pad_drops_left": left["drops"],
+            "pad_drops_right": right["drops"],
+            "pad_residual_p99_ms_left": left["residual_p99_ms"],
+            "pad_residual_p99_ms_right": right["residual_p99_ms"],
+            "tactile_gap_samples": counts.tactile_gap_samples,
+            "has_pose": counts.samples_without_pose < counts.samples,
+            "flags": flags,
+            "pair_rows": counts.pair_rows,
+            "rows_in_lead_in": counts.rows_in_lead_in,
             "rows_without_frame": counts.rows_without_frame,
-            "rows_without_tactile": counts.rows_without_tactile, "samples_without_pose": counts.samples_without_pose,
+            "rows_without_tactile": counts.rows_without_tactile,
+            "samples_without_pose": counts.samples_without_pose,
             "duration_s": counts.duration_s,
         }
 

@@ -26,18 +26,20 @@ from touchwild.pipeline.dataset.session import CALIBRATION_FILE, EPISODES_FILE, 
 SAMPLES_DIR = "samples"
 CALIBRATION_DIR = "calibration"
 
-EPISODES_EXTRA = pa.schema([
-    ("file", pa.string()),  # the demo's samples file, relative to the dataset folder
-    ("qr_drift_ppm", pa.float64()),
-    ("pad_residual_p99_ms_left", pa.float64()),
-    ("pad_residual_p99_ms_right", pa.float64()),
-    ("pair_rows", pa.int32()),
-    ("rows_in_lead_in", pa.int32()),  # left out on purpose: the QR lead-in (dataset.skip_lead_in)
-    ("rows_without_frame", pa.int32()),
-    ("rows_without_tactile", pa.int32()),
-    ("samples_without_pose", pa.int32()),
-    ("duration_s", pa.float64()),
-])
+EPISODES_EXTRA = pa.schema(
+    [
+        ("file", pa.string()),  # the demo's samples file, relative to the dataset folder
+        ("qr_drift_ppm", pa.float64()),
+        ("pad_residual_p99_ms_left", pa.float64()),
+        ("pad_residual_p99_ms_right", pa.float64()),
+        ("pair_rows", pa.int32()),
+        ("rows_in_lead_in", pa.int32()),  # left out on purpose: the QR lead-in (dataset.skip_lead_in)
+        ("rows_without_frame", pa.int32()),
+        ("rows_without_tactile", pa.int32()),
+        ("samples_without_pose", pa.int32()),
+        ("duration_s", pa.float64()),
+    ]
+)
 EPISODES_FULL = pa.schema(list(EPISODES_SCHEMA) + list(EPISODES_EXTRA))
 
 
@@ -48,15 +50,21 @@ def samples_path(task: str, session_id: str, demo_id: str) -> str:
 
 def episodes_table(rows: list[dict]) -> pa.Table:
     rows = sorted(rows, key=lambda r: (r["session_id"], r["demo_id"]))
-    return pa.Table.from_pylist([{name: r.get(name) for name in EPISODES_FULL.names} for r in rows], schema=EPISODES_FULL)
+    return pa.Table.from_pylist(
+        [{name: r.get(name) for name in EPISODES_FULL.names} for r in rows], schema=EPISODES_FULL
+    )
 
 
 def quarantine_table(rows: list[dict]) -> pa.Table:
     rows = sorted(rows, key=lambda r: (r["session_id"], r["demo_id"], r["stage"]))
-    return pa.Table.from_pylist([{name: r[name] for name in QUARANTINE_SCHEMA.names} for r in rows], schema=QUARANTINE_SCHEMA)
+    return pa.Table.from_pylist(
+        [{name: r[name] for name in QUARANTINE_SCHEMA.names} for r in rows], schema=QUARANTINE_SCHEMA
+    )
 
 
-def collect(cache_dir: Path, session_ids: list[str], failed: dict[str, str], upstream_quarantine) -> tuple[list, list, list]:
+def collect(
+    cache_dir: Path, session_ids: list[str], failed: dict[str, str], upstream_quarantine
+) -> tuple[list, list, list]:
     """(episode rows, quarantine rows, calibration records) over the current sessions' cache folders.
 
     A session whose dataset work failed contributes a session-level quarantine entry with the
@@ -67,7 +75,15 @@ def collect(cache_dir: Path, session_ids: list[str], failed: dict[str, str], ups
     for session_id in session_ids:
         if session_id in failed:
             quarantine += [e.row(session_id) for e in upstream_quarantine(session_id)]
-            quarantine.append({"session_id": session_id, "demo_id": "", "stage": "dataset", "path": str(cache_dir / session_id), "reason": failed[session_id]})
+            quarantine.append(
+                {
+                    "session_id": session_id,
+                    "demo_id": "",
+                    "stage": "dataset",
+                    "path": str(cache_dir / session_id),
+                    "reason": failed[session_id],
+                }
+            )
             continue
         folder = cache_dir / session_id
         episodes += json.loads((folder / EPISODES_FILE).read_text())
@@ -78,15 +94,28 @@ def collect(cache_dir: Path, session_ids: list[str], failed: dict[str, str], ups
     return episodes, quarantine, calibration
 
 
-def assemble(target: Path, cache_dir: Path, episodes: list[dict], quarantine: list[dict], calibration: list[dict], card: str) -> None:
+def assemble(
+    target: Path,
+    cache_dir: Path,
+    episodes: list[dict],
+    quarantine: list[dict],
+    calibration: list[dict],
+    card: str,
+) -> None:
     """Write the whole dataset folder atomically."""
     with atomic_dir(target) as tmp:
         for row in episodes:
             source = cache_dir / row["session_id"] / samples_file(row["demo_id"])
             check_schema(pq.read_schema(source).empty_table(), SAMPLES_SCHEMA, source)
             _link(source, tmp / row["file"])
-        pq.write_table(check_schema(episodes_table(episodes), EPISODES_SCHEMA, target / EPISODES_TABLE), tmp / EPISODES_TABLE)
-        pq.write_table(check_schema(quarantine_table(quarantine), QUARANTINE_SCHEMA, target / QUARANTINE_TABLE), tmp / QUARANTINE_TABLE)
+        pq.write_table(
+            check_schema(episodes_table(episodes), EPISODES_SCHEMA, target / EPISODES_TABLE),
+            tmp / EPISODES_TABLE,
+        )
+        pq.write_table(
+            check_schema(quarantine_table(quarantine), QUARANTINE_SCHEMA, target / QUARANTINE_TABLE),
+            tmp / QUARANTINE_TABLE,
+        )
         (tmp / CALIBRATION_DIR).mkdir()
         for sensor_id, doc in merge_sensor_records(calibration).items():
             (tmp / CALIBRATION_DIR / f"{sensor_id}.json").write_text(json.dumps(doc))

@@ -34,7 +34,7 @@ class Pairs:
     def __len__(self) -> int:
         return len(self.frame_index)
 
-    def from_frame(self, first_frame: int) -> "Pairs":
+    def from_frame(self, first_frame: int) -> Pairs:
         """The rows whose frame index is at least `first_frame`."""
         keep = self.frame_index >= first_frame
         return Pairs(*(getattr(self, name)[keep] for name in self.__dataclass_fields__))
@@ -46,10 +46,14 @@ def read_pairs(path: Path) -> Pairs:
     if missing:
         raise UpstreamError(f"{path}: pairs table lacks {missing}; re-run `touchwild stage align`")
     table = table.sort_by("frame_index")
-    column = lambda name, dtype: table.column(name).to_numpy(zero_copy_only=False).astype(dtype)  # noqa: E731
+    column = lambda name, dtype: table.column(name).to_numpy(zero_copy_only=False).astype(dtype)
     return Pairs(
-        column("frame_index", np.int32), column("image_time_ns", np.int64), column("tactile_time_ns", np.int64),
-        column("left_row", np.int32), column("right_row", np.int32), column("tactile_gap", bool),
+        column("frame_index", np.int32),
+        column("image_time_ns", np.int64),
+        column("tactile_time_ns", np.int64),
+        column("left_row", np.int32),
+        column("right_row", np.int32),
+        column("tactile_gap", bool),
     )
 
 

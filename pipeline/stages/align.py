@@ -22,10 +22,22 @@ from pydantic import Field
 from touchwild.formats.atomic import atomic_path, atomic_write_text
 from touchwild.formats.params import Params
 from touchwild.formats.quarantine import QuarantineEntry, read_quarantine, whole_session, write_quarantine
-from touchwild.formats.session import PAD_FILES, SESSION_FILE, SessionFormatError, demo_videos, read_session_meta
+from touchwild.formats.session import (
+    PAD_FILES,
+    SESSION_FILE,
+    SessionFormatError,
+    demo_videos,
+    read_session_meta,
+)
 from touchwild.formats.stage_files import CLOCK_SUFFIX, PADS_FILE, PAIRS_SCHEMA, PAIRS_SUFFIX
 from touchwild.formats.tactile_csv import TactileFormatError, TactileLog, read_tactile_csv
-from touchwild.pipeline.session_cache import StageReport, cache_key, fingerprint, run_sessions, session_metrics
+from touchwild.pipeline.session_cache import (
+    StageReport,
+    cache_key,
+    fingerprint,
+    run_sessions,
+    session_metrics,
+)
 from touchwild.pipeline.stage_record import Stage, StageRun
 from touchwild.pipeline.sync.pad_clock import PadClockFit, PadClockParams, fit_pad_clock
 from touchwild.pipeline.sync.pairing import PairingParams, Pairs, pair_frames
@@ -60,9 +72,13 @@ def pad_record(log: TactileLog, fit: PadClockFit) -> dict:
     summary = fit.summary()
     return {
         **summary,
-        "residual_median_ms": summary["latency_ms_median"], "residual_p99_ms": summary["latency_ms_p99"],
+        "residual_median_ms": summary["latency_ms_median"],
+        "residual_p99_ms": summary["latency_ms_p99"],
         "read_report": {**asdict(log.report), "rows_removed": log.report.rows_removed},
-        "figure": {"host_ns": log.host_time_ns[::step].tolist(), "latency_ms": fit.latency_ms[::step].round(3).tolist()},
+        "figure": {
+            "host_ns": log.host_time_ns[::step].tolist(),
+            "latency_ms": fit.latency_ms[::step].round(3).tolist(),
+        },
     }
 
 
@@ -76,7 +92,9 @@ class AlignWork:
     def __call__(self, session_dir: Path, tmp: Path) -> dict:
         session_dir, tmp = Path(session_dir), Path(tmp)
         clocks = self._clocks(session_dir)
-        skipped = {d for d, c in clocks.items() if c is not None and c.get("status") != "ok"} | self._qr_quarantined(session_dir)
+        skipped = {
+            d for d, c in clocks.items() if c is not None and c.get("status") != "ok"
+        } | self._qr_quarantined(session_dir)
         try:
             read_session_meta(session_dir)
             logs = {side: read_tactile_csv(session_dir / name) for side, name in PAD_FILES.items()}
@@ -99,10 +117,18 @@ class AlignWork:
             else:
                 per_demo[demo_id] = metrics
         write_quarantine(tmp, entries)
-        return {"session_quarantined": False, "demos": len(per_demo), "quarantined": len(entries),
-                "skipped_by_qr_decode": len(skipped), "per_demo": per_demo,
-                "pads": {side: {k: pads[side][k] for k in ("drops", "resets", "spikes", "residual_p99_ms")}
-                         | {"rows_removed": pads[side]["read_report"]["rows_removed"]} for side in PAD_FILES}}
+        return {
+            "session_quarantined": False,
+            "demos": len(per_demo),
+            "quarantined": len(entries),
+            "skipped_by_qr_decode": len(skipped),
+            "per_demo": per_demo,
+            "pads": {
+                side: {k: pads[side][k] for k in ("drops", "resets", "spikes", "residual_p99_ms")}
+                | {"rows_removed": pads[side]["read_report"]["rows_removed"]}
+                for side in PAD_FILES
+            },
+        }
 
     def _qr_quarantined(self, session_dir: Path) -> set[str]:
         """Demos qr_decode already quarantined (listed once, by the stage that found the problem)."""
@@ -122,9 +148,14 @@ class AlignWork:
                 out[video.stem] = None
         return out
 
-    def _demo(self, session_id: str, demo_id: str, clock: dict | None, times: dict, logs: dict, tmp: Path) -> tuple[str | None, dict]:
+    def _demo(
+        self, session_id: str, demo_id: str, clock: dict | None, times: dict, logs: dict, tmp: Path
+    ) -> tuple[str | None, dict]:
         if clock is None:
-            return f"no {demo_id}{CLOCK_SUFFIX} in {self.qr_dir / session_id}; run `touchwild stage qr-decode` first", {}
+            return (
+                f"no {demo_id}{CLOCK_SUFFIX} in {self.qr_dir / session_id}; run `touchwild stage qr-decode` first",
+                {},
+            )
         image_ns = frame_host_times(clock)  # (F,)
         inside = [(t >= image_ns[0]) & (t <= image_ns[-1]) for t in times.values()]
         if len(image_ns) == 0 or not all(m.any() for m in inside):
@@ -133,9 +164,16 @@ class AlignWork:
         write_pairs(tmp / f"{demo_id}{PAIRS_SUFFIX}", pairs)
         drops = {side: _drops_between(logs[side], times[side], image_ns[0], image_ns[-1]) for side in logs}
         dt = np.abs(np.concatenate([pairs.left_dt_ms, pairs.right_dt_ms]))
-        return None, {"pairs": len(pairs), "gaps": int(pairs.tactile_gap.sum()), "dt_ms_median": float(np.median(dt)),
-                      "dt_ms_max": float(dt.max()), "drops_left": drops["left"], "drops_right": drops["right"],
-                      "qr_uncertainty_ms": clock.get("uncertainty_ms"), "qr_codes": clock.get("codes_read")}
+        return None, {
+            "pairs": len(pairs),
+            "gaps": int(pairs.tactile_gap.sum()),
+            "dt_ms_median": float(np.median(dt)),
+            "dt_ms_max": float(dt.max()),
+            "drops_left": drops["left"],
+            "drops_right": drops["right"],
+            "qr_uncertainty_ms": clock.get("uncertainty_ms"),
+            "qr_codes": clock.get("codes_read"),
+        }
 
 
 def _drops_between(log: TactileLog, times: np.ndarray, start_ns: int, end_ns: int) -> int:
@@ -147,7 +185,9 @@ def _drops_between(log: TactileLog, times: np.ndarray, start_ns: int, end_ns: in
 
 def align_inputs(session_dir: Path, inputs: dict[str, Path]) -> list[Path]:
     """The files align reads for one session: session.yaml, the pad CSVs and qr_decode's clock fits."""
-    files = [session_dir / SESSION_FILE] + [session_dir / n for n in PAD_FILES.values() if (session_dir / n).is_file()]
+    files = [session_dir / SESSION_FILE] + [
+        session_dir / n for n in PAD_FILES.values() if (session_dir / n).is_file()
+    ]
     qr_folder = Path(inputs["qr"]) / session_dir.name
     return files + (sorted(qr_folder.glob(f"*{CLOCK_SUFFIX}")) if qr_folder.is_dir() else [])
 
@@ -155,8 +195,14 @@ def align_inputs(session_dir: Path, inputs: dict[str, Path]) -> list[Path]:
 def run_align(raw: Path, qr: Path, out: Path, params: AlignParams) -> StageReport:
     """Run the stage on every session under `raw`, writing `<out>/<session>/`."""
     jobs = STAGE.session_jobs({"raw": Path(raw), "qr": Path(qr)})
-    return run_sessions(STAGE.name, jobs, Path(out), cache_key(params, STAGE.code), AlignWork(Path(qr), params),
-                        workers=params.workers or None)
+    return run_sessions(
+        STAGE.name,
+        jobs,
+        Path(out),
+        cache_key(params, STAGE.code),
+        AlignWork(Path(qr), params),
+        workers=params.workers or None,
+    )
 
 
 def main(run: StageRun) -> None:
@@ -169,14 +215,18 @@ def main(run: StageRun) -> None:
         tracked.tag_input("sessions", fingerprint([], dict(sorted(report.fingerprints.items()))))
         tracked.log_metrics({k: v for k, v in result.items() if isinstance(v, (int, float))})
     write_metrics(run.metrics, result)
-    click.echo(f"align: {result['demos']} demos paired, {result['quarantined']} quarantined "
-               f"({len(report.computed)} sessions computed, {len(report.cached)} cached) -> {run.out}")
+    click.echo(
+        f"align: {result['demos']} demos paired, {result['quarantined']} quarantined "
+        f"({len(report.computed)} sessions computed, {len(report.cached)} cached) -> {run.out}"
+    )
     for sid, m in result["sessions"].items():
         if m.get("session_quarantined"):
             click.echo(f"  {sid}: QUARANTINED: {m.get('reason')}")
         for demo, d in m.get("per_demo", {}).items():
-            click.echo(f"  {sid}/{demo}: {d['pairs']} pairs, {d['gaps']} gaps, |dt| median {d['dt_ms_median']:.1f} ms, "
-                       f"drops L/R {d['drops_left']}/{d['drops_right']}")
+            click.echo(
+                f"  {sid}/{demo}: {d['pairs']} pairs, {d['gaps']} gaps, |dt| median {d['dt_ms_median']:.1f} ms, "
+                f"drops L/R {d['drops_left']}/{d['drops_right']}"
+            )
     for sid, error in sorted(report.failed.items()):
         click.echo(f"  session {sid} failed: {error}", err=True)
 

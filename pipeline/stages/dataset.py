@@ -20,8 +20,8 @@ from touchwild.pipeline.dataset.card import DatasetSummary, render_card, summari
 from touchwild.pipeline.dataset.config import DatasetParams
 from touchwild.pipeline.dataset.session import DatasetSessionWork
 from touchwild.pipeline.dataset.tables import assemble, collect
-from touchwild.pipeline.session_cache import StageReport, cache_key, fingerprint, run_sessions, session_files
 from touchwild.pipeline.dataset_checks import CHECKS, CheckParams, run_dataset_checks
+from touchwild.pipeline.session_cache import StageReport, cache_key, fingerprint, run_sessions, session_files
 from touchwild.pipeline.stage_record import AssetChecks, Stage, StageRun
 
 DATASET_DIR = "dataset"
@@ -37,7 +37,8 @@ class DatasetResult:
     def metrics(self) -> dict:
         return {
             **self.summary.metrics(),
-            "sessions_computed": len(self.report.computed), "sessions_cached": len(self.report.cached),
+            "sessions_computed": len(self.report.computed),
+            "sessions_cached": len(self.report.cached),
             "sessions_failed": len(self.report.failed),
         }
 
@@ -45,8 +46,12 @@ class DatasetResult:
 def dataset_inputs(session_dir: Path, inputs: dict[str, Path]) -> list[Path]:
     """Every file a session's dataset work depends on: its raw files, its qr_decode and align
     outputs and the raw root's shared calibration files."""
-    upstream = [p for folder in (Path(inputs["qr"]) / session_dir.name, Path(inputs["align"]) / session_dir.name)
-                if folder.is_dir() for p in session_files(folder)]
+    upstream = [
+        p
+        for folder in (Path(inputs["qr"]) / session_dir.name, Path(inputs["align"]) / session_dir.name)
+        if folder.is_dir()
+        for p in session_files(folder)
+    ]
     shared = sorted((Path(inputs["raw"]) / CALIBRATION_DIR).glob("*.json"))
     return session_files(session_dir) + upstream + shared
 
@@ -57,22 +62,34 @@ def run_dataset(raw: Path, qr: Path, align: Path, out: Path, params: DatasetPara
     jobs = STAGE.session_jobs({"raw": raw, "qr": qr, "align": align})
     cache = out / CACHE_DIR
     work = DatasetSessionWork(raw, qr, align, params)
-    report = run_sessions(STAGE.name, jobs, cache, cache_key(params, STAGE.code), work, workers=params.workers or None)
+    report = run_sessions(
+        STAGE.name, jobs, cache, cache_key(params, STAGE.code), work, workers=params.workers or None
+    )
 
     def upstream_quarantine(session_id: str) -> list[QuarantineEntry]:
         return read_quarantine(qr / session_id) + read_quarantine(align / session_id)
 
     sessions = sorted(jobs)
     episodes, quarantine, calibration = collect(cache, sessions, report.failed, upstream_quarantine)
-    demos = {sid: report.metrics[sid]["demos"] if sid in report.metrics else len(demo_videos(jobs[sid][0])) for sid in sessions}
+    demos = {
+        sid: report.metrics[sid]["demos"] if sid in report.metrics else len(demo_videos(jobs[sid][0]))
+        for sid in sessions
+    }
     summary = summarize(episodes, quarantine, demos)
     target = out / DATASET_DIR
     assemble(target, cache, episodes, quarantine, calibration, render_card(summary))
     return DatasetResult(target, summary, report)
 
 
-PLOT_COLUMNS = ["qr_codes", "qr_uncertainty_ms", "qr_residual_p99_ms", "pad_drops_left", "pad_drops_right",
-                "tactile_gap_samples", "samples"]
+PLOT_COLUMNS = [
+    "qr_codes",
+    "qr_uncertainty_ms",
+    "qr_residual_p99_ms",
+    "pad_drops_left",
+    "pad_drops_right",
+    "tactile_gap_samples",
+    "samples",
+]
 
 
 def write_episode_plot(path: Path, dataset_dir: Path) -> None:
@@ -110,9 +127,11 @@ def run_dataset_stage(run: StageRun) -> DatasetResult:
 def main(run: StageRun) -> None:
     result = run_dataset_stage(run)
     s = result.summary
-    click.echo(f"dataset: {s.demos} demos -> {s.episodes} episodes, {s.samples} samples, {s.demos_quarantined} "
-               f"quarantined ({len(result.report.computed)} sessions computed, {len(result.report.cached)} cached) "
-               f"-> {result.dataset_dir}")
+    click.echo(
+        f"dataset: {s.demos} demos -> {s.episodes} episodes, {s.samples} samples, {s.demos_quarantined} "
+        f"quarantined ({len(result.report.computed)} sessions computed, {len(result.report.cached)} cached) "
+        f"-> {result.dataset_dir}"
+    )
     for session_id, error in sorted(result.report.failed.items()):
         click.echo(f"  session {session_id} quarantined: {error}", err=True)
 

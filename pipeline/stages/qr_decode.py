@@ -21,12 +21,23 @@ from touchwild.formats.quarantine import QUARANTINE_FILE, QuarantineEntry, whole
 from touchwild.formats.session import SESSION_FILE, SessionFormatError, demo_videos, read_session_meta
 from touchwild.formats.stage_files import CLOCK_SUFFIX
 from touchwild.formats.video import VideoFormatError
-from touchwild.pipeline.session_cache import StageReport, cache_key, fingerprint, run_sessions, session_metrics
+from touchwild.pipeline.session_cache import (
+    StageReport,
+    cache_key,
+    fingerprint,
+    run_sessions,
+    session_metrics,
+)
 from touchwild.pipeline.stage_record import Stage, StageRun
 from touchwild.pipeline.sync.display_lattice import LatticeParams, fit_lattice, switch_events
 from touchwild.pipeline.sync.qr_blend import blend_shares
 from touchwild.pipeline.sync.qr_scan import QrScan, QrScanParams, check_tail, scan_lead_in
-from touchwild.pipeline.sync.video_clock import ClockFitError, VideoClockParams, fit_switch_times, fit_video_clock
+from touchwild.pipeline.sync.video_clock import (
+    ClockFitError,
+    VideoClockParams,
+    fit_switch_times,
+    fit_video_clock,
+)
 
 
 class QrDecodeParams(Params):
@@ -36,7 +47,9 @@ class QrDecodeParams(Params):
     clock: VideoClockParams = VideoClockParams()
     lattice: LatticeParams = LatticeParams()
     use_lattice: bool = True  # refine with the display's refresh lattice where blends identify it
-    frame_time_tolerance_ms: float = Field(2.0, gt=0, le=1000)  # container times must be frame_index / fps within this
+    frame_time_tolerance_ms: float = Field(
+        2.0, gt=0, le=1000
+    )  # container times must be frame_index / fps within this
     workers: int = Field(0, ge=0, le=1024)  # processes; 0: one per core
 
 
@@ -50,8 +63,11 @@ def decode_demo(video: Path, display_latency_ms: float, params: QrDecodeParams) 
     record.update(_scan_record(scan))
     reason = _video_problem(video, scan, params)
     if reason is None and not scan.sightings:
-        reason = (f"no QR clock code in the first {scan.frames_scanned} frames; record the lead-in with the QR clock "
-                  "page held before the lens" + (f" ({scan.foreign_codes} other QR codes seen)" if scan.foreign_codes else ""))
+        reason = (
+            f"no QR clock code in the first {scan.frames_scanned} frames; record the lead-in with the QR clock "
+            "page held before the lens"
+            + (f" ({scan.foreign_codes} other QR codes seen)" if scan.foreign_codes else "")
+        )
     if reason is None:
         try:
             fit = fit_video_clock(scan.sightings, display_latency_ms, params.clock)
@@ -61,8 +77,16 @@ def decode_demo(video: Path, display_latency_ms: float, params: QrDecodeParams) 
         return {**record, "status": "quarantined", "reason": reason}
     fit_fields = asdict(fit)
     codes = fit_fields.pop("codes")
-    record = {**record, "status": "ok", "reason": None, **fit_fields, "method": "interval",
-              "residual_median_ms": fit.violation_ms_median, "residual_p99_ms": fit.violation_ms_p99, "codes": codes}
+    record = {
+        **record,
+        "status": "ok",
+        "reason": None,
+        **fit_fields,
+        "method": "interval",
+        "residual_median_ms": fit.violation_ms_median,
+        "residual_p99_ms": fit.violation_ms_p99,
+        "codes": codes,
+    }
     return _with_lattice(record, scan, fit, display_latency_ms, params) if params.use_lattice else record
 
 
@@ -71,40 +95,75 @@ def _with_lattice(record: dict, scan: QrScan, fit, display_latency_ms: float, pa
     else by the switch-time fit where the blends point to a constant refresh wait (60 Hz) and it agrees."""
     shares = blend_shares(scan.frames, params.clock.code_period_ms)
     frame_period_ms = 1000.0 / scan.fps
-    search = fit_lattice(shares, display_latency_ms, fit.drift_ppm, frame_period_ms, params.clock.code_period_ms, params.lattice)
-    record["blend_frames"] = sum(1 for f in shares if max(f.prev_share, f.next_share) > params.lattice.min_share)
+    search = fit_lattice(
+        shares,
+        display_latency_ms,
+        fit.drift_ppm,
+        frame_period_ms,
+        params.clock.code_period_ms,
+        params.lattice,
+    )
+    record["blend_frames"] = sum(
+        1 for f in shares if max(f.prev_share, f.next_share) > params.lattice.min_share
+    )
     record["constant_wait"] = search.constant_wait
     lattice = search.fit
     if lattice is not None:
         record["lattice"] = asdict(lattice)
         allowed_ms = abs(fit.feasible_width_ms) / 2 + 500.0 / lattice.refresh_hz + 1.0
         if abs(lattice.offset_ns - fit.offset_ns) / 1e6 <= allowed_ms:
-            return {**record, "method": "refresh lattice", "interval_offset_ns": fit.offset_ns, "offset_ns": lattice.offset_ns,
-                    "uncertainty_ms": lattice.blend_rms_ms + params.lattice.phase_step_ms / 2}
-        record["lattice_rejected"] = f"offset {abs(lattice.offset_ns - fit.offset_ns) / 1e6:.1f} ms from the interval centre"
+            return {
+                **record,
+                "method": "refresh lattice",
+                "interval_offset_ns": fit.offset_ns,
+                "offset_ns": lattice.offset_ns,
+                "uncertainty_ms": lattice.blend_rms_ms + params.lattice.phase_step_ms / 2,
+            }
+        record["lattice_rejected"] = (
+            f"offset {abs(lattice.offset_ns - fit.offset_ns) / 1e6:.1f} ms from the interval centre"
+        )
     if not (params.clock.switch_fit and search.constant_wait):
         return record
     e0 = min(f.encoded_ns for f in shares)
-    code, t_ns, k = switch_events(shares, e0, 1.0, params.lattice.min_share, params.clock.code_period_ms)  # (B,) each
+    code, t_ns, k = switch_events(
+        shares, e0, 1.0, params.lattice.min_share, params.clock.code_period_ms
+    )  # (B,) each
     try:
-        switch = fit_switch_times(code.astype(np.int64) + e0, t_ns / 1e9, k, display_latency_ms, frame_period_ms, params.clock)
+        switch = fit_switch_times(
+            code.astype(np.int64) + e0, t_ns / 1e9, k, display_latency_ms, frame_period_ms, params.clock
+        )
     except ClockFitError as error:
         record["switch_fit_skipped"] = str(error)
         return record
     record["switch_fit"] = asdict(switch)
     away_ms = abs(switch.offset_ns - fit.offset_ns) / 1e6
-    if away_ms > abs(fit.feasible_width_ms) / 2 + params.clock.switch_max_from_interval_ms:  # disagrees with the bounds
+    if (
+        away_ms > abs(fit.feasible_width_ms) / 2 + params.clock.switch_max_from_interval_ms
+    ):  # disagrees with the bounds
         record["switch_fit_rejected"] = f"offset {away_ms:.1f} ms from the interval centre"
         return record
-    return {**record, "method": "switch times", "interval_offset_ns": fit.offset_ns, "offset_ns": switch.offset_ns,
-            "drift_ppm": switch.drift_ppm, "drift_sd_ppm": switch.drift_sd_ppm, "uncertainty_ms": switch.uncertainty_ms}
+    return {
+        **record,
+        "method": "switch times",
+        "interval_offset_ns": fit.offset_ns,
+        "offset_ns": switch.offset_ns,
+        "drift_ppm": switch.drift_ppm,
+        "drift_sd_ppm": switch.drift_sd_ppm,
+        "uncertainty_ms": switch.uncertainty_ms,
+    }
 
 
 def _scan_record(scan: QrScan) -> dict:
     return {
-        "fps": scan.fps, "frame_count": scan.frame_count, "frame_times": "cfr", "frames_scanned": scan.frames_scanned,
-        "lead_in_end_frame": scan.lead_in_end_frame, "codes_read": len(scan.sightings), "decoded_frames": scan.decoded_frames,
-        "fallback_decodes": scan.fallback_decodes, "foreign_codes": scan.foreign_codes,
+        "fps": scan.fps,
+        "frame_count": scan.frame_count,
+        "frame_times": "cfr",
+        "frames_scanned": scan.frames_scanned,
+        "lead_in_end_frame": scan.lead_in_end_frame,
+        "codes_read": len(scan.sightings),
+        "decoded_frames": scan.decoded_frames,
+        "fallback_decodes": scan.fallback_decodes,
+        "foreign_codes": scan.foreign_codes,
         "sightings": [asdict(s) for s in scan.sightings],
     }
 
@@ -120,8 +179,10 @@ def _video_problem(video: Path, scan: QrScan, params: QrDecodeParams) -> str | N
     checks = [(s.first_frame, s.first_time_s) for s in scan.sightings] + [(scan.frame_count - 1, last_s)]
     worst = max(abs(t - i / scan.fps) for i, t in checks)
     if worst > tol_s:
-        return (f"container timestamps differ from frame_index / fps by {worst * 1000:.1f} ms (variable frame rate?); "
-                "re-encode at a constant frame rate")
+        return (
+            f"container timestamps differ from frame_index / fps by {worst * 1000:.1f} ms (variable frame rate?); "
+            "re-encode at a constant frame rate"
+        )
     return None
 
 
@@ -135,7 +196,9 @@ class QrDecodeWork:
         try:
             read_session_meta(session_dir)
         except SessionFormatError as error:
-            write_quarantine(tmp, whole_session(session_dir, STAGE.name, session_dir / SESSION_FILE, str(error)))
+            write_quarantine(
+                tmp, whole_session(session_dir, STAGE.name, session_dir / SESSION_FILE, str(error))
+            )
             return []
         return [v.name for v in demo_videos(session_dir)]
 
@@ -143,28 +206,62 @@ class QrDecodeWork:
         meta = read_session_meta(session_dir)
         record = decode_demo(Path(session_dir) / unit, meta.qr_display_latency_ms, self.params)
         atomic_write_text(Path(tmp) / f"{Path(unit).stem}{CLOCK_SUFFIX}", json.dumps(record, indent=1) + "\n")
-        return {k: record.get(k) for k in ("status", "reason", "codes_read", "uncertainty_ms", "residual_p99_ms",
-                                           "drift_ppm", "consistent", "method", "lead_in_end_frame")}
+        return {
+            k: record.get(k)
+            for k in (
+                "status",
+                "reason",
+                "codes_read",
+                "uncertainty_ms",
+                "residual_p99_ms",
+                "drift_ppm",
+                "consistent",
+                "method",
+                "lead_in_end_frame",
+            )
+        }
 
     def finish(self, session_dir: Path, tmp: Path, results: dict[str, dict], errors: dict[str, str]) -> dict:
         if (Path(tmp) / QUARANTINE_FILE).is_file():  # written by units(): the whole session
-            return {"demos": 0, "quarantined": len(demo_videos(session_dir)), "session_quarantined": True, "per_demo": {}}
-        entries = [QuarantineEntry(Path(u).stem, STAGE.name, str(Path(session_dir) / u), f"qr_decode crashed: {e}") for u, e in errors.items()]
-        entries += [QuarantineEntry(Path(u).stem, STAGE.name, str(Path(session_dir) / u), r["reason"])
-                    for u, r in results.items() if r["status"] != "ok"]
+            return {
+                "demos": 0,
+                "quarantined": len(demo_videos(session_dir)),
+                "session_quarantined": True,
+                "per_demo": {},
+            }
+        entries = [
+            QuarantineEntry(Path(u).stem, STAGE.name, str(Path(session_dir) / u), f"qr_decode crashed: {e}")
+            for u, e in errors.items()
+        ]
+        entries += [
+            QuarantineEntry(Path(u).stem, STAGE.name, str(Path(session_dir) / u), r["reason"])
+            for u, r in results.items()
+            if r["status"] != "ok"
+        ]
         write_quarantine(tmp, entries)
         per_demo = {Path(u).stem: r for u, r in sorted(results.items())}
         ok = [r for r in per_demo.values() if r["status"] == "ok"]
-        return {"demos": len(results) + len(errors), "quarantined": len(entries), "session_quarantined": False,
-                "uncertainty_ms_max": max((r["uncertainty_ms"] for r in ok), default=None),
-                "codes_read_min": min((r["codes_read"] for r in ok), default=None), "per_demo": per_demo}
+        return {
+            "demos": len(results) + len(errors),
+            "quarantined": len(entries),
+            "session_quarantined": False,
+            "uncertainty_ms_max": max((r["uncertainty_ms"] for r in ok), default=None),
+            "codes_read_min": min((r["codes_read"] for r in ok), default=None),
+            "per_demo": per_demo,
+        }
 
 
 def run_qr_decode(raw: Path, out: Path, params: QrDecodeParams) -> StageReport:
     """Run the stage on every session under `raw`, writing `<out>/<session>/`."""
     jobs = STAGE.session_jobs({"raw": Path(raw)})
-    return run_sessions(STAGE.name, jobs, Path(out), cache_key(params, STAGE.code), QrDecodeWork(params),
-                        workers=params.workers or None)
+    return run_sessions(
+        STAGE.name,
+        jobs,
+        Path(out),
+        cache_key(params, STAGE.code),
+        QrDecodeWork(params),
+        workers=params.workers or None,
+    )
 
 
 def main(run: StageRun) -> None:
@@ -176,15 +273,26 @@ def main(run: StageRun) -> None:
         result = session_metrics(report, ("demos", "quarantined"))
         tracked.tag_input("sessions", fingerprint([], dict(sorted(report.fingerprints.items()))))
         tracked.log_metrics({k: v for k, v in result.items() if isinstance(v, (int, float))})
-        tracked.log_metrics({"session": {sid: {k: v for k, v in m.items() if isinstance(v, (int, float))}
-                                         for sid, m in result["sessions"].items()}})
+        tracked.log_metrics(
+            {
+                "session": {
+                    sid: {k: v for k, v in m.items() if isinstance(v, (int, float))}
+                    for sid, m in result["sessions"].items()
+                }
+            }
+        )
     write_metrics(run.metrics, result)
-    click.echo(f"qr_decode: {result['demos']} demos, {result['quarantined']} quarantined "
-               f"({len(report.computed)} sessions computed, {len(report.cached)} cached) -> {run.out}")
+    click.echo(
+        f"qr_decode: {result['demos']} demos, {result['quarantined']} quarantined "
+        f"({len(report.computed)} sessions computed, {len(report.cached)} cached) -> {run.out}"
+    )
     for sid, m in result["sessions"].items():
         for demo, d in m["per_demo"].items():
-            line = (f"{d['codes_read']} codes, ±{d['uncertainty_ms']:.1f} ms ({d['method']}), drift {d['drift_ppm']:.1f} ppm"
-                    if d["status"] == "ok" else f"QUARANTINED: {d['reason']}")
+            line = (
+                f"{d['codes_read']} codes, ±{d['uncertainty_ms']:.1f} ms ({d['method']}), drift {d['drift_ppm']:.1f} ppm"
+                if d["status"] == "ok"
+                else f"QUARANTINED: {d['reason']}"
+            )
             click.echo(f"  {sid}/{demo}: {line}")
     for sid, error in sorted(report.failed.items()):
         click.echo(f"  session {sid} failed: {error}", err=True)

@@ -24,7 +24,9 @@ def main(run: StageRun) -> None:
     todo, orphans = stale_sessions(params, run.out)
     for orphan in orphans:
         remove_session(orphan)
-        why = "left by an interrupted run" if orphan.name.startswith(".") else f"no longer in {run.params_file}"
+        why = (
+            "left by an interrupted run" if orphan.name.startswith(".") else f"no longer in {run.params_file}"
+        )
         click.echo(f"removed {orphan} ({why})")
     click.echo(f"sim: {len(todo)} session(s) to generate in {run.out}, the others are up to date")
     if not todo:

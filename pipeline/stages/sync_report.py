@@ -58,12 +58,18 @@ def dataset_samples(dataset: Path) -> dict[str, list[tuple[str, Path]]]:
 def figure_inputs(session_dir: Path, inputs: dict[str, Path]) -> list[Path]:
     """What a session's figures are drawn from: its qr_decode and align outputs and its samples."""
     sid = session_dir.name
-    files = [p for folder in (Path(inputs["qr"]) / sid, Path(inputs["align"]) / sid) if folder.is_dir()
-             for p in session_files(folder)]
+    files = [
+        p
+        for folder in (Path(inputs["qr"]) / sid, Path(inputs["align"]) / sid)
+        if folder.is_dir()
+        for p in session_files(folder)
+    ]
     return files + [p for _, p in dataset_samples(Path(inputs["dataset"])).get(sid, [])]
 
 
-def run_sync_report(raw: Path, qr: Path, align: Path, dataset: Path, out: Path, frames_per_demo: int) -> StageReport:
+def run_sync_report(
+    raw: Path, qr: Path, align: Path, dataset: Path, out: Path, frames_per_demo: int
+) -> StageReport:
     inputs = {"raw": Path(raw), "qr": Path(qr), "align": Path(align), "dataset": Path(dataset)}
     work = SyncFigureWork(inputs["qr"], inputs["align"], dataset_samples(inputs["dataset"]), frames_per_demo)
     key = {"frames_per_demo": frames_per_demo, "code": source_fingerprint(*STAGE.code)}
@@ -76,15 +82,22 @@ def main(run: StageRun) -> None:
 
     frames = run.params.contact_sheet_frames
     with stage_run(STAGE.name, params={"contact_sheet_frames": frames}) as tracked:
-        report = run_sync_report(run.inputs["raw"], run.inputs["qr"], run.inputs["align"], run.inputs["dataset"],
-                                 run.out, frames)
-        summary = {"sessions": len(report.metrics), "sessions_computed": len(report.computed),
-                   "sessions_cached": len(report.cached), "sessions_failed": len(report.failed)}
+        report = run_sync_report(
+            run.inputs["raw"], run.inputs["qr"], run.inputs["align"], run.inputs["dataset"], run.out, frames
+        )
+        summary = {
+            "sessions": len(report.metrics),
+            "sessions_computed": len(report.computed),
+            "sessions_cached": len(report.cached),
+            "sessions_failed": len(report.failed),
+        }
         tracked.log_metrics(summary)
         for figure in sorted(Path(run.out).glob("*/*.png")):
             tracked.log_artifact(figure, f"figures/{figure.parent.name}")
         write_metrics(run.metrics, {**summary, "failed": report.failed})
-    click.echo(f"sync_report: {len(report.computed)} sessions drawn, {len(report.cached)} cached -> {run.out}")
+    click.echo(
+        f"sync_report: {len(report.computed)} sessions drawn, {len(report.cached)} cached -> {run.out}"
+    )
     for session_id, error in sorted(report.failed.items()):
         click.echo(f"  session {session_id}: no figures ({error})", err=True)
 
@@ -96,8 +109,11 @@ STAGE = Stage(
     inputs=("raw", "qr", "align", "dataset"),
     params=DatasetParams,
     section="dataset",
-    code=("touchwild.pipeline.stages.sync_report", "touchwild.pipeline.sync.figures",
-          "touchwild.pipeline.dataset.contact_sheet"),
+    code=(
+        "touchwild.pipeline.stages.sync_report",
+        "touchwild.pipeline.sync.figures",
+        "touchwild.pipeline.dataset.contact_sheet",
+    ),
     session_files=figure_inputs,
     ingest="figures",
 )

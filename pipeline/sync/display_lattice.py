@@ -28,13 +28,13 @@ import numpy as np
 from pydantic import Field
 
 from touchwild.formats.params import Params
-
 from touchwild.pipeline.sync.qr_blend import FrameShare
 
 
 class LatticeParams(Params):
     refresh_hz_candidates: tuple[Annotated[float, Field(gt=0, le=1000)], ...] = Field(
-        (60.0, 75.0, 90.0, 120.0, 144.0, 165.0, 240.0), min_length=1)
+        (60.0, 75.0, 90.0, 120.0, 144.0, 165.0, 240.0), min_length=1
+    )
     phase_step_ms: float = Field(0.1, gt=0, le=10)
     min_share: float = Field(0.05, gt=0, lt=1)  # a neighbour's share above this makes a frame a blend
     min_blends: int = Field(4, ge=1)
@@ -61,8 +61,14 @@ class LatticeSearch:
     constant_wait: bool  # the blends favour a display whose every code waits the same for its refresh
 
 
-def fit_lattice(shares: list[FrameShare], display_latency_ms: float, drift_ppm: float, frame_period_ms: float,
-                code_period_ms: float = 1000.0 / 30.0, params: LatticeParams = LatticeParams()) -> LatticeSearch:
+def fit_lattice(
+    shares: list[FrameShare],
+    display_latency_ms: float,
+    drift_ppm: float,
+    frame_period_ms: float,
+    code_period_ms: float = 1000.0 / 30.0,
+    params: LatticeParams = LatticeParams(),
+) -> LatticeSearch:
     """The identified lattice and the offset it gives (or none), and whether the wait looks constant."""
     if not shares:
         return LatticeSearch(None, False)
@@ -86,7 +92,12 @@ def fit_lattice(shares: list[FrameShare], display_latency_ms: float, drift_ppm: 
         phases = np.arange(0.0, period, params.phase_step_ms * 1e6)  # (G,)
 
         def lit(e):  # (G, n) lit times of codes e (n,) under each phase
-            return latency_ns - period / 2 + phases[:, None] + period * np.ceil((e[None] - phases[:, None]) / period)
+            return (
+                latency_ns
+                - period / 2
+                + phases[:, None]
+                + period * np.ceil((e[None] - phases[:, None]) / period)
+            )
 
         y = lit(code) - t_b[None]  # (G, B) = offset + x k
         km, ym = k.mean(), y.mean(axis=1, keepdims=True)
@@ -100,9 +111,13 @@ def fit_lattice(shares: list[FrameShare], display_latency_ms: float, drift_ppm: 
         found += [(early[g] + late[g], rms[g], rate, phases[g], offset[g], x[g]) for g in np.flatnonzero(ok)]
     if not found:
         return LatticeSearch(None, False)
-    multiple = [abs(c[2] * code_period_ms / 1000.0 - round(c[2] * code_period_ms / 1000.0)) < 1e-3 for c in found]
+    multiple = [
+        abs(c[2] * code_period_ms / 1000.0 - round(c[2] * code_period_ms / 1000.0)) < 1e-3 for c in found
+    ]
     best_multiple = min((c[0] for c, m in zip(found, multiple) if m), default=np.inf)
-    constant_wait = bool(best_multiple <= min((c[0] for c, m in zip(found, multiple) if not m), default=np.inf))
+    constant_wait = bool(
+        best_multiple <= min((c[0] for c, m in zip(found, multiple) if not m), default=np.inf)
+    )
     found.sort(key=lambda c: (c[0], c[1]))
     best = found[0]
     rivals = [c[0] for c in found if abs(c[4] - best[4]) > params.distinct_offset_ms * 1e6]
@@ -110,11 +125,24 @@ def fit_lattice(shares: list[FrameShare], display_latency_ms: float, drift_ppm: 
     if margin < params.min_margin_ms * 1e6:
         return LatticeSearch(None, constant_wait)
     violation, rms, rate, phase, offset, exposure = best
-    return LatticeSearch(LatticeFit(int(round(e0 + offset)), rate, int(round(phase)), exposure / 1e6, len(code),
-                                    rms / 1e6, violation / 1e6, margin / 1e6), constant_wait)
+    return LatticeSearch(
+        LatticeFit(
+            int(round(e0 + offset)),
+            rate,
+            int(round(phase)),
+            exposure / 1e6,
+            len(code),
+            rms / 1e6,
+            violation / 1e6,
+            margin / 1e6,
+        ),
+        constant_wait,
+    )
 
 
-def switch_events(shares: list[FrameShare], e0: int, scale: float, min_share: float, code_period_ms: float = 1000.0 / 30.0):
+def switch_events(
+    shares: list[FrameShare], e0: int, scale: float, min_share: float, code_period_ms: float = 1000.0 / 30.0
+):
     """Switches seen in blended frames: (encoded ns of the code lit at the switch, rel. e0 (B,),
     the frame's mid-exposure camera ns times `scale` (B,), k (B,)); the switch is at mid-exposure + x k.
 

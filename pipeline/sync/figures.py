@@ -27,8 +27,14 @@ def plot_sync(qr_session_dir: Path, align_session_dir: Path, out_png: Path) -> P
     axes = fig.subplots(1, 2)
     _plot_qr(axes[0], clocks)
     _plot_pads(axes[1], pads)
-    fig.suptitle(Path(align_session_dir).name if not Path(align_session_dir).name.startswith(".") else Path(qr_session_dir).name)
-    fig.subplots_adjust(left=0.06, right=0.99, bottom=0.12, top=0.86, wspace=0.18)  # fixed margins: tight_layout cost 0.8 s
+    fig.suptitle(
+        Path(align_session_dir).name
+        if not Path(align_session_dir).name.startswith(".")
+        else Path(qr_session_dir).name
+    )
+    fig.subplots_adjust(
+        left=0.06, right=0.99, bottom=0.12, top=0.86, wspace=0.18
+    )  # fixed margins: tight_layout cost 0.8 s
     with atomic_path(Path(out_png)) as tmp:
         fig.savefig(tmp, format="png", dpi=90)
     return Path(out_png)
@@ -43,8 +49,14 @@ def _plot_qr(ax, clocks: list[dict]) -> None:
         end = np.array([np.nan if x is None else x for x in codes["lit_end_ms"]], float)
         x = np.arange(len(lit)) + 0.3 * k
         ax.vlines(x, 0, end - lit, color=f"C{k}", alpha=0.25, lw=3)
-        ax.plot(x, np.array(codes["first_ms"]) - lit, "v", ms=3, color=f"C{k}",
-                label=f"{clock['demo_id']}: {clock['codes_read']} codes, {clock.get('method', 'interval')}, ±{clock['uncertainty_ms']:.1f} ms")
+        ax.plot(
+            x,
+            np.array(codes["first_ms"]) - lit,
+            "v",
+            ms=3,
+            color=f"C{k}",
+            label=f"{clock['demo_id']}: {clock['codes_read']} codes, {clock.get('method', 'interval')}, ±{clock['uncertainty_ms']:.1f} ms",
+        )
         ax.plot(x, np.array(codes["last_ms"]) - lit, "^", ms=3, color=f"C{k}")
     ax.axhline(0, color="k", lw=0.5)
     ax.set_xlabel("QR code (lead-in order)")
@@ -62,8 +74,14 @@ def _plot_pads(ax, pads: dict) -> None:
             continue
         host = np.array(pad["figure"]["host_ns"], np.float64)
         lat = np.array(pad["figure"]["latency_ms"], float)
-        ax.plot((host - host[0]) / 1e9 if len(host) else host, lat, ".", ms=2, color=f"C{k}",
-                label=f"{side}: drops {pad['drops']}, resets {pad['resets']}, p99 {pad['residual_p99_ms']:.2f} ms")
+        ax.plot(
+            (host - host[0]) / 1e9 if len(host) else host,
+            lat,
+            ".",
+            ms=2,
+            color=f"C{k}",
+            label=f"{side}: drops {pad['drops']}, resets {pad['resets']}, p99 {pad['residual_p99_ms']:.2f} ms",
+        )
     ax.set_yscale("symlog", linthresh=1.0)
     ax.set_xlabel("session time (s)")
     ax.set_ylabel("arrival - envelope (ms)")

@@ -18,12 +18,13 @@ import numpy as np
 from pydantic import Field
 
 from touchwild.formats.params import Params
-
 from touchwild.formats.tactile_csv import TactileLog
 
 
 class PadClockParams(Params):
-    min_latency_ms: float = Field(0.0, ge=0, le=1000)  # fixed part of arrival - sample the envelope cannot see
+    min_latency_ms: float = Field(
+        0.0, ge=0, le=1000
+    )  # fixed part of arrival - sample the envelope cannot see
     spike_ms: float = Field(5.0, gt=0)  # a frame arriving this much above the envelope counts as a spike
     glitch_ms: float = Field(20.0, gt=0)  # a frame this far below the robust line has a corrupted device time
 
@@ -52,7 +53,9 @@ class PadClockFit:
     rows: int
     min_latency_ms: float
     segments: list[PadSegment] = field(default_factory=list)
-    sample_time_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (N,) host time of each row
+    sample_time_ns: np.ndarray = field(
+        default_factory=lambda: np.zeros(0, np.int64)
+    )  # (N,) host time of each row
     latency_ms: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (N,) arrival - envelope
 
     @property
@@ -120,7 +123,9 @@ def lower_envelope(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
 def fit_pad_clock(log: TactileLog, side: str, params: PadClockParams = PadClockParams()) -> PadClockFit:
     """Fit each segment's envelope; sample times = envelope - min latency."""
     n = len(log)
-    fit = PadClockFit(side, n, params.min_latency_ms, sample_time_ns=np.zeros(n, np.int64), latency_ms=np.zeros(n))
+    fit = PadClockFit(
+        side, n, params.min_latency_ms, sample_time_ns=np.zeros(n, np.int64), latency_ms=np.zeros(n)
+    )
     for start, stop in split_segments(log.device_time_us, log.seq):
         dev = log.device_time_us[start:stop]
         arr = log.host_time_ns[start:stop]
@@ -137,13 +142,22 @@ def fit_pad_clock(log: TactileLog, side: str, params: PadClockParams = PadClockP
         fit.sample_time_ns[start:stop] = ref_ns + np.rint(line - params.min_latency_ms * 1e6).astype(np.int64)
         fit.latency_ms[start:stop] = latency
         gaps = np.diff(log.seq[start:stop]) - 1
-        fit.segments.append(PadSegment(
-            start=start, stop=stop, intercept_ns=float(ref_ns + intercept), slope_ns_per_us=slope, device_ref_us=ref_us,
-            drift_ppm=(1000.0 / slope - 1.0) * 1e6,
-            latency_ms_median=float(np.median(latency)), latency_ms_p99=float(np.percentile(latency, 99)),
-            latency_ms_max=float(latency.max()), spikes=int((latency > params.spike_ms).sum()),
-            drops=int(gaps[gaps > 0].sum()), glitches=int((~usable).sum()),
-        ))
+        fit.segments.append(
+            PadSegment(
+                start=start,
+                stop=stop,
+                intercept_ns=float(ref_ns + intercept),
+                slope_ns_per_us=slope,
+                device_ref_us=ref_us,
+                drift_ppm=(1000.0 / slope - 1.0) * 1e6,
+                latency_ms_median=float(np.median(latency)),
+                latency_ms_p99=float(np.percentile(latency, 99)),
+                latency_ms_max=float(latency.max()),
+                spikes=int((latency > params.spike_ms).sum()),
+                drops=int(gaps[gaps > 0].sum()),
+                glitches=int((~usable).sum()),
+            )
+        )
     return fit
 
 

@@ -56,7 +56,12 @@ def pad_period_ns(times_ns: np.ndarray) -> float:
     return float(np.median(d)) if len(d) else float("inf")
 
 
-def pair_frames(image_time_ns: np.ndarray, left_time_ns: np.ndarray, right_time_ns: np.ndarray, params: PairingParams = PairingParams()) -> Pairs:
+def pair_frames(
+    image_time_ns: np.ndarray,
+    left_time_ns: np.ndarray,
+    right_time_ns: np.ndarray,
+    params: PairingParams = PairingParams(),
+) -> Pairs:
     """Pairs for one demo. `image_time_ns` (F,) per video frame; pad times (NL,), (NR,) per log row."""
     if len(left_time_ns) == 0 or len(right_time_ns) == 0 or len(image_time_ns) == 0:
         raise ValueError("pairing needs video frames and frames from both pads")
@@ -72,8 +77,13 @@ def pair_frames(image_time_ns: np.ndarray, left_time_ns: np.ndarray, right_time_
     left_dt = left_time_ns[left] - sample_ns  # (P,) ns
     right_dt = right_time_ns[right] - sample_ns
     gap = (np.abs(left_dt) > params.gap_pad_periods * pad_period_ns(left_time_ns)) | (
-        np.abs(right_dt) > params.gap_pad_periods * pad_period_ns(right_time_ns))
-    tactile_ns = left_time_ns[left] // 2 + right_time_ns[right] // 2 + (left_time_ns[left] % 2 + right_time_ns[right] % 2) // 2
+        np.abs(right_dt) > params.gap_pad_periods * pad_period_ns(right_time_ns)
+    )
+    tactile_ns = (
+        left_time_ns[left] // 2
+        + right_time_ns[right] // 2
+        + (left_time_ns[left] % 2 + right_time_ns[right] % 2) // 2
+    )
     return Pairs(
         frame_index=frames.astype(np.int32),
         image_time_ns=image_time_ns[frames].astype(np.int64),

@@ -51,7 +51,9 @@ def canonical_corners(points: np.ndarray) -> np.ndarray:
     """(4, 2) corners ordered top-left, top-right, bottom-right, bottom-left in the image."""
     p = np.asarray(points, np.float32).reshape(-1, 2)
     centre = p.mean(axis=0)
-    order = np.argsort(np.arctan2(p[:, 1] - centre[1], p[:, 0] - centre[0]))  # clockwise from the left (y down)
+    order = np.argsort(
+        np.arctan2(p[:, 1] - centre[1], p[:, 0] - centre[0])
+    )  # clockwise from the left (y down)
     p = p[order]
     start = int(np.argmin(p.sum(axis=1)))
     return np.roll(p, -start, axis=0)
@@ -88,7 +90,9 @@ def blend_shares(frames: list[FrameCode], code_period_ms: float) -> list[FrameSh
         prev, nxt = neighbour[f.encoded_ns]
         used = [f.encoded_ns] + [n for n in (prev, nxt) if n is not None]
         mask = np.logical_and.reduce([confident[c] for c in used])  # (S*S,)
-        design = np.stack([np.ones(int(mask.sum()))] + [templates[c][mask] for c in used], axis=1)  # (M, 2..4)
+        design = np.stack(
+            [np.ones(int(mask.sum()))] + [templates[c][mask] for c in used], axis=1
+        )  # (M, 2..4)
         y = f.patch.ravel()[mask]
         beta, *_ = np.linalg.lstsq(design, y, rcond=None)
         r2 = 1.0 - float(np.var(y - design @ beta)) / max(float(np.var(y)), 1e-9)

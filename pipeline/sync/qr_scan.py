@@ -26,8 +26,8 @@ import numpy as np
 from pydantic import Field
 from pyzbar import pyzbar
 
-from touchwild.formats.qr_payload import decode_payload
 from touchwild.formats.params import Params
+from touchwild.formats.qr_payload import decode_payload
 from touchwild.formats.video import VideoFormatError, VideoStream, last_frame_time, probe_video
 from touchwild.pipeline.sync.qr_blend import FrameCode, rectify
 
@@ -37,11 +37,19 @@ class QrScanParams(Params):
     stop_after_missing_frames: int = Field(30, ge=1)  # codes have stopped after this many frames without one
     max_lead_in_s: float = Field(30.0, gt=0, le=3600)  # give up looking for codes after this much video
     opencv_fallback: bool = True
-    roi_margin: float = Field(0.5, ge=0, le=10)  # window around the last code: this share of its size each side
-    roi_code_px: int = Field(100, ge=32)  # the window is shrunk so the code spans at most this (>= 3 px a module)
-    full_frame_window: int = Field(3, ge=1)  # after this many frames without a code, search the whole frame ...
+    roi_margin: float = Field(
+        0.5, ge=0, le=10
+    )  # window around the last code: this share of its size each side
+    roi_code_px: int = Field(
+        100, ge=32
+    )  # the window is shrunk so the code spans at most this (>= 3 px a module)
+    full_frame_window: int = Field(
+        3, ge=1
+    )  # after this many frames without a code, search the whole frame ...
     full_frame_every: int = Field(4, ge=1)  # ... only on every this-many-th frame (the window on every frame)
-    fallback_window_frames: int = Field(3, ge=0)  # OpenCV detector: before the first code and this many after the last
+    fallback_window_frames: int = Field(
+        3, ge=0
+    )  # OpenCV detector: before the first code and this many after the last
 
 
 @dataclass
@@ -82,8 +90,13 @@ class Window:
     scale: float  # <= 1
 
 
-def decode_frame(gray: np.ndarray, params: QrScanParams, roi: Window | None = None,
-                 full_frame: bool = True, fallback: bool | None = None) -> tuple[list[tuple[str, np.ndarray | None]], bool, np.ndarray]:
+def decode_frame(
+    gray: np.ndarray,
+    params: QrScanParams,
+    roi: Window | None = None,
+    full_frame: bool = True,
+    fallback: bool | None = None,
+) -> tuple[list[tuple[str, np.ndarray | None]], bool, np.ndarray]:
     """QR (text, corners (4, 2)) in one (H, W) luma frame, whether the OpenCV fallback read them,
     and the downscaled grayscale image the corners refer to.
 
@@ -93,11 +106,19 @@ def decode_frame(gray: np.ndarray, params: QrScanParams, roi: Window | None = No
     """
     if gray.shape[1] > params.decode_width_px:
         scale = params.decode_width_px / gray.shape[1]
-        gray = cv2.resize(gray, (params.decode_width_px, max(1, round(gray.shape[0] * scale))), interpolation=cv2.INTER_AREA)
+        gray = cv2.resize(
+            gray, (params.decode_width_px, max(1, round(gray.shape[0] * scale))), interpolation=cv2.INTER_AREA
+        )
     if roi is not None:
         crop = gray[roi.y0 : roi.y1, roi.x0 : roi.x1]  # (h, w)
         if roi.scale < 1.0:  # bilinear is as good as area down to half size, and several times cheaper
-            crop = cv2.resize(crop, None, fx=roi.scale, fy=roi.scale, interpolation=cv2.INTER_LINEAR if roi.scale >= 0.5 else cv2.INTER_AREA)
+            crop = cv2.resize(
+                crop,
+                None,
+                fx=roi.scale,
+                fy=roi.scale,
+                interpolation=cv2.INTER_LINEAR if roi.scale >= 0.5 else cv2.INTER_AREA,
+            )
         found = _pyzbar(crop, (roi.x0, roi.y0), 1.0 / roi.scale)
         if found:
             return found, False, gray
@@ -107,7 +128,9 @@ def decode_frame(gray: np.ndarray, params: QrScanParams, roi: Window | None = No
             return found, False, gray
     if not (params.opencv_fallback if fallback is None else fallback):
         return [], False, gray
-    x0, y0, x1, y1 = (roi.x0, roi.y0, roi.x1, roi.y1) if roi is not None else (0, 0, gray.shape[1], gray.shape[0])
+    x0, y0, x1, y1 = (
+        (roi.x0, roi.y0, roi.x1, roi.y1) if roi is not None else (0, 0, gray.shape[1], gray.shape[0])
+    )
     text, points, _ = _detector().detectAndDecode(gray[y0:y1, x0:x1])
     if not text:
         return [], False, gray
@@ -116,9 +139,13 @@ def decode_frame(gray: np.ndarray, params: QrScanParams, roi: Window | None = No
 
 def _pyzbar(gray: np.ndarray, origin: tuple[int, int], unscale: float = 1.0) -> list[tuple[str, np.ndarray]]:
     """pyzbar's QR codes in `gray` (h, w): (text, corners (4, 2) times `unscale`, shifted by `origin`)."""
-    return [(s.data.decode("utf-8", "replace"),
-             np.array([(p.x * unscale + origin[0], p.y * unscale + origin[1]) for p in s.polygon], np.float32))
-            for s in pyzbar.decode(gray, symbols=[pyzbar.ZBarSymbol.QRCODE])]
+    return [
+        (
+            s.data.decode("utf-8", "replace"),
+            np.array([(p.x * unscale + origin[0], p.y * unscale + origin[1]) for p in s.polygon], np.float32),
+        )
+        for s in pyzbar.decode(gray, symbols=[pyzbar.ZBarSymbol.QRCODE])
+    ]
 
 
 def code_window(corners: np.ndarray, shape_hw: tuple[int, int], params: QrScanParams) -> Window:
@@ -150,7 +177,10 @@ def scan_lead_in(path: Path, params: QrScanParams = QrScanParams()) -> QrScan:
     missing, stopped, roi = 0, False, None
     for frame in stream:
         scan.frames_scanned = frame.index + 1
-        full = roi is None or (missing >= 1 and (missing < params.full_frame_window or missing % max(1, params.full_frame_every) == 0))
+        full = roi is None or (
+            missing >= 1
+            and (missing < params.full_frame_window or missing % max(1, params.full_frame_every) == 0)
+        )
         fallback = params.opencv_fallback and (not codes or missing < params.fallback_window_frames)
         found, by_fallback, gray = decode_frame(frame.image, params, roi, full, fallback)
         clock = [(t, corners) for t, corners in ((decode_payload(x), c) for x, c in found) if t is not None]

@@ -29,7 +29,6 @@ import numpy as np
 from pydantic import Field
 
 from touchwild.formats.params import Params
-
 from touchwild.pipeline.sync.qr_scan import CodeSighting
 
 
@@ -38,16 +37,26 @@ class ClockFitError(ValueError):
 
 
 class VideoClockParams(Params):
-    code_period_ms: float = Field(1000.0 / 30.0, gt=0, le=1000)  # nominal QR timer period; larger gaps: a code missed
-    trim_fraction: float = Field(0.03, ge=0, lt=0.5)  # share of the tightest bounds on each side ignored (misreads)
+    code_period_ms: float = Field(
+        1000.0 / 30.0, gt=0, le=1000
+    )  # nominal QR timer period; larger gaps: a code missed
+    trim_fraction: float = Field(
+        0.03, ge=0, lt=0.5
+    )  # share of the tightest bounds on each side ignored (misreads)
     drift_prior_ppm: float = Field(50.0, gt=0, le=10_000)  # std of the camera drift prior
     consistency_tol_ms: float = Field(0.3, ge=0)  # consistent when the feasible interval is wider than -tol
     min_codes: int = Field(2, ge=2)
-    switch_fit: bool = True  # fit the switching times seen in blended frames where the lattice is not identified
+    switch_fit: bool = (
+        True  # fit the switching times seen in blended frames where the lattice is not identified
+    )
     switch_min_events: int = Field(4, ge=2)  # at least this many switches (after outliers) for a switch fit
-    switch_noise_ms: float = Field(0.5, gt=0)  # expected scatter of a switch time (timer lateness, share error)
+    switch_noise_ms: float = Field(
+        0.5, gt=0
+    )  # expected scatter of a switch time (timer lateness, share error)
     switch_huber_ms: float = Field(1.0, gt=0)  # Huber threshold of the robust fit
-    switch_outlier_ms: float = Field(4.0, gt=0)  # residuals beyond this are dropped (a code lit one refresh late)
+    switch_outlier_ms: float = Field(
+        4.0, gt=0
+    )  # residuals beyond this are dropped (a code lit one refresh late)
     switch_max_rms_ms: float = Field(1.0, gt=0)  # more robust scatter: the lit delay varies per code, no fit
     switch_max_from_interval_ms: float = Field(1.0, ge=0)  # beyond half the feasible width + this: rejected
 
@@ -79,7 +88,9 @@ class _Bounds:
     next_index: np.ndarray  # (C,) index of the next consecutive code, -1 when it was not read
 
 
-def fit_video_clock(sightings: list[CodeSighting], display_latency_ms: float, params: VideoClockParams = VideoClockParams()) -> VideoClockFit:
+def fit_video_clock(
+    sightings: list[CodeSighting], display_latency_ms: float, params: VideoClockParams = VideoClockParams()
+) -> VideoClockFit:
     """Fit offset and drift from a lead-in's code sightings (sorted or not)."""
     codes = sorted(sightings, key=lambda s: s.encoded_ns)
     if len(codes) < params.min_codes:
@@ -171,8 +182,14 @@ class SwitchFit:
     uncertainty_ms: float  # posterior sd of the offset at the lead-in
 
 
-def fit_switch_times(encoded_ns: np.ndarray, time_s: np.ndarray, k: np.ndarray, display_latency_ms: float,
-                     frame_period_ms: float, params: VideoClockParams = VideoClockParams()) -> SwitchFit:
+def fit_switch_times(
+    encoded_ns: np.ndarray,
+    time_s: np.ndarray,
+    k: np.ndarray,
+    display_latency_ms: float,
+    frame_period_ms: float,
+    params: VideoClockParams = VideoClockParams(),
+) -> SwitchFit:
     """Fit h(t) = offset + (1 + drift) t to code switches seen in blended frames.
 
     Switch j (code encoded at e_j became lit) lies at camera time t_j + x k_j (t_j the frame's
@@ -186,7 +203,9 @@ def fit_switch_times(encoded_ns: np.ndarray, time_s: np.ndarray, k: np.ndarray, 
     """
     e = np.asarray(encoded_ns, np.int64)  # (B,)
     if len(e) < params.switch_min_events:
-        raise ClockFitError(f"{len(e)} switches seen in blended frames; at least {params.switch_min_events} are needed")
+        raise ClockFitError(
+            f"{len(e)} switches seen in blended frames; at least {params.switch_min_events} are needed"
+        )
     e0 = int(e.min())
     t = np.asarray(time_s, np.float64) * 1e9  # (B,) camera ns
     kk = np.asarray(k, np.float64)  # (B,)
@@ -196,7 +215,9 @@ def fit_switch_times(encoded_ns: np.ndarray, time_s: np.ndarray, k: np.ndarray, 
     period_ns, noise_ns = frame_period_ms * 1e6, params.switch_noise_ms * 1e6
     prior_mean = np.array([0.0, 0.0, period_ns / 2])
     drift_var = (params.drift_prior_ppm * 1e-6) ** 2
-    prior = np.diag([0.0, noise_ns**2 / drift_var if drift_var > 0 else 1e30, (noise_ns / (period_ns / 4)) ** 2])
+    prior = np.diag(
+        [0.0, noise_ns**2 / drift_var if drift_var > 0 else 1e30, (noise_ns / (period_ns / 4)) ** 2]
+    )
     r = y - design @ prior_mean
     keep = np.abs(r - np.median(r)) <= params.switch_outlier_ms * 1e6  # (B,)
     r = r - np.median(r[keep])
@@ -215,12 +236,20 @@ def fit_switch_times(encoded_ns: np.ndarray, time_s: np.ndarray, k: np.ndarray, 
     rms_ms = float(1.4826 * np.median(np.abs(r[keep]))) / 1e6 if used else float("inf")
     offset_c, drift, exposure = (float(v) for v in theta)
     if used < params.switch_min_events:
-        raise ClockFitError(f"{used} switches agree within {params.switch_outlier_ms} ms; at least {params.switch_min_events} are needed")
+        raise ClockFitError(
+            f"{used} switches agree within {params.switch_outlier_ms} ms; at least {params.switch_min_events} are needed"
+        )
     if rms_ms > params.switch_max_rms_ms:
-        raise ClockFitError(f"switch times scatter by {rms_ms:.2f} ms (> {params.switch_max_rms_ms}): the display's delay varies per code")
+        raise ClockFitError(
+            f"switch times scatter by {rms_ms:.2f} ms (> {params.switch_max_rms_ms}): the display's delay varies per code"
+        )
     if not 0.0 < exposure < period_ns:
-        raise ClockFitError(f"fitted exposure {exposure / 1e6:.2f} ms is outside (0, {frame_period_ms:.2f}) ms")
-    cov = max(rms_ms * 1e6, 0.1 * noise_ns) ** 2 * np.linalg.inv(normal)  # (3, 3) ns², in units of the fit's scatter
+        raise ClockFitError(
+            f"fitted exposure {exposure / 1e6:.2f} ms is outside (0, {frame_period_ms:.2f}) ms"
+        )
+    cov = max(rms_ms * 1e6, 0.1 * noise_ns) ** 2 * np.linalg.inv(
+        normal
+    )  # (3, 3) ns², in units of the fit's scatter
     return SwitchFit(
         offset_ns=int(round(e0 + offset_c - drift * tc)),
         drift_ppm=drift * 1e6,

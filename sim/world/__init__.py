@@ -12,8 +12,8 @@ import os
 if "MUJOCO_GL" not in os.environ:
     os.environ["MUJOCO_GL"] = "egl" if ctypes.util.find_library("EGL") else "osmesa"
 
-from touchwild.sim.world.environments import PRESETS  # noqa: E402
-from touchwild.sim.world.tasks import REGISTRY  # noqa: E402
+from touchwild.sim.world.environments import PRESETS
+from touchwild.sim.world.tasks import REGISTRY
 
 TASKS: tuple[str, ...] = tuple(REGISTRY)
 ENVIRONMENTS: tuple[str, ...] = tuple(PRESETS)

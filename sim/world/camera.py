@@ -32,16 +32,18 @@ def fisheye_maps(cfg: FisheyeConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray
     """
     f_fish = (cfg.width_px / 2) / np.radians(cfg.hfov_deg / 2)
     f_pin = (cfg.render_height_px / 2) / np.tan(np.radians(cfg.render_vfov_deg / 2))
-    u, v = np.meshgrid(np.arange(cfg.width_px) + 0.5 - cfg.width_px / 2,
-                       np.arange(cfg.height_px) + 0.5 - cfg.height_px / 2)  # (H, W)
+    u, v = np.meshgrid(
+        np.arange(cfg.width_px) + 0.5 - cfg.width_px / 2, np.arange(cfg.height_px) + 0.5 - cfg.height_px / 2
+    )  # (H, W)
     r = np.hypot(u, v)
     theta = r / f_fish
     valid = theta < np.radians(89.0)
     scale = np.where(r > 0, f_pin * np.tan(np.minimum(theta, np.radians(89.0))) / np.maximum(r, 1e-9), 0)
     map_x = (u * scale + cfg.render_width_px / 2 - 0.5).astype(np.float32)
     map_y = (v * scale + cfg.render_height_px / 2 - 0.5).astype(np.float32)
-    inside = ((map_x >= 0) & (map_x <= cfg.render_width_px - 1)
-              & (map_y >= 0) & (map_y <= cfg.render_height_px - 1))
+    inside = (
+        (map_x >= 0) & (map_x <= cfg.render_width_px - 1) & (map_y >= 0) & (map_y <= cfg.render_height_px - 1)
+    )
     return map_x, map_y, valid & inside
 
 
@@ -60,9 +62,11 @@ class FisheyeCamera:
         try:
             self.renderer = mujoco.Renderer(model, cfg.render_height_px, cfg.render_width_px)
         except Exception as err:  # MuJoCo raises FatalError/RuntimeError without a GL backend
-            raise RuntimeError(f"no offscreen OpenGL for the wrist camera ({err}); set "
-                               "MUJOCO_GL=egl (libegl1) or MUJOCO_GL=osmesa (libosmesa6) "
-                               "before mujoco is imported") from err
+            raise RuntimeError(
+                f"no offscreen OpenGL for the wrist camera ({err}); set "
+                "MUJOCO_GL=egl (libegl1) or MUJOCO_GL=osmesa (libosmesa6) "
+                "before mujoco is imported"
+            ) from err
         self.scene_option = mujoco.MjvOption()
         self.scene_option.flags[mujoco.mjtVisFlag.mjVIS_STATIC] = True
         map_x, map_y, mask = fisheye_maps(cfg)
@@ -74,8 +78,9 @@ class FisheyeCamera:
         """(H, W, 3) uint8 BGR fisheye view of the current state."""
         self.renderer.update_scene(data, camera=self.camera, scene_option=self.scene_option)
         rgb = self.renderer.render()  # (h, w, 3) RGB
-        warped = cv2.remap(rgb, self.map_x, self.map_y, cv2.INTER_LINEAR,
-                           borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        warped = cv2.remap(
+            rgb, self.map_x, self.map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0
+        )
         return cv2.cvtColor(warped, cv2.COLOR_RGB2BGR)
 
     def close(self) -> None:

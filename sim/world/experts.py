@@ -52,8 +52,9 @@ class Plan:
     def duration_s(self) -> float:
         return float(sum(w.duration_s for w in self.waypoints))
 
-    def to(self, duration_s: float, phase: str, pos_m=None, quat_wxyz=None,
-           width_m: float | None = None) -> "Plan":
+    def to(
+        self, duration_s: float, phase: str, pos_m=None, quat_wxyz=None, width_m: float | None = None
+    ) -> Plan:
         """Move to a new command in ``duration_s``; unspecified parts stay where they were."""
         last = self.last
         command = Command(
@@ -64,16 +65,16 @@ class Plan:
         self.waypoints.append(Waypoint(float(duration_s), command, phase))
         return self
 
-    def hold(self, duration_s: float, phase: str) -> "Plan":
+    def hold(self, duration_s: float, phase: str) -> Plan:
         return self.to(duration_s, phase)
 
-    def scaled(self, factor: float) -> "Plan":
+    def scaled(self, factor: float) -> Plan:
         """The same path with every segment's duration multiplied by ``factor``."""
         out = Plan(self.start)
         out.waypoints = [replace(w, duration_s=w.duration_s * factor) for w in self.waypoints]
         return out
 
-    def delayed(self, lead_s: float) -> "Plan":
+    def delayed(self, lead_s: float) -> Plan:
         """The same path starting after holding the start command for ``lead_s``."""
         out = Plan(self.start).hold(lead_s, "lead_in")
         out.waypoints += self.waypoints
@@ -97,9 +98,11 @@ class Plan:
         a = self.waypoints[i - 1].command if i > 0 else self.start
         b = self.waypoints[i].command
         k = min_jerk(s)
-        return Command(pos_m=a.pos_m + k * (b.pos_m - a.pos_m),
-                       quat_wxyz=slerp(a.quat_wxyz, b.quat_wxyz, k),
-                       width_m=a.width_m + k * (b.width_m - a.width_m))
+        return Command(
+            pos_m=a.pos_m + k * (b.pos_m - a.pos_m),
+            quat_wxyz=slerp(a.quat_wxyz, b.quat_wxyz, k),
+            width_m=a.width_m + k * (b.width_m - a.width_m),
+        )
 
 
 def fit_to_duration(plan: Plan, duration_s: float, rng: np.random.Generator) -> Plan:

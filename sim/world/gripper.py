@@ -64,8 +64,7 @@ def _finger_xml(name: str, pad: str, quat: str, cfg: GripperConfig) -> str:
   </body>"""
 
 
-def gripper_part(pos_m: np.ndarray, quat_wxyz: np.ndarray,
-                 cfg: GripperConfig = GripperConfig()) -> Part:
+def gripper_part(pos_m: np.ndarray, quat_wxyz: np.ndarray, cfg: GripperConfig = GripperConfig()) -> Part:
     """The gripper at an initial wrist pose, with its mocap target (fingers set at reset)."""
     pose = f'pos="{vec(pos_m)}" quat="{vec(quat_wxyz)}"'
     wrist = f"""
@@ -91,10 +90,11 @@ def gripper_part(pos_m: np.ndarray, quat_wxyz: np.ndarray,
     ]
     return Part(
         bodies=[wrist],
-        equality=[f'<weld body1="{TARGET_BODY}" body2="{WRIST_BODY}" '
-                  f'solref="{cfg.weld_timeconst_s} 1"/>'],
+        equality=[f'<weld body1="{TARGET_BODY}" body2="{WRIST_BODY}" solref="{cfg.weld_timeconst_s} 1"/>'],
         actuators=actuators,
-        contact=[f'<exclude body1="{FINGER_NAMES[0]}" body2="{FINGER_NAMES[1]}"/>',
-                 f'<exclude body1="{WRIST_BODY}" body2="{FINGER_NAMES[0]}"/>',
-                 f'<exclude body1="{WRIST_BODY}" body2="{FINGER_NAMES[1]}"/>'],
+        contact=[
+            f'<exclude body1="{FINGER_NAMES[0]}" body2="{FINGER_NAMES[1]}"/>',
+            f'<exclude body1="{WRIST_BODY}" body2="{FINGER_NAMES[0]}"/>',
+            f'<exclude body1="{WRIST_BODY}" body2="{FINGER_NAMES[1]}"/>',
+        ],
     )

@@ -39,15 +39,20 @@ def vec(values) -> str:
     return " ".join(f"{float(v):.6g}" for v in np.ravel(values))
 
 
-def compose(parts: list[Part], physics: PhysicsConfig = PhysicsConfig(),
-            headlight_rgb: tuple[float, float, float] = (0.3, 0.3, 0.3)) -> str:
+def compose(
+    parts: list[Part],
+    physics: PhysicsConfig = PhysicsConfig(),
+    headlight_rgb: tuple[float, float, float] = (0.3, 0.3, 0.3),
+) -> str:
     """Join parts into a complete MJCF document (shadows off, elliptic friction cones)."""
 
     def section(tag: str, items: list[str]) -> str:
         return f"<{tag}>\n" + "\n".join(items) + f"\n</{tag}>" if items else ""
 
-    joined = {name: [text for part in parts for text in getattr(part, name)]
-              for name in ("assets", "bodies", "equality", "actuators", "contact")}
+    joined = {
+        name: [text for part in parts for text in getattr(part, name)]
+        for name in ("assets", "bodies", "equality", "actuators", "contact")
+    }
     return f"""<mujoco model="touchwild">
 <compiler angle="radian" autolimits="true"/>
 <option timestep="{physics.timestep_s}" integrator="implicitfast" cone="elliptic"

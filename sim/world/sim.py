@@ -37,23 +37,33 @@ class PadLoad:
 class World:
     """A compiled scene with a soft-welded wrist; ``parts`` are the task's objects."""
 
-    def __init__(self, parts: list[Part], environment: str, start: Command,
-                 start_width_m: float | None, env_rng: np.random.Generator,
-                 physics: PhysicsConfig = PhysicsConfig(), gripper_cfg: g.GripperConfig = g.GripperConfig()):
+    def __init__(
+        self,
+        parts: list[Part],
+        environment: str,
+        start: Command,
+        start_width_m: float | None,
+        env_rng: np.random.Generator,
+        physics: PhysicsConfig = PhysicsConfig(),
+        gripper_cfg: g.GripperConfig = g.GripperConfig(),
+    ):
         env, ambient = environment_part(environment, env_rng)
         grip = g.gripper_part(start.pos_m, start.quat_wxyz, gripper_cfg)
         self.xml = compose([env, grip, *parts], physics, headlight_rgb=ambient)
         try:
             self.model = mujoco.MjModel.from_xml_string(self.xml)
         except ValueError as err:
-            raise ValueError(f"MuJoCo rejected the composed scene ({err}); the MJCF is in "
-                             "World.xml — check the task's Part for the named element") from err
+            raise ValueError(
+                f"MuJoCo rejected the composed scene ({err}); the MJCF is in "
+                "World.xml — check the task's Part for the named element"
+            ) from err
         self.data = mujoco.MjData(self.model)
         self.gripper_cfg = gripper_cfg
         self.pad_geoms = [self._id(mujoco.mjtObj.mjOBJ_GEOM, n) for n in g.PAD_GEOMS]
         self.finger_bodies = [self._id(mujoco.mjtObj.mjOBJ_BODY, n) for n in g.FINGER_NAMES]
-        self.finger_qpos = [self.model.jnt_qposadr[self._id(mujoco.mjtObj.mjOBJ_JOINT, f"{n}_slide")]
-                            for n in g.FINGER_NAMES]
+        self.finger_qpos = [
+            self.model.jnt_qposadr[self._id(mujoco.mjtObj.mjOBJ_JOINT, f"{n}_slide")] for n in g.FINGER_NAMES
+        ]
         self.camera_id = self._id(mujoco.mjtObj.mjOBJ_CAMERA, g.CAMERA_NAME)
         self.wrist_mocap = self.mocap_index(g.TARGET_BODY)
         opening = start.width_m if start_width_m is None else start_width_m
@@ -94,7 +104,7 @@ class World:
     def mocap_index(self, body: str) -> int:
         index = int(self.model.body_mocapid[self.body_id(body)])
         if index < 0:
-            raise KeyError(f"body {body!r} is not a mocap body (add mocap=\"true\" in its Part)")
+            raise KeyError(f'body {body!r} is not a mocap body (add mocap="true" in its Part)')
         return index
 
     def contact_force(self, body: str, geom: str) -> float:
@@ -164,20 +174,25 @@ class World:
             rel = self._point_velocity(body, point) - self._point_velocity(finger, point)
             normal = contacts.frame[i, :3]
             slips.append(float(np.linalg.norm(rel - normal * np.dot(rel, normal))))
-        return PadLoad(np.array(yz).reshape(-1, 2), np.array(forces, dtype=float),
-                       np.array(bodies, dtype=int), np.array(geoms, dtype=int),
-                       np.array(slips, dtype=float))
+        return PadLoad(
+            np.array(yz).reshape(-1, 2),
+            np.array(forces, dtype=float),
+            np.array(bodies, dtype=int),
+            np.array(geoms, dtype=int),
+            np.array(slips, dtype=float),
+        )
 
     def _point_velocity(self, body: int, point: np.ndarray) -> np.ndarray:
-        mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_BODY, body,
-                                 self._vel6, 0)
+        mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_BODY, body, self._vel6, 0)
         return self._vel6[3:] + np.cross(self._vel6[:3], point - self.data.xpos[body])
 
     def in_grasp(self, body: str) -> bool:
         """Both pads touch the body (or one of its sub-bodies)."""
         root = self.body_id(body)
+
         def touches(load: PadLoad) -> bool:
             return bool(np.any([self._descends(b, root) for b in load.bodies]))
+
         return touches(self.pad_load(0)) and touches(self.pad_load(1))
 
     def _descends(self, body: int, root: int) -> bool:

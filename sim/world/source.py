@@ -52,11 +52,18 @@ class MujocoDemoSource:
         layout_rng, env_rng, expert_rng, *noise = demo_rngs(spec, 5)
         self.task = get_task(spec.task)
         self.scene = self.task.build(layout_rng)
-        self.world = World([self.scene.part], spec.environment, self.scene.start,
-                           self.scene.start_width_m, env_rng, cfg.physics)
+        self.world = World(
+            [self.scene.part],
+            spec.environment,
+            self.scene.start,
+            self.scene.start_width_m,
+            env_rng,
+            cfg.physics,
+        )
         self.world.lift_m(self.scene.target)  # remember the start height
-        self.plan = fit_to_duration(self.task.expert(self.world, self.scene, expert_rng),
-                                    self.duration_s, expert_rng)
+        self.plan = fit_to_duration(
+            self.task.expert(self.world, self.scene, expert_rng), self.duration_s, expert_rng
+        )
         self.sensors = [TactileSensor(sensor_id, cfg.tactile) for sensor_id in spec.sensor_ids]
         self.noise_rngs = noise
         self._camera: FisheyeCamera | None = None
@@ -118,8 +125,10 @@ class MujocoDemoSource:
 
     def state(self) -> dict[str, float]:
         t = self._steps * self._dt
-        return {**privileged_state(self.world, self.task, self.scene),
-                "phase": float(_phase_index(self.plan.phase(t)))}
+        return {
+            **privileged_state(self.world, self.task, self.scene),
+            "phase": float(_phase_index(self.plan.phase(t))),
+        }
 
     def close(self) -> None:
         if self._camera is not None:
@@ -127,8 +136,25 @@ class MujocoDemoSource:
             self._camera = None
 
 
-PHASES = ("lead_in", "approach", "descend", "grasp", "lift", "hold", "transport", "place",
-          "release", "retreat", "squeeze", "press", "wipe", "push", "insert", "pull", "open")
+PHASES = (
+    "lead_in",
+    "approach",
+    "descend",
+    "grasp",
+    "lift",
+    "hold",
+    "transport",
+    "place",
+    "release",
+    "retreat",
+    "squeeze",
+    "press",
+    "wipe",
+    "push",
+    "insert",
+    "pull",
+    "open",
+)
 
 
 def _phase_index(phase: str) -> int:

@@ -29,9 +29,14 @@ def privileged_state(world: World, task: Task, scene: Scene) -> dict[str, float]
         slip_den += total
     out["slip_m_s"] = slip_num / slip_den if slip_den > 1e-3 else 0.0
     pos = world.body_pos(scene.target)
-    out.update(object_x_m=float(pos[0]), object_y_m=float(pos[1]), object_z_m=float(pos[2]),
-               lift_m=world.lift_m(scene.target), width_m=world.gripper_width(),
-               width_command_m=world.width_command_m,
-               success=float(task.success(world, scene)))
+    out.update(
+        object_x_m=float(pos[0]),
+        object_y_m=float(pos[1]),
+        object_z_m=float(pos[2]),
+        lift_m=world.lift_m(scene.target),
+        width_m=world.gripper_width(),
+        width_command_m=world.width_command_m,
+        success=float(task.success(world, scene)),
+    )
     out.update({k: float(v) for k, v in task.state(world, scene).items()})
     return out

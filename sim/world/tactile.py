@@ -59,8 +59,12 @@ def taxel_centres_m() -> tuple[np.ndarray, np.ndarray]:
     return rows, cols
 
 
-def force_map(yz_m: np.ndarray, normal_n: np.ndarray, groups: np.ndarray | None = None,
-              cfg: TactileConfig = TactileConfig()) -> np.ndarray:
+def force_map(
+    yz_m: np.ndarray,
+    normal_n: np.ndarray,
+    groups: np.ndarray | None = None,
+    cfg: TactileConfig = TactileConfig(),
+) -> np.ndarray:
     """Spread contact forces over the grid: (K, 2), (K,) -> (12, 32) newtons per taxel.
 
     ``groups`` (K,) says which contacts belong to one touching geom (all one group if None).
@@ -87,7 +91,7 @@ def _gaussian(point: np.ndarray, force: float, cfg: TactileConfig) -> np.ndarray
     """A point contact: the Gaussian integrated over each 2 mm cell (error functions)."""
     rows, cols = taxel_centres_m()
     half = PAD_PITCH_M / 2
-    sigma = sqrt(cfg.footprint_sigma_m ** 2 + cfg.footprint_growth_m2_per_n * force)
+    sigma = sqrt(cfg.footprint_sigma_m**2 + cfg.footprint_growth_m2_per_n * force)
     scale = sqrt(2) * sigma
     y, z = point
     wy = 0.5 * (_erf((rows - y + half) / scale) - _erf((rows - y - half) / scale))  # (12,)
@@ -150,8 +154,7 @@ def _extended(points: np.ndarray, forces: np.ndarray, cfg: TactileConfig) -> np.
     if not layer.any():
         return _gaussian(points.mean(axis=0), float(forces.sum()), cfg)
     layer *= forces.sum() / layer.sum()
-    blurred = cv2.GaussianBlur(layer, (0, 0), cfg.footprint_sigma_m / cell,
-                               borderType=cv2.BORDER_CONSTANT)
+    blurred = cv2.GaussianBlur(layer, (0, 0), cfg.footprint_sigma_m / cell, borderType=cv2.BORDER_CONSTANT)
     return blurred.reshape(PAD_ROWS, FINE, PAD_COLS, FINE).sum(axis=(1, 3))
 
 
@@ -174,21 +177,23 @@ class TactileSensor:
         self.sensor_id = sensor_id
         self.cfg = cfg
         rng = np.random.default_rng(sensor_seed(sensor_id))
-        electrodes = (rng.normal(0, cfg.electrode_sigma, (PAD_ROWS, 1))
-                      + rng.normal(0, cfg.electrode_sigma, (1, PAD_COLS)))
+        electrodes = rng.normal(0, cfg.electrode_sigma, (PAD_ROWS, 1)) + rng.normal(
+            0, cfg.electrode_sigma, (1, PAD_COLS)
+        )
         self.gain = np.exp(rng.normal(0, cfg.gain_sigma, PAD_SHAPE) + electrodes)  # (12, 32)
-        self.baseline = np.clip(rng.normal(cfg.baseline_counts, cfg.baseline_sigma_counts, PAD_SHAPE),
-                                5, 80)  # (12, 32) counts
+        self.baseline = np.clip(
+            rng.normal(cfg.baseline_counts, cfg.baseline_sigma_counts, PAD_SHAPE), 5, 80
+        )  # (12, 32) counts
 
     def response(self, forces_n: np.ndarray) -> np.ndarray:
         """Noise-free signal above baseline: (12, 32) newtons -> (12, 32) counts (float)."""
         c = self.cfg
         f = np.maximum(forces_n, 0.0) ** c.hill_exponent
-        hill = f / (f + c.half_response_n ** c.hill_exponent)
+        hill = f / (f + c.half_response_n**c.hill_exponent)
         signal = self.gain * hill * c.span_fraction * (ADC_MAX - self.baseline)
         padded = np.pad(signal, 1)
         neighbours = padded[:-2, 1:-1] + padded[2:, 1:-1] + padded[1:-1, :-2] + padded[1:-1, 2:]
-        electrode = (signal.mean(axis=1, keepdims=True) + signal.mean(axis=0, keepdims=True))
+        electrode = signal.mean(axis=1, keepdims=True) + signal.mean(axis=0, keepdims=True)
         return signal + c.neighbour_crosstalk * neighbours + c.electrode_crosstalk * electrode
 
     def read(self, forces_n: np.ndarray, rng: np.random.Generator | None) -> np.ndarray:

@@ -15,9 +15,18 @@ import subprocess
 import tempfile
 import time
 
-CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                  "--disable-component-update", "--disable-sync", "--no-first-run",
-                  "--remote-debugging-pipe", "--window-size=1280,800", "--hide-scrollbars"]
+CHROMIUM_FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--remote-debugging-pipe",
+    "--window-size=1280,800",
+    "--hide-scrollbars",
+]
 
 
 def _default_signals() -> None:
@@ -34,9 +43,20 @@ class Chromium:
         # that neither already sits on 3 or 4 (the shell would close it after the move).
         r, w = (fcntl.fcntl(fd, fcntl.F_DUPFD_CLOEXEC, 10) for fd in (to_browser_r, from_browser_w))
         self.proc = subprocess.Popen(
-            ["/bin/bash", "-c", f'exec "$0" "$@" 3<&{r} 4>&{w} {r}<&- {w}>&-', binary, *CHROMIUM_FLAGS,
-             f"--user-data-dir={self.profile}", "about:blank"],
-            pass_fds=(r, w), preexec_fn=_default_signals, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            [
+                "/bin/bash",
+                "-c",
+                f'exec "$0" "$@" 3<&{r} 4>&{w} {r}<&- {w}>&-',
+                binary,
+                *CHROMIUM_FLAGS,
+                f"--user-data-dir={self.profile}",
+                "about:blank",
+            ],
+            pass_fds=(r, w),
+            preexec_fn=_default_signals,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         for fd in (to_browser_r, from_browser_w, r, w):
             os.close(fd)
         self._next_id = 0
@@ -71,7 +91,9 @@ class Chromium:
     def open_page(self, url: str) -> None:
         targets = self.call("Target.getTargets")["targetInfos"]
         page = next(t for t in targets if t["type"] == "page")
-        self.session_id = self.call("Target.attachToTarget", targetId=page["targetId"], flatten=True)["sessionId"]
+        self.session_id = self.call("Target.attachToTarget", targetId=page["targetId"], flatten=True)[
+            "sessionId"
+        ]
         self.call("Page.enable")
         self.call("Page.navigate", url=url)
 

@@ -25,8 +25,9 @@ def _default_signals() -> None:
 
 
 def _start(*args: str) -> subprocess.Popen:
-    return subprocess.Popen([*CLI, *args], preexec_fn=_default_signals, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [*CLI, *args], preexec_fn=_default_signals, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
 
 
 def _wait_rows(path: Path, rows: int, timeout_s: float = 20.0) -> None:
@@ -39,15 +40,56 @@ def _wait_rows(path: Path, rows: int, timeout_s: float = 20.0) -> None:
 
 
 def test_session_new_writes_a_valid_session_yaml(tmp_path):
-    out = subprocess.run([*CLI, "session", "new", "--root", str(tmp_path), "--session-id", "s1", "--task", "cup",
-                          "--environment", "lab", "--gripper", "g1", "--left-sensor", "L7", "--right-sensor", "R7"],
-                         check=True, capture_output=True, text=True)
+    out = subprocess.run(
+        [
+            *CLI,
+            "session",
+            "new",
+            "--root",
+            str(tmp_path),
+            "--session-id",
+            "s1",
+            "--task",
+            "cup",
+            "--environment",
+            "lab",
+            "--gripper",
+            "g1",
+            "--left-sensor",
+            "L7",
+            "--right-sensor",
+            "R7",
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     assert out.stdout.strip() == str(tmp_path / "s1")
     meta = read_session_meta(tmp_path / "s1")
     assert (meta.task, meta.sensors.left, meta.sensors.right) == ("cup", "L7", "R7")
-    again = subprocess.run([*CLI, "session", "new", "--root", str(tmp_path), "--session-id", "s1", "--task", "x",
-                            "--environment", "y", "--gripper", "z", "--left-sensor", "a", "--right-sensor", "b"],
-                           capture_output=True, text=True)
+    again = subprocess.run(
+        [
+            *CLI,
+            "session",
+            "new",
+            "--root",
+            str(tmp_path),
+            "--session-id",
+            "s1",
+            "--task",
+            "x",
+            "--environment",
+            "y",
+            "--gripper",
+            "z",
+            "--left-sensor",
+            "a",
+            "--right-sensor",
+            "b",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert again.returncode != 0 and "exists" in again.stderr
 
 
@@ -55,8 +97,9 @@ def test_session_new_writes_a_valid_session_yaml(tmp_path):
 def test_kill_torn_tail_and_clean_restart(tmp_path):
     link, session, summary = tmp_path / "pad-left", tmp_path / "session", tmp_path / "sent.json"
     csv = session / "tactile_left.csv"
-    emulator = _start("emulate", "--left", str(link), "--rate-hz", "100", "--pattern", "ramp",
-                      "--summary", str(summary))
+    emulator = _start(
+        "emulate", "--left", str(link), "--rate-hz", "100", "--pattern", "ramp", "--summary", str(summary)
+    )
     try:
         recorder = _start("record", "--left", str(link), "--session", str(session))
         try:
@@ -108,8 +151,23 @@ def test_qr_clock_command_serves_the_host_clock_and_stops_on_sigterm():
 
 @pytest.mark.slow
 def test_bench_capture_prints_computed_and_measured_rates():
-    out = subprocess.run([sys.executable, "-m", "touchwild.pipeline.cli", "bench", "capture", "--frames", "200",
-                          "--seconds", "1"], check=True, capture_output=True, text=True, timeout=120).stdout
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "touchwild.pipeline.cli",
+            "bench",
+            "capture",
+            "--frames",
+            "200",
+            "--seconds",
+            "1",
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    ).stdout
     assert "computed max pad rate           403.2 Hz" in out
     measured = float(out.split("measured on the emulator")[1].split("Hz")[0])
     assert 0 < measured <= 403.2 * 1.01  # the emulator cannot beat the wire it emulates

@@ -42,4 +42,7 @@ def test_reset_restarts_on_the_pads_own_clock():
     step = tracker.step(0, 300_000, 2_000_000_000)  # board restarted; setup() took 0.3 s
     assert step.verdict is Verdict.RESET and tracker.stats.resets == 1 and tracker.stats.drops == 0
     assert step.device_time_us == 300_000
-    assert tracker.step(1, 300_000 + PERIOD_US, 2_000_000_000 + PERIOD_US * 1000).device_time_us == 300_000 + PERIOD_US
+    assert (
+        tracker.step(1, 300_000 + PERIOD_US, 2_000_000_000 + PERIOD_US * 1000).device_time_us
+        == 300_000 + PERIOD_US
+    )

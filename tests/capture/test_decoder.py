@@ -17,7 +17,7 @@ def test_stream_vectors_any_chunking(vectors, index, chunk):
     decoder = FrameDecoder()
     got = []
     for start in range(0, len(raw), chunk):
-        got += decoder.feed(raw[start:start + chunk], start)
+        got += decoder.feed(raw[start : start + chunk], start)
     want = case["expect"]
     assert [r.frame.seq for r in got] == want["seqs"]
     assert {k: getattr(decoder.stats, k) for k in EXPECT_KEYS} == {k: want[k] for k in EXPECT_KEYS}

@@ -29,7 +29,7 @@ def test_frames_byte_for_byte(vectors, index):
     raw = p.encode_frame(case["pad_id"], case["seq"], case["device_time_us"], values)
     assert raw.hex() == case["hex"]
     assert int.from_bytes(raw[-2:], "little") == case["crc"]
-    assert np.array_equal(p.unpack_values(raw[p.HEADER_LEN:-2]), values)
+    assert np.array_equal(p.unpack_values(raw[p.HEADER_LEN : -2]), values)
 
 
 def test_pack_rejects_out_of_range():

@@ -7,16 +7,17 @@ import cv2
 import numpy as np
 import pytest
 import qrcode
+from chromium_pipe import Chromium  # tests/capture is on sys.path (rootdir-relative import mode)
 from pyzbar.pyzbar import decode
 
 from touchwild.capture.qr_clock import QrClockServer
 
-from chromium_pipe import Chromium  # tests/capture is on sys.path (rootdir-relative import mode)
-
 TOLERANCE_NS = 100_000_000  # 100 ms
 
-pytestmark = [pytest.mark.slow,
-              pytest.mark.skipif(shutil.which("chromium") is None, reason="apt-get install chromium")]
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(shutil.which("chromium") is None, reason="apt-get install chromium"),
+]
 
 
 @pytest.fixture(scope="module")
@@ -57,8 +58,9 @@ def test_page_encoder_matches_the_qrcode_package_for_every_mask(page):
     payload = "1797187775032047123"
     for mask in range(8):
         ours = page.evaluate(f"withMask(baseMatrix('{payload}'), {mask}).map(r => r.map(Number))")
-        ref = qrcode.QRCode(version=1, error_correction=qrcode.constants.ERROR_CORRECT_Q, border=0,
-                            mask_pattern=mask)
+        ref = qrcode.QRCode(
+            version=1, error_correction=qrcode.constants.ERROR_CORRECT_Q, border=0, mask_pattern=mask
+        )
         ref.add_data(payload)
         ref.make(fit=False)
         assert np.array_equal(np.array(ours, bool), np.array(ref.get_matrix(), bool)), f"mask {mask}"

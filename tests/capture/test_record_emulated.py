@@ -17,15 +17,27 @@ from touchwild.capture.patterns import ramp
 from touchwild.capture.recorder import RecordConfig, record
 from touchwild.formats.tactile_csv import read_tactile_csv
 
-FAULTS = dict(rate_hz=150.0, pattern="ramp", noise_prob=0.15, corrupt_prob=0.05, drop_prob=0.05,
-              truncate_prob=0.04, version_prob=0.03, disconnect_every_s=1.4, disconnect_for_s=0.4, duration_s=4.2)
+FAULTS = dict(
+    rate_hz=150.0,
+    pattern="ramp",
+    noise_prob=0.15,
+    corrupt_prob=0.05,
+    drop_prob=0.05,
+    truncate_prob=0.04,
+    version_prob=0.03,
+    disconnect_every_s=1.4,
+    disconnect_for_s=0.4,
+    duration_s=4.2,
+)
 
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):
     root = tmp_path_factory.mktemp("rec")
     configs = {
-        "left": EmulatorConfig(pad_id=0, seed=1, start_device_us=2**32 - 1_500_000, **FAULTS),  # wraps at 1.5 s
+        "left": EmulatorConfig(
+            pad_id=0, seed=1, start_device_us=2**32 - 1_500_000, **FAULTS
+        ),  # wraps at 1.5 s
         "right": EmulatorConfig(pad_id=1, seed=2, drift_ppm=500.0, reset_on_reconnect=True, **FAULTS),
     }
     emulators = {side: PadEmulator(cfg, root / f"pad-{side}") for side, cfg in configs.items()}
@@ -35,8 +47,15 @@ def recording(tmp_path_factory):
         t.start()
     status = io.StringIO()
     try:
-        final = record(RecordConfig(root / "session", {s: str(e.link) for s, e in emulators.items()},
-                                    duration_s=5.0, status_interval_s=0.1), status_stream=status)
+        final = record(
+            RecordConfig(
+                root / "session",
+                {s: str(e.link) for s, e in emulators.items()},
+                duration_s=5.0,
+                status_interval_s=0.1,
+            ),
+            status_stream=status,
+        )
     finally:
         stop.set()
         for t in threads:
@@ -105,16 +124,22 @@ def test_status_line_and_log_bracket_the_run(recording):
 
 
 def test_swapped_pad_is_flagged_and_still_recorded(tmp_path):
-    emulator = PadEmulator(EmulatorConfig(pad_id=1, rate_hz=100.0, pattern="zeros", duration_s=1.0), tmp_path / "pad")
+    emulator = PadEmulator(
+        EmulatorConfig(pad_id=1, rate_hz=100.0, pattern="zeros", duration_s=1.0), tmp_path / "pad"
+    )
     stop = threading.Event()
     thread = threading.Thread(target=emulator.run, args=(stop,))
     thread.start()
     try:
-        final = record(RecordConfig(tmp_path / "s", {"left": str(emulator.link)}, duration_s=1.6,
-                                    status_interval_s=0.1), status_stream=None)
+        final = record(
+            RecordConfig(tmp_path / "s", {"left": str(emulator.link)}, duration_s=1.6, status_interval_s=0.1),
+            status_stream=None,
+        )
     finally:
         stop.set()
         thread.join()
-    assert final["left"]["pad_id_mismatches"] == final["left"]["rows_written"] == emulator.counts.sent_good > 0
+    assert (
+        final["left"]["pad_id_mismatches"] == final["left"]["rows_written"] == emulator.counts.sent_good > 0
+    )
     events = read_capture_log(tmp_path / "s" / LOG_FILE)
     assert [e["expected"] for e in events if e["event"] == "pad_id_mismatch"] == [0]  # logged once

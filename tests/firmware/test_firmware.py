@@ -32,7 +32,10 @@ def host_tests():
 
 def test_host_tests_reproduce_the_vectors(host_tests):
     vectors = json.loads((FIRMWARE / "test_vectors.json").read_text())
-    assert f"ok: {len(vectors['frames'])} frame vectors, {len(vectors['bad_frames'])} bad-frame vectors" in host_tests
+    assert (
+        f"ok: {len(vectors['frames'])} frame vectors, {len(vectors['bad_frames'])} bad-frame vectors"
+        in host_tests
+    )
 
 
 def test_host_tests_fail_on_a_changed_vector(host_tests, tmp_path):
@@ -41,8 +44,12 @@ def test_host_tests_fail_on_a_changed_vector(host_tests, tmp_path):
     case["hex"] = case["hex"][:40] + ("0" if case["hex"][40] != "0" else "1") + case["hex"][41:]
     changed = tmp_path / "vectors.json"
     changed.write_text(json.dumps(vectors))
-    run = subprocess.run([str(HOST_BINARY), str(changed)], capture_output=True, text=True,
-                         env={**os.environ, "ASAN_OPTIONS": "detect_leaks=0"})
+    run = subprocess.run(
+        [str(HOST_BINARY), str(changed)],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "ASAN_OPTIONS": "detect_leaks=0"},
+    )
     assert run.returncode == 1 and f"{case['name']}: encoded bytes differ" in run.stdout
 
 
@@ -63,7 +70,12 @@ def test_avr_check_fails_over_the_limits(tmp_path):
     _require("avr-gcc", "gcc-avr avr-libc arduino-core-avr arduino-mk")
     tiny = tmp_path / "boards.txt"
     tiny.write_text("leonardo.upload.maximum_size=1000\nleonardo.upload.maximum_data_size=100\n")
-    run = subprocess.run([str(CHECK)], capture_output=True, text=True, timeout=600,
-                         env={**os.environ, "TW_BOARDS_TXT": str(tiny)})
+    run = subprocess.run(
+        [str(CHECK)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env={**os.environ, "TW_BOARDS_TXT": str(tiny)},
+    )
     assert run.returncode == 1
     assert "flash use" in run.stderr and "static RAM use" in run.stderr

@@ -3,8 +3,17 @@
 import numpy as np
 import pytest
 
-from touchwild.formats.actions import (ACTION_DIM, apply_action, mat_to_pose, mat_to_quat_xyzw, pose_to_mat,
-                                       quat_xyzw_to_mat, relative_action, relative_pose, rot6d_to_mat)
+from touchwild.formats.actions import (
+    ACTION_DIM,
+    apply_action,
+    mat_to_pose,
+    mat_to_quat_xyzw,
+    pose_to_mat,
+    quat_xyzw_to_mat,
+    relative_action,
+    relative_pose,
+    rot6d_to_mat,
+)
 
 
 def test_relative_action_closed_form_and_round_trip():

@@ -10,21 +10,54 @@ def _write_small(session_dir):
     gt_dir = gt.ground_truth_dir(session_dir)
     gt.write_truth_meta(gt_dir, {"session_id": "s1", "camera": {"drift_ppm": 12.5}})
     times = np.array([10, 27, 44], np.int64)
-    gt.write_frames(gt_dir, {
-        "demo_id": ["d0"] * 3, "frame_index": [2, 0, 1], "camera_time_s": [2 / 59.94, 0.0, 1 / 59.94],
-        "host_time_ns": times[[2, 0, 1]], "exposure_start_ns": times[[2, 0, 1]] - 4, "exposure_end_ns": times[[2, 0, 1]] + 4,
-        "qr_in_view": [False, True, True], "qr_payload": ["", "123", "124"], "qr_weight": [0.0, 1.0, 0.6],
-        "qr_second_payload": ["", "", "123"], "qr_second_weight": [0.0, 0.0, 0.4],
-    })
-    gt.write_codes(gt_dir, {"code_index": [0, 1], "payload": ["123", "124"], "drawn_ns": [123, 124],
-                            "lit_ns": [130, 131], "unlit_ns": [131, 140]})
+    gt.write_frames(
+        gt_dir,
+        {
+            "demo_id": ["d0"] * 3,
+            "frame_index": [2, 0, 1],
+            "camera_time_s": [2 / 59.94, 0.0, 1 / 59.94],
+            "host_time_ns": times[[2, 0, 1]],
+            "exposure_start_ns": times[[2, 0, 1]] - 4,
+            "exposure_end_ns": times[[2, 0, 1]] + 4,
+            "qr_in_view": [False, True, True],
+            "qr_payload": ["", "123", "124"],
+            "qr_weight": [0.0, 1.0, 0.6],
+            "qr_second_payload": ["", "", "123"],
+            "qr_second_weight": [0.0, 0.0, 0.4],
+        },
+    )
+    gt.write_codes(
+        gt_dir,
+        {
+            "code_index": [0, 1],
+            "payload": ["123", "124"],
+            "drawn_ns": [123, 124],
+            "lit_ns": [130, 131],
+            "unlit_ns": [131, 140],
+        },
+    )
     counts = np.arange(3 * 12 * 32, dtype=np.uint16).reshape(3, 12, 32)
     for side in ("left", "right"):
-        gt.write_pad(gt_dir, side, {"csv_row": [0, -1, 1], "seq": [0, 1, 2], "device_time_us": [5, 48, 91],
-                                    "boot": [0, 0, 0], "sample_ns": [100, 200, 300], "arrival_ns": [103, 210, 305],
-                                    "true_counts": counts})
-    gt.write_state(gt_dir, [{"demo_id": "d0", "frame_index": 0, "host_time_ns": 10, "force_n": 0.5},
-                            {"demo_id": "d0", "frame_index": 1, "host_time_ns": 27, "width_m": 0.08}])
+        gt.write_pad(
+            gt_dir,
+            side,
+            {
+                "csv_row": [0, -1, 1],
+                "seq": [0, 1, 2],
+                "device_time_us": [5, 48, 91],
+                "boot": [0, 0, 0],
+                "sample_ns": [100, 200, 300],
+                "arrival_ns": [103, 210, 305],
+                "true_counts": counts,
+            },
+        )
+    gt.write_state(
+        gt_dir,
+        [
+            {"demo_id": "d0", "frame_index": 0, "host_time_ns": 10, "force_n": 0.5},
+            {"demo_id": "d0", "frame_index": 1, "host_time_ns": 27, "width_m": 0.08},
+        ],
+    )
     return counts
 
 

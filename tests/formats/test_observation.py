@@ -9,8 +9,9 @@ from touchwild.formats.pads import TACTILE_SHAPE, TACTILE_TAXELS
 
 def _steps(n=2, size=8):
     s = np.sqrt(0.5)
-    pose = np.array([[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
-                     [0.01, 0.0, 0.0, 0.0, 0.0, s, s]])[:n]  # the second: 1 cm along x, 90 deg about z
+    pose = np.array([[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0], [0.01, 0.0, 0.0, 0.0, 0.0, s, s]])[
+        :n
+    ]  # the second: 1 cm along x, 90 deg about z
     tactile = np.zeros((n, *TACTILE_SHAPE), np.float32)
     tactile[:, 3, 4] = 0.5
     image = np.full((n, size, size, 3), 255, np.uint8)

@@ -3,8 +3,17 @@ import numpy as np
 import pytest
 
 from touchwild.formats.preprocess import (
-    COLORMAP_LUT, ImagePrep, PadCalibration, colormap, decode_jpeg, encode_jpeg, encode_jpeg_i420, fit_baseline,
-    prepare_i420, prepare_image, stack_pads,
+    COLORMAP_LUT,
+    ImagePrep,
+    PadCalibration,
+    colormap,
+    decode_jpeg,
+    encode_jpeg,
+    encode_jpeg_i420,
+    fit_baseline,
+    prepare_i420,
+    prepare_image,
+    stack_pads,
 )
 
 
@@ -74,7 +83,9 @@ def i420_to_rgb(planes):
 def test_video_planes_give_the_dataset_image_that_prepare_image_gives(prep):
     rng = np.random.default_rng(3)
     blocks = rng.integers(0, 255, (15, 20, 3), np.uint8)
-    bgr = cv2.GaussianBlur(np.repeat(np.repeat(blocks, 32, 0), 32, 1), (0, 0), 6)  # (480, 640, 3) smooth colours
+    bgr = cv2.GaussianBlur(
+        np.repeat(np.repeat(blocks, 32, 0), 32, 1), (0, 0), 6
+    )  # (480, 640, 3) smooth colours
     i420 = cv2.cvtColor(bgr, cv2.COLOR_BGR2YUV_I420)  # (720, 640) as a decoder hands it out
     planes = prepare_i420(i420, prep)
     assert planes.shape == (prep.size_px * 3 // 2, prep.size_px)
@@ -83,8 +94,12 @@ def test_video_planes_give_the_dataset_image_that_prepare_image_gives(prep):
     jpeg_error = np.abs(stored - reference).mean()
     for ours in (decode_jpeg(encode_jpeg_i420(planes)), decode_jpeg(encode_jpeg(i420_to_rgb(planes)))):
         assert ours.shape == reference.shape
-        assert np.abs(ours.astype(int) - stored).mean() <= jpeg_error + 1.0  # half-size chroma, as the JPEG stores it anyway
-    assert np.abs(i420_to_rgb(planes)[..., ::-1].astype(int) - stored).mean() > 10 * jpeg_error  # channel order matters
+        assert (
+            np.abs(ours.astype(int) - stored).mean() <= jpeg_error + 1.0
+        )  # half-size chroma, as the JPEG stores it anyway
+    assert (
+        np.abs(i420_to_rgb(planes)[..., ::-1].astype(int) - stored).mean() > 10 * jpeg_error
+    )  # channel order matters
 
 
 def test_i420_jpeg_keeps_black_and_white_at_full_range():

@@ -4,12 +4,23 @@ import pytest
 from touchwild.formats.qr_payload import decode_payload, encode_payload
 from touchwild.formats.schema import SAMPLES_SCHEMA, SchemaError, check_schema
 from touchwild.formats.session import (
-    SessionFormatError, SessionMeta, Sensors, find_sessions, read_session_meta, write_session_meta,
+    Sensors,
+    SessionFormatError,
+    SessionMeta,
+    find_sessions,
+    read_session_meta,
+    write_session_meta,
 )
 
 
 def _meta(**over):
-    fields = dict(session_id="s1", task="grasp", environment="kitchen", gripper="g1", sensors=Sensors(left="L", right="R"))
+    fields = dict(
+        session_id="s1",
+        task="grasp",
+        environment="kitchen",
+        gripper="g1",
+        sensors=Sensors(left="L", right="R"),
+    )
     return SessionMeta(**(fields | over))
 
 
@@ -57,11 +68,14 @@ def test_check_schema_names_missing_and_mistyped_columns():
     with pytest.raises(SchemaError) as error:
         check_schema(table, SAMPLES_SCHEMA, "samples.parquet")
     message = str(error.value)
-    assert "samples.parquet" in message and "'session_id' is int64" in message and "missing column 'tactile'" in message
+    assert (
+        "samples.parquet" in message
+        and "'session_id' is int64" in message
+        and "missing column 'tactile'" in message
+    )
 
 
 def test_find_sessions_skips_folders_being_written(tmp_path):
     write_session_meta(_meta(session_id="done"), tmp_path / "done")
     write_session_meta(_meta(session_id="tmp"), tmp_path / ".done.abc.tmp")
     assert find_sessions(tmp_path) == [tmp_path / "done"]
-

@@ -64,8 +64,12 @@ def test_near_integer_fields_are_garbage_and_blank_padded_crlf_rows_kept(pad_csv
     lines = pad_csv.read_bytes().decode().split("\n")
     row = lines[1].split(",")
     lines.insert(2, ",".join(["--5", *row[1:]]))  # a doubled sign: not an integer
-    lines.insert(3, ",".join([row[0], "\u0663", *row[2:]]))  # an Arabic-Indic digit: str.isdigit says yes, pyarrow no
-    lines[4] = ",".join(f" {field} " for field in lines[4].split(",")) + "\r"  # blanks and CRLF: readable, kept
+    lines.insert(
+        3, ",".join([row[0], "\u0663", *row[2:]])
+    )  # an Arabic-Indic digit: str.isdigit says yes, pyarrow no
+    lines[4] = (
+        ",".join(f" {field} " for field in lines[4].split(",")) + "\r"
+    )  # blanks and CRLF: readable, kept
     lines.insert(6, "")  # an empty line: pyarrow would skip it unseen
     lines.insert(7, ",".join([row[0], "", *row[2:]]))  # an empty field: pyarrow would read a null
     pad_csv.write_bytes("\n".join(lines).encode())
@@ -77,7 +81,9 @@ def test_near_integer_fields_are_garbage_and_blank_padded_crlf_rows_kept(pad_csv
 def test_blank_padded_crlf_log_reads_whole_in_one_pass(pad_csv):
     clean = read_tactile_csv(pad_csv)
     lines = pad_csv.read_bytes().decode().split("\n")
-    pad_csv.write_bytes("\r\n".join([lines[0], *(" " + line.replace(",", " ,") for line in lines[1:-1]), ""]).encode())
+    pad_csv.write_bytes(
+        "\r\n".join([lines[0], *(" " + line.replace(",", " ,") for line in lines[1:-1]), ""]).encode()
+    )
     log = read_tactile_csv(pad_csv)
     assert log.report.rows_removed == 0 and len(log) == len(clean)
     np.testing.assert_array_equal(log.values, clean.values)

@@ -31,10 +31,9 @@ def test_stop_bounds_reading(tmp_path):
 
 def test_failed_write_leaves_no_file(tmp_path):
     path = tmp_path / "b.mp4"
-    with pytest.raises(RuntimeError):
-        with VideoWriter(path, 30, (64, 48)) as writer:
-            writer.write(np.zeros((48, 64, 3), np.uint8))
-            raise RuntimeError("interrupted")
+    with pytest.raises(RuntimeError), VideoWriter(path, 30, (64, 48)) as writer:
+        writer.write(np.zeros((48, 64, 3), np.uint8))
+        raise RuntimeError("interrupted")
     assert list(tmp_path.iterdir()) == []
 
 
@@ -72,7 +71,9 @@ def test_pixel_layouts_hold_the_same_picture(tmp_path):
     back = cv2.cvtColor(i420, cv2.COLOR_YUV2BGR_I420)  # (64, 96, 3)
     assert np.abs(back.astype(int) - bgr).mean() < 3
     gray = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY).astype(float)
-    assert np.corrcoef(gray.ravel(), luma.ravel().astype(float))[0, 1] > 0.99  # video-range luma: same picture
+    assert (
+        np.corrcoef(gray.ravel(), luma.ravel().astype(float))[0, 1] > 0.99
+    )  # video-range luma: same picture
 
 
 def test_odd_sized_video_gives_even_planes(tmp_path):

@@ -17,7 +17,9 @@ from touchwild.formats.schema import SAMPLES_SCHEMA, check_schema
 from touchwild.pipeline.dataset.config import CalibrationParams, DatasetParams
 from touchwild.pipeline.stages.dataset import run_dataset
 
-PARAMS = DatasetParams(calibration=CalibrationParams(scale_counts=600.0, deadband_counts=15.0), row_group_rows=4, workers=2)
+PARAMS = DatasetParams(
+    calibration=CalibrationParams(scale_counts=600.0, deadband_counts=15.0), row_group_rows=4, workers=2
+)
 
 
 @pytest.fixture
@@ -45,10 +47,14 @@ def test_samples_have_closed_form_tactile_images_and_poses(handmade):
         expected[12, 0] = 1.0 if i >= 5 else 0.0  # right pad in rows 12-23, saturated at 1
         np.testing.assert_allclose(tactile[i], expected, atol=1e-6)
         image = decode_jpeg(table.column("image_jpeg")[i].as_py())
-        assert image.shape == (224, 224, 3) and round(image.mean() / 20) == i  # the right frame (levels 20 apart)
+        assert (
+            image.shape == (224, 224, 3) and round(image.mean() / 20) == i
+        )  # the right frame (levels 20 apart)
     poses = table.column("pose").to_pylist()
     assert poses[5] is None and table.column("gripper_width")[5].as_py() is None  # SLAM lost that frame
-    assert [p[0] for i, p in enumerate(poses) if i != 5] == [float(i) for i in range(HANDMADE_FRAMES) if i != 5]
+    assert [p[0] for i, p in enumerate(poses) if i != 5] == [
+        float(i) for i in range(HANDMADE_FRAMES) if i != 5
+    ]
     assert table.column("tactile_gap").to_pylist() == [i == 7 for i in range(HANDMADE_FRAMES)]
     assert pq.ParquetFile(handle.files()[0]).metadata.num_row_groups == 3  # 4 + 4 + 2 rows
 
@@ -58,7 +64,9 @@ def test_episode_row_and_calibration_files(handmade):
     handle = open_dataset(result.dataset_dir)
     (episode,) = handle.episodes.to_pylist()
     assert episode["samples"] == HANDMADE_FRAMES and episode["pair_rows"] == HANDMADE_FRAMES
-    assert episode["qr_codes"] == 12 and episode["qr_uncertainty_ms"] == 0.25 and episode["pad_drops_right"] == 2
+    assert (
+        episode["qr_codes"] == 12 and episode["qr_uncertainty_ms"] == 0.25 and episode["pad_drops_right"] == 2
+    )
     assert episode["tactile_gap_samples"] == 1 and episode["samples_without_pose"] == 1
     assert set(episode["flags"]) == {"tactile_gap", "pad_drops", "pose_partial"}
     assert episode["file"] == "samples/task=hand%20task/hand-00__demo_00.parquet"
@@ -89,7 +97,9 @@ def test_lead_in_frames_are_left_out_and_counted(handmade):
 def test_sensor_calibration_file_sets_the_scale(handmade):
     raw = handmade[0]
     (raw / "calibration").mkdir()
-    (raw / "calibration" / "hand-L.json").write_text(json.dumps({"scale_counts": 300.0, "deadband_counts": 15.0}))
+    (raw / "calibration" / "hand-L.json").write_text(
+        json.dumps({"scale_counts": 300.0, "deadband_counts": 15.0})
+    )
     result = run_dataset(*handmade, PARAMS)
     _, table = _samples(result.dataset_dir)
     tactile = np.asarray(table.column("tactile").combine_chunks().flatten()).reshape(-1, *TACTILE_SHAPE)
@@ -123,13 +133,19 @@ def test_pair_rows_without_a_frame_quarantine_a_truncated_demo(handmade):
     pairs_path = align / "hand-00" / "demo_00.pairs.parquet"
     pairs = pq.read_table(pairs_path).to_pydict()
     pairs["frame_index"] = [i + 5 for i in pairs["frame_index"]]  # align says frames 5..14; the video has 10
-    pq.write_table(pq.read_table(pairs_path).from_pydict(pairs, schema=pq.read_schema(pairs_path)), pairs_path)
+    pq.write_table(
+        pq.read_table(pairs_path).from_pydict(pairs, schema=pq.read_schema(pairs_path)), pairs_path
+    )
     result = run_dataset(raw, qr, align, out, PARAMS)
     handle = open_dataset(result.dataset_dir)
     assert handle.episodes.num_rows == 0
     (entry,) = handle.quarantine.to_pylist()
     assert entry["stage"] == "dataset" and "video ended after 10 frames" in entry["reason"]
-    assert result.summary.demos == 1 and result.summary.demos_quarantined == 1 and result.summary.demos_unaccounted == 0
+    assert (
+        result.summary.demos == 1
+        and result.summary.demos_quarantined == 1
+        and result.summary.demos_unaccounted == 0
+    )
 
 
 def test_cache_recomputes_only_changed_sessions_and_tables_follow_the_raw_root(tmp_path, make_sessions):
@@ -143,7 +159,9 @@ def test_cache_recomputes_only_changed_sessions_and_tables_follow_the_raw_root(t
     oracle_sync(raw, qr, align)
     second = run_dataset(raw, qr, align, out, PARAMS)
     assert second.report.computed == [sessions[1].name] and second.report.cached == [sessions[0].name]
-    assert sorted(open_dataset(out).episodes.column("session_id").to_pylist()) == sorted(s.name for s in sessions)
+    assert sorted(open_dataset(out).episodes.column("session_id").to_pylist()) == sorted(
+        s.name for s in sessions
+    )
     shutil.rmtree(raw / sessions[0].name)
     third = run_dataset(raw, qr, align, out, PARAMS)
     assert third.report.removed == [sessions[0].name] and not third.report.computed
@@ -157,12 +175,18 @@ def test_every_demo_is_an_episode_or_quarantined_with_a_reason(tmp_path, make_se
     oracle_sync(raw, qr, align, skip_demos={f"{good.name}/demo_01": "no QR clock code in the lead-in"})
     damage.truncate_video(good / "demo_02.MP4", keep_fraction=0.4)
     (align / other.name / "demo_00.pairs.parquet").unlink()  # align lost a demo without saying why
-    (other / "session.yaml").write_text("task: [unclosed")  # and the other session's metadata broke after align
+    (other / "session.yaml").write_text(
+        "task: [unclosed"
+    )  # and the other session's metadata broke after align
     result = run_dataset(raw, qr, align, out, PARAMS)
     handle = open_dataset(result.dataset_dir)
-    reasons = {(q["session_id"], q["demo_id"], q["stage"]): q["reason"] for q in handle.quarantine.to_pylist()}
+    reasons = {
+        (q["session_id"], q["demo_id"], q["stage"]): q["reason"] for q in handle.quarantine.to_pylist()
+    }
     assert "no QR clock code" in reasons[(good.name, "demo_01", "align")]
-    assert "cannot be decoded" in reasons[(good.name, "demo_02", "dataset")]  # a cut MP4 loses its index (moov) atom
+    assert (
+        "cannot be decoded" in reasons[(good.name, "demo_02", "dataset")]
+    )  # a cut MP4 loses its index (moov) atom
     assert "session.yaml" in reasons[(other.name, "", "dataset")]
     assert handle.episodes.column("demo_id").to_pylist() == ["demo_00"]
     s = result.summary

@@ -20,14 +20,30 @@ import yaml
 from touchwild.formats.dataset import open_dataset
 
 REPO = Path(__file__).resolve().parents[2]
-MINI_SIM = {"sessions": 2, "demos_per_session": 1, "demo_duration_s": 3.5, "display_refresh_hz": [144.0],
-            "preroll_s": 0.5, "gap_s_range": [0.5, 1.0], "postroll_s": 0.5, "workers": 2}
+MINI_SIM = {
+    "sessions": 2,
+    "demos_per_session": 1,
+    "demo_duration_s": 3.5,
+    "display_refresh_hz": [144.0],
+    "preroll_s": 0.5,
+    "gap_s_range": [0.5, 1.0],
+    "postroll_s": 0.5,
+    "workers": 2,
+}
 
 
 def _copy_repo(target: Path) -> None:
     """Every file git would carry (tracked, plus new files not ignored), as a fresh clone has them."""
-    listed = subprocess.run(["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"], cwd=REPO,
-                            capture_output=True, check=True).stdout.decode().split("\0")
+    listed = (
+        subprocess.run(
+            ["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
+            cwd=REPO,
+            capture_output=True,
+            check=True,
+        )
+        .stdout.decode()
+        .split("\0")
+    )
     for name in filter(None, listed):
         source = REPO / name
         if source.is_file():
@@ -52,9 +68,14 @@ def test_dvc_repro_end_to_end(tmp_path):
     params = yaml.safe_load((repo / "params.yaml").read_text())
     params["sim"].update(MINI_SIM)
     (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
-    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
-           "GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t", "GIT_COMMITTER_NAME": "t",
-           "GIT_COMMITTER_EMAIL": "t@t"}
+    env = {
+        **os.environ,
+        "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
+        "GIT_AUTHOR_NAME": "t",
+        "GIT_AUTHOR_EMAIL": "t@t",
+        "GIT_COMMITTER_NAME": "t",
+        "GIT_COMMITTER_EMAIL": "t@t",
+    }
     env.pop("MLFLOW_TRACKING_URI", None)
     env.pop("TOUCHWILD_MLFLOW", None)
     dvc = [str(Path(sys.executable).parent / "dvc")]
@@ -64,12 +85,18 @@ def test_dvc_repro_end_to_end(tmp_path):
 
     _run(dvc + ["repro"], repo, env)
     handle = open_dataset(repo / "out" / "dataset")  # schema-checked
-    assert handle.episodes.num_rows == 2 and _metrics(repo, "dataset")["demos_quarantined"] == 0  # 3.5 s: past the lead-in
+    assert (
+        handle.episodes.num_rows == 2 and _metrics(repo, "dataset")["demos_quarantined"] == 0
+    )  # 3.5 s: past the lead-in
     assert _metrics(repo, "dataset")["demos_unaccounted"] == 0 and _metrics(repo, "dataset")["samples"] > 0
-    sessions = sorted(p.name for p in (repo / "data" / "raw" / "sim").iterdir() if p.is_dir() and not p.name.startswith("."))
+    sessions = sorted(
+        p.name for p in (repo / "data" / "raw" / "sim").iterdir() if p.is_dir() and not p.name.startswith(".")
+    )
     for sid in sessions:
         assert (repo / "reports" / "sync" / sid / "contact_sheet.png").is_file()
-    shown = subprocess.run(dvc + ["metrics", "show", "--json"], cwd=repo, env=env, capture_output=True, text=True).stdout
+    shown = subprocess.run(
+        dvc + ["metrics", "show", "--json"], cwd=repo, env=env, capture_output=True, text=True
+    ).stdout
     assert "qr_uncertainty_ms_median" in shown
     plots = _run(dvc + ["plots", "show", "--json"], repo, env)
     assert "dataset_episodes.csv" in plots and "contact_sheet.png" in plots
@@ -79,12 +106,16 @@ def test_dvc_repro_end_to_end(tmp_path):
     assert "Running stage" not in second, second
 
     real = repo / "data" / "raw" / "lab" / "real-0001"  # a "real" session joins under its own folder
-    shutil.copytree(repo / "data" / "raw" / "sim" / sessions[0], real, ignore=shutil.ignore_patterns("ground_truth"))
+    shutil.copytree(
+        repo / "data" / "raw" / "sim" / sessions[0], real, ignore=shutil.ignore_patterns("ground_truth")
+    )
     meta = yaml.safe_load((real / "session.yaml").read_text())
     meta["session_id"] = real.name
     (real / "session.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
     third = _run(dvc + ["repro"], repo, env)
-    assert "sim_record" not in [line.split("'")[1] for line in third.splitlines() if line.startswith("Running stage")]
+    assert "sim_record" not in [
+        line.split("'")[1] for line in third.splitlines() if line.startswith("Running stage")
+    ]
     for stage in ("qr_decode", "align", "dataset"):
         metrics = _metrics(repo, stage)
         assert (metrics["sessions_computed"], metrics["sessions_cached"]) == (1, 2), (stage, metrics)

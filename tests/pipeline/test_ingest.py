@@ -5,14 +5,19 @@ from __future__ import annotations
 import pyarrow.parquet as pq
 from click.testing import CliRunner
 
-from touchwild.pipeline.cli import main
 from touchwild.formats.dataset import open_dataset
+from touchwild.pipeline.cli import main
 
 
-def test_ingest_quarantines_damaged_demos_and_accounts_for_every_row(tmp_path, make_sessions, damage, monkeypatch):
+def test_ingest_quarantines_damaged_demos_and_accounts_for_every_row(
+    tmp_path, make_sessions, damage, monkeypatch
+):
     monkeypatch.setenv("TOUCHWILD_MLFLOW", "0")
     raw, out = tmp_path / "raw", tmp_path / "out"
-    (good,) = (damage.copy(s, raw) for s in make_sessions(n_sessions=1, demos=3, duration_s=2.0, no_qr_demos=(1,), seed=7))
+    (good,) = (
+        damage.copy(s, raw)
+        for s in make_sessions(n_sessions=1, demos=3, duration_s=2.0, no_qr_demos=(1,), seed=7)
+    )
     damage.truncate_video(good / "demo_02.MP4", keep_fraction=0.5)
     damage.tear_last_line(good / "tactile_left.csv")
     (broken,) = make_sessions(n_sessions=1, demos=1, duration_s=2.0, seed=8)
@@ -24,14 +29,24 @@ def test_ingest_quarantines_damaged_demos_and_accounts_for_every_row(tmp_path, m
     damage.remove_yaml_field(nameless, "task")
     damage.insert_garbage_rows(good / "tactile_right.csv", n=3)
 
-    result = CliRunner().invoke(main, ["ingest", "--raw", str(raw), "--out", str(out)], catch_exceptions=False)
+    result = CliRunner().invoke(
+        main, ["ingest", "--raw", str(raw), "--out", str(out)], catch_exceptions=False
+    )
     assert result.exit_code == 0, result.output
 
     handle = open_dataset(out / "dataset")
-    entries = {(q["session_id"], q["demo_id"]): (q["stage"], q["reason"]) for q in handle.quarantine.to_pylist()}
-    assert entries[(good.name, "demo_01")][0] == "qr_decode" and "no QR clock code" in entries[(good.name, "demo_01")][1]
+    entries = {
+        (q["session_id"], q["demo_id"]): (q["stage"], q["reason"]) for q in handle.quarantine.to_pylist()
+    }
+    assert (
+        entries[(good.name, "demo_01")][0] == "qr_decode"
+        and "no QR clock code" in entries[(good.name, "demo_01")][1]
+    )
     assert "cannot be decoded" in entries[(good.name, "demo_02")][1]  # the cut MP4 lost its index atom
-    assert entries[("sim-broken", "demo_00")][0] == "align" and "tactile_right.csv" in entries[("sim-broken", "demo_00")][1]
+    assert (
+        entries[("sim-broken", "demo_00")][0] == "align"
+        and "tactile_right.csv" in entries[("sim-broken", "demo_00")][1]
+    )
     for demo in ("demo_00", "demo_01"):
         stage, reason = entries[("sim-no-task", demo)]
         assert stage == "qr_decode" and "session.yaml" in reason and "task" in reason
@@ -47,5 +62,7 @@ def test_ingest_quarantines_damaged_demos_and_accounts_for_every_row(tmp_path, m
     assert (out / "reports" / "sync" / good.name / "contact_sheet.png").is_file()
     assert (out / "reports" / "sync" / good.name / "sync.png").is_file()
 
-    again = CliRunner().invoke(main, ["ingest", "--raw", str(raw), "--out", str(out), "--no-figures"], catch_exceptions=False)
+    again = CliRunner().invoke(
+        main, ["ingest", "--raw", str(raw), "--out", str(out), "--no-figures"], catch_exceptions=False
+    )
     assert "0 sessions computed, 3 cached" in again.output

@@ -9,13 +9,20 @@ from touchwild.pipeline.sync.pad_clock import PadClockParams, fit_pad_clock, low
 
 def _log(device_us, arrival_ns, seq):
     n = len(device_us)
-    return TactileLog(np.asarray(arrival_ns, np.int64), np.asarray(device_us, np.int64), np.asarray(seq, np.int64),
-                      np.zeros((n, 12, 32), np.uint16), TactileReadReport(path="x.csv"))
+    return TactileLog(
+        np.asarray(arrival_ns, np.int64),
+        np.asarray(device_us, np.int64),
+        np.asarray(seq, np.int64),
+        np.zeros((n, 12, 32), np.uint16),
+        TactileReadReport(path="x.csv"),
+    )
 
 
 def test_envelope_of_points_on_and_above_a_line_is_that_line():
     x = np.arange(0, 100, dtype=float)
-    y = 3.0 + 2.0 * x + np.where(x % 7 == 0, 0.0, 5.0 + (x % 3))  # every 7th point on the line, the rest above
+    y = (
+        3.0 + 2.0 * x + np.where(x % 7 == 0, 0.0, 5.0 + (x % 3))
+    )  # every 7th point on the line, the rest above
     intercept, slope = lower_envelope(x, y)
     assert slope == pytest.approx(2.0) and intercept == pytest.approx(3.0)
 
@@ -52,7 +59,9 @@ def test_reset_splits_segments_each_fitted_and_drops_counted():
     fit = fit_pad_clock(_log(device, host, seq[keep]), "right")
     assert split_segments(device, seq[keep]) == [(0, 198), (198, 347)]
     assert fit.resets == 1 and fit.drops == 3
-    np.testing.assert_allclose((fit.sample_time_ns - host) / 1e6, 0.0, atol=1e-3)  # min latency 0: on the envelope
+    np.testing.assert_allclose(
+        (fit.sample_time_ns - host) / 1e6, 0.0, atol=1e-3
+    )  # min latency 0: on the envelope
 
 
 def test_single_frame_segment_uses_nominal_rate():
@@ -63,7 +72,9 @@ def test_single_frame_segment_uses_nominal_rate():
 def test_corrupted_device_time_does_not_drag_the_envelope():
     n, period = 2000, 43478
     device = 1_000_000 + np.arange(n) * period
-    host = 10**18 + (device - device[0]) * 1000 + 2_000_000 + (np.arange(n) % 5) * 300_000  # latency 2.0-3.2 ms
+    host = (
+        10**18 + (device - device[0]) * 1000 + 2_000_000 + (np.arange(n) % 5) * 300_000
+    )  # latency 2.0-3.2 ms
     device[700] += 2_000_000  # one frame stamped 2 s late: as if it arrived 2 s early
     fit = fit_pad_clock(_log(device, host, np.arange(n)), "left", PadClockParams(min_latency_ms=2.0))
     assert fit.resets == 0 and fit.segments[0].glitches == 1  # a glitch, not a reset

@@ -56,9 +56,12 @@ def test_blend_shares_from_rendered_patches():
     """Two module patterns blended 70/30: the share of the next code is read back."""
     rng = np.random.default_rng(0)
     a, b = (np.kron(rng.integers(0, 2, (21, 21)) * 2.0 - 1, np.ones((4, 4))) for _ in range(2))  # (84, 84) ±1
-    norm = lambda p: ((p - p.mean()) / p.std()).astype(np.float32)  # noqa: E731
-    frames = [FrameCode(0, 0.0, T0, norm(a)), FrameCode(1, 0.0167, T0, norm(0.7 * a + 0.3 * b)),
-              FrameCode(2, 0.0334, T0 + 33_333_333, norm(b))]
+    norm = lambda p: ((p - p.mean()) / p.std()).astype(np.float32)
+    frames = [
+        FrameCode(0, 0.0, T0, norm(a)),
+        FrameCode(1, 0.0167, T0, norm(0.7 * a + 0.3 * b)),
+        FrameCode(2, 0.0334, T0 + 33_333_333, norm(b)),
+    ]
     shares = blend_shares(frames, 33.333)
     assert shares[1].next_share == pytest.approx(0.3, abs=0.03) and shares[0].next_share < 0.03
 
@@ -73,6 +76,8 @@ def test_switch_events_drop_a_misread_neighbour():
     e0 = min(f.encoded_ns for f in shares)
     code, t, k = switch_events(shares, e0, 1.0, 0.05)
     first = shares[0]  # its "next" misread as a code two periods later, seen at an even share
-    bad = FrameShare(first.index, first.time_s, first.encoded_ns, None, first.encoded_ns + 3 * 33_333_333, 0.0, 0.5, 1.0)
+    bad = FrameShare(
+        first.index, first.time_s, first.encoded_ns, None, first.encoded_ns + 3 * 33_333_333, 0.0, 0.5, 1.0
+    )
     code2, t2, k2 = switch_events([bad] + shares, e0, 1.0, 0.05)
     assert len(code) >= 4 and np.array_equal(code2, code) and np.array_equal(k2, k)

@@ -1,6 +1,6 @@
 """QR lead-in scan on synthetic videos: both payload formats, odd sizes, stop rule, damaged files."""
 
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 
 import cv2
 import numpy as np
@@ -32,14 +32,19 @@ def _video(path, texts_per_frame, wh=(640, 480), fps=59.94):
 
 
 def _iso(ns: int) -> str:
-    return datetime.fromtimestamp(ns // 10**9, timezone.utc).strftime("%Y-%m-%dT%H:%M:%S.") + f"{ns % 10**9 // 1000:06d}Z"
+    return (
+        datetime.fromtimestamp(ns // 10**9, UTC).strftime("%Y-%m-%dT%H:%M:%S.")
+        + f"{ns % 10**9 // 1000:06d}Z"
+    )
 
 
 @pytest.mark.parametrize("wh", [(640, 480), (1366, 766), (962, 540)])
 def test_codes_first_and_last_frames_and_stop_once_codes_stop(tmp_path, wh):
     codes = [T0 + i * 33_333_333 for i in range(8)]
     texts = [str(codes[k // 2]) for k in range(16)] + [None] * 60
-    scan = scan_lead_in(_video(tmp_path / "GX010001.MP4", texts, wh), QrScanParams(stop_after_missing_frames=20))
+    scan = scan_lead_in(
+        _video(tmp_path / "GX010001.MP4", texts, wh), QrScanParams(stop_after_missing_frames=20)
+    )
     assert [s.encoded_ns for s in scan.sightings] == codes
     assert [(s.first_frame, s.last_frame) for s in scan.sightings] == [(2 * i, 2 * i + 1) for i in range(8)]
     assert scan.sightings[3].first_time_s == pytest.approx(6 / 59.94, abs=1e-3)
@@ -75,11 +80,11 @@ def test_damaged_videos(tmp_path, damage):
 
 def test_h264_camera_file_is_read(tmp_path):
     """OpenCV here cannot write H.264, so read one shipped with an installed package (GoPro files are H.264/HEVC)."""
-    import dagster_webserver
     from pathlib import Path
 
-    from touchwild.pipeline.stages.qr_decode import decode_demo
-    from touchwild.pipeline.stages.qr_decode import QrDecodeParams
+    import dagster_webserver
+
+    from touchwild.pipeline.stages.qr_decode import QrDecodeParams, decode_demo
 
     video = Path(dagster_webserver.__file__).parent / "webapp" / "build" / "Dagster_world.mp4"
     if not video.is_file():
@@ -107,4 +112,8 @@ def test_code_that_jumps_out_of_the_search_window_is_found_again(tmp_path):
     scan = scan_lead_in(tmp_path / "jump.mp4", QrScanParams(stop_after_missing_frames=20))
     spans = [(s.first_frame, s.last_frame) for s in scan.sightings]
     assert [s.encoded_ns for s in scan.sightings] == codes
-    assert spans[:3] == [(0, 1), (2, 3), (4, 5)] and spans[3] in ((6, 7), (7, 7)) and spans[4:] == [(8, 9), (10, 11)]
+    assert (
+        spans[:3] == [(0, 1), (2, 3), (4, 5)]
+        and spans[3] in ((6, 7), (7, 7))
+        and spans[4:] == [(8, 9), (10, 11)]
+    )

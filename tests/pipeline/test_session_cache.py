@@ -54,7 +54,9 @@ def test_split_work_runs_every_unit_and_caches_by_fingerprint(tmp_path):
     (tmp_path / "raw" / "b" / "d0.txt").write_text("changed")
     third = run_sessions("t", jobs, out, {"p": 1}, CountingWork(), workers=2)
     assert third.computed == ["b"] and third.cached == ["a"]
-    assert run_sessions("t", jobs, out, {"p": 2}, CountingWork(), workers=2).computed.__len__() == 2  # params count
+    assert (
+        run_sessions("t", jobs, out, {"p": 2}, CountingWork(), workers=2).computed.__len__() == 2
+    )  # params count
 
 
 def test_unit_errors_reach_finish_and_planning_errors_fail_the_session_without_a_folder(tmp_path):
@@ -77,8 +79,12 @@ def test_removed_sessions_lose_their_folders(tmp_path):
 
 
 def test_source_fingerprint_covers_a_package():
-    assert source_fingerprint("touchwild.pipeline.dataset") != source_fingerprint("touchwild.pipeline.dataset.card")
-    assert source_fingerprint("touchwild.pipeline.dataset") == source_fingerprint("touchwild.pipeline.dataset")
+    assert source_fingerprint("touchwild.pipeline.dataset") != source_fingerprint(
+        "touchwild.pipeline.dataset.card"
+    )
+    assert source_fingerprint("touchwild.pipeline.dataset") == source_fingerprint(
+        "touchwild.pipeline.dataset"
+    )
 
 
 def test_changed_stage_code_recomputes_cached_sessions(make_sessions, tmp_path, monkeypatch):

@@ -49,20 +49,26 @@ def test_record_matches_its_dvc_stage(name):
     assert {f"--{i}" for i in record.inputs} | {"--out"} <= set(options), stage["cmd"]
     if record.params:
         assert options.get("--params") == "params.yaml"
-        assert any(p == record.params_section or p.startswith(record.params_section + ".") for p in stage["params"])
+        assert any(
+            p == record.params_section or p.startswith(record.params_section + ".") for p in stage["params"]
+        )
 
     code_deps = {d for d in _paths(stage["deps"]) if d.split("/")[0] in FLOORS}
     code = {_module_path(m) for m in record.code}
     for path in code:
         assert any(_covers(d, path) for d in code_deps), f"{name}: dvc.yaml deps miss {path} (record.code)"
     for dep in code_deps:
-        assert any(_covers(path, dep) for path in code), f"{name}: dvc.yaml dep {dep} is not in the record's code"
+        assert any(_covers(path, dep) for path in code), (
+            f"{name}: dvc.yaml dep {dep} is not in the record's code"
+        )
 
     out = options["--out"]
     declared = {f"{out}/{o}".rstrip("/") for o in record.outputs}
     reports = set(options.get(k) for k in ("--metrics", "--plots")) - {None}
     written = (_paths(stage.get("outs")) | _paths(stage.get("plots"))) - reports
-    assert declared == written, f"{name}: record outputs {sorted(declared)} != dvc.yaml outs {sorted(written)}"
+    assert declared == written, (
+        f"{name}: record outputs {sorted(declared)} != dvc.yaml outs {sorted(written)}"
+    )
 
 
 NEW_STAGE = '''
@@ -98,7 +104,9 @@ def test_a_new_stage_module_shows_in_the_cli(new_stage_module, tmp_path):
     listing = CliRunner().invoke(main, ["stage", "--help"])
     assert "hello" in listing.output and "Say hello." in listing.output
     (tmp_path / "ds").mkdir()
-    run = CliRunner().invoke(main, ["stage", "hello", "--dataset", str(tmp_path / "ds"), "--out", str(tmp_path / "o")])
+    run = CliRunner().invoke(
+        main, ["stage", "hello", "--dataset", str(tmp_path / "ds"), "--out", str(tmp_path / "o")]
+    )
     assert run.exit_code == 0, run.output
     assert f"hello from {tmp_path / 'o'}" in run.output
 
@@ -108,10 +116,20 @@ def test_a_new_stage_becomes_a_dagster_asset(new_stage_module, tmp_path):
 
     project = tmp_path / "project"
     project.mkdir()
-    dvc = {"stages": {**DVC, "hello": {"cmd": "touchwild stage hello --dataset out/dataset --out out/hello",
-                                       "deps": ["out/dataset", "pipeline/stages/hello.py"], "outs": ["out/hello"]}}}
+    dvc = {
+        "stages": {
+            **DVC,
+            "hello": {
+                "cmd": "touchwild stage hello --dataset out/dataset --out out/hello",
+                "deps": ["out/dataset", "pipeline/stages/hello.py"],
+                "outs": ["out/hello"],
+            },
+        }
+    }
     (project / "dvc.yaml").write_text(yaml.safe_dump(dvc))
     (project / "params.yaml").write_text((REPO / "params.yaml").read_text())
-    subprocess.run([str(Path(sys.executable).parent / "dvc"), "init", "--no-scm", "-q"], cwd=project, check=True)
+    subprocess.run(
+        [str(Path(sys.executable).parent / "dvc"), "init", "--no-scm", "-q"], cwd=project, check=True
+    )
     keys = {key.to_user_string() for a in build_definitions(project).assets for key in a.keys}
     assert "hello" in keys and "dataset" in keys

@@ -30,7 +30,9 @@ def _quarantine(folder):
 
 @pytest.mark.parametrize("display_hz", [144.0, pytest.param(60.0, marks=pytest.mark.slow)])
 def test_generated_session_through_both_stages(make_sessions, tmp_path, display_hz):
-    (session,) = make_sessions(n_sessions=1, demos=2, duration_s=3.0, display_hz=display_hz, seed=5, pad_reset=True)
+    (session,) = make_sessions(
+        n_sessions=1, demos=2, duration_s=3.0, display_hz=display_hz, seed=5, pad_reset=True
+    )
     qr, out, qr_report, align_report = _run(session.parent, tmp_path)
     assert not qr_report.failed and not align_report.failed
     truth = read_ground_truth(session)
@@ -61,7 +63,9 @@ def test_generated_session_through_both_stages(make_sessions, tmp_path, display_
 def test_vsync_page_leaves_no_refresh_wait_to_guess(make_sessions, tmp_path, display_hz):
     """touchwild's own QR page (drawn in the animation-frame callback): every code waits the same
     known delay, so frame times stay within the fit's own uncertainty, on 60 Hz displays too."""
-    (session,) = make_sessions(n_sessions=1, demos=3, duration_s=3.0, display_hz=display_hz, seed=6, page="vsync")
+    (session,) = make_sessions(
+        n_sessions=1, demos=3, duration_s=3.0, display_hz=display_hz, seed=6, page="vsync"
+    )
     qr, out, qr_report, align_report = _run(session.parent, tmp_path)
     assert not qr_report.failed and not align_report.failed
     truth = read_ground_truth(session)
@@ -77,7 +81,9 @@ def test_tactile_times_meet_target(make_sessions):
     from touchwild.formats.tactile_csv import read_tactile_csv
     from touchwild.pipeline.sync.pad_clock import fit_pad_clock
 
-    (session,) = make_sessions(n_sessions=1, demos=2, duration_s=3.0, display_hz=144.0, seed=5, pad_reset=True)
+    (session,) = make_sessions(
+        n_sessions=1, demos=2, duration_s=3.0, display_hz=144.0, seed=5, pad_reset=True
+    )
     truth = read_ground_truth(session)
     errors = []
     for side in ("left", "right"):
@@ -87,7 +93,9 @@ def test_tactile_times_meet_target(make_sessions):
 
 
 def test_damaged_demos_are_quarantined_and_the_rest_goes_on(make_sessions, damage, tmp_path):
-    (shared,) = make_sessions(n_sessions=1, demos=3, duration_s=2.0, display_hz=144.0, seed=7, no_qr_demos=(1,))
+    (shared,) = make_sessions(
+        n_sessions=1, demos=3, duration_s=2.0, display_hz=144.0, seed=7, no_qr_demos=(1,)
+    )
     session = damage.copy(shared, tmp_path / "raw")
     damage.truncate_video(session / "demo_02.MP4", 0.5)
     left = session / "tactile_left.csv"
@@ -135,5 +143,7 @@ def test_params_yaml_sections_load(tmp_path):
     assert load_section(QrDecodeParams, root / "params.yaml", "qr_decode").scan.decode_width_px > 0
     assert load_section(AlignParams, root / "params.yaml", "align").pairing.rate in ("video", "tactile")
     (tmp_path / "p.yaml").write_text("align: {pairing: {rat: video}}\n")
-    with pytest.raises(ParamsError, match=r"align.pairing.rat: unknown key; known keys here: gap_pad_periods, rate"):
+    with pytest.raises(
+        ParamsError, match=r"align.pairing.rat: unknown key; known keys here: gap_pad_periods, rate"
+    ):
         load_section(AlignParams, tmp_path / "p.yaml", "align")

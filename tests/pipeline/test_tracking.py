@@ -39,9 +39,8 @@ def test_stage_run_logs_tags_params_metrics_and_figures(local_mlflow):
     assert logged.data.params == {"dataset.jpeg_quality": "90"}
     assert logged.data.metrics == {"samples": 12.0, "sync.p99_ms": 1.5, "ok": 1.0}
     assert (local_mlflow / "mlruns").is_dir() and list((local_mlflow / "mlruns").rglob("fig.png"))
-    with pytest.raises(RuntimeError):
-        with stage_run("align") as failing:
-            raise RuntimeError("stage broke")
+    with pytest.raises(RuntimeError), stage_run("align") as failing:
+        raise RuntimeError("stage broke")
     assert client.get_run(failing.run_id).info.status == "FAILED"
 
 

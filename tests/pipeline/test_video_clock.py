@@ -4,7 +4,12 @@ import numpy as np
 import pytest
 
 from touchwild.pipeline.sync.qr_scan import CodeSighting
-from touchwild.pipeline.sync.video_clock import ClockFitError, VideoClockParams, fit_switch_times, fit_video_clock
+from touchwild.pipeline.sync.video_clock import (
+    ClockFitError,
+    VideoClockParams,
+    fit_switch_times,
+    fit_video_clock,
+)
 
 T0 = 1_767_225_600 * 10**9
 
@@ -19,7 +24,13 @@ def _sightings(offset_ns, drift_ppm, fps, seconds, latency_ms, refresh_hz=None, 
         lit = drawn + int(latency_ms * 1e6)
     else:
         period = 1e9 / refresh_hz
-        lit = T0 + 1234567 + np.rint(np.ceil((drawn - T0 - 1234567) / period) * period + (latency_ms * 1e6 - period / 2)).astype(np.int64)
+        lit = (
+            T0
+            + 1234567
+            + np.rint(
+                np.ceil((drawn - T0 - 1234567) / period) * period + (latency_ms * 1e6 - period / 2)
+            ).astype(np.int64)
+        )
     frames = np.arange(int(seconds * fps))
     t = frames / fps
     host = offset_ns + np.rint(t * 1e9 * (1 + drift_ppm * 1e-6)).astype(np.int64)
@@ -27,7 +38,9 @@ def _sightings(offset_ns, drift_ppm, fps, seconds, latency_ms, refresh_hz=None, 
     seen = {}
     for k, c in zip(frames, code):
         if 0 <= c < n - 1:
-            s = seen.setdefault(int(drawn[c]), CodeSighting(int(drawn[c]), int(k), int(k), float(t[k]), float(t[k])))
+            s = seen.setdefault(
+                int(drawn[c]), CodeSighting(int(drawn[c]), int(k), int(k), float(t[k]), float(t[k]))
+            )
             s.last_frame, s.last_time_s = int(k), float(t[k])
             s.frames_seen += 1
     return list(seen.values())
@@ -93,7 +106,9 @@ def test_switch_fit_drops_codes_lit_a_refresh_late_and_tolerates_timer_noise():
     offset = T0 + 3_000_000
     encoded, t, k = _switches(offset, 0.0, 10.0, 16.3, seed=1)
     rng = np.random.default_rng(2)
-    encoded = encoded + np.rint(rng.exponential(0.3e6, len(encoded))).astype(np.int64)  # drawn late, lit at the same refresh
+    encoded = encoded + np.rint(rng.exponential(0.3e6, len(encoded))).astype(
+        np.int64
+    )  # drawn late, lit at the same refresh
     late = np.array([3, 17, 29])
     encoded[late] -= 16_666_667  # the timer fired after the refresh: lit one 60 Hz refresh later
     fit = fit_switch_times(encoded, t, k, 16.3, 1000 / 59.94)
@@ -104,7 +119,9 @@ def test_switch_fit_drops_codes_lit_a_refresh_late_and_tolerates_timer_noise():
 
 def test_switch_fit_refuses_a_delay_that_varies_per_code():
     encoded, t, k = _switches(T0, 0.0, 8.0, 11.5, seed=3)
-    encoded = encoded - np.random.default_rng(4).integers(0, 6_944_444, len(encoded))  # 144 Hz: wait 0..6.9 ms per code
+    encoded = encoded - np.random.default_rng(4).integers(
+        0, 6_944_444, len(encoded)
+    )  # 144 Hz: wait 0..6.9 ms per code
     with pytest.raises(ClockFitError, match="scatter"):
         fit_switch_times(encoded, t, k, 11.5, 1000 / 59.94)
     with pytest.raises(ClockFitError, match="at least 4"):

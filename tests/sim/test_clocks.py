@@ -1,6 +1,5 @@
 """Clock models against closed-form answers."""
 
-
 import numpy as np
 import pytest
 
@@ -31,8 +30,9 @@ def test_camera_frame_times_closed_form():
 
 
 def _quiet_pad(**changes) -> PadClockConfig:
-    return PadClockConfig(loop_jitter_us=0.0, usb_jitter_ms=0.0, spike_probability=0.0, drop_probability=0.0,
-                          **changes)
+    return PadClockConfig(
+        loop_jitter_us=0.0, usb_jitter_ms=0.0, spike_probability=0.0, drop_probability=0.0, **changes
+    )
 
 
 def test_pad_device_clock_closed_form():
@@ -42,7 +42,9 @@ def test_pad_device_clock_closed_form():
     # the first sample is the first multiple of the period on the device clock after its offset
     first = int(np.ceil(1_000_000 / period_us) * period_us)
     np.testing.assert_array_equal(schedule.device_time_us, first + period_us * np.arange(len(schedule.seq)))
-    expected_ns = START + np.rint((schedule.device_time_us - 1_000_000.0) * 1e3 / (1 - 80e-6)).astype(np.int64)
+    expected_ns = START + np.rint((schedule.device_time_us - 1_000_000.0) * 1e3 / (1 - 80e-6)).astype(
+        np.int64
+    )
     np.testing.assert_array_equal(schedule.sample_ns, expected_ns)
     np.testing.assert_array_equal(schedule.seq, np.arange(len(schedule.seq)))
     assert len(schedule.seq) == pytest.approx(10 * 23, abs=1)
@@ -51,7 +53,9 @@ def test_pad_device_clock_closed_form():
 
 
 def test_pad_drift_is_recoverable_from_the_samples():
-    clock = PadClock(PadClockConfig(drop_probability=0.0), drift_ppm=65.0, device_offset_us=3e8, reset_ns=None)
+    clock = PadClock(
+        PadClockConfig(drop_probability=0.0), drift_ppm=65.0, device_offset_us=3e8, reset_ns=None
+    )
     s = pad_schedule(clock, START, START + 120 * NS_PER_S, np.random.default_rng(1))
     slope = np.polyfit((s.sample_ns - START) / 1e3, s.device_time_us.astype(np.float64), 1)[0]
     assert slope == pytest.approx(1 + 65e-6, abs=0.5e-6)
@@ -104,11 +108,15 @@ def test_vsync_page_draws_after_a_refresh_and_is_lit_at_the_next(refresh_hz, cod
     display = DisplayClock(refresh_hz, 30.0, 0.3, 8.0, drift_ppm=20.0, phase_ns=START + 1234567, page="vsync")
     qr = display.schedule(START, START + 10 * NS_PER_S, np.random.default_rng(4))
     period_ns = 1e9 / refresh_hz * (1 + 20e-6)
-    assert np.diff(qr.drawn_ns).mean() == pytest.approx(1e9 / codes_hz * (1 + 20e-6), rel=1e-3)  # as qr_clock.html redraws
+    assert np.diff(qr.drawn_ns).mean() == pytest.approx(
+        1e9 / codes_hz * (1 + 20e-6), rel=1e-3
+    )  # as qr_clock.html redraws
     refreshes = (qr.lit_ns - 8_000_000 - display.phase_ns) / period_ns
     np.testing.assert_allclose(refreshes, np.rint(refreshes), atol=1e-5)
     delay_ms = (qr.lit_ns - qr.drawn_ns) / 1e6
-    assert np.all(delay_ms <= 8.0 + period_ns / 1e6) and np.std(delay_ms) < 0.5  # no refresh wait: the same delay for every code
+    assert (
+        np.all(delay_ms <= 8.0 + period_ns / 1e6) and np.std(delay_ms) < 0.5
+    )  # no refresh wait: the same delay for every code
     assert delay_ms.mean() == pytest.approx(display.mean_delay_ms, abs=0.05)
 
 

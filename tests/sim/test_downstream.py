@@ -88,11 +88,15 @@ def test_bench_probe_reads_the_hidden_variable_from_touch():
 
     from touchwild.pipeline.cli import main
 
-    result = CliRunner().invoke(main, ["bench", "probe", "--task", "fluid_transfer", "--demos", "6"],
-                                catch_exceptions=False)
+    result = CliRunner().invoke(
+        main, ["bench", "probe", "--task", "fluid_transfer", "--demos", "6"], catch_exceptions=False
+    )
     assert result.exit_code == 0, result.output
-    (row,) = [line.split("bulb_compression_mm", 1)[1] for line in result.output.replace("\r", "\n").splitlines()
-              if "bulb_compression_mm" in line]
+    (row,) = [
+        line.split("bulb_compression_mm", 1)[1]
+        for line in result.output.replace("\r", "\n").splitlines()
+        if "bulb_compression_mm" in line
+    ]
     tactile, pixels, cnn = (float(v) for v in row.split()[1:4])
     assert tactile > 0.7 and tactile > max(pixels, cnn) + 0.2, row
 

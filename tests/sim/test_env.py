@@ -9,7 +9,10 @@ from touchwild.formats.observation import image_obs, observation_spec
 from touchwild.sim.env import EnvConfig
 from touchwild.sim.world.camera import FisheyeConfig
 
-SMALL = {"image_size_px": 64, "camera": FisheyeConfig(width_px=96, height_px=72, render_width_px=120, render_height_px=90)}
+SMALL = {
+    "image_size_px": 64,
+    "camera": FisheyeConfig(width_px=96, height_px=72, render_width_px=120, render_height_px=90),
+}
 
 
 def test_observation_is_the_datasets_preprocessing_and_info_has_the_columns():
@@ -17,7 +20,7 @@ def test_observation_is_the_datasets_preprocessing_and_info_has_the_columns():
     obs = env.reset()
     assert obs["image"].shape == (64, 64, 3) and obs["image"].dtype == np.uint8
     assert obs["tactile"].shape == (24, 32) and obs["tactile"].dtype == np.float32
-    assert 0.0 <= obs["tactile"].min() and obs["tactile"].max() <= 1.0
+    assert obs["tactile"].min() >= 0.0 and obs["tactile"].max() <= 1.0
     assert obs["pose"].shape == (7,)
     obs, info = env.step(env.expert_action())
     assert obs["tactile"][:12].max() > 0.05 and obs["tactile"][12:].max() > 0.05  # the pencil is held

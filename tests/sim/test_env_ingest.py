@@ -14,7 +14,7 @@ import pytest
 
 from touchwild.formats import ground_truth as gt
 from touchwild.formats.preprocess import PadCalibration, decode_jpeg
-from touchwild.formats.session import SessionMeta, Sensors
+from touchwild.formats.session import Sensors, SessionMeta
 from touchwild.sim.env import EnvConfig, Observer
 from touchwild.sim.recorder import RecorderConfig, record_session
 from touchwild.sim.source import DemoSpec
@@ -31,10 +31,17 @@ def test_ingested_frame_equals_the_live_observation(tmp_path, monkeypatch):
 
     monkeypatch.setenv("TOUCHWILD_MLFLOW", "0")
     raw, out = tmp_path / "raw", tmp_path / "out"
-    meta = SessionMeta(session_id="eq-fluid", task="fluid_transfer", environment="office", gripper="tw-sim",
-                       sensors=Sensors(left="pad-L3", right="pad-R3"))
+    meta = SessionMeta(
+        session_id="eq-fluid",
+        task="fluid_transfer",
+        environment="office",
+        gripper="tw-sim",
+        sensors=Sensors(left="pad-L3", right="pad-R3"),
+    )
     spec = DemoSpec("fluid_transfer", "office", 4, 6.0)
-    session = record_session(raw, meta, [spec], make_source, RecorderConfig(preroll_s=0.5, postroll_s=0.5), seed=4)
+    session = record_session(
+        raw, meta, [spec], make_source, RecorderConfig(preroll_s=0.5, postroll_s=0.5), seed=4
+    )
     run_ingest(raw, out, None, figures=False)
 
     files = [p for p in (out / "dataset").rglob("*.parquet") if "image_jpeg" in pq.read_schema(p).names]
@@ -43,8 +50,10 @@ def test_ingested_frame_equals_the_live_observation(tmp_path, monkeypatch):
     truth = gt.read_ground_truth(session)
     frames = truth.demos["demo_00"]
     start_ns = int(frames.host_time_ns[0])
-    calibrations = tuple(PadCalibration.from_dict(json.loads((out / "dataset" / "calibration" / f"{sid}.json").read_text()))
-                         for sid in ("pad-L3", "pad-R3"))
+    calibrations = tuple(
+        PadCalibration.from_dict(json.loads((out / "dataset" / "calibration" / f"{sid}.json").read_text()))
+        for sid in ("pad-L3", "pad-R3")
+    )
     observer = Observer(EnvConfig(), calibrations)
 
     picks = [k for k in (200, 240, 280) if not frames.qr_in_view[k]]

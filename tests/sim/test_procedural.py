@@ -13,7 +13,9 @@ def _run(spec: DemoSpec, times):
     out = []
     for t in times:
         source.advance(t)
-        out.append((source.render(), source.tactile_counts(), source.pose(), source.gripper_width(), source.state()))
+        out.append(
+            (source.render(), source.tactile_counts(), source.pose(), source.gripper_width(), source.state())
+        )
     return out
 
 
@@ -23,7 +25,9 @@ def test_every_task_grasps_and_moves(task, environment):
     steps = _run(spec, np.linspace(0, 4.0, 41))
     images = np.stack([s[0] for s in steps])  # (41, H, W, 3)
     assert images.dtype == np.uint8 and images.shape[-1] == 3
-    assert np.abs(np.diff(images.astype(np.int16), axis=0)).mean() > 1.0  # the view changes as the camera moves
+    assert (
+        np.abs(np.diff(images.astype(np.int16), axis=0)).mean() > 1.0
+    )  # the view changes as the camera moves
     forces = np.array([s[4]["contact_force_left_n"] for s in steps])
     widths = np.array([s[3] for s in steps])
     assert forces[0] == 0 and forces[-1] == 0 and forces.max() > 1.0  # open, grasp, let go

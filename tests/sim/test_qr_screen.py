@@ -25,7 +25,9 @@ def test_composited_code_reads_back_and_blends_linearly():
     other = screen.composite(background, 0.5, [(1, T0 + 33_333_333, 1.0)]).astype(float)
     blend = screen.composite(background, 0.5, [(0, T0, 0.7), (1, T0 + 33_333_333, 0.3)]).astype(float)
     assert np.abs(blend - (0.7 * one + 0.3 * other)).max() <= 1.0  # the exposure integrates light
-    assert [d.data.decode() for d in pyzbar.decode(cv2.cvtColor(one.astype(np.uint8), cv2.COLOR_BGR2GRAY))] == [str(T0)]
+    assert [
+        d.data.decode() for d in pyzbar.decode(cv2.cvtColor(one.astype(np.uint8), cv2.COLOR_BGR2GRAY))
+    ] == [str(T0)]
     assert np.array_equal(screen.composite(background, 0.5, []), background)  # nothing lit, nothing drawn
 
 

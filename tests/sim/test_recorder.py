@@ -1,9 +1,9 @@
 """The recorder writes the raw format, and its ground truth agrees with what is in the files."""
 
+import cv2
 import numpy as np
 import pytest
 from pyzbar import pyzbar
-import cv2
 
 from touchwild.formats import ground_truth as gt
 from touchwild.formats.qr_payload import decode_payload
@@ -23,8 +23,15 @@ def session(make_sessions):
 
 def test_layout_and_meta(session):
     names = sorted(p.name for p in session.iterdir())
-    assert names == ["demo_00.MP4", "demo_01.MP4", "ground_truth", "session.yaml", "tactile_left.csv",
-                     "tactile_right.csv", "trajectory.csv"]
+    assert names == [
+        "demo_00.MP4",
+        "demo_01.MP4",
+        "ground_truth",
+        "session.yaml",
+        "tactile_left.csv",
+        "tactile_right.csv",
+        "trajectory.csv",
+    ]
     meta = read_session_meta(session)
     truth = gt.read_ground_truth(session)
     assert meta.qr_display_latency_ms == pytest.approx(truth.meta["display"]["mean_delay_ms"], abs=1e-3)
@@ -46,7 +53,10 @@ def test_pad_truth_matches_csv(session):
         assert np.all(pad.true_counts.reshape(len(pad.seq), -1).min(axis=1) > 0)  # every sample was taken
         # pads stream between demos too: samples span the whole session, beyond the videos
         demo_frames = list(truth.demos.values())
-        assert pad.sample_ns[0] < demo_frames[0].host_time_ns[0] and pad.sample_ns[-1] > demo_frames[-1].host_time_ns[-1]
+        assert (
+            pad.sample_ns[0] < demo_frames[0].host_time_ns[0]
+            and pad.sample_ns[-1] > demo_frames[-1].host_time_ns[-1]
+        )
 
 
 def test_video_frames_and_container_times(session):
@@ -75,7 +85,9 @@ def test_decoded_codes_agree_with_truth(session):
         k = frame.index
         assert text in (frames.qr_payload[k], frames.qr_second_payload[k])
         lit_ns, unlit_ns = lit[decode_payload(text)]
-        assert lit_ns < frames.exposure_end_ns[k] and unlit_ns > frames.exposure_start_ns[k]  # lit while exposed
+        assert (
+            lit_ns < frames.exposure_end_ns[k] and unlit_ns > frames.exposure_start_ns[k]
+        )  # lit while exposed
         decoded += 1
     clean = int((frames.qr_in_view & (frames.qr_weight > 0.99)).sum())
     assert clean > 30 and decoded >= 0.8 * clean
@@ -114,7 +126,13 @@ def test_same_seed_same_bytes(make_sessions, tmp_path):
     config = RecorderConfig(preroll_s=0.5, gap_s_range=(0.5, 1.0), postroll_s=0.5)
     first = record_session(tmp_path / "a", meta, [spec], make_source, config, seed=3)
     again = record_session(tmp_path / "b", meta, [spec], make_source, config, seed=3)
-    for name in ("tactile_left.csv", "tactile_right.csv", "trajectory.csv", "session.yaml", "ground_truth/truth.yaml"):
+    for name in (
+        "tactile_left.csv",
+        "tactile_right.csv",
+        "trajectory.csv",
+        "session.yaml",
+        "ground_truth/truth.yaml",
+    ):
         assert (first / name).read_bytes() == (again / name).read_bytes(), name
     for a, b in zip(VideoStream(first / "demo_00.MP4"), VideoStream(again / "demo_00.MP4"), strict=True):
         assert np.array_equal(a.image, b.image)
@@ -157,5 +175,7 @@ class _Broken:
 def test_failure_leaves_nothing(make_sessions, tmp_path):
     meta = read_session_meta(make_sessions(1, demos=1, duration_s=1.5)[0])
     with pytest.raises(RuntimeError, match="simulated crash"):
-        record_session(tmp_path, meta, [DemoSpec("cube_pick", "lab", 1, 1.5)], _Broken, RecorderConfig(), seed=1)
+        record_session(
+            tmp_path, meta, [DemoSpec("cube_pick", "lab", 1, 1.5)], _Broken, RecorderConfig(), seed=1
+        )
     assert list(tmp_path.iterdir()) == []

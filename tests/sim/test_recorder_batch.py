@@ -10,10 +10,19 @@ from touchwild.sim.batch import SimParams, fingerprint, plan_jobs
 
 
 def _params(tmp_path, **changes):
-    section = {"tasks": ["cube_pick", "fluid_transfer"], "environments": ["office"], "demos_per_session": 1,
-               "demo_duration_s": 0.5, "display_refresh_hz": [60.0, 144.0], "preroll_s": 0.2, "postroll_s": 0.2,
-               "gap_s_range": [0.2, 0.3], "lead_in": {"hold_s_range": [0.2, 0.3], "remove_s": 0.1}, "workers": 2,
-               **changes}
+    section = {
+        "tasks": ["cube_pick", "fluid_transfer"],
+        "environments": ["office"],
+        "demos_per_session": 1,
+        "demo_duration_s": 0.5,
+        "display_refresh_hz": [60.0, 144.0],
+        "preroll_s": 0.2,
+        "postroll_s": 0.2,
+        "gap_s_range": [0.2, 0.3],
+        "lead_in": {"hold_s_range": [0.2, 0.3], "remove_s": 0.1},
+        "workers": 2,
+        **changes,
+    }
     path = tmp_path / "params.yaml"
     path.write_text(yaml.safe_dump({"other_stage": {"x": 1}, "sim": section}))
     return path
@@ -39,7 +48,9 @@ def test_generate_cache_and_prune(tmp_path):
     real.mkdir()
     (real / "session.yaml").write_text("session_id: my-real-session\n")
     assert "0 session(s) to generate" in _record(params, out)
-    assert {s.name: (s / "tactile_left.csv").stat().st_mtime_ns for s in find_sessions(out) if s != real} == stamps
+    assert {
+        s.name: (s / "tactile_left.csv").stat().st_mtime_ns for s in find_sessions(out) if s != real
+    } == stamps
 
     killed = out / ".sim-cube_pick-office-00.abc123.tmp"  # a run killed mid-write leaves its temp folder
     (killed / "ground_truth").mkdir(parents=True)
@@ -47,7 +58,9 @@ def test_generate_cache_and_prune(tmp_path):
     assert "interrupted" in output and not killed.exists()
     assert "removed" in output and "sim-fluid_transfer-office-00" in output
     assert sorted(p.name for p in out.iterdir()) == ["my-real-session", "sim-cube_pick-office-00"]
-    assert (out / "sim-cube_pick-office-00" / "tactile_left.csv").stat().st_mtime_ns == stamps["sim-cube_pick-office-00"]
+    assert (out / "sim-cube_pick-office-00" / "tactile_left.csv").stat().st_mtime_ns == stamps[
+        "sim-cube_pick-office-00"
+    ]
 
 
 def test_fingerprint_changes_with_config_only():
@@ -75,12 +88,18 @@ def test_bad_params_are_named(tmp_path):
 
 def test_session_count_cycles_over_combinations():
     jobs = plan_jobs(SimParams(tasks=["cube_pick"], environments=["lab", "office"], sessions=3))
-    assert [j.session_id for j in jobs] == ["sim-cube_pick-lab-00", "sim-cube_pick-office-00", "sim-cube_pick-lab-01"]
+    assert [j.session_id for j in jobs] == [
+        "sim-cube_pick-lab-00",
+        "sim-cube_pick-office-00",
+        "sim-cube_pick-lab-01",
+    ]
     assert [j.display_refresh_hz for j in jobs] == [60.0, 144.0, 60.0]
 
 
 def test_code_fingerprint_covers_only_the_sources_code():
     from touchwild.sim.batch import code_fingerprint
 
-    assert code_fingerprint("procedural") != code_fingerprint("mujoco")  # the world's package counts for mujoco only
+    assert code_fingerprint("procedural") != code_fingerprint(
+        "mujoco"
+    )  # the world's package counts for mujoco only
     assert code_fingerprint("procedural") == code_fingerprint("procedural")

@@ -11,8 +11,12 @@ from touchwild.sim.world.sim import World
 from touchwild.sim.world.tactile import TactileSensor, force_map, taxel_centres_m
 
 RADIUS_M = 0.004
-INDENTER = Part(bodies=[f'<body name="indenter" mocap="true" pos="0 0.3 0.3">'
-                        f'<geom type="sphere" size="{RADIUS_M}" rgba="1 0 0 1"/></body>'])
+INDENTER = Part(
+    bodies=[
+        f'<body name="indenter" mocap="true" pos="0 0.3 0.3">'
+        f'<geom type="sphere" size="{RADIUS_M}" rgba="1 0 0 1"/></body>'
+    ]
+)
 
 
 @pytest.fixture(scope="module")
@@ -58,6 +62,7 @@ def test_no_contact_no_signal(world):
     load = world.pad_load(0)
     assert load.normal_n.size == 0
     sensor = TactileSensor("pad-L0")
-    np.testing.assert_array_equal(sensor.read(force_map(load.yz_m, load.normal_n), None),
-                                  np.rint(sensor.baseline))
+    np.testing.assert_array_equal(
+        sensor.read(force_map(load.yz_m, load.normal_n), None), np.rint(sensor.baseline)
+    )
     assert PAD_PITCH_M == 0.002

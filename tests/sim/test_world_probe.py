@@ -38,8 +38,12 @@ def test_evaluate_prefers_the_modality_that_carries_the_target():
     tactile = rng.normal(0, 0.01, (n, 2, TACTILE_TAXELS)).astype(np.float32)
     tactile[:, :, :20] += (force[:, None, None] / 10) * rng.uniform(0.5, 1.5, 20)  # a pressed patch
     images = rng.integers(0, 255, (n, 2, 72, 96, 3), dtype=np.uint8)  # carries nothing
-    state = {"force_total_n": force, "slip_m_s": rng.normal(size=n), "contact_z_left_mm": force * 2,
-             "contact_left": np.ones(n)}
+    state = {
+        "force_total_n": force,
+        "slip_m_s": rng.normal(size=n),
+        "contact_z_left_mm": force * 2,
+        "contact_left": np.ones(n),
+    }
     pairs = Pairs(tactile, images, state, np.repeat(np.arange(demos), n // demos))
     results = {label: scores for label, _, scores in evaluate(pairs, {"f": "force_total_n"}, seed=0)}
     assert results["f"]["tactile"] > 0.9

@@ -47,7 +47,9 @@ def test_protocol_shapes_and_ranges():
     source = make_source(DemoSpec("lift_bottle", "garden", 1, 3.0, ("pad-A", "pad-B")))
     source.advance(0.5)
     image = source.render()
-    assert image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3 and 224 <= image.shape[1] <= 320
+    assert (
+        image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3 and 224 <= image.shape[1] <= 320
+    )
     counts = source.tactile_counts()
     assert counts.shape == (2, 12, 32) and counts.dtype == np.uint16 and counts.max() <= 1023
     pose = source.pose()
@@ -77,9 +79,15 @@ def test_expert_succeeds(task):
 
 
 def test_experts_vary_with_the_seed():
-    tracks = [np.array([[s["object_x_m"], s["object_y_m"], s["force_left_n"]] for s in
-                        _run(DemoSpec("push_block", "office", seed, 6.0), rate_hz=5.0)[2]])
-              for seed in (1, 2)]
+    tracks = [
+        np.array(
+            [
+                [s["object_x_m"], s["object_y_m"], s["force_left_n"]]
+                for s in _run(DemoSpec("push_block", "office", seed, 6.0), rate_hz=5.0)[2]
+            ]
+        )
+        for seed in (1, 2)
+    ]
     assert np.abs(tracks[0] - tracks[1]).max() > 0.01
 
 

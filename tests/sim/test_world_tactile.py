@@ -3,8 +3,14 @@
 import numpy as np
 import pytest
 
-from touchwild.sim.world.tactile import (ADC_MAX, TactileConfig, TactileSensor, force_map,
-                                         sensor_seed, taxel_centres_m)
+from touchwild.sim.world.tactile import (
+    ADC_MAX,
+    TactileConfig,
+    TactileSensor,
+    force_map,
+    sensor_seed,
+    taxel_centres_m,
+)
 
 
 def test_footprint_conserves_force_and_halves_on_the_edge():
@@ -65,7 +71,9 @@ def test_response_rises_and_saturates():
 def test_unloaded_pad_reads_its_baseline_within_noise():
     sensor = TactileSensor("pad-L0")
     rng = np.random.default_rng(0)
-    frames = np.stack([sensor.read(np.zeros((12, 32)), rng) for _ in range(200)]).astype(float)  # (200, 12, 32)
+    frames = np.stack([sensor.read(np.zeros((12, 32)), rng) for _ in range(200)]).astype(
+        float
+    )  # (200, 12, 32)
     bound = 6 * sensor.cfg.noise_counts + 0.5
     assert np.all(np.abs(frames - sensor.baseline) <= bound)
     assert frames.dtype == float and frames.max() <= ADC_MAX

@@ -38,8 +38,10 @@ class DownstreamTask(Task):
         return self.results(scene)[WHOLE_TASK]
 
     def state(self, world, scene: Scene) -> dict[str, float]:
-        out = {f"stage_{i}": _code(scene.extras.get("stages", {}).get(name))
-               for i, name in enumerate(self.stages)}
+        out = {
+            f"stage_{i}": _code(scene.extras.get("stages", {}).get(name))
+            for i, name in enumerate(self.stages)
+        }
         out["ended"] = float(scene.extras.get("end_reason") is not None)
         out.update(self.task_state(world, scene))
         return out

@@ -57,7 +57,7 @@ class FluidTask(DownstreamTask):
         angle = rng.uniform(-0.6, 0.6)
         b2 = b1 + rng.uniform(0.15, 0.2) * np.array([np.cos(angle), np.sin(angle)])
         level1, level2 = rng.uniform(0.018, 0.032), rng.uniform(0.004, 0.02)
-        water = f'{vec(rng.uniform(0.3, 1.0, 3))} {rng.uniform(0.12, 0.45):.2f}'
+        water = f"{vec(rng.uniform(0.3, 1.0, 3))} {rng.uniform(0.12, 0.45):.2f}"
         bulb_w, bulb_h, k_bulb = rng.uniform(0.036, 0.042), 0.028, rng.uniform(2500, 3500)
         tube_len = h1 + 0.045 - bulb_h / 2 + rng.uniform(0.0, 0.01)
         psi = rng.uniform(-np.pi, np.pi)
@@ -67,28 +67,51 @@ class FluidTask(DownstreamTask):
         rubber = vec((*rng.uniform(0.5, 0.9, 1), *rng.uniform(0.1, 0.3, 2), 1.0))
         half = f'size="{bulb_w / 4:.4f} 0.009 {bulb_h / 2:.4f}" rgba="{rubber}" density="300" {RIGID}'
         top = tube_len + bulb_h / 2
-        pipette = (f'<body name="pipette" pos="{vec(tip)}" quat="{vec(quat)}"><freejoint name="pipette_free"/>'
-                   f'<geom type="capsule" fromto="0 0 0.004 0 0 {tube_len:.4f}" size="0.004" rgba="0.9 0.95 1 0.25" density="400" {RIGID}/>'
-                   f'<geom name="pip_liquid" type="cylinder" pos="0 0 0.001" size="0.0032 0.0005" rgba="{water}" contype="0" conaffinity="0" mass="0"/>'
-                   f'<geom type="box" pos="{-bulb_w / 4:.4f} 0 {top:.4f}" {half}/>'
-                   f'<body name="bulb" pos="0 0 0"><joint name="bulb_slide" type="slide" axis="1 0 0" range="-0.006 0" '
-                   f'stiffness="{k_bulb:.1f}" damping="4"/><geom type="box" pos="{bulb_w / 4:.4f} 0 {top:.4f}" {half}/></body></body>')
+        pipette = (
+            f'<body name="pipette" pos="{vec(tip)}" quat="{vec(quat)}"><freejoint name="pipette_free"/>'
+            f'<geom type="capsule" fromto="0 0 0.004 0 0 {tube_len:.4f}" size="0.004" rgba="0.9 0.95 1 0.25" density="400" {RIGID}/>'
+            f'<geom name="pip_liquid" type="cylinder" pos="0 0 0.001" size="0.0032 0.0005" rgba="{water}" contype="0" conaffinity="0" mass="0"/>'
+            f'<geom type="box" pos="{-bulb_w / 4:.4f} 0 {top:.4f}" {half}/>'
+            f'<body name="bulb" pos="0 0 0"><joint name="bulb_slide" type="slide" axis="1 0 0" range="-0.006 0" '
+            f'stiffness="{k_bulb:.1f}" damping="4"/><geom type="box" pos="{bulb_w / 4:.4f} 0 {top:.4f}" {half}/></body></body>'
+        )
         bodies = [pipette]
         for name, xy, r, h, level in (("beaker1", b1, r1, h1, level1), ("beaker2", b2, r2, h2, level2)):
-            bodies.append(f'<body name="{name}" pos="{vec(xy)} 0">{beaker(name, r, h, "0.85 0.9 0.95 0.3")}'
-                          f'<geom name="{name}_water" type="cylinder" pos="0 0 {0.004 + level / 2:.4f}" size="{r - 0.001:.4f} {level / 2:.4f}" '
-                          f'rgba="{water}" contype="0" conaffinity="0"/></body>')
+            bodies.append(
+                f'<body name="{name}" pos="{vec(xy)} 0">{beaker(name, r, h, "0.85 0.9 0.95 0.3")}'
+                f'<geom name="{name}_water" type="cylinder" pos="0 0 {0.004 + level / 2:.4f}" size="{r - 0.001:.4f} {level / 2:.4f}" '
+                f'rgba="{water}" contype="0" conaffinity="0"/></body>'
+            )
         bulb_centre = tip + rotate(quat, (0.0, 0.0, top))
-        offset = np.array([rng.uniform(-0.002, 0.002), rng.uniform(-0.003, 0.003), rng.uniform(-0.003, 0.003)])
+        offset = np.array(
+            [rng.uniform(-0.002, 0.002), rng.uniform(-0.003, 0.003), rng.uniform(-0.003, 0.003)]
+        )
         wrist = bulb_centre - [0.0, 0.0, PAD_CENTER_Z_M] + rotate(yaw(psi), offset)
         start = Command(wrist, yaw(psi), bulb_w + 2 * rng.uniform(0.003, 0.006))
-        part = Part(bodies=bodies, equality=[self.lock.equality(), '<weld name="pipette_stand" body1="pipette" solref="0.004 1"/>'])
-        beakers = {"beaker1": {"xy": b1, "r": r1, "rim": h1, "level": level1},
-                   "beaker2": {"xy": b2, "r": r2, "rim": h2, "level": level2}}
-        return Scene(part, start, "pipette",
-                     sizes={"bulb_w": bulb_w, "k_bulb": k_bulb, "tube_len": tube_len, "offset_x": offset[0]},
-                     extras={"beakers": beakers, "volume_ml": 0.0, "meniscus_ml": 0.0, "spilled_ml": 0.0,
-                             "overfilled": False, "compression_m": 0.0, "received_ml": 0.0, "drawn_ml": 0.0})
+        part = Part(
+            bodies=bodies,
+            equality=[self.lock.equality(), '<weld name="pipette_stand" body1="pipette" solref="0.004 1"/>'],
+        )
+        beakers = {
+            "beaker1": {"xy": b1, "r": r1, "rim": h1, "level": level1},
+            "beaker2": {"xy": b2, "r": r2, "rim": h2, "level": level2},
+        }
+        return Scene(
+            part,
+            start,
+            "pipette",
+            sizes={"bulb_w": bulb_w, "k_bulb": k_bulb, "tube_len": tube_len, "offset_x": offset[0]},
+            extras={
+                "beakers": beakers,
+                "volume_ml": 0.0,
+                "meniscus_ml": 0.0,
+                "spilled_ml": 0.0,
+                "overfilled": False,
+                "compression_m": 0.0,
+                "received_ml": 0.0,
+                "drawn_ml": 0.0,
+            },
+        )
 
     def expert(self, world, scene: Scene, rng: np.random.Generator) -> Plan:
         s, beakers = scene.sizes, scene.extras["beakers"]
@@ -103,22 +126,26 @@ class FluidTask(DownstreamTask):
         start, b2 = scene.start.pos_m, beakers["beaker2"]
         tip0 = world.body_pos("pipette")
         lift = beakers["beaker1"]["rim"] - tip0[2] + rng.uniform(0.03, 0.04)
-        over = start + np.append(b2["xy"] + rng.normal(0, 0.002, 2) - tip0[:2], lift + b2["rim"] - beakers["beaker1"]["rim"])
+        over = start + np.append(
+            b2["xy"] + rng.normal(0, 0.002, 2) - tip0[:2], lift + b2["rim"] - beakers["beaker1"]["rim"]
+        )
         inside = over - [0, 0, rng.uniform(0.045, 0.055)]  # the tip 5-25 mm below the rim
-        return (Plan(scene.start)
-                .to(rng.uniform(0.6, 0.9), "grasp", width_m=width_for(0.002))
-                .to(rng.uniform(0.8, 1.2), "squeeze", width_m=width_for(c_full))
-                .hold(rng.uniform(0.2, 0.4), "squeeze")
-                .to(rng.uniform(0.8, 1.2), "release", width_m=width_for(c_hold))
-                .hold(rng.uniform(0.3, 0.5), "hold")
-                .to(rng.uniform(0.8, 1.1), "lift", pos_m=start + [0, 0, lift])
-                .to(rng.uniform(1.3, 1.7), "transport", pos_m=over)
-                .to(rng.uniform(0.6, 0.8), "place", pos_m=inside)
-                .to(rng.uniform(0.8, 1.2), "squeeze", width_m=width_for(c_empty))
-                .hold(rng.uniform(0.3, 0.5), "squeeze")
-                .to(rng.uniform(0.7, 0.9), "lift", pos_m=over + [0, 0, 0.01])
-                .to(0.5, "release", width_m=width_for(c_hold))
-                .hold(0.3, "hold"))
+        return (
+            Plan(scene.start)
+            .to(rng.uniform(0.6, 0.9), "grasp", width_m=width_for(0.002))
+            .to(rng.uniform(0.8, 1.2), "squeeze", width_m=width_for(c_full))
+            .hold(rng.uniform(0.2, 0.4), "squeeze")
+            .to(rng.uniform(0.8, 1.2), "release", width_m=width_for(c_hold))
+            .hold(rng.uniform(0.3, 0.5), "hold")
+            .to(rng.uniform(0.8, 1.1), "lift", pos_m=start + [0, 0, lift])
+            .to(rng.uniform(1.3, 1.7), "transport", pos_m=over)
+            .to(rng.uniform(0.6, 0.8), "place", pos_m=inside)
+            .to(rng.uniform(0.8, 1.2), "squeeze", width_m=width_for(c_empty))
+            .hold(rng.uniform(0.3, 0.5), "squeeze")
+            .to(rng.uniform(0.7, 0.9), "lift", pos_m=over + [0, 0, 0.01])
+            .to(0.5, "release", width_m=width_for(c_hold))
+            .hold(0.3, "hold")
+        )
 
     def refine(self, world, scene: Scene, command: Command, phase: str) -> Command:
         """The expert feels the bulb: trim the width until the compression is the planned one.
@@ -200,7 +227,9 @@ class FluidTask(DownstreamTask):
 
     def _draw_liquid(self, world, scene) -> None:
         g = mj().mj_name2id(world.model, mj().mjtObj.mjOBJ_GEOM, "pip_liquid")
-        height = max(min(scene.extras["volume_ml"], CAPACITY_ML) / CAPACITY_ML * 0.6 * scene.sizes["tube_len"], 1e-4)
+        height = max(
+            min(scene.extras["volume_ml"], CAPACITY_ML) / CAPACITY_ML * 0.6 * scene.sizes["tube_len"], 1e-4
+        )
         world.model.geom_size[g, 1] = height / 2
         world.model.geom_pos[g, 2] = 0.002 + height / 2
 
@@ -209,7 +238,11 @@ class FluidTask(DownstreamTask):
         b1, b2 = ex["beakers"]["beaker1"], ex["beakers"]["beaker2"]
         if self.decided(scene, "Acquire") is None:
             if tip[2] > b1["rim"] + 0.01:
-                ok = ACQUIRE_ML[0] <= ex["volume_ml"] <= ACQUIRE_ML[1] and not ex["overfilled"] and ex["spilled_ml"] == 0
+                ok = (
+                    ACQUIRE_ML[0] <= ex["volume_ml"] <= ACQUIRE_ML[1]
+                    and not ex["overfilled"]
+                    and ex["spilled_ml"] == 0
+                )
                 self.decide(scene, "Acquire", ok)
                 ex["acquired_ml"], ex["spill_at_acquire"] = ex["volume_ml"], ex["spilled_ml"]
             return
@@ -224,15 +257,26 @@ class FluidTask(DownstreamTask):
             ex["arrived_ml"], ex["spill_at_arrival"] = ex["volume_ml"], ex["spilled_ml"]
         if tip[2] < b2["rim"]:
             ex["lowered"] = True
-        leaving = self._beaker_below(scene, tip) != "beaker2" or (ex.get("lowered") and tip[2] > b2["rim"] + 0.005)
+        leaving = self._beaker_below(scene, tip) != "beaker2" or (
+            ex.get("lowered") and tip[2] > b2["rim"] + 0.005
+        )
         if leaving:
-            ok = (ex["volume_ml"] <= EMPTY_ML and ex["spilled_ml"] == ex["spill_at_arrival"]
-                  and ex["received_ml"] >= ex["arrived_ml"] - EMPTY_ML and ex["arrived_ml"] > 0)
+            ok = (
+                ex["volume_ml"] <= EMPTY_ML
+                and ex["spilled_ml"] == ex["spill_at_arrival"]
+                and ex["received_ml"] >= ex["arrived_ml"] - EMPTY_ML
+                and ex["arrived_ml"] > 0
+            )
             self.decide(scene, "Expel", ok)
             self.fail_rest(scene, "done")
 
     def task_state(self, world, scene: Scene) -> dict[str, float]:
         ex = scene.extras
-        return {"bulb_compression_mm": 1e3 * ex["compression_m"], "volume_ml": ex["volume_ml"],
-                "drawn_ml": ex["drawn_ml"], "spilled_ml": ex["spilled_ml"], "received_ml": ex["received_ml"],
-                "held": float(self.lock.engaged(world))}
+        return {
+            "bulb_compression_mm": 1e3 * ex["compression_m"],
+            "volume_ml": ex["volume_ml"],
+            "drawn_ml": ex["drawn_ml"],
+            "spilled_ml": ex["spilled_ml"],
+            "received_ml": ex["received_ml"],
+            "held": float(self.lock.engaged(world)),
+        }

@@ -84,8 +84,10 @@ class GraspLock:
 
     def equality(self) -> str:
         """The MJCF weld (inactive until engaged), for the task's ``Part.equality``."""
-        return (f'<weld name="{self.name}" body1="{WRIST_BODY}" body2="{self.body}" active="false" '
-                f'solref="{self.solref}"/>')
+        return (
+            f'<weld name="{self.name}" body1="{WRIST_BODY}" body2="{self.body}" active="false" '
+            f'solref="{self.solref}"/>'
+        )
 
     def _eq(self, world) -> int:
         return mj().mj_name2id(world.model, mj().mjtObj.mjOBJ_EQUALITY, self.name)

@@ -10,8 +10,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from touchwild.sim.world.downstream.grasp import (GraspLock, Pivot, descends, fixture_force, geom_ids, mj,
-                                                 relative_pose)
+from touchwild.sim.world.downstream.grasp import (
+    GraspLock,
+    Pivot,
+    descends,
+    fixture_force,
+    geom_ids,
+    mj,
+    relative_pose,
+)
 from touchwild.sim.world.experts import Command, Plan
 from touchwild.sim.world.gripper import WRIST_BODY
 from touchwild.sim.world.poses import rotate, yaw
@@ -34,9 +41,11 @@ def fixtures(world, scene, body: str) -> set[int]:
         model = world.model
         wrist, rod = world.body_id(WRIST_BODY), world.body_id(body)
         scene.extras["fixture_geoms"] = {
-            g for g in range(model.ngeom)
+            g
+            for g in range(model.ngeom)
             if not descends(model, int(model.geom_bodyid[g]), wrist)
-            and not descends(model, int(model.geom_bodyid[g]), rod)}
+            and not descends(model, int(model.geom_bodyid[g]), rod)
+        }
     return scene.extras["fixture_geoms"]
 
 
@@ -105,9 +114,20 @@ def _release_stand(world, scene) -> None:
         world.data.eq_active[eq] = 0
 
 
-def reorient_path(plan: Plan, rng: np.random.Generator, scene_extras: dict, pivot_wrist: np.ndarray, psi: float,
-                  face_point: np.ndarray, normal: np.ndarray, arm_m: float, radius_m: float,
-                  contact_z: float, theta0: float, theta_goal: float) -> Plan:
+def reorient_path(
+    plan: Plan,
+    rng: np.random.Generator,
+    scene_extras: dict,
+    pivot_wrist: np.ndarray,
+    psi: float,
+    face_point: np.ndarray,
+    normal: np.ndarray,
+    arm_m: float,
+    radius_m: float,
+    contact_z: float,
+    theta0: float,
+    theta_goal: float,
+) -> Plan:
     """Wrist keyframes that press the rod's bottom on a vertical face and sweep it to ``theta_goal``.
 
     The rod's bottom (``arm_m`` below the pivot along the rod) is kept a little into the face

@@ -18,8 +18,13 @@ import numpy as np
 
 from touchwild.sim.world.downstream.base import DownstreamTask
 from touchwild.sim.world.downstream.grasp import GraspLock
-from touchwild.sim.world.downstream.inhand import (RodTracker, align_over, in_hand_angle, reorient_feedback,
-                                                   reorient_path)
+from touchwild.sim.world.downstream.inhand import (
+    RodTracker,
+    align_over,
+    in_hand_angle,
+    reorient_feedback,
+    reorient_path,
+)
 from touchwild.sim.world.downstream.shapes import RIGID, colour, sphere_chain
 from touchwild.sim.world.experts import Command, Plan
 from touchwild.sim.world.gripper import PAD_CENTER_Z_M
@@ -46,26 +51,42 @@ class PencilTask(DownstreamTask):
         above = rng.uniform(0.012, 0.025)  # pencil above the grasp point: hidden by the fingers
         grip_z = PAD_CENTER_Z_M + rng.uniform(0.0, 0.015)  # grasp point on the pad, wrist frame
         psi = rng.uniform(-0.5, 0.5)
-        wrist = np.array([rng.uniform(-0.1, -0.04), rng.uniform(-0.06, 0.0), rng.uniform(0.27, 0.31)])  # tip clear of the table
+        wrist = np.array(
+            [rng.uniform(-0.1, -0.04), rng.uniform(-0.06, 0.0), rng.uniform(0.27, 0.31)]
+        )  # tip clear of the table
         quat = yaw(psi)
         grip_w = np.array([0.0, rng.uniform(-0.004, 0.004), grip_z])  # wrist frame
         bottom_dir = np.array([0.0, np.sin(theta0), -np.cos(theta0)])  # wrist frame
         arm = length - above
         origin = wrist + rotate(quat, grip_w + bottom_dir * arm)  # the pencil's bottom (tip) end
         pencil_q = quat_mul(quat, axis_angle((1, 0, 0), theta0))  # local +z: tip -> top
-        body = (f'<body name="pencil" pos="{vec(origin)}" quat="{vec(pencil_q)}"><freejoint name="pencil_free"/>'
-                f'<geom type="cylinder" fromto="0 0 0.012 0 0 {length:.4f}" size="{radius:.4f}" rgba="{colour(rng, 0.5, 0.95)}" '
-                f'contype="0" conaffinity="0" mass="0"/>'
-                f'<geom type="cylinder" fromto="0 0 0.0 0 0 0.012" size="{radius * 0.6:.4f}" rgba="0.85 0.7 0.5 1" '
-                f'contype="0" conaffinity="0" mass="0"/>{sphere_chain(length, radius, 0.004, 700, friction=0.8)}</body>')
+        body = (
+            f'<body name="pencil" pos="{vec(origin)}" quat="{vec(pencil_q)}"><freejoint name="pencil_free"/>'
+            f'<geom type="cylinder" fromto="0 0 0.012 0 0 {length:.4f}" size="{radius:.4f}" rgba="{colour(rng, 0.5, 0.95)}" '
+            f'contype="0" conaffinity="0" mass="0"/>'
+            f'<geom type="cylinder" fromto="0 0 0.0 0 0 0.012" size="{radius * 0.6:.4f}" rgba="0.85 0.7 0.5 1" '
+            f'contype="0" conaffinity="0" mass="0"/>{sphere_chain(length, radius, 0.004, 700, friction=0.8)}</body>'
+        )
         sharp, hole, face_point, normal = self._sharpener(rng, radius, wrist)
         start = Command(wrist, quat, squeeze_width(2 * radius, rng.uniform(6, 9)))
-        part = Part(bodies=[body, sharp], equality=[self.lock.equality(),
-                                                    '<weld name="pencil_stand" body1="pencil" solref="0.004 1"/>'])
-        return Scene(part, start, "pencil", start_width_m=2 * radius,
-                     sizes={"length": length, "radius": radius, "arm": arm - radius, "theta0": theta0},
-                     extras={"hole": hole, "face_point": face_point, "normal": normal, "stand": "pencil_stand",
-                             "grip_w": grip_w})
+        part = Part(
+            bodies=[body, sharp],
+            equality=[self.lock.equality(), '<weld name="pencil_stand" body1="pencil" solref="0.004 1"/>'],
+        )
+        return Scene(
+            part,
+            start,
+            "pencil",
+            start_width_m=2 * radius,
+            sizes={"length": length, "radius": radius, "arm": arm - radius, "theta0": theta0},
+            extras={
+                "hole": hole,
+                "face_point": face_point,
+                "normal": normal,
+                "stand": "pencil_stand",
+                "grip_w": grip_w,
+            },
+        )
 
     def _sharpener(self, rng, radius, wrist):
         height = rng.uniform(0.04, 0.06)
@@ -76,15 +97,19 @@ class PencilTask(DownstreamTask):
         inner, depth = radius + clearance, 0.025
         tint = colour(rng, 0.2, 0.9)
         wall_t = half[1] - inner  # the side whose face the pencil is pressed on: local -y
-        geoms = (f'<geom name="sharpener_face" type="box" pos="0 {-half[1] + wall_t / 2:.4f} {height / 2:.4f}" '
-                 f'size="{half[0]:.4f} {wall_t / 2:.4f} {height / 2:.4f}" rgba="{tint}" friction="0.1 0.01 0.001" {RIGID}/>'
-                 f'<geom type="box" pos="0 {half[1] - wall_t / 2:.4f} {height / 2:.4f}" size="{half[0]:.4f} {wall_t / 2:.4f} {height / 2:.4f}" '
-                 f'rgba="{tint}" {RIGID}/>'
-                 f'<geom type="box" pos="0 0 {(height - depth) / 2:.4f}" size="{half[0]:.4f} {inner:.4f} {(height - depth) / 2:.4f}" '
-                 f'rgba="{tint}" {RIGID}/>')
+        geoms = (
+            f'<geom name="sharpener_face" type="box" pos="0 {-half[1] + wall_t / 2:.4f} {height / 2:.4f}" '
+            f'size="{half[0]:.4f} {wall_t / 2:.4f} {height / 2:.4f}" rgba="{tint}" friction="0.1 0.01 0.001" {RIGID}/>'
+            f'<geom type="box" pos="0 {half[1] - wall_t / 2:.4f} {height / 2:.4f}" size="{half[0]:.4f} {wall_t / 2:.4f} {height / 2:.4f}" '
+            f'rgba="{tint}" {RIGID}/>'
+            f'<geom type="box" pos="0 0 {(height - depth) / 2:.4f}" size="{half[0]:.4f} {inner:.4f} {(height - depth) / 2:.4f}" '
+            f'rgba="{tint}" {RIGID}/>'
+        )
         for sign in (-1, 1):
-            geoms += (f'<geom type="box" pos="{sign * (half[0] + inner) / 2:.4f} 0 {height - depth / 2:.4f}" '
-                      f'size="{(half[0] - inner) / 2:.4f} {inner:.4f} {depth / 2:.4f}" rgba="{tint}" {RIGID}/>')
+            geoms += (
+                f'<geom type="box" pos="{sign * (half[0] + inner) / 2:.4f} 0 {height - depth / 2:.4f}" '
+                f'size="{(half[0] - inner) / 2:.4f} {inner:.4f} {depth / 2:.4f}" rgba="{tint}" {RIGID}/>'
+            )
         body = f'<body name="sharpener" pos="{vec(centre)} 0" quat="{vec(yaw(q_yaw))}">{geoms}</body>'
         q = yaw(q_yaw)
         hole = {"xy": centre, "top_z": height, "depth": depth, "clearance": clearance}
@@ -99,8 +124,20 @@ class PencilTask(DownstreamTask):
         psi = float(np.arctan2(normal[1], normal[0])) - np.pi / 2 + (0.0 if lean > 0 else np.pi)
         contact_z = ex["hole"]["top_z"] - rng.uniform(0.008, 0.014)
         plan = Plan(scene.start).hold(rng.uniform(0.2, 0.5), "hold")
-        plan = reorient_path(plan, rng, scene.extras, ex["grip_w"], psi, ex["face_point"], normal, s["arm"], s["radius"],
-                             contact_z, theta0, -lean * np.radians(rng.uniform(0.0, 1.0)))
+        plan = reorient_path(
+            plan,
+            rng,
+            scene.extras,
+            ex["grip_w"],
+            psi,
+            ex["face_point"],
+            normal,
+            s["arm"],
+            s["radius"],
+            contact_z,
+            theta0,
+            -lean * np.radians(rng.uniform(0.0, 1.0)),
+        )
         return self._insert(plan, rng, scene, ex["grip_w"], psi)
 
     def _insert(self, plan: Plan, rng, scene: Scene, pivot: np.ndarray, psi: float) -> Plan:
@@ -109,10 +146,12 @@ class PencilTask(DownstreamTask):
         tip_over = hole["top_z"] + rng.uniform(0.01, 0.015)
         over = np.append(hole["xy"], tip_over + s["arm"] + s["radius"]) - rotate(quat, pivot)
         depth = rng.uniform(INSERT_DEPTH_M + 0.004, 0.02)
-        return (plan.to(rng.uniform(0.5, 0.7), "lift", pos_m=[*plan.last.pos_m[:2], over[2]])
-                .to(rng.uniform(0.7, 0.9), "transport", pos_m=over)
-                .to(rng.uniform(0.8, 1.1), "insert", pos_m=over - [0, 0, tip_over - hole["top_z"] + depth])
-                .hold(rng.uniform(0.3, 0.5), "insert"))
+        return (
+            plan.to(rng.uniform(0.5, 0.7), "lift", pos_m=[*plan.last.pos_m[:2], over[2]])
+            .to(rng.uniform(0.7, 0.9), "transport", pos_m=over)
+            .to(rng.uniform(0.8, 1.1), "insert", pos_m=over - [0, 0, tip_over - hole["top_z"] + depth])
+            .hold(rng.uniform(0.3, 0.5), "insert")
+        )
 
     def refine(self, world, scene: Scene, command, phase: str):
         if phase == "insert" and self.lock.engaged(world):
@@ -134,10 +173,16 @@ class PencilTask(DownstreamTask):
         hole = scene.extras["hole"]
         tip = world.body_pos("pencil")
         axis = rotate(world.body_quat("pencil"), (0.0, 0.0, 1.0))
-        return bool(axis[2] > np.cos(np.radians(8)) and np.linalg.norm(tip[:2] - hole["xy"]) < hole["clearance"] + 0.002
-                    and tip[2] < hole["top_z"] - INSERT_DEPTH_M)
+        return bool(
+            axis[2] > np.cos(np.radians(8))
+            and np.linalg.norm(tip[:2] - hole["xy"]) < hole["clearance"] + 0.002
+            and tip[2] < hole["top_z"] - INSERT_DEPTH_M
+        )
 
     def task_state(self, world, scene: Scene) -> dict[str, float]:
         held = self.lock.engaged(world)
-        return {"in_hand_angle_deg": float(np.degrees(in_hand_angle(world, "pencil"))) if held else 0.0,
-                "held": float(held), "presses": float(scene.extras.get("presses", 0))}
+        return {
+            "in_hand_angle_deg": float(np.degrees(in_hand_angle(world, "pencil"))) if held else 0.0,
+            "held": float(held),
+            "presses": float(scene.extras.get("presses", 0)),
+        }

@@ -23,8 +23,13 @@ import numpy as np
 
 from touchwild.sim.world.downstream.base import DownstreamTask
 from touchwild.sim.world.downstream.grasp import GraspLock
-from touchwild.sim.world.downstream.inhand import (RodTracker, align_over, in_hand_angle, reorient_feedback,
-                                                   reorient_path)
+from touchwild.sim.world.downstream.inhand import (
+    RodTracker,
+    align_over,
+    in_hand_angle,
+    reorient_feedback,
+    reorient_path,
+)
 from touchwild.sim.world.downstream.shapes import RIGID, colour, socket, sphere_chain
 from touchwild.sim.world.experts import Plan
 from touchwild.sim.world.mjcf import Part, vec
@@ -61,42 +66,67 @@ class TestTubeTask(DownstreamTask):
         top_local = np.array([rng.uniform(-0.02, 0.02), wall_y, wall_h + radius])
         bottom_local = top_local + [0.0, run, -rise]
         box_q = yaw(box_yaw)
-        to_world = lambda p: np.append(box_xy, 0.0) + rotate(box_q, p)  # noqa: E731
+        to_world = lambda p: np.append(box_xy, 0.0) + rotate(box_q, p)
         direction = rotate(box_q, np.array([0.0, -run, rise]) / span)  # bottom -> cork
         bottom = to_world(bottom_local) - radius * direction  # the rod's local origin: its bottom end
         tube_q = _quat_from_z(direction)
         cork_rgb = rng.uniform(0.25, 0.95) * np.array([1.0, rng.uniform(0.6, 0.8), rng.uniform(0.3, 0.5)])
-        glass = f'0.85 0.92 0.97 {rng.uniform(0.15, 0.3):.2f}'
-        tube = (f'<body name="tube" pos="{vec(bottom)}" quat="{vec(tube_q)}"><freejoint name="tube_free"/>'
-                f'<geom type="cylinder" fromto="0 0 {radius:.4f} 0 0 {length - 0.012:.4f}" size="{radius:.4f}" '
-                f'rgba="{glass}" contype="0" conaffinity="0" mass="0"/>'
-                f'<geom type="sphere" pos="0 0 {radius:.4f}" size="{radius:.4f}" rgba="{glass}" contype="0" '
-                f'conaffinity="0" mass="0"/>'
-                f'<geom name="cork" type="cylinder" fromto="0 0 {length - 0.014:.4f} 0 0 {length:.4f}" '
-                f'size="{radius + 0.0006:.4f}" rgba="{vec(np.clip(cork_rgb, 0, 1))} 1" contype="0" conaffinity="0" mass="0"/>'
-                f'{sphere_chain(length, radius, 0.006, 900, friction=0.9)}</body>')
+        glass = f"0.85 0.92 0.97 {rng.uniform(0.15, 0.3):.2f}"
+        tube = (
+            f'<body name="tube" pos="{vec(bottom)}" quat="{vec(tube_q)}"><freejoint name="tube_free"/>'
+            f'<geom type="cylinder" fromto="0 0 {radius:.4f} 0 0 {length - 0.012:.4f}" size="{radius:.4f}" '
+            f'rgba="{glass}" contype="0" conaffinity="0" mass="0"/>'
+            f'<geom type="sphere" pos="0 0 {radius:.4f}" size="{radius:.4f}" rgba="{glass}" contype="0" '
+            f'conaffinity="0" mass="0"/>'
+            f'<geom name="cork" type="cylinder" fromto="0 0 {length - 0.014:.4f} 0 0 {length:.4f}" '
+            f'size="{radius + 0.0006:.4f}" rgba="{vec(np.clip(cork_rgb, 0, 1))} 1" contype="0" conaffinity="0" mass="0"/>'
+            f"{sphere_chain(length, radius, 0.006, 900, friction=0.9)}</body>"
+        )
         grasp_s = rng.uniform(0.04, 0.05)  # grasp point from the cork end, along the tube
         box = self._box(rng, box_xy, box_yaw, half, wall_h, top_local, bottom_local, radius, grasp_s / span)
         rack, slot, face_point, normal = self._rack(rng, radius, box_xy)
-        part = Part(bodies=[box, tube, rack],
-                    equality=[self.lock.equality(), '<weld name="tube_stand" body1="tube" solref="0.004 1"/>'])
+        part = Part(
+            bodies=[box, tube, rack],
+            equality=[self.lock.equality(), '<weld name="tube_stand" body1="tube" solref="0.004 1"/>'],
+        )
         start = start_command(rng, tuple(box_xy + [0.0, -0.05]))
         grasp = bottom + direction * (length - grasp_s)
-        return Scene(part, start, "tube",
-                     sizes={"length": length, "radius": radius, "beta": beta, "arm": length - grasp_s - radius},
-                     extras={"grasp": grasp, "heading": float(np.arctan2(-direction[1], -direction[0])),
-                             "slot": slot, "face_point": face_point, "normal": normal, "stand": "tube_stand",
-                             "wall_h": wall_h})
+        return Scene(
+            part,
+            start,
+            "tube",
+            sizes={"length": length, "radius": radius, "beta": beta, "arm": length - grasp_s - radius},
+            extras={
+                "grasp": grasp,
+                "heading": float(np.arctan2(-direction[1], -direction[0])),
+                "slot": slot,
+                "face_point": face_point,
+                "normal": normal,
+                "stand": "tube_stand",
+                "wall_h": wall_h,
+            },
+        )
 
     def _box(self, rng, box_xy, box_yaw, half, wall_h, top, bottom, radius, grasp_frac) -> str:
         hz = wall_h / 2
-        walls = [((0, -half[1] + WALL_M / 2), (half[0], WALL_M / 2)), ((0, half[1] - WALL_M / 2), (half[0], WALL_M / 2)),
-                 ((-half[0] + WALL_M / 2, 0), (WALL_M / 2, half[1])), ((half[0] - WALL_M / 2, 0), (WALL_M / 2, half[1]))]
+        walls = [
+            ((0, -half[1] + WALL_M / 2), (half[0], WALL_M / 2)),
+            ((0, half[1] - WALL_M / 2), (half[0], WALL_M / 2)),
+            ((-half[0] + WALL_M / 2, 0), (WALL_M / 2, half[1])),
+            ((half[0] - WALL_M / 2, 0), (WALL_M / 2, half[1])),
+        ]
         tint = colour(rng, 0.3, 0.7)
-        geoms = [f'<geom type="box" pos="0 0 {FLOOR_Z / 2}" size="{vec(half)} {FLOOR_Z / 2}" rgba="{tint}" {RIGID}/>']
-        geoms += [f'<geom type="box" pos="{vec(p)} {hz:.4f}" size="{vec(s)} {hz:.4f}" rgba="{tint}" {RIGID}/>' for p, s in walls]
+        geoms = [
+            f'<geom type="box" pos="0 0 {FLOOR_Z / 2}" size="{vec(half)} {FLOOR_Z / 2}" rgba="{tint}" {RIGID}/>'
+        ]
+        geoms += [
+            f'<geom type="box" pos="{vec(p)} {hz:.4f}" size="{vec(s)} {hz:.4f}" rgba="{tint}" {RIGID}/>'
+            for p, s in walls
+        ]
         axis = (bottom - top)[:2] / np.linalg.norm((bottom - top)[:2])
-        for k in range(int(rng.integers(5, 9))):  # clutter beside the tube's buried half, clear of the fingers
+        for k in range(
+            int(rng.integers(5, 9))
+        ):  # clutter beside the tube's buried half, clear of the fingers
             size = rng.uniform(0.006, 0.012)
             run = float(np.linalg.norm((bottom - top)[:2]))
             along = rng.uniform(grasp_frac + (0.0125 + size + 0.004) / run, 1.0)
@@ -106,9 +136,17 @@ class TestTubeTask(DownstreamTask):
             if np.any(np.abs(xy) > half - WALL_M - size):
                 continue
             kind = rng.choice(["sphere", "box", "cylinder"])
-            dims = f"{size:.4f}" if kind == "sphere" else f"{size:.4f} {size:.4f}" if kind == "cylinder" else f"{size:.4f} {size * 0.8:.4f} {size:.4f}"
-            geoms.append(f'<geom type="{kind}" pos="{vec(xy)} {FLOOR_Z + size:.4f}" size="{dims}" '
-                         f'euler="0 0 {rng.uniform(0, 3):.2f}" rgba="{colour(rng)}" {RIGID}/>')
+            dims = (
+                f"{size:.4f}"
+                if kind == "sphere"
+                else f"{size:.4f} {size:.4f}"
+                if kind == "cylinder"
+                else f"{size:.4f} {size * 0.8:.4f} {size:.4f}"
+            )
+            geoms.append(
+                f'<geom type="{kind}" pos="{vec(xy)} {FLOOR_Z + size:.4f}" size="{dims}" '
+                f'euler="0 0 {rng.uniform(0, 3):.2f}" rgba="{colour(rng)}" {RIGID}/>'
+            )
         return f'<body name="box" pos="{vec(box_xy)} 0" quat="{vec(yaw(box_yaw))}">{"".join(geoms)}</body>'
 
     def _rack(self, rng, radius, box_xy):
@@ -120,19 +158,33 @@ class TestTubeTask(DownstreamTask):
         q = yaw(rack_yaw)
         slot_y = 0.012 + radius
         inner = radius + clearance
-        front = (f'<geom name="rack_face" type="box" pos="0 0.004 {height / 2:.4f}" size="0.07 0.004 {height / 2:.4f}" '
-                 f'rgba="0.92 0.92 0.95 1" friction="0.05 0.01 0.001" {RIGID}/>')
+        front = (
+            f'<geom name="rack_face" type="box" pos="0 0.004 {height / 2:.4f}" size="0.07 0.004 {height / 2:.4f}" '
+            f'rgba="0.92 0.92 0.95 1" friction="0.05 0.01 0.001" {RIGID}/>'
+        )
         base_h = (height - depth - 0.006) / 2
-        block = (f'<geom type="box" pos="0 {slot_y:.4f} {base_h:.4f}" size="0.07 {inner + 0.006:.4f} {base_h:.4f}" '
-                 f'rgba="0.92 0.92 0.95 1" {RIGID}/>')
-        holes = "".join(f'<geom type="box" pos="{dx:.3f} {slot_y:.4f} {height + 0.0005:.4f}" size="{inner:.4f} {inner:.4f} 0.0005" '
-                        f'rgba="0.2 0.2 0.25 1" contype="0" conaffinity="0"/>' for dx in (-0.04, 0.04))
-        body = (f'<body name="rack" pos="{vec(centre)} 0" quat="{vec(q)}">{front}{block}{holes}'
-                f'<body name="slot" pos="0 {slot_y:.4f} {height:.4f}">{socket("slot", inner, depth, 0.006, "0.92 0.92 0.95 1")}</body></body>')
+        block = (
+            f'<geom type="box" pos="0 {slot_y:.4f} {base_h:.4f}" size="0.07 {inner + 0.006:.4f} {base_h:.4f}" '
+            f'rgba="0.92 0.92 0.95 1" {RIGID}/>'
+        )
+        holes = "".join(
+            f'<geom type="box" pos="{dx:.3f} {slot_y:.4f} {height + 0.0005:.4f}" size="{inner:.4f} {inner:.4f} 0.0005" '
+            f'rgba="0.2 0.2 0.25 1" contype="0" conaffinity="0"/>'
+            for dx in (-0.04, 0.04)
+        )
+        body = (
+            f'<body name="rack" pos="{vec(centre)} 0" quat="{vec(q)}">{front}{block}{holes}'
+            f'<body name="slot" pos="0 {slot_y:.4f} {height:.4f}">{socket("slot", inner, depth, 0.006, "0.92 0.92 0.95 1")}</body></body>'
+        )
         slot = np.append(centre, 0.0) + rotate(q, (0.0, slot_y, height))
         face_point = np.append(centre, 0.0) + rotate(q, (0.0, 0.0, height))
         normal = rotate(q, (0.0, 1.0, 0.0))
-        return body, {"xy": slot[:2], "top_z": height, "depth": depth, "clearance": clearance}, face_point, normal
+        return (
+            body,
+            {"xy": slot[:2], "top_z": height, "depth": depth, "clearance": clearance},
+            face_point,
+            normal,
+        )
 
     def expert(self, world, scene: Scene, rng: np.random.Generator) -> Plan:
         s, ex = scene.sizes, scene.extras
@@ -143,29 +195,50 @@ class TestTubeTask(DownstreamTask):
         pivot = np.array([0.0, 0.0, grasp[2] - wrist_z])
         theta0 = np.pi / 2 - s["beta"]
         at = np.array([grasp[0], grasp[1], wrist_z])
-        plan = (Plan(scene.start)
-                .to(rng.uniform(1.0, 1.4), "approach", pos_m=at + [0, 0, rng.uniform(0.06, 0.09)],
-                    quat_wxyz=yaw(psi), width_m=2 * radius + rng.uniform(0.026, 0.032))
-                .to(rng.uniform(0.7, 1.0), "descend", pos_m=at)
-                .to(rng.uniform(0.4, 0.6), "grasp", width_m=squeeze_width(2 * radius, rng.uniform(6, 9)))
-                .hold(rng.uniform(0.2, 0.4), "grasp")
-                .to(rng.uniform(0.8, 1.1), "lift", pos_m=at + [0, 0, rng.uniform(0.08, 0.1)]))
+        plan = (
+            Plan(scene.start)
+            .to(
+                rng.uniform(1.0, 1.4),
+                "approach",
+                pos_m=at + [0, 0, rng.uniform(0.06, 0.09)],
+                quat_wxyz=yaw(psi),
+                width_m=2 * radius + rng.uniform(0.026, 0.032),
+            )
+            .to(rng.uniform(0.7, 1.0), "descend", pos_m=at)
+            .to(rng.uniform(0.4, 0.6), "grasp", width_m=squeeze_width(2 * radius, rng.uniform(6, 9)))
+            .hold(rng.uniform(0.2, 0.4), "grasp")
+            .to(rng.uniform(0.8, 1.1), "lift", pos_m=at + [0, 0, rng.uniform(0.08, 0.1)])
+        )
         face_point, normal, slot = ex["face_point"], ex["normal"], ex["slot"]
         psi_rack = float(np.arctan2(normal[1], normal[0])) - np.pi / 2
         contact_z = slot["top_z"] - rng.uniform(0.008, 0.012)
-        plan = reorient_path(plan, rng, scene.extras, pivot, psi_rack, face_point, normal, arm, radius, contact_z,
-                             theta0, -np.radians(rng.uniform(0.0, 1.0)))
+        plan = reorient_path(
+            plan,
+            rng,
+            scene.extras,
+            pivot,
+            psi_rack,
+            face_point,
+            normal,
+            arm,
+            radius,
+            contact_z,
+            theta0,
+            -np.radians(rng.uniform(0.0, 1.0)),
+        )
         quat = yaw(psi_rack)
         bottom_over = slot["top_z"] + rng.uniform(0.012, 0.018)
         over = np.append(slot["xy"], bottom_over + arm + radius) - rotate(quat, pivot)
         over[:2] += rng.normal(0, 0.0003, 2)
         depth = min(rng.uniform(0.02, 0.028), arm - 0.02)
-        return (plan.to(rng.uniform(0.5, 0.7), "lift", pos_m=[*plan.last.pos_m[:2], over[2]])
-                .to(rng.uniform(0.7, 0.9), "transport", pos_m=over)
-                .to(rng.uniform(0.8, 1.1), "insert", pos_m=over - [0, 0, bottom_over - slot["top_z"] + depth])
-                .hold(0.2, "insert")
-                .to(0.4, "release", width_m=2 * radius + 0.02)
-                .to(0.7, "retreat", pos_m=over + [0, 0, 0.04]))
+        return (
+            plan.to(rng.uniform(0.5, 0.7), "lift", pos_m=[*plan.last.pos_m[:2], over[2]])
+            .to(rng.uniform(0.7, 0.9), "transport", pos_m=over)
+            .to(rng.uniform(0.8, 1.1), "insert", pos_m=over - [0, 0, bottom_over - slot["top_z"] + depth])
+            .hold(0.2, "insert")
+            .to(0.4, "release", width_m=2 * radius + 0.02)
+            .to(0.7, "retreat", pos_m=over + [0, 0, 0.04])
+        )
 
     def refine(self, world, scene: Scene, command, phase: str):
         if phase == "insert" and self.lock.engaged(world):
@@ -191,20 +264,28 @@ class TestTubeTask(DownstreamTask):
                 self.fail_rest(scene, "dropped")
 
     def _cork_z(self, world, scene) -> float:
-        return float(world.body_pos("tube")[2] + rotate(world.body_quat("tube"), (0, 0, scene.sizes["length"]))[2])
+        return float(
+            world.body_pos("tube")[2] + rotate(world.body_quat("tube"), (0, 0, scene.sizes["length"]))[2]
+        )
 
     def inserted(self, world, scene: Scene) -> bool:
         slot = scene.extras["slot"]
         bottom = world.body_pos("tube")
         axis = rotate(world.body_quat("tube"), (0.0, 0.0, 1.0))
         at_top = bottom + axis * (slot["top_z"] - bottom[2]) / max(axis[2], 1e-3)
-        return bool(axis[2] > np.cos(np.radians(10)) and np.linalg.norm(at_top[:2] - slot["xy"]) < 0.004
-                    and bottom[2] < slot["top_z"] - slot["depth"] + 0.008)
+        return bool(
+            axis[2] > np.cos(np.radians(10))
+            and np.linalg.norm(at_top[:2] - slot["xy"]) < 0.004
+            and bottom[2] < slot["top_z"] - slot["depth"] + 0.008
+        )
 
     def task_state(self, world, scene: Scene) -> dict[str, float]:
         held = self.lock.engaged(world)
-        return {"in_hand_angle_deg": float(np.degrees(in_hand_angle(world, "tube"))) if held else 0.0,
-                "held": float(held), "presses": float(scene.extras.get("presses", 0))}
+        return {
+            "in_hand_angle_deg": float(np.degrees(in_hand_angle(world, "tube"))) if held else 0.0,
+            "held": float(held),
+            "presses": float(scene.extras.get("presses", 0)),
+        }
 
 
 def _quat_from_z(direction: np.ndarray) -> np.ndarray:
@@ -215,4 +296,3 @@ def _quat_from_z(direction: np.ndarray) -> np.ndarray:
     if np.linalg.norm(axis) < 1e-9:
         return np.array([1.0, 0.0, 0.0, 0.0]) if d[2] > 0 else np.array([0.0, 1.0, 0.0, 0.0])
     return axis_angle(axis, float(np.arccos(np.clip(np.dot(z, d), -1, 1))))
-

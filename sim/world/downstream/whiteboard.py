@@ -44,8 +44,15 @@ def letter_cells(text: str, size_m: tuple[float, float]) -> np.ndarray:
     canvas = np.zeros((rows * scale, cols * scale), np.uint8)
     (tw, th), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, 1.0, 1)
     font = min(cols * scale / tw, rows * scale / (th + base)) * 0.9
-    cv2.putText(canvas, text, (int(0.05 * cols * scale), int(rows * scale * 0.85)), cv2.FONT_HERSHEY_SIMPLEX,
-                font, 255, max(int(font * 2.5), 2))
+    cv2.putText(
+        canvas,
+        text,
+        (int(0.05 * cols * scale), int(rows * scale * 0.85)),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        font,
+        255,
+        max(int(font * 2.5), 2),
+    )
     grid = cv2.resize(canvas, (cols, rows), interpolation=cv2.INTER_AREA) > 60  # (rows, cols)
     r, c = np.nonzero(grid)
     return np.stack([(c + 0.5) * CELL_M - size_m[0] / 2, size_m[1] / 2 - (r + 0.5) * CELL_M], axis=1)
@@ -53,7 +60,9 @@ def letter_cells(text: str, size_m: tuple[float, float]) -> np.ndarray:
 
 class WhiteboardTask(DownstreamTask):
     name = "whiteboard_erasing"
-    description = "erase a vertical then a horizontal marker stroke with a foam eraser, without pressing too hard"
+    description = (
+        "erase a vertical then a horizontal marker stroke with a foam eraser, without pressing too hard"
+    )
     stages = ("First Erase", "Second Erase")
     hidden_variable = "board_force_n"
     probe_min = 0.5  # bench probe: frames pressing the board
@@ -68,28 +77,48 @@ class WhiteboardTask(DownstreamTask):
         bq = yaw(board_yaw)
         cells, strokes = [], []
         for k, (text, size) in enumerate(LETTERS):
-            centre = np.array([-0.07 + rng.uniform(-0.01, 0.01), 0.03 + rng.uniform(-0.01, 0.01)]) if k == 0 else \
-                np.array([0.055 + rng.uniform(-0.01, 0.01), -0.045 + rng.uniform(-0.01, 0.01)])
+            centre = (
+                np.array([-0.07 + rng.uniform(-0.01, 0.01), 0.03 + rng.uniform(-0.01, 0.01)])
+                if k == 0
+                else np.array([0.055 + rng.uniform(-0.01, 0.01), -0.045 + rng.uniform(-0.01, 0.01)])
+            )
             offsets = letter_cells(text, size) + centre
             strokes.append({"centre": centre, "size": size, "n": len(offsets)})
-            cells += [f'<geom name="ink{k}_{i}" type="box" pos="{x:.4f} {y:.4f} {board_z + 0.0002:.4f}" '
-                      f'size="{CELL_M / 2:.4f} {CELL_M / 2:.4f} 0.0002" rgba="{ink}" contype="0" conaffinity="0"/>'
-                      for i, (x, y) in enumerate(offsets)]
-        board = (f'<body name="board" pos="{vec(board_xy)} 0" quat="{vec(bq)}">'
-                 f'<geom name="board" type="box" pos="0 0 {board_z / 2:.4f}" size="0.17 0.12 {board_z / 2:.4f}" '
-                 f'rgba="0.97 0.97 0.97 1" friction="0.3 0.01 0.001" contype="3" conaffinity="3" {RIGID}/>{"".join(cells)}</body>')
+            cells += [
+                f'<geom name="ink{k}_{i}" type="box" pos="{x:.4f} {y:.4f} {board_z + 0.0002:.4f}" '
+                f'size="{CELL_M / 2:.4f} {CELL_M / 2:.4f} 0.0002" rgba="{ink}" contype="0" conaffinity="0"/>'
+                for i, (x, y) in enumerate(offsets)
+            ]
+        board = (
+            f'<body name="board" pos="{vec(board_xy)} 0" quat="{vec(bq)}">'
+            f'<geom name="board" type="box" pos="0 0 {board_z / 2:.4f}" size="0.17 0.12 {board_z / 2:.4f}" '
+            f'rgba="0.97 0.97 0.97 1" friction="0.3 0.01 0.001" contype="3" conaffinity="3" {RIGID}/>{"".join(cells)}</body>'
+        )
         eraser, width, geometry = self._eraser(rng)
         psi = board_yaw + rng.uniform(-0.15, 0.15)
         wrist = np.append(board_xy + rotate(bq, (-0.07, -0.08, 0))[:2], board_z + rng.uniform(0.2, 0.24))
         origin = wrist + rotate(yaw(psi), geometry["in_hand"])
         body = eraser.replace('pos="0 0 0"', f'pos="{vec(origin)}" quat="{vec(yaw(psi))}"', 1)
-        part = Part(bodies=[board, body], equality=[
-            self.lock.equality(), '<weld name="eraser_stand" body1="eraser" solref="0.004 1"/>'])
+        part = Part(
+            bodies=[board, body],
+            equality=[self.lock.equality(), '<weld name="eraser_stand" body1="eraser" solref="0.004 1"/>'],
+        )
         start = Command(wrist, yaw(psi), squeeze_width(width, rng.uniform(5.9, 6.1)))
-        return Scene(part, start, "eraser", start_width_m=width,
-                     sizes={"board_z": board_z, "board_yaw": board_yaw, **geometry},
-                     extras={"board_xy": board_xy, "strokes": strokes, "erased": [set(), set()],
-                             "contacts": 0, "touching": False, "max_force_n": 0.0})
+        return Scene(
+            part,
+            start,
+            "eraser",
+            start_width_m=width,
+            sizes={"board_z": board_z, "board_yaw": board_yaw, **geometry},
+            extras={
+                "board_xy": board_xy,
+                "strokes": strokes,
+                "erased": [set(), set()],
+                "contacts": 0,
+                "touching": False,
+                "max_force_n": 0.0,
+            },
+        )
 
     def _eraser(self, rng):
         core_hx, hy, hz = rng.uniform(0.01, 0.013), rng.uniform(0.03, 0.035), 0.025
@@ -97,26 +126,46 @@ class WhiteboardTask(DownstreamTask):
         k_foam = rng.uniform(10000, 12000)
         foot_hz = 0.008
         tint = colour(rng, 0.2, 0.9)
-        body = (f'<body name="eraser" pos="0 0 0"><freejoint name="eraser_free"/>'
-                f'<geom type="box" size="{core_hx:.4f} {hy:.4f} {hz:.4f}" rgba="{tint}" density="300" contype="0" conaffinity="0"/>')
-        bumps = [(y, z) for y in np.arange(-0.015, 0.0151, 0.005) for z in np.linspace(-0.9 * hz, 0.9 * hz, 5)]
+        body = (
+            f'<body name="eraser" pos="0 0 0"><freejoint name="eraser_free"/>'
+            f'<geom type="box" size="{core_hx:.4f} {hy:.4f} {hz:.4f}" rgba="{tint}" density="300" contype="0" conaffinity="0"/>'
+        )
+        bumps = [
+            (y, z) for y in np.arange(-0.015, 0.0151, 0.005) for z in np.linspace(-0.9 * hz, 0.9 * hz, 5)
+        ]
         for side, sign, axis in (("l", -1, "-1 0 0"), ("r", 1, "1 0 0")):
             # the plate's skin: a grid of small spheres spreads the grip over many contacts, as a
             # soft face does (one box face would touch a pad in four saturating corner points)
-            skin = "".join(f'<geom type="sphere" size="0.0015" pos="{sign * (plate - 0.0015):.4f} {y:.4f} {z:.4f}" '
-                           f'{HIDDEN} {RIGID}/>' for y, z in bumps)
-            body += (f'<body name="plate_{side}" pos="{sign * (core_hx + plate):.4f} 0 0">'
-                     f'<joint name="plate_{side}_slide" type="slide" axis="{axis}" range="0 0.01" damping="2" armature="0.05" solreflimit="0.004 1"/>'
-                     f'<geom type="box" size="{plate:.4f} {hy:.4f} {hz:.4f}" rgba="{tint}" density="300" contype="0" conaffinity="0"/>{skin}</body>')
-        body += (f'<body name="foam" pos="0 0 {-hz - foot_hz:.4f}">'
-                 f'<joint name="foam_slide" type="slide" axis="0 0 1" range="0 0.004" stiffness="{k_foam:.0f}" damping="20" armature="0.2" solreflimit="0.004 1"/>'
-                 f'<geom name="foam" type="box" size="{core_hx + 2 * plate:.4f} {hy:.4f} {foot_hz:.4f}" rgba="0.2 0.25 0.6 1" '
-                 f'density="60" contype="2" conaffinity="2" friction="0.4 0.01 0.001" solref="0.01 1"/></body></body>')
+            skin = "".join(
+                f'<geom type="sphere" size="0.0015" pos="{sign * (plate - 0.0015):.4f} {y:.4f} {z:.4f}" '
+                f"{HIDDEN} {RIGID}/>"
+                for y, z in bumps
+            )
+            body += (
+                f'<body name="plate_{side}" pos="{sign * (core_hx + plate):.4f} 0 0">'
+                f'<joint name="plate_{side}_slide" type="slide" axis="{axis}" range="0 0.01" damping="2" armature="0.05" solreflimit="0.004 1"/>'
+                f'<geom type="box" size="{plate:.4f} {hy:.4f} {hz:.4f}" rgba="{tint}" density="300" contype="0" conaffinity="0"/>{skin}</body>'
+            )
+        body += (
+            f'<body name="foam" pos="0 0 {-hz - foot_hz:.4f}">'
+            f'<joint name="foam_slide" type="slide" axis="0 0 1" range="0 0.004" stiffness="{k_foam:.0f}" damping="20" armature="0.2" solreflimit="0.004 1"/>'
+            f'<geom name="foam" type="box" size="{core_hx + 2 * plate:.4f} {hy:.4f} {foot_hz:.4f}" rgba="0.2 0.25 0.6 1" '
+            f'density="60" contype="2" conaffinity="2" friction="0.4 0.01 0.001" solref="0.01 1"/></body></body>'
+        )
         width = 2 * (core_hx + 2 * plate)
         top_z = -0.068 + rng.uniform(-0.002, 0.002)  # core top, wrist frame
         in_hand = np.array([0.0, rng.uniform(-0.003, 0.003), top_z - hz])
-        return body, width, {"in_hand": in_hand, "k_foam": k_foam, "foot_below_wrist": -(top_z - 2 * hz - 2 * foot_hz),
-                             "foot_hx": core_hx + 2 * plate, "foot_hy": hy}
+        return (
+            body,
+            width,
+            {
+                "in_hand": in_hand,
+                "k_foam": k_foam,
+                "foot_below_wrist": -(top_z - 2 * hz - 2 * foot_hz),
+                "foot_hx": core_hx + 2 * plate,
+                "foot_hy": hy,
+            },
+        )
 
     def expert(self, world, scene: Scene, rng: np.random.Generator) -> Plan:
         s, ex = scene.sizes, scene.extras
@@ -126,7 +175,9 @@ class WhiteboardTask(DownstreamTask):
         plan = Plan(scene.start).hold(rng.uniform(0.2, 0.4), "hold")
         for k, stroke in enumerate(ex["strokes"]):
             turn = s["board_yaw"] + (np.pi / 2 if k == 0 else 0.0) + rng.uniform(-0.05, 0.05)
-            along = np.array([0.0, 1.0, 0.0]) if k == 0 else np.array([1.0, 0.0, 0.0])  # sweep direction, board frame
+            along = (
+                np.array([0.0, 1.0, 0.0]) if k == 0 else np.array([1.0, 0.0, 0.0])
+            )  # sweep direction, board frame
             reach = stroke["size"][1 if k == 0 else 0] / 2 + s["foot_hx"] + rng.uniform(0.004, 0.008)
             across = rng.uniform(-0.003, 0.003) * np.cross(along, [0, 0, 1])
             a = centre + rotate(bq, np.append(stroke["centre"], 0.0) - along * reach + across)
@@ -148,7 +199,9 @@ class WhiteboardTask(DownstreamTask):
             return command
         force = fixture_force(world, "foam", geom_ids(world, ["board"]))
         if force < 0.5:  # not touching yet: follow the plan down
-            return Command(command.pos_m - [0.0, 0.0, ex.get("press_trim_m", 0.0)], command.quat_wxyz, command.width_m)
+            return Command(
+                command.pos_m - [0.0, 0.0, ex.get("press_trim_m", 0.0)], command.quat_wxyz, command.width_m
+            )
         trim = ex.get("press_trim_m", 0.0) + 0.05 * (ex["force_target_n"] - force) / 3000.0
         ex["press_trim_m"] = float(np.clip(trim, 0.0, 0.02))
         return Command(command.pos_m - [0.0, 0.0, ex["press_trim_m"]], command.quat_wxyz, command.width_m)
@@ -213,8 +266,11 @@ class WhiteboardTask(DownstreamTask):
 
     def task_state(self, world, scene: Scene) -> dict[str, float]:
         ex = scene.extras
-        return {"board_force_n": fixture_force(world, "foam", geom_ids(world, ["board"])), "held": float(self.lock.engaged(world)),
-                "max_force_n": float(ex["max_force_n"]),
-                "ink_left_0": float(ex["strokes"][0]["n"] - len(ex["erased"][0])),
-                "ink_left_1": float(ex["strokes"][1]["n"] - len(ex["erased"][1])),
-                "foam_compression_mm": 1e3 * world.joint_qpos("foam_slide")}
+        return {
+            "board_force_n": fixture_force(world, "foam", geom_ids(world, ["board"])),
+            "held": float(self.lock.engaged(world)),
+            "max_force_n": float(ex["max_force_n"]),
+            "ink_left_0": float(ex["strokes"][0]["n"] - len(ex["erased"][0])),
+            "ink_left_1": float(ex["strokes"][1]["n"] - len(ex["erased"][1])),
+            "foam_compression_mm": 1e3 * world.joint_qpos("foam_slide"),
+        }

@@ -47,15 +47,25 @@ class LiftTask(Task):
         geom, width, half_h = self._geom(rng)
         pos = (rng.uniform(-0.08, 0.08), rng.uniform(0.0, 0.12), half_h + 0.001)
         body = free_body("object", pos, rng.uniform(-0.6, 0.6), geom)
-        return Scene(Part(bodies=[body]), start_command(rng), "object",
-                     sizes={"width": width, "half_height": half_h})
+        return Scene(
+            Part(bodies=[body]), start_command(rng), "object", sizes={"width": width, "half_height": half_h}
+        )
 
     def expert(self, world, scene: Scene, rng: np.random.Generator) -> Plan:
         half_h = scene.sizes["half_height"]
         grasp_h = half_h * rng.uniform(0.7, 1.3) if self.shape != "sphere" else half_h
         force = rng.uniform(3.0, 9.0) if not self.soft else rng.uniform(2.0, 6.0)
-        return top_down_pick(world, scene, rng, "object", scene.sizes["width"], grasp_h,
-                             _object_yaw(world, "object"), force, rng.uniform(0.06, 0.14))
+        return top_down_pick(
+            world,
+            scene,
+            rng,
+            "object",
+            scene.sizes["width"],
+            grasp_h,
+            _object_yaw(world, "object"),
+            force,
+            rng.uniform(0.06, 0.14),
+        )
 
 
 def _object_yaw(world, body: str) -> float:
@@ -77,31 +87,46 @@ class StackTask(Task):
         if rng.random() < 0.5:
             a[0], b[0] = -a[0], -b[0]
         cube = f'<geom type="box" size="{vec([half] * 3)}" rgba="{_colour(rng)}" density="500" {RIGID}/>'
-        base = (f'<geom type="box" size="{vec([base_half] * 3)}" rgba="{_colour(rng)}" '
-                f'density="900" {RIGID}/>')
-        bodies = [free_body("object", a, rng.uniform(-0.5, 0.5), cube),
-                  free_body("base", b, rng.uniform(-0.5, 0.5), base)]
-        return Scene(Part(bodies=bodies), start_command(rng), "object",
-                     sizes={"half": half, "base_half": base_half})
+        base = f'<geom type="box" size="{vec([base_half] * 3)}" rgba="{_colour(rng)}" density="900" {RIGID}/>'
+        bodies = [
+            free_body("object", a, rng.uniform(-0.5, 0.5), cube),
+            free_body("base", b, rng.uniform(-0.5, 0.5), base),
+        ]
+        return Scene(
+            Part(bodies=bodies), start_command(rng), "object", sizes={"half": half, "base_half": base_half}
+        )
 
     def expert(self, world, scene: Scene, rng: np.random.Generator) -> Plan:
         half, base_half = scene.sizes["half"], scene.sizes["base_half"]
-        plan = top_down_pick(world, scene, rng, "object", 2 * half, half * rng.uniform(0.8, 1.2),
-                             _object_yaw(world, "object"), rng.uniform(4, 8), 0.08)
+        plan = top_down_pick(
+            world,
+            scene,
+            rng,
+            "object",
+            2 * half,
+            half * rng.uniform(0.8, 1.2),
+            _object_yaw(world, "object"),
+            rng.uniform(4, 8),
+            0.08,
+        )
         base = world.body_pos("base")
         lifted_z = plan.last.pos_m[2]
         place_z = plan.last.pos_m[2] - 0.08 + 2 * base_half + 0.004
         above = np.array([base[0], base[1], lifted_z + 0.01])
         quat = yaw(_object_yaw(world, "base"))
-        return (plan.to(rng.uniform(1.0, 1.4), "transport", pos_m=above, quat_wxyz=quat)
-                .to(rng.uniform(0.6, 0.9), "place", pos_m=[base[0], base[1], place_z])
-                .to(0.4, "release", width_m=2 * half + 0.025)
-                .to(0.8, "retreat", pos_m=above + [0, 0, 0.04]))
+        return (
+            plan.to(rng.uniform(1.0, 1.4), "transport", pos_m=above, quat_wxyz=quat)
+            .to(rng.uniform(0.6, 0.9), "place", pos_m=[base[0], base[1], place_z])
+            .to(0.4, "release", width_m=2 * half + 0.025)
+            .to(0.8, "retreat", pos_m=above + [0, 0, 0.04])
+        )
 
     def success(self, world, scene: Scene) -> bool:
         top, base = world.body_pos("object"), world.body_pos("base")
-        return bool(np.hypot(*(top - base)[:2]) < scene.sizes["base_half"]
-                    and top[2] > base[2] + scene.sizes["base_half"])
+        return bool(
+            np.hypot(*(top - base)[:2]) < scene.sizes["base_half"]
+            and top[2] > base[2] + scene.sizes["base_half"]
+        )
 
 
 class ClutterTask(Task):
@@ -110,21 +135,29 @@ class ClutterTask(Task):
     name = "pick_from_clutter"
     description = "pick the red object out of a cluttered tray and lift it"
 
-    TRAY_WALLS = (((0, 0.1), (0.14, 0.005)), ((0, -0.1), (0.14, 0.005)),
-                  ((0.14, 0), (0.005, 0.1)), ((-0.14, 0), (0.005, 0.1)))  # (x, y), half (x, y)
+    TRAY_WALLS = (
+        ((0, 0.1), (0.14, 0.005)),
+        ((0, -0.1), (0.14, 0.005)),
+        ((0.14, 0), (0.005, 0.1)),
+        ((-0.14, 0), (0.005, 0.1)),
+    )  # (x, y), half (x, y)
     SLOTS = tuple((x, y) for x in (-0.09, -0.03, 0.03, 0.09) for y in (0.015, 0.105))
 
     def build(self, rng: np.random.Generator) -> Scene:
-        walls = "".join(f'<geom type="box" pos="{vec(p)} 0.02" size="{vec(s)} 0.02" rgba="0.35 0.3 0.25 1"/>'
-                        for p, s in self.TRAY_WALLS)
+        walls = "".join(
+            f'<geom type="box" pos="{vec(p)} 0.02" size="{vec(s)} 0.02" rgba="0.35 0.3 0.25 1"/>'
+            for p, s in self.TRAY_WALLS
+        )
         bodies = [f'<body name="tray" pos="0 0.06 0">{walls}</body>']
         half = rng.uniform(0.016, 0.024)
         slots = rng.permutation(len(self.SLOTS))[: int(rng.integers(4, 7))]
         for k, slot in enumerate(slots):
             xy = np.add(self.SLOTS[slot], rng.uniform(-0.008, 0.008, 2))
             if k == 0:  # the target: a red block
-                geom = (f'<geom type="box" size="{half:.4f} {half:.4f} {1.3 * half:.4f}" '
-                        f'rgba="0.9 0.1 0.08 1" density="500" {RIGID}/>')
+                geom = (
+                    f'<geom type="box" size="{half:.4f} {half:.4f} {1.3 * half:.4f}" '
+                    f'rgba="0.9 0.1 0.08 1" density="500" {RIGID}/>'
+                )
                 bodies.append(free_body("object", (*xy, 1.3 * half + 0.001), rng.uniform(-0.5, 0.5), geom))
                 continue
             r = rng.uniform(0.014, 0.024)
@@ -133,16 +166,32 @@ class ClutterTask(Task):
             colour = vec((rng.uniform(0.1, 0.4), rng.uniform(0.3, 0.9), rng.uniform(0.3, 0.9), 1))
             geom = f'<geom type="{shape}" size="{size}" rgba="{colour}" density="400" {RIGID}/>'
             bodies.append(free_body(f"distractor{k}", (*xy, r + 0.001), rng.uniform(0, np.pi), geom))
-        return Scene(Part(bodies=bodies), start_command(rng, (0, 0.06)), "object",
-                     sizes={"width": 2 * half, "half_height": 1.3 * half})
+        return Scene(
+            Part(bodies=bodies),
+            start_command(rng, (0, 0.06)),
+            "object",
+            sizes={"width": 2 * half, "half_height": 1.3 * half},
+        )
 
     def expert(self, world, scene: Scene, rng: np.random.Generator) -> Plan:
-        return top_down_pick(world, scene, rng, "object", scene.sizes["width"],
-                             scene.sizes["half_height"] * rng.uniform(0.9, 1.3),
-                             _object_yaw(world, "object"), rng.uniform(4, 8), rng.uniform(0.1, 0.15))
+        return top_down_pick(
+            world,
+            scene,
+            rng,
+            "object",
+            scene.sizes["width"],
+            scene.sizes["half_height"] * rng.uniform(0.9, 1.3),
+            _object_yaw(world, "object"),
+            rng.uniform(4, 8),
+            rng.uniform(0.1, 0.15),
+        )
 
 
-TASKS = (LiftTask("lift_box", "box"), LiftTask("lift_bottle", "cylinder"),
-         LiftTask("lift_ball", "sphere", soft=True, description="grasp a soft ball and lift it"),
-         LiftTask("lift_foam_block", "box", soft=True, description="grasp a soft foam block and lift it"),
-         StackTask(), ClutterTask())
+TASKS = (
+    LiftTask("lift_box", "box"),
+    LiftTask("lift_bottle", "cylinder"),
+    LiftTask("lift_ball", "sphere", soft=True, description="grasp a soft ball and lift it"),
+    LiftTask("lift_foam_block", "box", soft=True, description="grasp a soft foam block and lift it"),
+    StackTask(),
+    ClutterTask(),
+)

@@ -15,8 +15,14 @@ from touchwild.pipeline.dvc_run import child_env
 
 HERE = Path(__file__).parent
 REPO = HERE.parents[2]
-MINI_SIM = {"source": "procedural", "tasks": ["cube_pick"], "environments": ["lab", "kitchen"], "sessions_per_combination": 1,
-            "demos_per_session": 1, "demo_duration_s": 3.0}
+MINI_SIM = {
+    "source": "procedural",
+    "tasks": ["cube_pick"],
+    "environments": ["lab", "kitchen"],
+    "sessions_per_combination": 1,
+    "demos_per_session": 1,
+    "demo_duration_s": 3.0,
+}
 
 DVC_YAML = {
     "stages": {
@@ -45,18 +51,26 @@ DVC_YAML = {
 }
 PARAMS = {
     "checks": {
-        "sync": {"min_qr_codes": 3, "qr_residual_p99_ms_max": 5.0, "qr_uncertainty_ms_max": 2.0,
-                 "tactile_gap_share_max": 0.05},
+        "sync": {
+            "min_qr_codes": 3,
+            "qr_residual_p99_ms_max": 5.0,
+            "qr_uncertainty_ms_max": 2.0,
+            "tactile_gap_share_max": 0.05,
+        },
         "quarantine_share_max": 0.3,
     }
 }
 
 
-def add_session(root: Path, session_id: str, residual_ms: float = 1.0, bad_demos: tuple[str, ...] = ()) -> Path:
+def add_session(
+    root: Path, session_id: str, residual_ms: float = 1.0, bad_demos: tuple[str, ...] = ()
+) -> Path:
     folder = root / "raw" / session_id
     folder.mkdir(parents=True)
     (folder / "session.yaml").write_text(yaml.safe_dump({"session_id": session_id, "task": "cup"}))
-    (folder / "sync.yaml").write_text(yaml.safe_dump({"residual_ms": residual_ms, "bad_demos": list(bad_demos)}))
+    (folder / "sync.yaml").write_text(
+        yaml.safe_dump({"residual_ms": residual_ms, "bad_demos": list(bad_demos)})
+    )
     return folder
 
 
@@ -83,8 +97,13 @@ def toy_project(tmp_path, monkeypatch) -> Path:
 
 def dvc(root: Path, *args: str, **env: str) -> str:
     """Run `dvc ARGS` in `root` as a user would (this venv's scripts on PATH); its output."""
-    done = subprocess.run([sys.executable, "-m", "dvc", *args], cwd=root, capture_output=True, text=True,
-                          env={**child_env(), **env})
+    done = subprocess.run(
+        [sys.executable, "-m", "dvc", *args],
+        cwd=root,
+        capture_output=True,
+        text=True,
+        env={**child_env(), **env},
+    )
     assert done.returncode == 0, done.stdout + done.stderr
     return done.stdout
 
@@ -92,8 +111,13 @@ def dvc(root: Path, *args: str, **env: str) -> str:
 def copy_checkout(target: Path) -> Path:
     """This repository's tracked and unignored files (no data, no outputs) as a fresh git + DVC
     repo, with the sim params cut down to two short sessions."""
-    listed = subprocess.run(["git", "ls-files", "-co", "--exclude-standard", "-z"], cwd=REPO, check=True,
-                            capture_output=True).stdout.decode().split("\0")
+    listed = (
+        subprocess.run(
+            ["git", "ls-files", "-co", "--exclude-standard", "-z"], cwd=REPO, check=True, capture_output=True
+        )
+        .stdout.decode()
+        .split("\0")
+    )
     for rel in filter(None, listed):
         if (REPO / rel).is_file():
             (target / rel).parent.mkdir(parents=True, exist_ok=True)

@@ -20,14 +20,18 @@ SHOTS = REPO / "reports" / "dagster"
 
 pytestmark = [
     pytest.mark.slow,
-    pytest.mark.skipif(not (shutil.which(CHROMIUM) and shutil.which(CHROMEDRIVER)),
-                       reason="needs Debian's chromium and chromium-driver"),
+    pytest.mark.skipif(
+        not (shutil.which(CHROMIUM) and shutil.which(CHROMEDRIVER)),
+        reason="needs Debian's chromium and chromium-driver",
+    ),
 ]
 
 
 def graphql(url: str, query: str, variables: dict | None = None) -> dict:
     body = json.dumps({"query": query, "variables": variables or {}}).encode()
-    request = urllib.request.Request(f"{url}/graphql", data=body, headers={"Content-Type": "application/json"})
+    request = urllib.request.Request(
+        f"{url}/graphql", data=body, headers={"Content-Type": "application/json"}
+    )
     answer = json.loads(urllib.request.urlopen(request, timeout=30).read())
     assert "errors" not in answer, answer["errors"]
     return answer["data"]
@@ -49,7 +53,10 @@ def partition_keys(url: str, asset: str) -> list[str]:
 
 
 def finished_runs(url: str) -> list[dict]:
-    data = graphql(url, "{ runsOrError { ... on Runs { results { runId status assetSelection { path } tags { key value } } } } }")
+    data = graphql(
+        url,
+        "{ runsOrError { ... on Runs { results { runId status assetSelection { path } tags { key value } } } } }",
+    )
     return [r for r in data["runsOrError"]["results"] if r["status"] in ("SUCCESS", "FAILURE", "CANCELED")]
 
 
@@ -64,10 +71,18 @@ class Scenario:
 
 
 SCENARIOS = {
-    "toy": Scenario("decode", ("decode", "dataset", "summary"),
-                    ("metrics/decode.sessions", "metrics/sessions", "rows/decode"), "s01_fit.png"),
-    "real": Scenario("qr_decode", ("sim_record", "qr_decode", "align", "dataset", "sync_report"),
-                     ("metrics/qr_decode.demos", "metrics/sessions"), None),
+    "toy": Scenario(
+        "decode",
+        ("decode", "dataset", "summary"),
+        ("metrics/decode.sessions", "metrics/sessions", "rows/decode"),
+        "s01_fit.png",
+    ),
+    "real": Scenario(
+        "qr_decode",
+        ("sim_record", "qr_decode", "align", "dataset", "sync_report"),
+        ("metrics/qr_decode.demos", "metrics/sessions"),
+        None,
+    ),
 }
 
 
@@ -87,8 +102,12 @@ def dagster_ui(project, tmp_path):
     """`dagster dev` (webserver + daemon) on a free loopback port, a fresh DAGSTER_HOME."""
     port = free_port()
     home = ensure_dagster_home(tmp_path / "dagster_home", project[1])
-    server = start(dagster_argv(home, port), project[1], server_env(project[1], home, free_port()),
-                   log=tmp_path / "dagster.log")
+    server = start(
+        dagster_argv(home, port),
+        project[1],
+        server_env(project[1], home, free_port()),
+        log=tmp_path / "dagster.log",
+    )
     url = f"http://127.0.0.1:{port}"
     try:
         wait_http(f"{url}/server_info", server, 240)
@@ -117,11 +136,19 @@ def test_materialize_from_the_ui(dagster_ui, project, tmp_path):
         browser.open(f"{url}/assets/{stage}?view=partitions")
         browser.wait_text([*sessions, "Missing (2)"])
         browser.click_text("Materialize…")
-        dialog = wait_for("the launch dialog", lambda: next(
-            (t for t in [browser.text()] if "Are you sure?" in t or "Launch runs to materialize" in t), None), 30)
+        dialog = wait_for(
+            "the launch dialog",
+            lambda: next(
+                (t for t in [browser.text()] if "Are you sure?" in t or "Launch runs to materialize" in t),
+                None,
+            ),
+            30,
+        )
         if "Are you sure?" in dialog:  # upstream sim_record was run by DVC, not through Dagster
             browser.click_text("Confirm")
-        browser.wait_text([f"Launch runs to materialize {stage}", "Backfills all partitions in a single run."])
+        browser.wait_text(
+            [f"Launch runs to materialize {stage}", "Backfills all partitions in a single run."]
+        )
         browser.click_text("All")
         browser.click_text("Launch backfill")
 
@@ -159,10 +186,24 @@ def test_touchwild_ui_serves_both_and_stops(toy_project, tmp_path):
 
     ports = {"Dagster": free_port(), "MLflow": free_port()}
     ui = subprocess.Popen(
-        [str(Path(sys.executable).parent / "touchwild"), "ui", "--root", str(toy_project),
-         "--dagster-port", str(ports["Dagster"]), "--mlflow-port", str(ports["MLflow"])],
-        cwd=REPO, env=child_env(), stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
-        start_new_session=True, preexec_fn=reset_signals)
+        [
+            str(Path(sys.executable).parent / "touchwild"),
+            "ui",
+            "--root",
+            str(toy_project),
+            "--dagster-port",
+            str(ports["Dagster"]),
+            "--mlflow-port",
+            str(ports["MLflow"]),
+        ],
+        cwd=REPO,
+        env=child_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+        start_new_session=True,
+        preexec_fn=reset_signals,
+    )
     try:
         ready = set()
         for line in ui.stdout:

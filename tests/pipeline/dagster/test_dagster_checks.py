@@ -19,20 +19,47 @@ from touchwild.pipeline.dataset_checks import (
 from touchwild.pipeline.dvc_graph import DvcStage
 from touchwild.pipeline.stage_outputs import flatten, metrics_for, row_counts, table_files
 
-LIMITS = SyncThresholds(min_qr_codes=10, qr_residual_p99_ms_max=5.0, qr_uncertainty_ms_max=10.0,
-                        tactile_gap_share_max=0.25)
+LIMITS = SyncThresholds(
+    min_qr_codes=10, qr_residual_p99_ms_max=5.0, qr_uncertainty_ms_max=10.0, tactile_gap_share_max=0.25
+)
 
 
 def sample_rows(session: str, n: int) -> list[dict]:
-    return [{"session_id": session, "demo_id": "d0", "environment": "lab", "frame_index": i, "image_time_ns": i,
-             "tactile_time_ns": i, "image_jpeg": b"", "tactile": [0.0] * 768, "pose": None, "gripper_width": None,
-             "tactile_gap": False} for i in range(n)]
+    return [
+        {
+            "session_id": session,
+            "demo_id": "d0",
+            "environment": "lab",
+            "frame_index": i,
+            "image_time_ns": i,
+            "tactile_time_ns": i,
+            "image_jpeg": b"",
+            "tactile": [0.0] * 768,
+            "pose": None,
+            "gripper_width": None,
+            "tactile_gap": False,
+        }
+        for i in range(n)
+    ]
 
 
 def episode(session: str, demo: str, **values) -> dict:
-    row = {"session_id": session, "demo_id": demo, "task": "cup", "environment": "lab", "samples": 100,
-           "video_frames": 100, "qr_codes": 40, "qr_residual_p99_ms": 1.0, "qr_uncertainty_ms": 1.0,
-           "pad_drops_left": 0, "pad_drops_right": 0, "tactile_gap_samples": 0, "has_pose": False, "flags": []}
+    row = {
+        "session_id": session,
+        "demo_id": demo,
+        "task": "cup",
+        "environment": "lab",
+        "samples": 100,
+        "video_frames": 100,
+        "qr_codes": 40,
+        "qr_residual_p99_ms": 1.0,
+        "qr_uncertainty_ms": 1.0,
+        "pad_drops_left": 0,
+        "pad_drops_right": 0,
+        "tactile_gap_samples": 0,
+        "has_pose": False,
+        "flags": [],
+    }
     return {**row, **values}
 
 
@@ -47,16 +74,24 @@ def dataset(tmp_path) -> Path:
     pq.write_table(pa.Table.from_pylist(sample_rows("a", 3), schema=without_task), folder / "a__d0.parquet")
     rows_b = [{**row, "task": "cup stack"} for row in sample_rows("b", 5)]
     pq.write_table(pa.Table.from_pylist(rows_b, schema=SAMPLES_SCHEMA), folder / "b__d0.parquet")
-    episodes = [episode("a", "d0"), episode("b", "d0", qr_codes=4, tactile_gap_samples=30), episode("b", "d1")]
+    episodes = [
+        episode("a", "d0"),
+        episode("b", "d0", qr_codes=4, tactile_gap_samples=30),
+        episode("b", "d1"),
+    ]
     pq.write_table(pa.Table.from_pylist(episodes, schema=EPISODES_SCHEMA), root / "episodes.parquet")
-    quarantine = [{"session_id": "b", "demo_id": "d2", "stage": "qr_decode", "path": "b/d2.MP4", "reason": "no QR code"}]
+    quarantine = [
+        {"session_id": "b", "demo_id": "d2", "stage": "qr_decode", "path": "b/d2.MP4", "reason": "no QR code"}
+    ]
     pq.write_table(pa.Table.from_pylist(quarantine, schema=QUARANTINE_SCHEMA), root / "quarantine.parquet")
     return root
 
 
 def test_tables_are_found_by_columns_with_hive_keys(dataset):
     files = {f.path.name: f for f in table_files([dataset])}
-    assert files["a__d0.parquet"].table == "samples" and files["a__d0.parquet"].partition == {"task": "cup stack"}
+    assert files["a__d0.parquet"].table == "samples" and files["a__d0.parquet"].partition == {
+        "task": "cup stack"
+    }
     assert row_counts([dataset]) == {"samples": 8, "episodes": 3, "quarantine": 1}
     assert row_counts([dataset], {"b"}) == {"samples": 5, "episodes": 2, "quarantine": 1}
     assert check_tables_schema(find_tables([dataset])).passed
@@ -75,7 +110,10 @@ def test_schema_failure_names_the_session_file_and_column(dataset):
 def test_sync_quality_names_session_demo_and_value(dataset):
     tables = find_tables([dataset])
     outcome = check_sync_quality(tables["episodes"], LIMITS)
-    assert outcome.failures == ["session b, demo d0: 4 QR codes < 10", "session b, demo d0: tactile gap share 0.300 > 0.25"]
+    assert outcome.failures == [
+        "session b, demo d0: 4 QR codes < 10",
+        "session b, demo d0: tactile gap share 0.300 > 0.25",
+    ]
     assert check_sync_quality(tables["episodes"], LIMITS, {"a"}).passed
 
 
@@ -97,7 +135,11 @@ def test_check_params_from_the_repository_and_errors(tmp_path):
 
 
 def test_flatten_nested_metrics():
-    assert flatten({"a": {"b": 1, "c": {"d": 2.5}}, "e": "x"}, "m") == {"m.a.b": 1, "m.a.c.d": 2.5, "m.e": "x"}
+    assert flatten({"a": {"b": 1, "c": {"d": 2.5}}, "e": "x"}, "m") == {
+        "m.a.b": 1,
+        "m.a.c.d": 2.5,
+        "m.e": "x",
+    }
 
 
 def test_metrics_keep_only_the_run_sessions(tmp_path):

@@ -21,8 +21,11 @@ def dvc_own_graph(root: Path) -> tuple[set[str], set[tuple[str, str]]]:
     with Repo(str(root)) as repo:
         graph = repo.index.graph  # edges point from a stage to the stage it depends on
         nodes = {stage_address(s, root) for s in graph.nodes if isinstance(s, PipelineStage)}
-        edges = {(stage_address(b, root), stage_address(a, root)) for a, b in graph.edges
-                 if isinstance(a, PipelineStage) and isinstance(b, PipelineStage)}
+        edges = {
+            (stage_address(b, root), stage_address(a, root))
+            for a, b in graph.edges
+            if isinstance(a, PipelineStage) and isinstance(b, PipelineStage)
+        }
     return nodes, edges
 
 
@@ -30,7 +33,11 @@ def dagster_graph(defs: dg.Definitions) -> tuple[set[str], set[tuple[str, str]],
     repo = defs.get_repository_def()
     graph = repo.asset_graph
     keys = {key for key in graph.get_all_asset_keys() if graph.get(key).is_materializable}
-    edges = {(parent.to_user_string(), key.to_user_string()) for key in keys for parent in graph.get(key).parent_keys}
+    edges = {
+        (parent.to_user_string(), key.to_user_string())
+        for key in keys
+        for parent in graph.get(key).parent_keys
+    }
     partitions = {key.to_user_string(): graph.get(key).partitions_def for key in keys}
     return {k.to_user_string() for k in keys}, edges, partitions
 
@@ -66,9 +73,16 @@ def test_definitions_load_and_match_dvc(toy_project, monkeypatch):
 def test_new_stage_appears_without_touching_defs(toy_project, monkeypatch):
     dvc_yaml = toy_project / "dvc.yaml"
     spec = yaml.safe_load(dvc_yaml.read_text())
-    spec["stages"]["report"] = {"cmd": "python -c pass", "deps": ["out/summary.json", "out/decode/s01"],
-                                "outs": ["out/report"], "meta": {"partitioned_by": "session"}}
-    spec["stages"]["lone"] = {"foreach": ["a", "b"], "do": {"cmd": "echo ${item}", "outs": ["out/lone_${item}"]}}
+    spec["stages"]["report"] = {
+        "cmd": "python -c pass",
+        "deps": ["out/summary.json", "out/decode/s01"],
+        "outs": ["out/report"],
+        "meta": {"partitioned_by": "session"},
+    }
+    spec["stages"]["lone"] = {
+        "foreach": ["a", "b"],
+        "do": {"cmd": "echo ${item}", "outs": ["out/lone_${item}"]},
+    }
     dvc_yaml.write_text(yaml.safe_dump(spec))
     defs = load_project_definitions(toy_project, monkeypatch)
     assert_same_graph(toy_project, defs)
@@ -90,4 +104,6 @@ def test_repository_definitions_match_its_dvc_graph(monkeypatch):
 
     definitions = defs()
     assert_same_graph(REPO, definitions)
-    assert any(p == SESSIONS for p in dagster_graph(definitions)[2].values()), "no per-session stage in dvc.yaml"
+    assert any(p == SESSIONS for p in dagster_graph(definitions)[2].values()), (
+        "no per-session stage in dvc.yaml"
+    )

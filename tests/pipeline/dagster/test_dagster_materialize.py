@@ -27,8 +27,13 @@ def run_sensor(defs: dg.Definitions, instance: dg.DagsterInstance) -> list[str]:
 
 def materialize(root: Path, stage: str, session: str | None, instance: dg.DagsterInstance):
     defs = build_definitions(root)
-    return dg.materialize(list(defs.assets), selection=[dg.AssetKey(stage)], partition_key=session,
-                          instance=instance, raise_on_error=False)
+    return dg.materialize(
+        list(defs.assets),
+        selection=[dg.AssetKey(stage)],
+        partition_key=session,
+        instance=instance,
+        raise_on_error=False,
+    )
 
 
 def assert_same_tree(a: Path, b: Path) -> None:
@@ -53,16 +58,22 @@ def test_session_partition_writes_what_dvc_repro_writes(tmp_path, monkeypatch, i
     defs = build_definitions(via_dagster)
     assert run_sensor(defs, instance) == ["s01", "s02"]
 
-    for stage, outs in (("decode", ["out/decode", "metrics/decode.json", "reports/toy"]),
-                        ("dataset", ["out/processed", "metrics/dataset.json"])):
+    for stage, outs in (
+        ("decode", ["out/decode", "metrics/decode.json", "reports/toy"]),
+        ("dataset", ["out/processed", "metrics/dataset.json"]),
+    ):
         result = materialize(via_dagster, stage, "s01", instance)
         assert result.success, stage
         dvc(via_dvc, "repro", "--single-item", stage, TOY_MLFLOW="0")  # MLflow's store is no DVC output
         for out in outs:
-            assert_same_tree(via_dagster / out, via_dvc / out) if (via_dvc / out).is_dir() else \
-                filecmp.cmp(via_dagster / out, via_dvc / out, shallow=False)
+            assert_same_tree(via_dagster / out, via_dvc / out) if (via_dvc / out).is_dir() else filecmp.cmp(
+                via_dagster / out, via_dvc / out, shallow=False
+            )
         assert (via_dagster / "dvc.lock").read_text() == (via_dvc / "dvc.lock").read_text()
-        assert "up to date" in dvc(via_dagster, "status", stage).lower() or not dvc(via_dagster, "status", stage).strip()
+        assert (
+            "up to date" in dvc(via_dagster, "status", stage).lower()
+            or not dvc(via_dagster, "status", stage).strip()
+        )
 
     decode = result_metadata(materialize(via_dagster, "decode", "s02", instance))
     assert decode["metrics/decode.sessions"].value == 2 and decode["metrics/session.codes"].value > 0
@@ -96,7 +107,10 @@ def test_checks_name_the_session_and_the_reason(toy_project, instance):
     assert "session s03, demo d0: QR residual p99 9.50 ms > 5.0 ms" in checks["sync_quality"].description
     assert not checks["quarantine_budget"].passed
     assert "session s03, demo d1: align: no QR code in the lead-in" in checks["quarantine_budget"].description
-    good = {e.check_name: e.passed for e in materialize(toy_project, "dataset", "s01", instance).get_asset_check_evaluations()}
+    good = {
+        e.check_name: e.passed
+        for e in materialize(toy_project, "dataset", "s01", instance).get_asset_check_evaluations()
+    }
     assert good == {"schema_valid": True, "sync_quality": True, "quarantine_budget": True}
 
 
@@ -110,7 +124,8 @@ def test_sensor_adds_only_new_session_folders(toy_project, instance):
 
 def test_failed_stage_fails_the_run_with_its_output(toy_project, instance):
     (toy_project / "dvc.yaml").write_text(
-        "stages:\n  broken:\n    cmd: python -c \"import sys; print('boom in stage'); sys.exit(3)\"\n    outs: [out/x]\n")
+        "stages:\n  broken:\n    cmd: python -c \"import sys; print('boom in stage'); sys.exit(3)\"\n    outs: [out/x]\n"
+    )
     result = materialize(toy_project, "broken", None, instance)
     assert not result.success
     with pytest.raises(StageRunError, match="(?s)exited with 255 after 1 attempt.*boom in stage"):
@@ -119,15 +134,27 @@ def test_failed_stage_fails_the_run_with_its_output(toy_project, instance):
 
 def test_lock_contention_is_retried(toy_project):
     holder = subprocess.Popen(
-        [sys.executable, "-c", "import sys, time; from dvc.repo import Repo\n"
-         "with Repo('.') as repo, repo.lock:\n    print('held', flush=True); time.sleep(6)"],
-        cwd=toy_project, stdout=subprocess.PIPE, text=True)
+        [
+            sys.executable,
+            "-c",
+            "import sys, time; from dvc.repo import Repo\n"
+            "with Repo('.') as repo, repo.lock:\n    print('held', flush=True); time.sleep(6)",
+        ],
+        cwd=toy_project,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     assert holder.stdout.readline().strip() == "held"
     lines, waits = [], []
     policy = RetryPolicy(attempts=6, first_wait_s=1.5)
     try:
-        run = repro_stage(toy_project, "decode", log=lines.append, retry=policy,
-                          sleep=lambda s: (waits.append(s), time.sleep(s)))
+        run = repro_stage(
+            toy_project,
+            "decode",
+            log=lines.append,
+            retry=policy,
+            sleep=lambda s: (waits.append(s), time.sleep(s)),
+        )
     finally:
         holder.wait(timeout=30)
     assert run.attempts == len(waits) + 1 >= 2 and waits == [1.5, 3.0, 6.0, 12.0, 24.0][: len(waits)]
@@ -136,4 +163,10 @@ def test_lock_contention_is_retried(toy_project):
 
 
 def test_backoff_doubles_up_to_its_cap():
-    assert RetryPolicy(attempts=6, first_wait_s=2.0, factor=2.0, max_wait_s=10.0).waits_s() == [2.0, 4.0, 8.0, 10.0, 10.0]
+    assert RetryPolicy(attempts=6, first_wait_s=2.0, factor=2.0, max_wait_s=10.0).waits_s() == [
+        2.0,
+        4.0,
+        8.0,
+        10.0,
+        10.0,
+    ]

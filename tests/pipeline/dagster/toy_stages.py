@@ -42,17 +42,52 @@ def dataset_work(session_dir: Path, tmp: Path) -> dict:
     rows, episodes, quarantine = [], [], []
     for demo in ("d0", "d1"):
         if demo in bad:
-            quarantine.append({"session_id": sid, "demo_id": demo, "stage": "align", "path": str(session_dir),
-                               "reason": "no QR code in the lead-in"})
+            quarantine.append(
+                {
+                    "session_id": sid,
+                    "demo_id": demo,
+                    "stage": "align",
+                    "path": str(session_dir),
+                    "reason": "no QR code in the lead-in",
+                }
+            )
             continue
         n = 3
-        rows += [{"session_id": sid, "demo_id": demo, "task": "cup", "environment": "lab", "frame_index": i,
-                  "image_time_ns": int(codes[i]), "tactile_time_ns": int(codes[i]) + 1, "image_jpeg": b"\xff\xd8",
-                  "tactile": [0.5] * 768, "pose": None, "gripper_width": None, "tactile_gap": False} for i in range(n)]
-        episodes.append({"session_id": sid, "demo_id": demo, "task": "cup", "environment": "lab", "samples": n,
-                         "video_frames": n, "qr_codes": 5, "qr_residual_p99_ms": float(sync.get("residual_ms", 1.0)),
-                         "qr_uncertainty_ms": 0.5, "pad_drops_left": 0, "pad_drops_right": 0,
-                         "tactile_gap_samples": 0, "has_pose": False, "flags": []})
+        rows += [
+            {
+                "session_id": sid,
+                "demo_id": demo,
+                "task": "cup",
+                "environment": "lab",
+                "frame_index": i,
+                "image_time_ns": int(codes[i]),
+                "tactile_time_ns": int(codes[i]) + 1,
+                "image_jpeg": b"\xff\xd8",
+                "tactile": [0.5] * 768,
+                "pose": None,
+                "gripper_width": None,
+                "tactile_gap": False,
+            }
+            for i in range(n)
+        ]
+        episodes.append(
+            {
+                "session_id": sid,
+                "demo_id": demo,
+                "task": "cup",
+                "environment": "lab",
+                "samples": n,
+                "video_frames": n,
+                "qr_codes": 5,
+                "qr_residual_p99_ms": float(sync.get("residual_ms", 1.0)),
+                "qr_uncertainty_ms": 0.5,
+                "pad_drops_left": 0,
+                "pad_drops_right": 0,
+                "tactile_gap_samples": 0,
+                "has_pose": False,
+                "flags": [],
+            }
+        )
     schema = pa.schema([f for f in SAMPLES_SCHEMA if f.name != "task"])
     samples = pa.Table.from_pylist([{k: v for k, v in r.items() if k != "task"} for r in rows], schema=schema)
     pq.write_table(samples, tmp / "samples.parquet")
@@ -73,8 +108,10 @@ def _write_json(path: Path, data: dict) -> None:
 def decode(raw: str, out: str) -> None:
     report = run_sessions("decode", _jobs(Path(raw)), Path(out), {"v": 1}, decode_work, workers=2)
     print(f"decode: computed {report.computed}, cached {report.cached}")
-    _write_json(Path("metrics/decode.json"), {"sessions": len(report.metrics),
-                                              "codes": sum(m["codes"] for m in report.metrics.values())})
+    _write_json(
+        Path("metrics/decode.json"),
+        {"sessions": len(report.metrics), "codes": sum(m["codes"] for m in report.metrics.values())},
+    )
     figures = Path("reports/toy")
     figures.mkdir(parents=True, exist_ok=True)
     import cv2

@@ -16,9 +16,17 @@ from touchwild.pipeline.dvc_run import reset_signals, stop_group
 
 CHROMIUM = "/usr/bin/chromium"
 CHROMEDRIVER = "/usr/bin/chromedriver"
-CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                 "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-dev-shm-usage",
-                 "--window-size=1600,1000"]
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--disable-dev-shm-usage",
+    "--window-size=1600,1000",
+]
 
 
 def free_port() -> int:
@@ -33,19 +41,36 @@ class Browser:
     def __init__(self, profile_dir: Path, log: Path):
         self.port = free_port()
         self._log = open(log, "ab")
-        self.driver = subprocess.Popen([CHROMEDRIVER, f"--port={self.port}"], stdout=self._log, stderr=subprocess.STDOUT,
-                                       stdin=subprocess.DEVNULL, start_new_session=True, preexec_fn=reset_signals)
+        self.driver = subprocess.Popen(
+            [CHROMEDRIVER, f"--port={self.port}"],
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            start_new_session=True,
+            preexec_fn=reset_signals,
+        )
         self.base = f"http://127.0.0.1:{self.port}"
         self._wait_driver()
-        caps = {"capabilities": {"alwaysMatch": {"browserName": "chrome", "goog:chromeOptions": {
-            "binary": CHROMIUM, "args": [*CHROMIUM_ARGS, f"--user-data-dir={profile_dir}"]}}}}
+        caps = {
+            "capabilities": {
+                "alwaysMatch": {
+                    "browserName": "chrome",
+                    "goog:chromeOptions": {
+                        "binary": CHROMIUM,
+                        "args": [*CHROMIUM_ARGS, f"--user-data-dir={profile_dir}"],
+                    },
+                }
+            }
+        }
         self.session = self._call("POST", "/session", caps)["sessionId"]
 
     def _wait_driver(self, timeout_s: float = 30.0) -> None:
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             try:
-                if json.loads(urllib.request.urlopen(f"{self.base}/status", timeout=2).read())["value"]["ready"]:
+                if json.loads(urllib.request.urlopen(f"{self.base}/status", timeout=2).read())["value"][
+                    "ready"
+                ]:
                     return
             except (urllib.error.URLError, OSError, KeyError, ValueError):
                 time.sleep(0.2)
@@ -53,8 +78,9 @@ class Browser:
 
     def _call(self, method: str, path: str, body: dict | None = None):
         data = json.dumps(body if body is not None else {}).encode() if method == "POST" else None
-        request = urllib.request.Request(self.base + path, data=data, method=method,
-                                         headers={"Content-Type": "application/json"})
+        request = urllib.request.Request(
+            self.base + path, data=data, method=method, headers={"Content-Type": "application/json"}
+        )
         try:
             return json.loads(urllib.request.urlopen(request, timeout=120).read())["value"]
         except urllib.error.HTTPError as error:
@@ -101,7 +127,9 @@ class Browser:
                 self._call("POST", self._s(f"/element/{reference}/click"))
                 return
             if time.monotonic() > deadline:
-                raise AssertionError(f"no visible {tag} reading {text!r} on {self.script('return location.href;')}")
+                raise AssertionError(
+                    f"no visible {tag} reading {text!r} on {self.script('return location.href;')}"
+                )
             time.sleep(0.5)
 
     def screenshot(self, path: Path) -> Path:
@@ -116,7 +144,7 @@ class Browser:
             stop_group(self.driver, grace_s=5)
             self._log.close()
 
-    def __enter__(self) -> "Browser":
+    def __enter__(self) -> Browser:
         return self
 
     def __exit__(self, *exc) -> None:
