@@ -114,3 +114,53 @@ stages:
     meta:
       partitioned_by: session
       sessions_root: data/raw
+
+  pretrain:  # stage 1, one run per variant of params.yaml pretrain.variants (docs/models.md)
+    foreach: ${pretrain.variants}
+    do:
+      cmd: >-
+        touchwild stage pretrain --dataset out/dataset --out out/pretrain/${key} --variant ${key}
+        --figures reports/pretrain/${key} --params params.yaml --metrics out/metrics/pretrain/${key}.json
+      deps:
+        - out/dataset
+        - pipeline/stages/pretrain.py
+        - pipeline/pretrain
+        - models
+        - formats
+      params:
+        - pretrain.model
+        - pretrain.train
+        - pretrain.batch_size
+        - pretrain.device
+        - pretrain.tasks
+        - pretrain.ood_environments
+        - pretrain.split
+        - pretrain.figure_samples
+        - pretrain.variants.${key}
+      outs:
+        - out/pretrain/${key}:
+            persist: true  # its checkpoints: a killed run resumes (pretrain.py keeps them only for the same run)
+      metrics:
+        - out/metrics/pretrain/${key}.json:
+            cache: false
+      plots:
+        - reports/pretrain/${key}:
+            cache: false
+
+  pretrain_report:  # every variant's test scores; test MSE against the number of pretraining demos
+    cmd: >-
+      touchwild stage pretrain-report --pretrain out/pretrain --reports reports/pretrain
+      --out reports/pretrain_summary --params params.yaml --metrics out/metrics/pretrain_report.json
+    deps:
+      - out/pretrain
+      - reports/pretrain
+      - pipeline/stages/pretrain_report.py
+      - pipeline/pretrain/figures.py
+    params:
+      - pretrain.variants
+    metrics:
+      - out/metrics/pretrain_report.json:
+          cache: false
+    plots:
+      - reports/pretrain_summary:
+          cache: false

@@ -1,8 +1,10 @@
-sim:  # simulated raw sessions (touchwild sim record); see docs/sim_sessions.md
+sim:  # simulated raw sessions (touchwild stage sim-record): the pretraining corpus; see docs/sim_sessions.md
   source: mujoco  # the MuJoCo gripper world (docs/sim_world.md); or procedural (OpenCV-drawn, faster)
-  tasks: [lift_box, wipe_table]  # any of touchwild.sim.world.TASKS
-  environments: [kitchen, garden]  # any of touchwild.sim.world.ENVIRONMENTS
-  sessions_per_combination: 1
+  tasks: [lift_box, lift_bottle, lift_ball, lift_foam_block, stack_blocks, pick_from_clutter, squeeze_sponge,
+          wipe_table, push_block, peg_insert, open_lid, hand_over,
+          test_tube_collection, pencil_insertion, fluid_transfer, whiteboard_erasing]  # touchwild.sim.world.TASKS
+  environments: [kitchen, office, lab, workshop, garden, market, street_night]  # street_night: pretrain OOD
+  sessions: 18  # every task and environment at least once (docs/sim_sessions.md)
   demos_per_session: 2
   demo_duration_s: 6.0
   display_refresh_hz: [60.0, 144.0]  # cycled over sessions
@@ -77,7 +79,7 @@ align:  # touchwild stage align; see docs/sync.md
   workers: 0
 
 dataset:  # touchwild stage dataset; see docs/dataset.md
-  image_size_px: 224
+  image_size_px: 96  # smoke size for 2 CPU cores; the paper profile: 224
   crop_fraction: 1.0  # square centre crop, share of the shorter side
   jpeg_quality: 90
   row_group_rows: 256  # samples per Parquet row group: the unit stage-1 training shuffles
@@ -98,3 +100,35 @@ checks:  # Dagster asset checks on the dataset stage's outputs (pipeline/dataset
     qr_uncertainty_ms_max: 10.0  # a 60 Hz display gives ~7 ms; more means a lead-in to re-record
     tactile_gap_share_max: 0.25  # share of samples near a missing pad frame (a pad reset shows here)
   quarantine_share_max: 0.2  # quarantined demos / all demos
+
+pretrain:  # touchwild stage pretrain, one DVC stage per variant (pretrain@<variant>); see docs/models.md
+  model:  # smoke size for 2 CPU cores; profiles/paper.yaml: open_clip ViT-B-16 (openai), d = 768
+    encoder:
+      vision: {model_name: null, pretrained: null, dims: {width: 96, layers: 2, heads: 4, patch_size_px: 16},
+               image_size_px: 96, quick_gelu: false}
+      embed_dim: 96
+      fusion: cls  # the paper's form; `tokens` is this project's variant (variants below)
+      heads: 8
+      dropout: 0.2
+    decoder_hidden: 192
+    mask_ratio_range: [0.6, 0.8]  # per sample
+    unmasked_share: 0.05
+  # smoke: a few hundred steps, so a higher lr (the tower is random, not CLIP) and a faster EMA than the
+  # paper's 1e-4 / 3e-5 / 0.9995 (after 300 steps an EMA at 0.9995 is still 86 % the random init)
+  train: {epochs: 4, lr: 1.0e-3, clip_lr: 1.0e-3, weight_decay: 2.0e-3, warmup_ratio: 0.05, ema_decay: 0.99,
+          grad_clip_norm: 1.0, seed: 42, checkpoint_every_steps: 50, keep_checkpoints: 2, val_every_steps: 100,
+          log_every_steps: 10}
+  batch_size: 64
+  loader_workers: 1
+  device: auto
+  tasks: []  # only these tasks; empty: every task of the dataset
+  ood_environments: [street_night]  # never trained on; scored and drawn apart
+  split: {val_fraction: 0.1, test_fraction: 0.15, seed: 42}  # whole demos; the test split is every variant's
+  figure_samples: 6  # rows of each reconstruction figure
+  variants:  # the paper's pretraining ablations
+    full: {}
+    tokens: {fusion: tokens}
+    without_test_tube_collection: {exclude_tasks: [test_tube_collection]}
+    without_whiteboard_erasing: {exclude_tasks: [whiteboard_erasing]}
+    demos_25: {demo_fraction: 0.25}  # test MSE against the amount of pretraining data
+    demos_50: {demo_fraction: 0.5}

@@ -3,9 +3,9 @@
 Both stand on the dataset handle of the ground floor (`touchwild.formats.dataset.open_dataset`:
 schema-checked open, episode selection by task or key, a seeded split by episode).
 
-- :class:`PairDataset`: random (image, tactile) pairs for stage 1. An iterable dataset over the
-  row groups: each epoch permutes them (seeded), splits them over DDP ranks and DataLoader
-  workers, reads a few at a time into a shuffle buffer and decodes the JPEGs in the worker.
+- :class:`PairSamples`: (image, tactile) pairs for stage 1, by index, decoded on access (in the
+  DataLoader's workers); `models.pretrain.ShuffledBatches` draws them in a seeded order across
+  every row group, resumable at any batch.
 - :class:`EpisodeWindowDataset`: windows inside one episode for stage 2, `obs_horizon` rows up
   to an anchor and `action_horizon` rows from it, edge rows repeated at episode ends (as
   diffusion_policy's SequenceSampler pads), with masks saying which rows are padding. The
@@ -15,24 +15,23 @@ schema-checked open, episode selection by task or key, a seeded split by episode
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Iterator, Sequence
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 import torch
-from torch.utils.data import Dataset, IterableDataset, get_worker_info
+from torch.utils.data import Dataset
 
 from touchwild.formats.actions import POSE_DIM
 from touchwild.formats.dataset import DatasetHandle
 from touchwild.formats.observation import image_obs, policy_observation, tactile_obs
-from touchwild.formats.pads import TACTILE_TAXELS
+from touchwild.formats.pads import TACTILE_SHAPE, TACTILE_TAXELS
 from touchwild.formats.preprocess import decode_jpeg
 
-__all__ = ["EpisodeWindowDataset", "PairDataset", "WindowSpec", "window_rows"]
+__all__ = ["EpisodeWindowDataset", "PairSamples", "WindowSpec", "window_rows"]
 
 
 def _image_tensor(jpeg: bytes) -> torch.Tensor:
@@ -46,49 +45,30 @@ def _tactile_array(column: pa.FixedSizeListArray | pa.ChunkedArray) -> np.ndarra
     return tactile_obs(flat.reshape(-1, TACTILE_TAXELS))
 
 
-class PairDataset(IterableDataset):
-    """Shuffled (image (3, 224, 224) float32 [0, 1], tactile (1, 24, 32) float32) pairs for stage 1.
+class PairSamples(Dataset):
+    """(image (3, S, S) float32 in [0, 1], tactile (1, 24, 32) float32) pairs for stage 1, by index.
 
-    Call `set_epoch(e)` before each epoch for a new order; `rank`/`world_size` split the row
-    groups between DDP processes, DataLoader workers split each rank's share again.
+    Holds the episodes' `image_jpeg` and `tactile` columns as read (JPEG still encoded, ~15 KB a
+    sample at 224 px) and decodes an item when asked, so DataLoader workers do the decoding and
+    any order (`models.pretrain.ShuffledBatches`: a seeded permutation across every row of every
+    row group) costs the same. `keys` selects episodes; `None` takes them all.
     """
 
-    def __init__(self, dataset: DatasetHandle, keys: Sequence[str] | None = None, shuffle: bool = True,
-                 seed: int = 42, buffer_row_groups: int = 4, rank: int = 0, world_size: int = 1):
-        self.files = dataset.files(keys)
-        self.groups = [(path, g, pq.ParquetFile(path).metadata.row_group(g).num_rows)
-                       for path in self.files for g in range(pq.ParquetFile(path).metadata.num_row_groups)]
-        self.shuffle, self.seed, self.buffer_row_groups = shuffle, seed, buffer_row_groups
-        self.rank, self.world_size = rank, world_size
-        self.epoch = 0
-
-    def set_epoch(self, epoch: int) -> None:
-        self.epoch = epoch
-
-    def _rank_groups(self) -> list[tuple[Path, int, int]]:
-        if self.shuffle:
-            order = np.random.default_rng([self.seed, self.epoch]).permutation(len(self.groups))
-        else:
-            order = np.arange(len(self.groups))
-        return [self.groups[i] for i in order[self.rank :: self.world_size]]
+    def __init__(self, dataset: DatasetHandle, keys: Sequence[str] | None = None):
+        files = dataset.files(keys)
+        tables = [pq.read_table(path, columns=["image_jpeg", "tactile"]) for path in files]
+        table = pa.concat_tables(tables) if tables else pa.table({"image_jpeg": [], "tactile": []})
+        self.jpegs = table.column("image_jpeg").combine_chunks() if tables else pa.array([], pa.binary())
+        self.tactile = _tactile_array(table.column("tactile")) if tables else np.zeros((0, 1, *TACTILE_SHAPE))
 
     def __len__(self) -> int:
-        return sum(rows for _, _, rows in self._rank_groups())
+        return len(self.jpegs)
 
-    def __iter__(self) -> Iterator[dict[str, torch.Tensor]]:
-        worker = get_worker_info()
-        worker_id, workers = (worker.id, worker.num_workers) if worker else (0, 1)
-        mine = self._rank_groups()[worker_id::workers]
-        rng = np.random.default_rng([self.seed, self.epoch, self.rank, worker_id])
-        for start in range(0, len(mine), self.buffer_row_groups):
-            tables = [pq.ParquetFile(path).read_row_group(g, columns=["image_jpeg", "tactile"])
-                      for path, g, _ in mine[start : start + self.buffer_row_groups]]
-            buffer = pa.concat_tables(tables)
-            tactile = _tactile_array(buffer.column("tactile"))  # (B, 1, 24, 32)
-            jpegs = buffer.column("image_jpeg")
-            for i in (rng.permutation(len(buffer)) if self.shuffle else range(len(buffer))):
-                yield {"image": _image_tensor(jpegs[int(i)].as_py()),
-                       "tactile": torch.from_numpy(tactile[i].copy())}
+    def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
+        return {
+            "image": _image_tensor(self.jpegs[index].as_py()),
+            "tactile": torch.from_numpy(self.tactile[index]),
+        }
 
 
 @dataclass(frozen=True)
@@ -99,8 +79,9 @@ class WindowSpec:
     action_horizon: int = 16
 
 
-def window_rows(length: int, anchor: int,
-                spec: WindowSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def window_rows(
+    length: int, anchor: int, spec: WindowSpec
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(obs rows (To,), obs is_pad (To,), action rows (Ta,), action is_pad (Ta,)) in an episode of
     `length`.
 
@@ -138,8 +119,13 @@ class EpisodeWindowDataset(Dataset):
     are left out (counted in `skipped`).
     """
 
-    def __init__(self, dataset: DatasetHandle, keys: Sequence[str] | None = None,
-                 spec: WindowSpec = WindowSpec(), with_images: bool = True):
+    def __init__(
+        self,
+        dataset: DatasetHandle,
+        keys: Sequence[str] | None = None,
+        spec: WindowSpec = WindowSpec(),
+        with_images: bool = True,
+    ):
         self.spec, self.with_images = spec, with_images
         self.episodes: list[_Episode] = []
         self.skipped: list[str] = []
@@ -156,10 +142,15 @@ class EpisodeWindowDataset(Dataset):
             pose = pose.to_numpy(zero_copy_only=False).astype(np.float32).reshape(-1, POSE_DIM)  # (L, 7)
             width = pc.fill_null(table.column("gripper_width"), 0.0).to_numpy(zero_copy_only=False)
             width = width.astype(np.float32)[:, None]  # (L, 1)
-            self.episodes.append(_Episode(
-                table.column("image_jpeg") if with_images else None, _tactile_array(table.column("tactile")),
-                _fill_nearest(pose, valid), valid, _fill_nearest(width, valid),
-            ))
+            self.episodes.append(
+                _Episode(
+                    table.column("image_jpeg") if with_images else None,
+                    _tactile_array(table.column("tactile")),
+                    _fill_nearest(pose, valid),
+                    valid,
+                    _fill_nearest(width, valid),
+                )
+            )
         self.index = [(e, t) for e, episode in enumerate(self.episodes) for t in range(len(episode.tactile))]
 
     def __len__(self) -> int:
@@ -172,12 +163,16 @@ class EpisodeWindowDataset(Dataset):
         images = None
         if episode.jpeg is not None:
             images = np.stack([decode_jpeg(episode.jpeg[int(r)].as_py()) for r in obs_rows])  # (To, H, W, 3)
-        obs = policy_observation(episode.tactile[obs_rows], episode.pose[obs_rows],
-                                 episode.gripper_width[obs_rows, 0], images)
+        obs = policy_observation(
+            episode.tactile[obs_rows], episode.pose[obs_rows], episode.gripper_width[obs_rows, 0], images
+        )
         return {
             "obs": {key: torch.from_numpy(value) for key, value in obs.items()},
-            "action": {"pose": torch.from_numpy(episode.pose[act_rows]),
-                       "gripper_width": torch.from_numpy(episode.gripper_width[act_rows])},
-            "obs_is_pad": torch.from_numpy(obs_pad), "action_is_pad": torch.from_numpy(act_pad),
+            "action": {
+                "pose": torch.from_numpy(episode.pose[act_rows]),
+                "gripper_width": torch.from_numpy(episode.gripper_width[act_rows]),
+            },
+            "obs_is_pad": torch.from_numpy(obs_pad),
+            "action_is_pad": torch.from_numpy(act_pad),
             "pose_valid": torch.from_numpy(episode.pose_valid[act_rows]),
         }

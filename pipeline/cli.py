@@ -26,6 +26,7 @@ BENCHMARKS: dict[str, str] = {
     "capture": "touchwild.pipeline.bench.capture:capture",
     "sim": "touchwild.pipeline.bench.sim:sim",
     "probe": "touchwild.pipeline.bench.probe:probe",
+    "pretrain": "touchwild.pipeline.bench.pretrain:pretrain",
 }
 
 

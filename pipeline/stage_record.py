@@ -18,10 +18,17 @@ from pathlib import Path
 from typing import Literal
 
 from touchwild.formats.params import Params, load_section
-from touchwild.formats.session import find_sessions
+from touchwild.formats.session import scan_raw_root
 
 # (session folder, the stage's input folders by name) -> the files its work on that session reads
 SessionFiles = Callable[[Path, dict[str, Path]], list[Path]]
+
+# Exit status of `touchwild ingest` and of `touchwild stage <name> --strict` (docs/pipeline.md).
+# A stage's `main` may return how many entries it quarantined; without --strict a stage exits 0
+# whatever it quarantined, so that `dvc repro` goes on (quarantine is data, not a failure).
+EXIT_COMPLETE = 0
+EXIT_FAILED = 1
+EXIT_QUARANTINED = 3
 
 
 @dataclass(frozen=True)
@@ -34,6 +41,8 @@ class StageRun:
     params_file: Path | None
     metrics: Path | None = None  # metrics JSON for `dvc metrics`
     plots: Path | None = None  # plot CSV for `dvc plots`, for stages with `plots=True`
+    figures: Path | None = None  # folder of figures, for stages with `figures=True`
+    variant: str | None = None  # the variant to run, for stages with `variants=True`
 
 
 @dataclass(frozen=True)
@@ -61,8 +70,10 @@ class Stage:
     session_files: SessionFiles | None = None  # per-session stages: the files each session's work reads
     checks: AssetChecks | None = None  # the Dagster asset checks on its outputs
     plots: bool = False  # takes --plots
+    figures: bool = False  # takes --figures DIR
+    variants: bool = False  # takes --variant NAME (one dvc.yaml foreach entry per variant)
     ingest: Literal["data", "figures"] | None = (
-        None  # `touchwild ingest` runs it (figures: unless --no-figures)
+        None  # `touchwild ingest` runs it (figures: not with --no-figures)
     )
 
     @property
@@ -93,16 +104,12 @@ def params_sections() -> dict[str, type[Params]]:
 
 
 def session_jobs(raw: Path, files: Callable[[Path], list[Path]]) -> dict[str, tuple[Path, list[Path]]]:
-    """Session id (its folder name) -> (folder, files(folder)); two folders of one name are an error."""
-    jobs: dict[str, tuple[Path, list[Path]]] = {}
-    for session_dir in find_sessions(raw):
-        if session_dir.name in jobs:
-            raise ValueError(
-                f"{session_dir}: a second session folder named {session_dir.name!r} "
-                f"(first: {jobs[session_dir.name][0]}); session folder names must be unique, rename one"
-            )
-        jobs[session_dir.name] = (session_dir, files(session_dir))
-    return jobs
+    """Session id (its folder name) -> (folder, files(folder)) for every usable session under `raw`.
+
+    Folders `formats.session.scan_raw_root` rejects (two of one name: both; a name that is not a
+    valid id) get no job; the dataset stage lists them in its quarantine table.
+    """
+    return {sid: (folder, files(folder)) for sid, folder in scan_raw_root(raw).sessions.items()}
 
 
 @cache

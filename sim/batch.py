@@ -58,7 +58,7 @@ class SimParams(Params):
     environments: list[str] = Field(default_factory=lambda: ["lab", "kitchen"])
     sessions_per_combination: int = Field(1, ge=1, description="sessions per (task, environment)")
     sessions: int | None = Field(
-        None, ge=1, description="instead: this many sessions, cycling over the combinations"
+        None, ge=1, description="instead: this many sessions, cycling over the tasks and the environments"
     )
     demos_per_session: int = Field(2, ge=1)
     demo_duration_s: float = Field(6.0, gt=0.1)
@@ -89,11 +89,13 @@ class SessionJob:
 
 def plan_jobs(params: SimParams) -> list[SessionJob]:
     """Every session the params ask for, in a fixed order; seeds depend on the id, not the order."""
-    combos = [(task, env) for task in params.tasks for env in params.environments]
+    tasks, envs = params.tasks, params.environments
     if params.sessions is None:
-        picks = [(task, env, i) for task, env in combos for i in range(params.sessions_per_combination)]
-    else:
-        picks = [(*combos[n % len(combos)], n // len(combos)) for n in range(params.sessions)]
+        picks = [(t, e, i) for t in tasks for e in envs for i in range(params.sessions_per_combination)]
+    else:  # session n: every task in turn, the environment stepping on by one more each round
+        rounds = [divmod(n, len(tasks)) for n in range(params.sessions)]  # (round, task index)
+        pairs = [(tasks[i], envs[(i + r) % len(envs)]) for r, i in rounds]
+        picks = [(t, e, pairs[:n].count((t, e))) for n, (t, e) in enumerate(pairs)]
     jobs = []
     for n, (task, env, i) in enumerate(picks):
         session_id = f"sim-{task}-{env}-{i:02d}"

@@ -1,7 +1,8 @@
 """`touchwild stage <name>`: one subcommand per stage record (pipeline/stage_record.py).
 
 Each subcommand takes a `--<input>` folder per input the record names, then `--out`, `--params`,
-`--metrics` (and `--plots` where the record says so), and calls the record's `main`.
+`--metrics` (and `--plots`, `--figures`, `--variant` where the record says so), and calls the
+record's `main`.
 """
 
 from __future__ import annotations
@@ -17,16 +18,28 @@ FILE = click.Path(path_type=Path, dir_okay=False)
 
 
 def stage_command(record) -> click.Command:
-    from touchwild.pipeline.stage_record import StageRun
+    from touchwild.pipeline.stage_record import EXIT_QUARANTINED, StageRun
 
     def run(
-        out: Path, params_file: Path | None, metrics: Path | None, plots: Path | None = None, **inputs: Path
+        out: Path,
+        params_file: Path | None,
+        metrics: Path | None,
+        plots: Path | None = None,
+        figures: Path | None = None,
+        variant: str | None = None,
+        **inputs: Path,
     ):
         try:
             params = record.load_params(params_file)
         except (ParamsError, FileNotFoundError) as error:
             raise click.ClickException(str(error)) from error
-        record.main(StageRun(inputs, out, params, params_file, metrics, plots))
+        strict = inputs.pop("strict", False)
+        quarantined = record.main(
+            StageRun(inputs, out, params, params_file, metrics, plots, figures, variant)
+        )
+        if strict and quarantined:  # DVC treats any non-zero exit as a failure: only when asked
+            click.echo(f"{record.name}: {quarantined} quarantine entries (--strict: exit {EXIT_QUARANTINED})")
+            click.get_current_context().exit(EXIT_QUARANTINED)
 
     options = [
         click.Option([f"--{name}"], type=FOLDER, required=True, help=f"the {name} folder")
@@ -41,9 +54,18 @@ def stage_command(record) -> click.Command:
             help="params file (default: built-in defaults)",
         ),
         click.Option(["--metrics"], type=FILE, default=None, help="metrics JSON for `dvc metrics`"),
+        click.Option(
+            ["--strict"],
+            is_flag=True,
+            help=f"exit {EXIT_QUARANTINED} when anything was quarantined (default: 0; DVC stops on non-zero)",
+        ),
     ]
     if record.plots:
         options.append(click.Option(["--plots"], type=FILE, default=None, help="plot CSV for `dvc plots`"))
+    if record.figures:
+        options.append(click.Option(["--figures"], type=FOLDER, required=True, help="folder for its figures"))
+    if record.variants:
+        options.append(click.Option(["--variant"], required=True, help="which variant of its params section"))
     return click.Command(record.cli_name, callback=run, params=options, help=record.help)
 
 

@@ -43,7 +43,7 @@ class VideoClockParams(Params):
     trim_fraction: float = Field(
         0.03, ge=0, lt=0.5
     )  # share of the tightest bounds on each side ignored (misreads)
-    drift_prior_ppm: float = Field(50.0, gt=0, le=10_000)  # std of the camera drift prior
+    drift_prior_ppm: float = Field(50.0, gt=0, le=1e7)  # std of the camera drift prior (1e6: no prior)
     consistency_tol_ms: float = Field(0.3, ge=0)  # consistent when the feasible interval is wider than -tol
     min_codes: int = Field(2, ge=2)
     switch_fit: bool = (
@@ -237,11 +237,13 @@ def fit_switch_times(
     offset_c, drift, exposure = (float(v) for v in theta)
     if used < params.switch_min_events:
         raise ClockFitError(
-            f"{used} switches agree within {params.switch_outlier_ms} ms; at least {params.switch_min_events} are needed"
+            f"{used} switches agree within {params.switch_outlier_ms} ms; "
+            f"at least {params.switch_min_events} are needed"
         )
     if rms_ms > params.switch_max_rms_ms:
         raise ClockFitError(
-            f"switch times scatter by {rms_ms:.2f} ms (> {params.switch_max_rms_ms}): the display's delay varies per code"
+            f"switch times scatter by {rms_ms:.2f} ms (> {params.switch_max_rms_ms}): "
+            "the display's delay varies per code"
         )
     if not 0.0 < exposure < period_ns:
         raise ClockFitError(

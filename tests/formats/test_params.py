@@ -33,7 +33,7 @@ def _write(tmp_path: Path, text: str, name: str = "p.yaml") -> Path:
         (
             "qr_decode: {clock: {drift_prior_ppm: .inf}}",
             "qr_decode.clock.drift_prior_ppm = inf",
-            "allowed: > 0, <= 10000",
+            "allowed: > 0, <= 10000000.0",
         ),
     ],
 )

@@ -2,17 +2,19 @@
 
 from __future__ import annotations
 
+from collections import Counter
+
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
 import torch
 from _dataset_fixtures import HANDMADE_FRAMES, oracle_sync, write_handmade_session
 
-from touchwild.formats.dataset import open_dataset
+from touchwild.formats.dataset import open_dataset, split_demos
 from touchwild.formats.observation import observation_spec
 from touchwild.formats.pads import TACTILE_SHAPE
 from touchwild.formats.schema import SchemaError
-from touchwild.models.reader import EpisodeWindowDataset, PairDataset, WindowSpec, window_rows
+from touchwild.models.reader import EpisodeWindowDataset, PairSamples, WindowSpec, window_rows
 from touchwild.pipeline.dataset.config import DatasetParams
 from touchwild.pipeline.stages.dataset import run_dataset
 
@@ -34,34 +36,44 @@ def _keys_of(batch_tactile: torch.Tensor) -> list[bytes]:
     return [t.numpy().tobytes() for t in batch_tactile]
 
 
-def test_pairs_cover_every_row_once_in_a_new_order_each_epoch(dataset_dir):
-    handle = open_dataset(dataset_dir)
-    pairs = PairDataset(handle)
-    total = sum(handle.episodes["samples"].to_pylist())
-    assert len(pairs) == total
-    first = list(pairs)
-    assert first[0]["image"].shape == (3, 224, 224) and first[0]["image"].dtype == torch.float32
-    assert first[0]["tactile"].shape == (1, *TACTILE_SHAPE)
-    assert 0.0 <= float(first[0]["image"].min()) <= float(first[0]["image"].max()) <= 1.0
-    pairs.set_epoch(1)
-    second = list(pairs)
-    assert len(first) == len(second) == total
-    image_sums = lambda items: [float(i["image"].sum()) for i in items]  # noqa: E731
-    assert sorted(image_sums(first)) == pytest.approx(sorted(image_sums(second)))
-    assert image_sums(first) != image_sums(second)
+def _dataset_rows(handle) -> list[tuple[bytes, bytes]]:
+    """Every (JPEG, tactile) row of the dataset's samples files."""
+    tables = [pq.read_table(path, columns=["image_jpeg", "tactile"]) for path in handle.files()]
+    return sorted((row["image_jpeg"], np.asarray(row["tactile"], np.float32).tobytes())
+                  for table in tables for row in table.to_pylist())
 
 
-def test_ranks_split_row_groups_and_workers_decode(dataset_dir):
+def test_pairs_are_every_row_of_the_dataset_decoded(dataset_dir):
     handle = open_dataset(dataset_dir)
-    ranks = [PairDataset(handle, rank=r, world_size=2) for r in (0, 1)]
-    assert len(ranks[0]) + len(ranks[1]) == len(PairDataset(handle))
-    seen = [[float(i["image"].sum()) for i in r] for r in ranks]
-    everything = sorted(float(i["image"].sum()) for i in PairDataset(handle))
-    assert sorted(seen[0] + seen[1]) == pytest.approx(everything)
-    loader = torch.utils.data.DataLoader(PairDataset(handle), batch_size=16, num_workers=2)
-    batches = list(loader)
-    assert sum(len(b["image"]) for b in batches) == len(everything)
-    assert batches[0]["tactile"].shape[1:] == (1, *TACTILE_SHAPE)
+    pairs = PairSamples(handle)
+    rows = _dataset_rows(handle)
+    assert len(pairs) == len(rows) == sum(handle.episodes["samples"].to_pylist())
+    item = pairs[0]
+    assert item["image"].shape == (3, 224, 224) and item["image"].dtype == torch.float32
+    assert item["tactile"].shape == (1, *TACTILE_SHAPE)
+    assert 0.0 <= float(item["image"].min()) <= float(item["image"].max()) <= 1.0
+    assert sorted(p["tactile"].numpy().tobytes() for p in pairs) == sorted(t for _, t in rows)
+    assert len(PairSamples(handle, handle.keys[:1])) == handle.episodes["samples"].to_pylist()[0]
+
+
+def test_shuffled_batches_draw_every_pair_once_per_epoch_in_a_new_order(dataset_dir):
+    from touchwild.models.pretrain import ShuffledBatches
+
+    pairs = PairSamples(open_dataset(dataset_dir))
+    batches = ShuffledBatches(pairs, batch_size=16, seed=3, num_workers=2)
+    epoch0 = [t for b in batches.epoch(0) for t in _keys_of(b["tactile"])]
+    epoch1 = [t for b in batches.epoch(1) for t in _keys_of(b["tactile"])]
+    assert len(epoch0) == len(epoch1) == len(batches) * 16 > len(pairs) - 16
+    order = batches.indices(0).ravel()
+    assert np.unique(order).size == order.size  # no pair twice in an epoch
+    rows = Counter(t for _, t in _dataset_rows(open_dataset(dataset_dir)))  # the dataset's own rows
+    drawn = Counter(epoch0)
+    assert not drawn - rows  # nothing drawn that is not a row, or more often than the rows hold it
+    assert sum((rows - drawn).values()) < 16  # every row drawn, bar the last partial batch
+    assert epoch0 == [pairs[int(i)]["tactile"].numpy().tobytes() for i in order]
+    assert epoch0 != epoch1
+    resumed = [t for b in batches.epoch(1, start=2) for t in _keys_of(b["tactile"])]
+    assert resumed == epoch1[32:]
 
 
 def test_window_rows_pad_by_repeating_the_episode_ends():
@@ -98,8 +110,8 @@ def test_selection_split_and_schema_errors(dataset_dir, tmp_path):
     handle = open_dataset(dataset_dir)
     assert handle.select(tasks=["hand task"]) == ["hand-00/demo_00"]
     assert "hand-00/demo_00" not in handle.select(exclude_tasks=["hand task"])
-    train, val = handle.split(handle.keys, val_fraction=0.34, seed=42)
-    assert sorted(train + val) == sorted(handle.keys) and len(val) == 1 and not set(train) & set(val)
+    split = split_demos(handle.keys, val_fraction=0.34, seed=42)
+    assert sorted(split.train + split.val) == sorted(handle.keys) and len(split.val) == 1 and not split.test
     import shutil
 
     broken = tmp_path / "dataset"

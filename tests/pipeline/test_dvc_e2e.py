@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from _params_fixtures import tiny_graph
 
 from touchwild.formats.dataset import open_dataset
 
@@ -67,7 +68,7 @@ def test_dvc_repro_end_to_end(tmp_path):
     _copy_repo(repo)
     params = yaml.safe_load((repo / "params.yaml").read_text())
     params["sim"].update(MINI_SIM)
-    (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    (repo / "params.yaml").write_text(yaml.safe_dump(tiny_graph(params), sort_keys=False))
     env = {
         **os.environ,
         "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",

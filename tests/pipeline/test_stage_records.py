@@ -42,7 +42,8 @@ def test_every_record_is_a_dvc_stage_and_back():
 
 @pytest.mark.parametrize("name", sorted(DVC))
 def test_record_matches_its_dvc_stage(name):
-    record, stage = stage_records()[name], DVC[name]
+    record, stage = stage_records()[name], DVC[name].get("do", DVC[name])  # foreach stages: their `do`
+    assert ("foreach" in DVC[name] or "matrix" in DVC[name]) == record.variants
     args = shlex.split(stage["cmd"])
     assert args[:3] == ["touchwild", "stage", record.cli_name]
     options = dict(zip(args[3::2], args[4::2]))
@@ -63,7 +64,9 @@ def test_record_matches_its_dvc_stage(name):
         )
 
     out = options["--out"]
-    declared = {f"{out}/{o}".rstrip("/") for o in record.outputs}
+    declared = {f"{out}/{o}".rstrip("/") for o in record.outputs} | (
+        {options["--figures"]} if record.figures else set()
+    )
     reports = set(options.get(k) for k in ("--metrics", "--plots")) - {None}
     written = (_paths(stage.get("outs")) | _paths(stage.get("plots"))) - reports
     assert declared == written, (

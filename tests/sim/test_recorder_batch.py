@@ -94,6 +94,16 @@ def test_session_count_cycles_over_combinations():
         "sim-cube_pick-lab-01",
     ]
     assert [j.display_refresh_hz for j in jobs] == [60.0, 144.0, 60.0]
+    jobs = plan_jobs(SimParams(tasks=["a", "b", "c"], environments=["x", "y"], sessions=7))
+    assert [j.session_id for j in jobs] == [
+        "sim-a-x-00",
+        "sim-b-y-00",
+        "sim-c-x-00",  # every task once ...
+        "sim-a-y-00",
+        "sim-b-x-00",
+        "sim-c-y-00",  # ... then the other env
+        "sim-a-x-01",
+    ]
 
 
 def test_code_fingerprint_covers_only_the_sources_code():

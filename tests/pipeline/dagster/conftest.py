@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from _params_fixtures import tiny_graph
 
 from touchwild.pipeline.dvc_run import child_env
 
@@ -19,7 +20,7 @@ MINI_SIM = {
     "source": "procedural",
     "tasks": ["cube_pick"],
     "environments": ["lab", "kitchen"],
-    "sessions_per_combination": 1,
+    "sessions": 2,
     "demos_per_session": 1,
     "demo_duration_s": 3.0,
 }
@@ -125,7 +126,7 @@ def copy_checkout(target: Path) -> Path:
     subprocess.run(["git", "init", "-q"], cwd=target, check=True)
     params = yaml.safe_load((target / "params.yaml").read_text())
     params["sim"].update({k: v for k, v in MINI_SIM.items() if k in params["sim"]})
-    (target / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    (target / "params.yaml").write_text(yaml.safe_dump(tiny_graph(params), sort_keys=False))
     return target
 
 

@@ -1,0 +1,110 @@
+"""Weights files: safetensors, with the model's config as JSON in the file's metadata. No pickle.
+
+Metadata keys: `format` (FORMAT), `kind` ("mae": a whole `MAE`; "encoder": a
+`VisuoTactileEncoder`, e.g. the EMA weights stage 2 loads) and `config` (the `MAEConfig` or
+`EncoderConfig` as JSON). Files are written atomically (temp file beside it, then os.replace).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+from typing import Literal
+
+import torch
+from safetensors import safe_open
+from safetensors.torch import load_file, save
+from torch import nn
+
+from touchwild.formats.atomic import atomic_write_bytes
+from touchwild.models.config import EncoderConfig, MAEConfig, to_dict
+from touchwild.models.encoder import VisuoTactileEncoder
+from touchwild.models.mae import MAE
+
+FORMAT = "touchwild.stage1/1"
+Kind = Literal["mae", "encoder"]
+_LISTED = 20  # keys named per category in a mismatch error
+
+
+def save_tensors(path: Path, tensors: dict[str, torch.Tensor], metadata: dict[str, str]) -> None:
+    """Atomically write `tensors` (moved to CPU, made contiguous) as one safetensors file."""
+    cpu = {name: t.detach().to("cpu").contiguous() for name, t in tensors.items()}
+    atomic_write_bytes(Path(path), save(cpu, metadata=metadata))
+
+
+def save_weights(path: Path, module: MAE | VisuoTactileEncoder) -> None:
+    """Write `module`'s weights and config. Raises RuntimeError (writing nothing) on a NaN/inf weight."""
+    kind = "mae" if isinstance(module, MAE) else "encoder"
+    state = module.state_dict()
+    bad = [name for name, t in state.items() if t.is_floating_point() and not torch.isfinite(t).all()]
+    if bad:
+        raise RuntimeError(f"{path}: not written, non-finite values in {', '.join(bad[:_LISTED])}; the "
+                           "training diverged (lower the learning rate, enable grad_clip_norm, check the "
+                           "inputs)")
+    metadata = {"format": FORMAT, "kind": kind, "config": json.dumps(to_dict(module.config))}
+    save_tensors(path, state, metadata)
+
+
+def read_weights(path: Path) -> tuple[dict[str, torch.Tensor], Kind, dict]:
+    """(state dict, kind, config as a dict) of a weights file."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such weights file")
+    with safe_open(str(path), framework="pt") as handle:
+        metadata = handle.metadata() or {}
+    if metadata.get("format") != FORMAT:
+        raise ValueError(f"{path}: not a touchwild stage-1 weights file (metadata format "
+                         f"{metadata.get('format')!r}, expected {FORMAT!r}); write it with save_weights")
+    return load_file(str(path)), metadata["kind"], json.loads(metadata["config"])
+
+
+def check_state_dict(module: nn.Module, state: dict[str, torch.Tensor], source: str) -> None:
+    """Raise ValueError listing missing, unexpected and shape-mismatched keys, if there are any."""
+    own = module.state_dict()
+    missing = sorted(own.keys() - state.keys())
+    unexpected = sorted(state.keys() - own.keys())
+    shapes = [f"{k}: file {tuple(state[k].shape)} vs model {tuple(own[k].shape)}"
+              for k in sorted(own.keys() & state.keys()) if own[k].shape != state[k].shape]
+    if not (missing or unexpected or shapes):
+        return
+    parts = [f"{title} ({len(items)}): {', '.join(items[:_LISTED])}{' ...' if len(items) > _LISTED else ''}"
+             for title, items in (("missing keys", missing), ("unexpected keys", unexpected),
+                                  ("shape mismatches", shapes)) if items]
+    raise ValueError(f"{source}: weights of another architecture than this {type(module).__name__}; "
+                     + "; ".join(parts) + ". Build the model from the file's own config "
+                     "(load_mae / load_encoder) or load a file written for this config.")
+
+
+def load_into(module: nn.Module, state: dict[str, torch.Tensor], source: str) -> None:
+    """Check, then copy `state` into `module` (strict)."""
+    check_state_dict(module, state, source)
+    module.load_state_dict(state)
+
+
+def _offline(config: EncoderConfig) -> EncoderConfig:
+    """The same architecture with `pretrained=None`: the file supplies the weights, nothing is fetched
+    (a loaded model's config says so)."""
+    return replace(config, vision=replace(config.vision, pretrained=None))
+
+
+def load_mae(path: Path, device: str | torch.device = "cpu") -> MAE:
+    """An `MAE` rebuilt from an "mae" weights file's config, with its weights."""
+    state, kind, config = read_weights(path)
+    if kind != "mae":
+        raise ValueError(f"{path}: holds an {kind}, not a whole MAE; use load_encoder")
+    mae_config = MAEConfig.from_dict(config)
+    model = MAE(replace(mae_config, encoder=_offline(mae_config.encoder)))
+    load_into(model, state, str(path))
+    return model.to(device)
+
+
+def load_encoder(path: Path, device: str | torch.device = "cpu") -> VisuoTactileEncoder:
+    """A `VisuoTactileEncoder` from an "encoder" file (the EMA weights) or an "mae" file's encoder."""
+    state, kind, config = read_weights(path)
+    if kind == "mae":
+        state = {k.removeprefix("encoder."): v for k, v in state.items() if k.startswith("encoder.")}
+        config = config["encoder"]
+    encoder = VisuoTactileEncoder(_offline(EncoderConfig.from_dict(config)))
+    load_into(encoder, state, str(path))
+    return encoder.to(device)

@@ -1,0 +1,15 @@
+"""Stage-1 training: `train_mae` (the loop), its batch sources, optimiser and resumable checkpoints."""
+
+from touchwild.models.pretrain.batches import Batch, BatchSource, ShuffledBatches
+from touchwild.models.pretrain.train import (
+    EMA_WEIGHTS,
+    MAE_WEIGHTS,
+    MetricsLogger,
+    TrainingDiverged,
+    TrainResult,
+    evaluate,
+    train_mae,
+)
+
+__all__ = ["EMA_WEIGHTS", "MAE_WEIGHTS", "Batch", "BatchSource", "MetricsLogger", "ShuffledBatches",
+           "TrainResult", "TrainingDiverged", "evaluate", "train_mae"]

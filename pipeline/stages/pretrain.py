@@ -1,0 +1,251 @@
+"""pretrain stage: stage-1 visuo-tactile MAE pretraining, one run per variant (`pretrain@<variant>`).
+
+Recipe: open the dataset; pick the variant's demos (`pipeline.pretrain.corpus`: a test split fixed
+for every variant, held-out tasks and data-size shares); train `models.pretrain.train_mae`
+(resuming from the newest checkpoint in `--out`); score the EMA encoder on the test split and the
+out-of-distribution environments beside the baselines (`models.pretrain.quality`); draw the
+reconstruction and attention figures into `--figures`. Writes `<out>/encoder_ema.safetensors`
+(what stage 2 loads), `<out>/mae.safetensors`, `<out>/checkpoints/`, `<out>/corpus.json` and
+`<out>/quality.json`. Under `torchrun` every rank trains its share and rank 0 writes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from pathlib import Path
+
+import click
+from pydantic import Field
+
+from touchwild.formats.params import Params
+from touchwild.models.config import MAEConfig, TrainConfig
+from touchwild.pipeline.stage_record import Stage, StageRun
+
+
+class SplitParams(Params):
+    val_fraction: float = Field(0.1, ge=0, lt=1)  # whole demos, seeded
+    test_fraction: float = Field(0.1, gt=0, lt=1)  # the fixed test split every variant is scored on
+    seed: int = 42
+
+
+class VariantParams(Params):
+    """What one `pretrain@<variant>` changes from the shared settings."""
+
+    exclude_tasks: tuple[str, ...] = ()  # held-out-task pretraining
+    demo_fraction: float = Field(1.0, gt=0, le=1)  # share of the training demos (the data-size curve)
+    fusion: str | None = Field(None, pattern="^(cls|tokens)$")  # overrides model.encoder.fusion
+
+
+class PretrainParams(Params):
+    """The `pretrain:` section of params.yaml (docs/models.md, docs/pipeline.md)."""
+
+    model: MAEConfig = MAEConfig()
+    train: TrainConfig = TrainConfig()
+    batch_size: int = Field(128, ge=1)  # per rank
+    loader_workers: int = Field(2, ge=0)  # DataLoader processes decoding JPEG
+    device: str = Field("auto", pattern="^(auto|cpu|cuda(:[0-9]+)?)$")
+    tasks: tuple[str, ...] = ()  # only these tasks (empty: every task of the dataset)
+    ood_environments: tuple[str, ...] = ()  # scored and drawn apart, never trained on
+    split: SplitParams = SplitParams()
+    figure_samples: int = Field(6, ge=1, le=32)
+    variants: dict[str, VariantParams] = Field(
+        default_factory=lambda: {"full": VariantParams()}, min_length=1
+    )
+
+    def variant(self, name: str | None) -> VariantParams:
+        if name not in self.variants:
+            raise click.ClickException(
+                f"no pretrain variant {name!r}; params.yaml pretrain.variants has {', '.join(self.variants)}"
+            )
+        return self.variants[name]
+
+    def model_for(self, variant: VariantParams) -> MAEConfig:
+        if variant.fusion is None:
+            return self.model
+        return dataclasses.replace(
+            self.model, encoder=dataclasses.replace(self.model.encoder, fusion=variant.fusion)
+        )
+
+
+def _device(name: str) -> str:
+    import torch
+
+    return ("cuda" if torch.cuda.is_available() else "cpu") if name == "auto" else name
+
+
+def _distributed(device: str) -> tuple[int, int]:
+    """(rank, world size); joins the process group when started by torchrun."""
+    import torch.distributed as dist
+
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world > 1 and not dist.is_initialized():
+        dist.init_process_group("nccl" if device.startswith("cuda") else "gloo")
+    return (dist.get_rank(), world) if world > 1 else (0, 1)
+
+
+def _in_order(pairs, params: PretrainParams):
+    """`pairs` in batches, in index order (validation, scoring, the training mean)."""
+    from torch.utils.data import DataLoader
+
+    return DataLoader(pairs, batch_size=params.batch_size, num_workers=params.loader_workers)
+
+
+def main(run: StageRun) -> None:
+    from touchwild.formats.atomic import atomic_write_text
+    from touchwild.formats.dataset import open_dataset
+    from touchwild.models.checkpoint import load_encoder, load_mae
+    from touchwild.models.pretrain import ShuffledBatches, train_mae
+    from touchwild.models.pretrain.quality import reconstruction_quality, taxel_mean
+    from touchwild.models.reader import PairSamples
+    from touchwild.pipeline.commands.metrics_file import write_metrics
+    from touchwild.pipeline.pretrain.corpus import select_corpus
+    from touchwild.pipeline.session_cache import fingerprint
+    from touchwild.pipeline.tracking import stage_run
+
+    params: PretrainParams = run.params
+    name, variant = run.variant, params.variant(run.variant)
+    config, out, device = params.model_for(variant), Path(run.out), _device(params.device)
+    rank, world = _distributed(device)
+    split = params.split
+    try:  # what the data allows: a clear error, no traceback
+        handle = open_dataset(run.inputs["dataset"])
+        corpus = select_corpus(
+            handle,
+            val_fraction=split.val_fraction,
+            test_fraction=split.test_fraction,
+            seed=split.seed,
+            ood_environments=params.ood_environments,
+            exclude_tasks=variant.exclude_tasks,
+            demo_fraction=variant.demo_fraction,
+            tasks=params.tasks,
+        )
+        pairs = {side: PairSamples(handle, getattr(corpus, side)) for side in ("train", "val", "test", "ood")}
+        batches = ShuffledBatches(
+            pairs["train"],
+            params.batch_size,
+            seed=params.train.seed,
+            num_workers=params.loader_workers,
+            rank=rank,
+            world_size=world,
+            pin_memory=device.startswith("cuda"),
+        )
+    except (ValueError, FileNotFoundError) as error:
+        raise click.ClickException(f"pretrain@{name}: {error}") from error
+    data_hash = fingerprint(handle.files(corpus.train), {"train": corpus.train})
+    counts = {side: len(getattr(corpus, side)) for side in ("train", "val", "test", "ood", "excluded")}
+    click.echo(
+        f"pretrain@{name}: {counts['train']} train demos ({len(pairs['train'])} pairs), {counts['val']} "
+        f"val, {counts['test']} test, {counts['ood']} out-of-distribution; {len(batches)} batches an "
+        f"epoch on {device} x {world}"
+    )
+    logged = {
+        "pretrain": params.model_dump(exclude={"variants"}),
+        "variant": variant.model_dump(),
+        "model": dataclasses.asdict(config),
+        "corpus": counts,
+    }
+    identity = {
+        "model": logged["model"],
+        "train": dataclasses.asdict(params.train),
+        "data_hash": data_hash,
+        "batch_size": params.batch_size,
+        "world_size": world,
+    }
+    if rank == 0:
+        _resume_only_the_same_run(out, identity)
+    with stage_run(f"pretrain@{name}", params=logged) as tracked:
+        tracked.tag_input("train_data", data_hash)
+        val = _in_order(pairs["val"], params) if len(pairs["val"]) else None
+        result = train_mae(config, params.train, batches, out, val, logger=tracked, device=device)
+        if rank != 0:
+            return
+        ema = load_mae(result.mae_weights)
+        ema.encoder = load_encoder(result.ema_weights)  # scores and figures use the EMA encoder
+        mean = taxel_mean(_in_order(pairs["train"], params))
+        quality = {
+            side: reconstruction_quality(ema, _in_order(pairs[side], params), mean, split.seed)
+            for side in ("test", "ood")
+            if len(pairs[side])
+        }
+        quality["train_demos"] = counts["train"]
+        atomic_write_text(
+            out / "corpus.json",
+            json.dumps({**dataclasses.asdict(corpus), "data_hash": data_hash}, indent=1) + "\n",
+        )
+        atomic_write_text(out / "quality.json", json.dumps(quality, indent=1) + "\n")
+        tracked.log_metrics({"quality": quality}, step=result.step)
+        for path in (
+            *_figures(ema, pairs, params, Path(run.figures), name),
+            out / "quality.json",
+            result.ema_weights,
+        ):
+            tracked.log_artifact(path)
+    write_metrics(run.metrics, {"variant": name, "steps": result.step, **quality})
+    test = quality["test"]
+    click.echo(
+        f"pretrain@{name}: test MSE {test['mse']:.5f} (every tactile patch masked "
+        f"{test['mse_vision_only']:.5f}) vs per-taxel mean {test['mse_mean']:.5f}, visible kept "
+        f"{test['mse_visible_kept']:.5f} -> {out}"
+    )
+
+
+def _resume_only_the_same_run(out: Path, identity: dict) -> None:
+    """Keep `out`'s checkpoints for a resume only when they were written with these settings and
+    data (`run.json`); otherwise start afresh, saying why."""
+    import shutil
+
+    from touchwild.formats.atomic import atomic_write_text
+
+    record = out / "run.json"
+    same = record.is_file() and json.loads(record.read_text()) == json.loads(json.dumps(identity))
+    if not same and out.exists():
+        click.echo(f"{out}: written with other settings or data; starting afresh")
+        shutil.rmtree(out)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(record, json.dumps(identity, indent=1) + "\n")
+
+
+def _figures(mae, pairs: dict, params: PretrainParams, folder: Path, name: str) -> list[Path]:
+    """Reconstructions of validation, out-of-distribution and test samples; attention on validation."""
+    import torch
+
+    from touchwild.pipeline.pretrain.figures import attention_grid, reconstruction_grid
+
+    drawn = []
+    for side, label in (("val", "validation"), ("ood", "out-of-distribution environments"), ("test", "test")):
+        if not len(pairs[side]):
+            continue
+        step = max(1, len(pairs[side]) // params.figure_samples)
+        items = [pairs[side][i] for i in range(0, len(pairs[side]), step)][: params.figure_samples]
+        batch = {k: torch.stack([item[k] for item in items]) for k in ("image", "tactile")}
+        title = f"pretrain@{name}: {label} (EMA encoder)"
+        drawn.append(reconstruction_grid(mae, batch, folder / f"reconstruction_{side}.png", title))
+        if side == "val":
+            drawn.append(
+                attention_grid(
+                    mae,
+                    batch["image"],
+                    folder / "attention.png",
+                    f"pretrain@{name}: last-layer CLS attention (EMA encoder)",
+                )
+            )
+    return drawn
+
+
+STAGE = Stage(
+    name="pretrain",
+    help="Stage-1 visuo-tactile MAE pretraining of one variant (params.yaml pretrain.variants).",
+    main=main,
+    inputs=("dataset",),
+    params=PretrainParams,
+    code=(
+        "touchwild.pipeline.stages.pretrain",
+        "touchwild.pipeline.pretrain",
+        "touchwild.models",
+        "touchwild.formats",
+    ),
+    variants=True,
+    figures=True,
+)
