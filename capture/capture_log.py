@@ -20,7 +20,7 @@ class CaptureLog:
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(self.path, "a", encoding="utf-8")
+        self._file = open(self.path, "a", encoding="utf-8")  # noqa: SIM115 - kept open until close()
         self._lock = threading.Lock()
         if self._file.tell() > 0:
             with open(self.path, "rb") as f:

@@ -7,6 +7,11 @@ schedule whether or not anyone listens, and only sends while a host holds the po
 Faults are drawn from one seeded generator: noise bursts between frames, a flipped payload
 bit, partial frames, frames of a newer protocol version, dropped frames, and disconnects (the
 pty is destroyed and a new one linked after a pause).
+
+Destroying a pty discards what its reader has not read yet. A caller that must account for
+every byte (a test) passes `drained`: before each unplug the emulator waits until
+`drained(bytes_sent)` says the host has read everything sent so far, instead of trusting that a
+quiet pause was long enough for a reader that may be stalled (fsync, a loaded machine).
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ import select
 import threading
 import time
 import tty
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -25,6 +31,7 @@ from touchwild.capture import protocol as p
 from touchwild.capture.patterns import PATTERNS
 
 QUIET_BEFORE_DISCONNECT_S = 0.3  # let the reader drain what is in flight before the pty goes
+DRAIN_TIMEOUT_S = 30.0  # the longest an unplug waits for `drained` (a host that stopped reading)
 
 
 @dataclass(frozen=True)
@@ -46,6 +53,7 @@ class EmulatorConfig:
     disconnect_for_s: float = 1.0
     reset_on_reconnect: bool = False  # a USB-powered pad restarts (seq and clock from 0)
     host_ready_s: float = 0.05  # after the host opens the port, before frames flow
+    send_timeout_s: float = 0.5  # a frame the host does not take within this is torn (host gone)
     seed: int = 0
     duration_s: float | None = None
     max_frames: int | None = None
@@ -70,13 +78,18 @@ class EmulatorCounts:
     unsent_no_host: int = 0  # port closed, or the link down (as a pad whose USB is unplugged)
     torn: int = 0  # a frame cut short because the host stopped reading
     noise_bytes: int = 0
-    disconnects: int = 0
+    disconnects: int = 0  # scheduled unplugs (the last one, at the end of the run, not counted)
+    host_unplugs: int = 0  # every unplug, the last included, while a host held the port: the host saw each
     good: list[tuple[int, int]] = field(default_factory=list)  # (seq, device_time_us) sent intact
 
 
 class PadEmulator:
-    def __init__(self, config: EmulatorConfig, link: Path) -> None:
+    def __init__(
+        self, config: EmulatorConfig, link: Path, drained: Callable[[int], bool] | None = None
+    ) -> None:
         self.config, self.link = config, Path(link)
+        self.drained = drained  # (bytes sent so far) -> has the host read them all? (see module doc)
+        self.bytes_sent = 0  # over every connection
         self.counts = EmulatorCounts()
         self.linked = threading.Event()  # set while a pty is linked
         self._fd = -1
@@ -168,7 +181,7 @@ class PadEmulator:
         if draw[2] < cfg.noise_prob:
             data[:0] = noise.tobytes()
             c.noise_bytes += len(noise)
-        if not self._send(bytes(data)):
+        if not self._send(bytes(data), cfg.send_timeout_s):
             return 0
         # a partial frame fails its CRC at the receiver once a whole frame's length has arrived from its
         # start on this connection (a following partial frame may not bring enough); else the link cuts it off
@@ -201,6 +214,12 @@ class PadEmulator:
         self.linked.set()
 
     def _close_link(self) -> None:
+        if self._fd >= 0 and self.drained is not None:
+            deadline = time.monotonic() + DRAIN_TIMEOUT_S
+            while not self.drained(self.bytes_sent) and time.monotonic() < deadline:
+                time.sleep(0.005)
+        if self._fd >= 0 and self._host_holds_port():  # a host that never opened this pty sees nothing
+            self.counts.host_unplugs += 1
         if self._fd >= 0:
             self.counts.truncated_cut_off += len(self._pending_truncated)
             self._pending_truncated = []
@@ -208,6 +227,12 @@ class PadEmulator:
             self.link.unlink(missing_ok=True)
             os.close(self._fd)
             self._fd = -1
+
+    def _host_holds_port(self) -> bool:
+        poller = select.poll()
+        poller.register(self._fd, select.POLLOUT)
+        events = poller.poll(0)
+        return bool(events) and not events[0][1] & select.POLLHUP
 
     def _host_ready(self, now: float) -> bool:
         poller = select.poll()
@@ -226,7 +251,9 @@ class PadEmulator:
         deadline = time.monotonic() + timeout_s
         while view:
             try:
-                view = view[os.write(self._fd, view) :]
+                written = os.write(self._fd, view)
+                self.bytes_sent += written
+                view = view[written:]
             except BlockingIOError:
                 if time.monotonic() > deadline:
                     self.counts.torn += 1

@@ -110,6 +110,9 @@ class PadReader(threading.Thread):
             if step.verdict is Verdict.DUPLICATE:
                 self.log.event("duplicate", side, seq=f.seq)
                 continue
+            if step.verdict is Verdict.STALE:  # an old frame again: already written (or lost) once
+                self.log.event("stale_frame", side, seq=f.seq, device_time_us=f.device_time_us)
+                continue
             if step.verdict is Verdict.GAP:
                 self.log.event("gap", side, seq=f.seq, missing=step.missing)
             elif step.verdict is Verdict.RESET:

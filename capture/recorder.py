@@ -2,7 +2,8 @@
 
 ``record`` returns when ``duration_s`` has passed, when ``stop`` is set, or on Ctrl-C
 (KeyboardInterrupt in the calling thread); either way every reader stops, every CSV is
-fsynced and closed, and the final counters go to the log and the return value.
+fsynced and closed, and the final counters go to the log and the return value. A caller that
+watches the readers while they run (a test waiting for an event) passes a dict as ``readers``.
 """
 
 from __future__ import annotations
@@ -37,7 +38,10 @@ class RecordConfig:
 
 
 def record(
-    config: RecordConfig, stop: threading.Event | None = None, status_stream: TextIO | None = sys.stderr
+    config: RecordConfig,
+    stop: threading.Event | None = None,
+    status_stream: TextIO | None = sys.stderr,
+    readers: dict[str, PadReader] | None = None,
 ) -> dict[str, dict[str, int]]:
     unknown = set(config.ports) - set(PAD_FILES)
     if unknown or not config.ports:
@@ -49,7 +53,7 @@ def record(
     log.event(
         "start", ports=config.ports, baud=config.baud, has_session_yaml=(session / SESSION_FILE).is_file()
     )
-    writers, readers = {}, {}
+    writers, readers = {}, readers if readers is not None else {}
     try:
         for side, port in config.ports.items():
             writers[side] = TactileCsvAppender(session / PAD_FILES[side], fsync=config.fsync_every_batch)

@@ -56,6 +56,7 @@ QUARANTINE_SCHEMA = pa.schema(
         ("stage", pa.string()),
         ("path", pa.string()),
         ("reason", pa.string()),
+        ("kind", pa.string()),  # "demo", "session" or "skipped" (a file that is no demo, not read)
     ]
 )
 

@@ -7,41 +7,90 @@ file, the field and the fix.
 
 from __future__ import annotations
 
+import re
+from collections import defaultdict
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Annotated, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
 
 from touchwild.formats.atomic import atomic_write_text
 
 SESSION_FILE = "session.yaml"
 PAD_FILES = {"left": "tactile_left.csv", "right": "tactile_right.csv"}
 TRAJECTORY_FILE = "trajectory.csv"
+CAPTURE_LOG_FILE = "capture_log.jsonl"  # the recorder's log (capture/capture_log.py)
 GROUND_TRUTH_DIR = "ground_truth"
-VIDEO_SUFFIXES = (".mp4", ".MP4")
+VIDEO_SUFFIXES = (".mp4", ".mov", ".m4v")  # what cameras write, in any case (GoPro: .MP4)
+SESSION_FILES = {SESSION_FILE, TRAJECTORY_FILE, CAPTURE_LOG_FILE, *PAD_FILES.values()}
+
+# Ids that become part of a path (session, demo, sensor, gripper): a letter or digit, then letters,
+# digits, ".", "_" or "-"; no "/", no "..", no leading dot or blank (docs/raw_format.md).
+ID_PATTERN = r"[A-Za-z0-9][A-Za-z0-9._-]*"
+ID_MAX_CHARS = 128
+_ID = re.compile(ID_PATTERN)
 
 
 class SessionFormatError(ValueError):
     """A session folder or `session.yaml` that cannot be used."""
 
 
+def id_problem(value: str) -> str | None:
+    """Why `value` cannot be an id that names files, or None when it can."""
+    if not isinstance(value, str) or not _ID.fullmatch(value):
+        return (
+            f"{value!r} is not a valid id: ids become file and folder names, so they must match "
+            f"{ID_PATTERN} (a letter or digit, then letters, digits, '.', '_' or '-')"
+        )
+    if len(value) > ID_MAX_CHARS:
+        return f"{value[:20]!r}... is {len(value)} characters long; an id has at most {ID_MAX_CHARS}"
+    return None
+
+
+def check_id(value: str, what: str) -> str:
+    """`value` if it is a valid id, else a SessionFormatError naming `what` it is (e.g. "sensor id")."""
+    problem = id_problem(value)
+    if problem is not None:
+        raise SessionFormatError(f"{what}: {problem}")
+    return value
+
+
+def _valid_id(value: str) -> str:
+    problem = id_problem(value)
+    if problem is not None:
+        raise ValueError(problem)
+    return value
+
+
+Id = Annotated[str, AfterValidator(_valid_id)]
+
+
 class Sensors(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    left: str = Field(description="id of the pad on the left finger")
-    right: str = Field(description="id of the pad on the right finger")
+    left: Id = Field(description="id of the pad on the left finger")
+    right: Id = Field(description="id of the pad on the right finger")
+
+
+MAX_DISPLAY_LATENCY_MS = 1000.0  # a screen lights a code within a few frames; more is a typo
 
 
 class SessionMeta(BaseModel):
     """The contents of `session.yaml`."""
 
     model_config = ConfigDict(extra="allow")
-    session_id: str
+    session_id: Id
     task: str
     environment: str
-    gripper: str
+    gripper: Id
     sensors: Sensors
     qr_display_latency_ms: float = Field(
-        0.0, ge=0.0, description="mean delay from a code's time to it being lit"
+        0.0,
+        ge=0.0,
+        le=MAX_DISPLAY_LATENCY_MS,
+        allow_inf_nan=False,
+        description="mean delay from a code's time to it being lit, 0..1000 ms",
     )
     notes: str = ""
     demo_tasks: dict[str, str] = Field(
@@ -77,9 +126,86 @@ def write_session_meta(meta: SessionMeta, session_dir: Path) -> Path:
     return path
 
 
+@dataclass(frozen=True)
+class Rejected:
+    """A file or folder the stages do not read, and why (it becomes a quarantine entry).
+
+    kind "demo": a demo video that cannot be used (its demo is quarantined); "session": a whole
+    session folder; "skipped": a file or folder that is no demo and no session file, not read.
+    """
+
+    session_id: str  # the session folder's name
+    demo_id: str  # "" unless kind is "demo"
+    path: Path
+    reason: str
+    kind: Literal["demo", "session", "skipped"]
+
+
+@dataclass(frozen=True)
+class SessionListing:
+    """A session folder's files: the demo videos the stages read, and every other file, rejected."""
+
+    videos: list[Path]  # in name order; stems are valid ids, unique ignoring case
+    rejected: list[Rejected]
+
+    @property
+    def demo_ids(self) -> list[str]:
+        """Every demo the folder holds: usable and quarantined (what the counts add up to)."""
+        return sorted({v.stem for v in self.videos} | {r.demo_id for r in self.rejected if r.kind == "demo"})
+
+
+def is_video(path: Path) -> bool:
+    return path.suffix.lower() in VIDEO_SUFFIXES
+
+
+def list_session(session_dir: Path) -> SessionListing:
+    """Sort a session folder's files into demo videos and rejected files, with reasons.
+
+    A video whose stem is not a valid id, or two videos whose stems differ only in case or
+    extension (`demo_01.MP4` and `demo_01.mp4`), are quarantined as demos (both of a pair: the
+    pipeline cannot tell which one the other files describe); a file that is neither a video
+    (`VIDEO_SUFFIXES`, any case) nor a session file is skipped and reported. Hidden files (temp
+    files of a write in progress) and sub-folders are not listed.
+    """
+    session_dir = Path(session_dir)
+    session_id = session_dir.name
+    videos: dict[str, list[Path]] = defaultdict(list)
+    rejected: list[Rejected] = []
+    for path in sorted(session_dir.iterdir()):
+        if path.name.startswith(".") or not path.is_file() or path.name in SESSION_FILES:
+            continue
+        if not is_video(path):
+            reason = (
+                f"{path}: skipped, not a demo video ({', '.join(VIDEO_SUFFIXES)}, any case) nor a session "
+                f"file ({', '.join(sorted(SESSION_FILES))}); move it out of the session folder if it is "
+                "not needed, or convert it"
+            )
+            rejected.append(Rejected(session_id, "", path, reason, "skipped"))
+            continue
+        problem = id_problem(path.stem)
+        if problem is not None:
+            reason = f"{path}: video name {problem}; rename the file"
+            rejected.append(Rejected(session_id, path.stem, path, reason, "demo"))
+            continue
+        videos[path.stem.casefold()].append(path)
+    usable = []
+    for same in videos.values():
+        if len(same) == 1:
+            usable.append(same[0])
+            continue
+        names = " and ".join(str(p) for p in same)
+        for path in same:
+            reason = (
+                f"{path}: {len(same)} videos of one demo id ({names}); demo ids are the file names without "
+                "extension and must differ in more than case: rename or remove all but one"
+            )
+            rejected.append(Rejected(session_id, path.stem, path, reason, "demo"))
+    return SessionListing(sorted(usable), rejected)
+
+
 def demo_videos(session_dir: Path) -> list[Path]:
-    """The session's demonstration videos, in name order (their stems are the demo ids)."""
-    return sorted(p for p in Path(session_dir).iterdir() if p.is_file() and p.suffix in VIDEO_SUFFIXES)
+    """The session's usable demonstration videos, in name order (their stems are the demo ids)."""
+    return list_session(session_dir).videos
 
 
 def find_sessions(raw_root: Path) -> list[Path]:
@@ -91,8 +217,69 @@ def find_sessions(raw_root: Path) -> list[Path]:
     if not raw_root.is_dir():
         raise SessionFormatError(f"{raw_root}: raw root not found; record or generate sessions there first")
     found = (p.relative_to(raw_root) for p in raw_root.rglob(SESSION_FILE))
-    return sorted(
-        raw_root / p.parent
-        for p in found
-        if GROUND_TRUTH_DIR not in p.parts and not any(part.startswith(".") for part in p.parts)
-    )
+    return sorted(raw_root / p.parent for p in found if not _ignored(p.parts))
+
+
+def _ignored(parts: tuple[str, ...]) -> bool:
+    return GROUND_TRUTH_DIR in parts or any(part.startswith(".") for part in parts)
+
+
+@dataclass(frozen=True)
+class RawRoot:
+    """The session folders under a raw root that the stages read, and the folders they do not."""
+
+    sessions: dict[str, Path]  # session id (the folder's name) -> folder
+    rejected: list[Rejected]  # kind "session" (a clash or a bad name) or "skipped" (no session.yaml)
+
+
+def scan_raw_root(raw_root: Path) -> RawRoot:
+    """Find the sessions under `raw_root`; one bad folder never stops the others.
+
+    Two folders of one name (in different sub-folders) are both rejected, each with a reason
+    naming both paths: outputs are kept by session id, so either could be mistaken for the
+    other. A folder whose name is not a valid id is rejected; a folder holding videos or tactile
+    CSVs but no session.yaml is reported as skipped.
+    """
+    raw_root = Path(raw_root)
+    by_name: dict[str, list[Path]] = defaultdict(list)
+    for folder in find_sessions(raw_root):
+        by_name[folder.name].append(folder)
+    sessions: dict[str, Path] = {}
+    rejected: list[Rejected] = []
+    for name, folders in sorted(by_name.items()):
+        problem = id_problem(name)
+        if problem is not None:
+            for folder in folders:
+                reason = f"{folder}: session folder name {problem}; rename the folder"
+                rejected.append(Rejected(name, "", folder, reason, "session"))
+        elif len(folders) > 1:
+            names = " and ".join(str(f) for f in folders)
+            for folder in folders:
+                reason = (
+                    f"{folder}: {len(folders)} session folders named {name!r} ({names}); session ids are "
+                    "folder names and must be unique under the raw root: rename all but one"
+                )
+                rejected.append(Rejected(name, "", folder, reason, "session"))
+        else:
+            sessions[name] = folders[0]
+    rejected += _folders_without_session_yaml(raw_root)
+    return RawRoot(sessions, rejected)
+
+
+def _folders_without_session_yaml(raw_root: Path) -> list[Rejected]:
+    """Folders that hold recordings (videos, tactile CSVs) but no session.yaml: not read, reported."""
+    out = []
+    for folder in sorted({p.parent for p in raw_root.rglob("*") if p.is_file()}):
+        parts = folder.relative_to(raw_root).parts
+        if _ignored(parts) or (folder / SESSION_FILE).is_file():
+            continue
+        recorded = [
+            p for p in folder.iterdir() if p.is_file() and (is_video(p) or p.name in PAD_FILES.values())
+        ]
+        if recorded:
+            reason = (
+                f"{folder}: skipped, {len(recorded)} recording file(s) but no {SESSION_FILE}; create it with "
+                "`touchwild capture session new --root <its parent> --session-id <its name> ...`"
+            )
+            out.append(Rejected(folder.name, "", folder, reason, "skipped"))
+    return out

@@ -1,6 +1,7 @@
 """The raw tactile CSV: one row per pad frame, `host_time_ns,device_time_us,seq,v000..v383`.
 
-Reading is tolerant and counted: a torn last line (a power cut mid-write), garbage rows, values
+Reading is tolerant and counted: a torn last line (a power cut mid-write), garbage rows (not 387
+integers, an integer beyond int64, a host time far from its neighbours' such as 9e18), values
 out of ADC range, duplicated and out-of-order rows are removed and reported in a
 :class:`TactileReadReport`, never silently dropped. A file that cannot be read at all (missing,
 wrong header) raises :class:`TactileFormatError` naming the file and the fix.
@@ -24,6 +25,9 @@ VALUE_COLUMNS = [f"v{i:03d}" for i in range(PAD_TAXELS)]
 TACTILE_HEADER = ["host_time_ns", "device_time_us", "seq", *VALUE_COLUMNS]
 _INTEGER = r"[ \t]*-?[0-9]+[ \t]*"  # what pyarrow's int64 conversion reads (it trims blanks)
 _COMPLETE_ROW = re.compile(rf"{_INTEGER}(?:,{_INTEGER}){{{len(TACTILE_HEADER) - 1}}}\r?")
+_LONG_INTEGER = re.compile(r"[0-9]{19,}")  # may not fit int64 (host times have 19 digits)
+HOST_TIME_OUTLIER_NS = 10 * 10**9  # a row this far from the median of its 10 neighbours is garbage
+_NEIGHBOURS = 5  # on each side: a burst of up to 5 bad host times is found
 
 
 class TactileFormatError(ValueError):
@@ -100,11 +104,19 @@ def read_tactile_csv(path: Path) -> TactileLog:
     report.rows_in_file = len(lines)
     complete = lines[: len(lines) - report.torn_last_line]
     table = _parse_clean(complete)
-    if table is None:  # some row is not 387 integers: find and count them, parse the rest
-        good = [line for line in complete if _looks_complete(line)]
+    if table is None:  # some row is not 387 int64 integers: find and count them, parse the rest
+        good = [line for line in complete if _looks_complete(line) and _fits_int64(line)]
         report.garbage_rows = len(complete) - len(good)
         table = _parse(good, path)
     host, dev, seq, vals = _columns(table)
+    spikes = _host_time_outliers(host)
+    if spikes.any():
+        report.garbage_rows += int(spikes.sum())
+        report.notes.append(
+            f"{int(spikes.sum())} rows with host_time_ns more than {HOST_TIME_OUTLIER_NS / 1e9:.0f} s from "
+            f"their neighbours' (e.g. {int(host[spikes][0])}); dropped as garbage"
+        )
+        host, dev, seq, vals = host[~spikes], dev[~spikes], seq[~spikes], vals[~spikes]
     keep = (vals >= 0).all(axis=1) & (vals <= ADC_MAX).all(axis=1)
     report.out_of_range_rows = int((~keep).sum())
     host, dev, seq, vals = host[keep], dev[keep], seq[keep], vals[keep]
@@ -116,6 +128,30 @@ def read_tactile_csv(path: Path) -> TactileLog:
 def _looks_complete(line: str) -> bool:
     """Every field of the header there, each an integer (a compiled regex: logs have ~10^5 rows)."""
     return _COMPLETE_ROW.fullmatch(line) is not None
+
+
+def _fits_int64(line: str) -> bool:
+    """Every field within int64 (checked in Python only for lines with a 19+ digit field)."""
+    if _LONG_INTEGER.search(line) is None:
+        return True
+    return all(-(2**63) <= int(field) < 2**63 for field in line.split(","))
+
+
+def _host_time_outliers(host: np.ndarray) -> np.ndarray:
+    """(N,) bool: rows whose host time is far from the median of the rows around them.
+
+    On a log whose arrival times only go forward the median of a window is its middle row, so
+    nothing is flagged; a step (a long unplug, the host clock set back) moves the median with it;
+    only a burst of at most `_NEIGHBOURS` rows far off both sides is flagged.
+    """
+    flagged = np.zeros(len(host), bool)
+    half = min(_NEIGHBOURS, (len(host) - 1) // 2)
+    if half < 1 or np.all(np.diff(host) >= 0):
+        return flagged
+    padded = np.pad(host, half, mode="reflect")  # (N + 2 * half,)
+    windows = np.lib.stride_tricks.sliding_window_view(padded, 2 * half + 1)  # (N, 2 * half + 1)
+    median = np.median(windows, axis=1)  # float64: exact enough for a 10 s threshold
+    return np.abs(host.astype(np.float64) - median) > HOST_TIME_OUTLIER_NS
 
 
 def _parse_clean(lines: list[str]) -> pa.Table | None:
@@ -130,7 +166,7 @@ def _parse_clean(lines: list[str]) -> pa.Table | None:
 def _parse(lines: list[str], path: Path) -> pa.Table:
     try:
         return _read(lines)
-    except pa.ArrowInvalid as error:  # pre-filtered, so only overflowing integers get here
+    except pa.ArrowInvalid as error:  # pre-filtered: nothing should get here
         raise TactileFormatError(f"{path}: unreadable rows ({error}); check the recorder output") from error
 
 

@@ -164,10 +164,48 @@ def _duration_s(stream: av.video.stream.VideoStream) -> Fraction | None:
     return Fraction(container_duration, 1_000_000) if container_duration else None
 
 
+# ISO base media (MP4, MOV, M4V): the file opens with a box whose 4-byte type follows its size
+_ISO_BOXES = {b"ftyp", b"moov", b"mdat", b"free", b"skip", b"wide", b"pnot", b"uuid"}
+_ISO_SUFFIXES = {".mp4", ".mov", ".m4v"}
+_NOT_VIDEO = [  # (leading bytes, what the file is)
+    (b"\x89PNG", "a PNG image"),
+    (b"\xff\xd8\xff", "a JPEG image"),
+    (b"GIF8", "a GIF image"),
+    (b"%PDF", "a PDF document"),
+    (b"PK\x03\x04", "a ZIP archive"),
+    (b"RIFF", "a RIFF file (WAV or AVI)"),
+]
+
+
+def container_problem(path: Path) -> str | None:
+    """Why a file named .mp4/.mov/.m4v is not such a video at all (empty, an image, ...), or None.
+
+    FFmpeg opens a PNG as a one-frame "video", which would then read as a truncated MP4; the
+    first bytes tell the two apart.
+    """
+    path = Path(path)
+    if path.suffix.lower() not in _ISO_SUFFIXES:
+        return None
+    with open(path, "rb") as handle:
+        head = handle.read(12)
+    if not head:
+        return "not a video: the file is empty (0 bytes)"
+    if len(head) >= 8 and head[4:8] in _ISO_BOXES:
+        return None
+    what = next((name for magic, name in _NOT_VIDEO if head.startswith(magic)), None)
+    if what is None:
+        printable = all(32 <= b < 127 or b in (9, 10, 13) for b in head)
+        what = "text" if printable else f"unknown data (first bytes {head[:8].hex(' ')})"
+    return f"not a video: the file holds {what}, not an MP4/MOV container, though named {path.suffix}"
+
+
 def _open(path: Path) -> av.container.InputContainer:
     path = Path(path)
     if not path.is_file():
         raise VideoFormatError(f"{path}: video not found")
+    problem = container_problem(path)
+    if problem is not None:
+        raise VideoFormatError(f"{path}: {problem}; copy the camera's video file again")
     try:
         container = av.open(str(path))
     except av.FFmpegError as error:

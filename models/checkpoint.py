@@ -39,9 +39,11 @@ def save_weights(path: Path, module: MAE | VisuoTactileEncoder) -> None:
     state = module.state_dict()
     bad = [name for name, t in state.items() if t.is_floating_point() and not torch.isfinite(t).all()]
     if bad:
-        raise RuntimeError(f"{path}: not written, non-finite values in {', '.join(bad[:_LISTED])}; the "
-                           "training diverged (lower the learning rate, enable grad_clip_norm, check the "
-                           "inputs)")
+        raise RuntimeError(
+            f"{path}: not written, non-finite values in {', '.join(bad[:_LISTED])}; the "
+            "training diverged (lower the learning rate, enable grad_clip_norm, check the "
+            "inputs)"
+        )
     metadata = {"format": FORMAT, "kind": kind, "config": json.dumps(to_dict(module.config))}
     save_tensors(path, state, metadata)
 
@@ -54,8 +56,10 @@ def read_weights(path: Path) -> tuple[dict[str, torch.Tensor], Kind, dict]:
     with safe_open(str(path), framework="pt") as handle:
         metadata = handle.metadata() or {}
     if metadata.get("format") != FORMAT:
-        raise ValueError(f"{path}: not a touchwild stage-1 weights file (metadata format "
-                         f"{metadata.get('format')!r}, expected {FORMAT!r}); write it with save_weights")
+        raise ValueError(
+            f"{path}: not a touchwild stage-1 weights file (metadata format "
+            f"{metadata.get('format')!r}, expected {FORMAT!r}); write it with save_weights"
+        )
     return load_file(str(path)), metadata["kind"], json.loads(metadata["config"])
 
 
@@ -64,16 +68,28 @@ def check_state_dict(module: nn.Module, state: dict[str, torch.Tensor], source: 
     own = module.state_dict()
     missing = sorted(own.keys() - state.keys())
     unexpected = sorted(state.keys() - own.keys())
-    shapes = [f"{k}: file {tuple(state[k].shape)} vs model {tuple(own[k].shape)}"
-              for k in sorted(own.keys() & state.keys()) if own[k].shape != state[k].shape]
+    shapes = [
+        f"{k}: file {tuple(state[k].shape)} vs model {tuple(own[k].shape)}"
+        for k in sorted(own.keys() & state.keys())
+        if own[k].shape != state[k].shape
+    ]
     if not (missing or unexpected or shapes):
         return
-    parts = [f"{title} ({len(items)}): {', '.join(items[:_LISTED])}{' ...' if len(items) > _LISTED else ''}"
-             for title, items in (("missing keys", missing), ("unexpected keys", unexpected),
-                                  ("shape mismatches", shapes)) if items]
-    raise ValueError(f"{source}: weights of another architecture than this {type(module).__name__}; "
-                     + "; ".join(parts) + ". Build the model from the file's own config "
-                     "(load_mae / load_encoder) or load a file written for this config.")
+    parts = [
+        f"{title} ({len(items)}): {', '.join(items[:_LISTED])}{' ...' if len(items) > _LISTED else ''}"
+        for title, items in (
+            ("missing keys", missing),
+            ("unexpected keys", unexpected),
+            ("shape mismatches", shapes),
+        )
+        if items
+    ]
+    raise ValueError(
+        f"{source}: weights of another architecture than this {type(module).__name__}; "
+        + "; ".join(parts)
+        + ". Build the model from the file's own config "
+        "(load_mae / load_encoder) or load a file written for this config."
+    )
 
 
 def load_into(module: nn.Module, state: dict[str, torch.Tensor], source: str) -> None:

@@ -55,11 +55,15 @@ class VisionConfig:
 
     def __post_init__(self) -> None:
         if (self.model_name is None) == (self.dims is None):
-            raise ValueError("VisionConfig: set exactly one of model_name (an open_clip model) and dims "
-                             f"(a small random ViT); got model_name={self.model_name!r}, dims={self.dims!r}")
+            raise ValueError(
+                "VisionConfig: set exactly one of model_name (an open_clip model) and dims "
+                f"(a small random ViT); got model_name={self.model_name!r}, dims={self.dims!r}"
+            )
         if self.dims is not None and self.pretrained is not None:
-            raise ValueError(f"VisionConfig: pretrained={self.pretrained!r} needs an open_clip model_name; "
-                             "a ViT given by dims is randomly initialised (set pretrained to None)")
+            raise ValueError(
+                f"VisionConfig: pretrained={self.pretrained!r} needs an open_clip model_name; "
+                "a ViT given by dims is randomly initialised (set pretrained to None)"
+            )
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> VisionConfig:
@@ -86,11 +90,13 @@ class EncoderConfig:
             hint = f"; did you mean {close[0]!r}?" if close else ""
             raise ValueError(f"EncoderConfig: fusion {self.fusion!r} is not one of {FUSIONS}{hint}")
         if self.embed_dim % self.heads:
-            raise ValueError(f"EncoderConfig: embed_dim {self.embed_dim} is not divisible by heads "
-                             f"{self.heads}")
+            raise ValueError(
+                f"EncoderConfig: embed_dim {self.embed_dim} is not divisible by heads {self.heads}"
+            )
         if any(side % self.tactile_patch_px for side in TACTILE_HW):
-            raise ValueError(f"EncoderConfig: tactile_patch_px {self.tactile_patch_px} does not tile "
-                             f"{TACTILE_HW}")
+            raise ValueError(
+                f"EncoderConfig: tactile_patch_px {self.tactile_patch_px} does not tile {TACTILE_HW}"
+            )
 
     @property
     def num_tactile_patches(self) -> int:
@@ -118,8 +124,9 @@ class MAEConfig:
     def __post_init__(self) -> None:
         low, high = self.mask_ratio_range
         if not 0.0 <= low <= high <= 1.0:
-            raise ValueError(f"MAEConfig: mask_ratio_range {self.mask_ratio_range} must satisfy "
-                             "0 <= low <= high <= 1")
+            raise ValueError(
+                f"MAEConfig: mask_ratio_range {self.mask_ratio_range} must satisfy 0 <= low <= high <= 1"
+            )
         if not 0.0 <= self.unmasked_share <= 1.0:
             raise ValueError(f"MAEConfig: unmasked_share {self.unmasked_share} is not a probability")
 
@@ -151,8 +158,13 @@ class TrainConfig:
     log_every_steps: int = 50
 
     def __post_init__(self) -> None:
-        for name in ("epochs", "checkpoint_every_steps", "keep_checkpoints", "val_every_steps",
-                     "log_every_steps"):
+        for name in (
+            "epochs",
+            "checkpoint_every_steps",
+            "keep_checkpoints",
+            "val_every_steps",
+            "log_every_steps",
+        ):
             if getattr(self, name) < 1:
                 raise ValueError(f"TrainConfig: {name} must be >= 1, got {getattr(self, name)}")
         if not 0.0 <= self.warmup_ratio < 1.0:
@@ -169,8 +181,13 @@ def to_dict(config: ViTDims | VisionConfig | EncoderConfig | MAEConfig | TrainCo
 
 
 def _small(width: int, layers: int, heads: int, image_px: int, embed_dim: int, hidden: int) -> MAEConfig:
-    vision = VisionConfig(model_name=None, pretrained=None, dims=ViTDims(width, layers, heads),
-                          image_size_px=image_px, quick_gelu=False)
+    vision = VisionConfig(
+        model_name=None,
+        pretrained=None,
+        dims=ViTDims(width, layers, heads),
+        image_size_px=image_px,
+        quick_gelu=False,
+    )
     return MAEConfig(encoder=EncoderConfig(vision=vision, embed_dim=embed_dim), decoder_hidden=hidden)
 
 

@@ -25,8 +25,12 @@ class TactileDecoder(nn.Module):
 
     def __init__(self, in_dim: int, hidden: int, dropout: float):
         super().__init__()
-        self.mlp = nn.Sequential(nn.Linear(in_dim, hidden), nn.ReLU(), nn.Dropout(dropout),
-                                 nn.Linear(hidden, TACTILE_HW[0] * TACTILE_HW[1]))
+        self.mlp = nn.Sequential(
+            nn.Linear(in_dim, hidden),
+            nn.ReLU(),
+            nn.Dropout(dropout),
+            nn.Linear(hidden, TACTILE_HW[0] * TACTILE_HW[1]),
+        )
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
         return torch.sigmoid(self.mlp(features)).reshape(-1, *TACTILE_SHAPE)  # (B, 1, 24, 32)
@@ -52,8 +56,13 @@ class MAE(nn.Module):
         d = config.encoder.embed_dim
         self.decoder = TactileDecoder(2 * d, config.decoder_hidden, config.decoder_dropout)
 
-    def forward(self, image: torch.Tensor, tactile: torch.Tensor, mask: torch.Tensor | None,
-                encoder: VisuoTactileEncoder | None = None) -> MAEOutput:
+    def forward(
+        self,
+        image: torch.Tensor,
+        tactile: torch.Tensor,
+        mask: torch.Tensor | None,
+        encoder: VisuoTactileEncoder | None = None,
+    ) -> MAEOutput:
         """image (B, 3, H, W); tactile (B, 1, 24, 32) in [0, 1]; mask (B, 48) bool, True = masked, or
         None to show all. `encoder` replaces this model's own (e.g. the EMA copy, for evaluation)."""
         encoder = encoder if encoder is not None else self.encoder

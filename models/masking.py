@@ -30,9 +30,13 @@ def unpatchify(patches: torch.Tensor, patch_px: int, height: int, width: int) ->
     return grid.permute(0, 3, 1, 4, 2, 5).reshape(b, c, height, width)  # (B, C, H, W)
 
 
-def random_masking(batch_size: int, generator: torch.Generator, num_patches: int = 48,
-                   ratio_range: tuple[float, float] = (0.6, 0.8),
-                   unmasked_share: float = 0.05) -> torch.Tensor:
+def random_masking(
+    batch_size: int,
+    generator: torch.Generator,
+    num_patches: int = 48,
+    ratio_range: tuple[float, float] = (0.6, 0.8),
+    unmasked_share: float = 0.05,
+) -> torch.Tensor:
     """Which patches to mask, drawn per sample: (B, L) bool, True = masked, on `generator`'s device.
 
     Sample i masks round(r_i * L) patches, r_i ~ U(ratio_range), or none with probability

@@ -19,8 +19,10 @@ TACTILE_SHAPE = (1, *TACTILE_HW)
 def as_tactile_image(tactile: torch.Tensor) -> torch.Tensor:
     """(B, 768), (B, 24, 32) or (B, 1, 24, 32) values in [0, 1] -> (B, 1, 24, 32) float."""
     if tactile.shape[1:] not in ((TACTILE_HW[0] * TACTILE_HW[1],), TACTILE_HW, TACTILE_SHAPE):
-        raise ValueError(f"tactile batch of shape {tuple(tactile.shape)}: expected (B, 768), (B, 24, 32) or "
-                         "(B, 1, 24, 32), the stacked pads (left rows 0-11, right rows 12-23)")
+        raise ValueError(
+            f"tactile batch of shape {tuple(tactile.shape)}: expected (B, 768), (B, 24, 32) or "
+            "(B, 1, 24, 32), the stacked pads (left rows 0-11, right rows 12-23)"
+        )
     return tactile.reshape(-1, *TACTILE_SHAPE).float()  # (B, 1, 24, 32)
 
 

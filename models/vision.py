@@ -25,17 +25,29 @@ def build_visual(config: VisionConfig) -> VisionTransformer:
     downloads them, a path reads a local file) and its text tower is dropped.
     """
     if config.dims is None:
-        clip = create_model(config.model_name, pretrained=config.pretrained,
-                            force_quick_gelu=config.quick_gelu, force_image_size=config.image_size_px)
+        clip = create_model(
+            config.model_name,
+            pretrained=config.pretrained,
+            force_quick_gelu=config.quick_gelu,
+            force_image_size=config.image_size_px,
+        )
         visual = clip.visual
     else:
         dims = config.dims
-        visual = VisionTransformer(image_size=config.image_size_px, patch_size=dims.patch_size_px,
-                                   width=dims.width, layers=dims.layers, heads=dims.heads,
-                                   mlp_ratio=dims.mlp_ratio, output_dim=dims.width)
+        visual = VisionTransformer(
+            image_size=config.image_size_px,
+            patch_size=dims.patch_size_px,
+            width=dims.width,
+            layers=dims.layers,
+            heads=dims.heads,
+            mlp_ratio=dims.mlp_ratio,
+            output_dim=dims.width,
+        )
     if not isinstance(visual, VisionTransformer):
-        raise ValueError(f"open_clip model {config.model_name!r} has a {type(visual).__name__} vision tower; "
-                         "the encoder needs an open_clip VisionTransformer (a ViT-* model)")
+        raise ValueError(
+            f"open_clip model {config.model_name!r} has a {type(visual).__name__} vision tower; "
+            "the encoder needs an open_clip VisionTransformer (a ViT-* model)"
+        )
     visual.proj = None
     visual.output_tokens = True
     return visual
@@ -60,8 +72,9 @@ class VisionTower(nn.Module):
         """(B, 3, H, W) uint8 or [0, 1] float -> (B, 3, S, S) CLIP-normalised float."""
         images = images.float() / 255.0 if images.dtype == torch.uint8 else images.float()
         if images.shape[-2:] != (self.image_size_px, self.image_size_px):
-            images = F.interpolate(images, size=(self.image_size_px,) * 2, mode="bilinear", antialias=True,
-                                   align_corners=False)  # (B, 3, S, S)
+            images = F.interpolate(
+                images, size=(self.image_size_px,) * 2, mode="bilinear", antialias=True, align_corners=False
+            )  # (B, 3, S, S)
         return (images - self.mean) / self.std
 
     def forward(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -79,8 +92,9 @@ class VisionTower(nn.Module):
         """
         block = self.visual.transformer.resblocks[-1]
         if not isinstance(block, ResidualAttentionBlock) or block.attn.in_proj_weight is None:
-            raise TypeError("cls_attention reads a default open_clip block; this tower has "
-                            f"{type(block).__name__}")
+            raise TypeError(
+                f"cls_attention reads a default open_clip block; this tower has {type(block).__name__}"
+            )
         caught: list[torch.Tensor] = []
         hook = block.register_forward_pre_hook(lambda _, args: caught.append(args[0]))
         try:

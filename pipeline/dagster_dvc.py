@@ -187,10 +187,11 @@ def build_definitions(root: Path) -> dg.Definitions:
 
 
 class DvcProjectComponent(dg.Component, dg.Model, dg.Resolvable):
-    """A DVC project's stages as assets (`defs.yaml`: `type: touchwild.pipeline.dagster_dvc.DvcProjectComponent`).
+    """A DVC project's stages as assets.
 
-    `project_dir` is relative to the dg project root; the environment variable TOUCHWILD_DVC_ROOT,
-    where set, points at another checkout (a temporary copy in tests, say).
+    In `defs.yaml`: `type: touchwild.pipeline.dagster_dvc.DvcProjectComponent`. `project_dir` is
+    relative to the dg project root; the environment variable TOUCHWILD_DVC_ROOT, where set, points
+    at another checkout (a temporary copy in tests, say).
     """
 
     project_dir: str = "."

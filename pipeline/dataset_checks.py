@@ -192,8 +192,9 @@ def check_quarantine_share(
     """Quarantined demos / all demos <= `share_max`; a failure lists each quarantined demo's reason."""
     kept = {(r["session_id"], r["demo_id"]) for r in _rows(episodes, ["session_id", "demo_id"], sessions)}
     reasons: dict[tuple[str, str], str] = {}
-    for row in _rows(quarantine, ["session_id", "demo_id", "stage", "reason"], sessions):
-        reasons.setdefault((row["session_id"], row["demo_id"]), f"{row['stage']}: {row['reason']}")
+    for row in _rows(quarantine, ["session_id", "demo_id", "stage", "reason", "kind"], sessions):
+        if row["kind"] != "skipped":  # a file that is no demo: reported, not a quarantined demo
+            reasons.setdefault((row["session_id"], row["demo_id"]), f"{row['stage']}: {row['reason']}")
     total = len(kept | set(reasons))
     share = len(reasons) / total if total else 0.0
     outcome = CheckOutcome(

@@ -30,7 +30,7 @@ from typing import Protocol, runtime_checkable
 
 from tqdm import tqdm
 
-from touchwild.formats.atomic import atomic_dir
+from touchwild.formats.atomic import atomic_dir, clean_stale_temps
 
 DONE_FILE = "_done.json"
 _CHUNK = 1 << 20
@@ -69,10 +69,15 @@ class StageReport:
 
 
 def fingerprint(paths: Iterable[Path], params: dict) -> str:
-    """sha256 over the params (as sorted JSON) and each file's relative name and bytes."""
+    """sha256 over the params (as sorted JSON) and each file's name and bytes, in the order given.
+
+    Only names and contents count, never where the folders are: the callers list a session's
+    files in a fixed order (sorting by full path would order a raw root and an output folder
+    differently in another place, and a copied output folder would look changed).
+    """
     digest = hashlib.sha256(json.dumps(params, sort_keys=True, default=str).encode())
-    for path in sorted(Path(p) for p in paths):
-        digest.update(path.name.encode())
+    for path in map(Path, paths):
+        digest.update(f"\0{path.name}\0{path.stat().st_size}\0".encode())
         with open(path, "rb") as handle:
             while chunk := handle.read(_CHUNK):
                 digest.update(chunk)
@@ -144,6 +149,7 @@ def run_sessions(
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    clean_stale_temps(out_dir)  # temp folders of a run that was killed
     report = StageReport()
     for stale in sorted(p.name for p in out_dir.iterdir() if p.is_dir() and not p.name.startswith(".")):
         if stale not in jobs:
@@ -163,12 +169,44 @@ def run_sessions(
     if not todo:
         return report
     _import_pandas_shim()
-    with _one_opencv_thread(), ProcessPoolExecutor(max_workers=workers) as pool:
+    pool = ProcessPoolExecutor(max_workers=workers, initializer=exit_with_parent, initargs=(os.getpid(),))
+    with _one_opencv_thread(), pool:
         if isinstance(work, SplitWork):
             _run_split(name, pool, work, todo, out_dir, report)
         else:
             _run_whole(name, pool, work, todo, out_dir, report)
     return report
+
+
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def exit_with_parent(parent_pid: int) -> None:
+    """Pool initializer: end this worker when the process that started it dies (a SIGKILL of the
+    stage leaves no worker blocked forever). Linux: the kernel sends SIGKILL on the parent's death
+    (prctl PR_SET_PDEATHSIG); elsewhere a daemon thread polls the parent id once a second."""
+    import ctypes
+    import signal
+    import sys
+    import threading
+    import time
+
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            if libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0:
+                if os.getppid() != parent_pid:  # the parent died before prctl took effect
+                    os._exit(1)
+                return
+        except (OSError, AttributeError):
+            pass
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
 
 
 def _import_pandas_shim() -> None:

@@ -28,6 +28,9 @@ from pathlib import Path
 from typing import Any
 
 EXPERIMENT = "touchwild"
+# MLflow 3 opens an experiment without this tag in its GenAI view (traces, evaluation runs);
+# the stages log training-style runs, so the UI should open on the runs table.
+EXPERIMENT_KIND = {"mlflow.experimentKind": "custom_model_development"}
 _CHUNK = 1 << 20
 _warned = False
 
@@ -154,6 +157,18 @@ class StageRun:
         if Path(path).exists():
             self._call(lambda: self._client.log_artifact(self.run_id, str(path), artifact_path))
 
+    def log_json(self, name: str, data: dict | list) -> None:
+        """`data` as the artifact `name` (e.g. "clock_fits.json"), written through a temp folder."""
+        if not self.active:
+            return
+        import json
+        import tempfile
+
+        with tempfile.TemporaryDirectory() as folder:
+            path = Path(folder) / name
+            path.write_text(json.dumps(data, indent=1, sort_keys=True, default=str) + "\n")
+            self.log_artifact(path)
+
     def _call(self, action) -> None:
         if self._client is None:
             return
@@ -188,8 +203,12 @@ def _start(stage: str, params: dict, inputs: Sequence[Path]) -> StageRun:
         experiment_id = (
             experiment.experiment_id
             if experiment
-            else client.create_experiment(EXPERIMENT, artifact_location=(root / "mlruns").as_uri())
+            else client.create_experiment(
+                EXPERIMENT, artifact_location=(root / "mlruns").as_uri(), tags=EXPERIMENT_KIND
+            )
         )
+        if experiment is not None and experiment.tags.get("mlflow.experimentKind") is None:
+            client.set_experiment_tag(experiment_id, *next(iter(EXPERIMENT_KIND.items())))
         commit = git_commit(root)
         tags = {"stage": stage, "git_commit": commit, "mlflow.source.git.commit": commit}
         tags.update({f"input_hash.{Path(p).name or p}": tree_hash(Path(p)) for p in inputs})

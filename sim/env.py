@@ -231,7 +231,8 @@ class DownstreamEnv:
             ("tactile", self.cfg.tactile_latency_ms),
         ):
             lag = int(round(latency_ms / 1000 / self._dt))
-            step_for = lambda k: max(int(round(k * period / self._dt)) - lag, 0)
+            # B023: step_for is only called in this iteration's while loop, with this channel's lag
+            step_for = lambda k: max(int(round(k * period / self._dt)) - lag, 0)  # noqa: B023
             while step_for(self._next_capture[channel]) <= self._steps:
                 self._captured[channel][self._next_capture[channel]] = self._read(channel)
                 self._next_capture[channel] += 1

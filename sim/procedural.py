@@ -59,7 +59,8 @@ class ProceduralDemo:
         if spec.task not in TASKS or spec.environment not in ENVIRONMENTS:
             raise ValueError(
                 f"procedural source knows tasks {sorted(TASKS)} and environments {sorted(ENVIRONMENTS)}; "
-                f"got task {spec.task!r}, environment {spec.environment!r}; fix the sim: section of params.yaml"
+                f"got task {spec.task!r}, environment {spec.environment!r}; "
+                "fix the sim: section of params.yaml"
             )
         rng = np.random.default_rng(spec.seed)
         self.spec, self.duration_s, self.task = spec, spec.duration_s, TASKS[spec.task]

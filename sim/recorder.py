@@ -4,7 +4,8 @@ The recorder owns time. It lays out the session (pre-roll, demos, gaps), draws t
 then walks each demo's events in true-time order: a video frame (mid-exposure) or a pad sample.
 Frames are rendered, given the QR lead-in and streamed to the MP4; pad samples get ADC noise
 and are streamed to the CSVs (dropped ones are not written). Pads stream between demos too,
-reading the next demo's start state (after the last demo: its end state). The whole folder appears at once (atomic rename).
+reading the next demo's start state (after the last demo: its end state). The whole folder
+appears at once (atomic rename).
 """
 
 from __future__ import annotations

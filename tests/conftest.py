@@ -15,7 +15,7 @@ import yaml
 
 from touchwild.formats.session import PAD_FILES, SESSION_FILE, Sensors, SessionMeta
 from touchwild.formats.video import VideoStream, VideoWriter, probe_video
-from touchwild.sim.clocks import ClockConfig, DisplayConfig, PadClockConfig
+from touchwild.sim.clocks import CameraClockConfig, ClockConfig, DisplayConfig, PadClockConfig
 from touchwild.sim.procedural import make_source
 from touchwild.sim.recorder import RecorderConfig, record_session
 from touchwild.sim.source import DemoSpec
@@ -34,10 +34,15 @@ def _record(
     no_qr_demos: tuple[int, ...],
     pad: dict,
     page: str,
+    camera: dict | None = None,
 ) -> list[Path]:
     pad_config = PadClockConfig(reset_probability=1.0 if pad_reset else 0.0, **pad)
     config = RecorderConfig(
-        ClockConfig(display=DisplayConfig(refresh_hz=display_hz, page=page), pad=pad_config),
+        ClockConfig(
+            camera=CameraClockConfig(**(camera or {})),
+            display=DisplayConfig(refresh_hz=display_hz, page=page),
+            pad=pad_config,
+        ),
         preroll_s=0.5,
         gap_s_range=(0.5, 1.0),
         postroll_s=0.5,
@@ -63,8 +68,9 @@ def make_sessions(tmp_path_factory):
 
     Keyword options: task, environment, seed, pad_reset (each pad resets once mid-session),
     no_qr_demos (demo indices without a QR lead-in), pad (PadClockConfig overrides, e.g.
-    {"drop_probability": 0.05}), page (the QR page: "timer" or "vsync"). Results are cached for
-    the test session per argument set.
+    {"drop_probability": 0.05}), page (the QR page: "timer" or "vsync"), camera
+    (CameraClockConfig overrides, e.g. {"drift_ppm_range": (200.0, 200.0)}). Results are cached
+    for the test session per argument set.
     """
     cache: dict[tuple, list[Path]] = {}
 
@@ -81,8 +87,10 @@ def make_sessions(tmp_path_factory):
         no_qr_demos: tuple[int, ...] = (),
         pad: dict | None = None,
         page: str = "timer",
+        camera: dict | None = None,
     ) -> list[Path]:
         pad = dict(pad or {})
+        camera = dict(camera or {})
         key = (
             n_sessions,
             demos,
@@ -95,6 +103,7 @@ def make_sessions(tmp_path_factory):
             tuple(no_qr_demos),
             tuple(sorted(pad.items())),
             page,
+            tuple(sorted(camera.items())),
         )
         if key not in cache:
             root = tmp_path_factory.mktemp("sim_sessions")
@@ -111,6 +120,7 @@ def make_sessions(tmp_path_factory):
                 tuple(no_qr_demos),
                 pad,
                 page,
+                camera,
             )
         return cache[key]
 

@@ -11,5 +11,15 @@ from touchwild.models.pretrain.train import (
     train_mae,
 )
 
-__all__ = ["EMA_WEIGHTS", "MAE_WEIGHTS", "Batch", "BatchSource", "MetricsLogger", "ShuffledBatches",
-           "TrainResult", "TrainingDiverged", "evaluate", "train_mae"]
+__all__ = [
+    "EMA_WEIGHTS",
+    "MAE_WEIGHTS",
+    "Batch",
+    "BatchSource",
+    "MetricsLogger",
+    "ShuffledBatches",
+    "TrainResult",
+    "TrainingDiverged",
+    "evaluate",
+    "train_mae",
+]

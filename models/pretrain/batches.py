@@ -29,15 +29,25 @@ class ShuffledBatches:
     """Seeded batches of a map-style dataset: epoch e permutes the items with rng([seed, e]), rank r
     of `world_size` takes every world_size-th item from r, the last partial batch is dropped."""
 
-    def __init__(self, dataset: Dataset, batch_size: int, seed: int = 42, num_workers: int = 0,
-                 rank: int = 0, world_size: int = 1, pin_memory: bool = False):
+    def __init__(
+        self,
+        dataset: Dataset,
+        batch_size: int,
+        seed: int = 42,
+        num_workers: int = 0,
+        rank: int = 0,
+        world_size: int = 1,
+        pin_memory: bool = False,
+    ):
         self.dataset, self.batch_size, self.seed = dataset, batch_size, seed
         self.num_workers, self.pin_memory = num_workers, pin_memory
         self.rank, self.world_size = rank, world_size
         size = len(dataset)
         if size // world_size < batch_size:
-            raise ValueError(f"the training set has {size} samples, fewer than one batch of {batch_size} on "
-                             f"each of {world_size} rank(s); add data or lower the batch size")
+            raise ValueError(
+                f"the training set has {size} samples, fewer than one batch of {batch_size} on "
+                f"each of {world_size} rank(s); add data or lower the batch size"
+            )
 
     def __len__(self) -> int:
         return len(self.dataset) // self.world_size // self.batch_size
@@ -50,5 +60,6 @@ class ShuffledBatches:
 
     def epoch(self, epoch: int, start: int = 0) -> Iterable[Batch]:
         batches = self.indices(epoch)[start:].tolist()
-        return DataLoader(self.dataset, batch_sampler=batches, num_workers=self.num_workers,
-                          pin_memory=self.pin_memory)
+        return DataLoader(
+            self.dataset, batch_sampler=batches, num_workers=self.num_workers, pin_memory=self.pin_memory
+        )

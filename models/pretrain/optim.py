@@ -18,8 +18,10 @@ def param_groups(mae: MAE, config: TrainConfig) -> list[dict]:
     clip = list(mae.encoder.vision.visual.parameters())
     clip_ids = {id(p) for p in clip}
     main = [p for p in mae.parameters() if id(p) not in clip_ids]
-    return [{"name": "clip", "params": clip, "lr": config.clip_lr, "weight_decay": config.weight_decay},
-            {"name": "main", "params": main, "lr": config.lr, "weight_decay": config.weight_decay}]
+    return [
+        {"name": "clip", "params": clip, "lr": config.clip_lr, "weight_decay": config.weight_decay},
+        {"name": "main", "params": main, "lr": config.lr, "weight_decay": config.weight_decay},
+    ]
 
 
 def build_optimizer(mae: MAE, config: TrainConfig) -> torch.optim.AdamW:

@@ -74,9 +74,16 @@ def _optimizer_state(tensors: dict[str, torch.Tensor], rest: dict) -> dict:
     return {"state": state, "param_groups": groups}
 
 
-def save_training_state(out_dir: Path, step: int, total_steps: int, mae: MAE, ema: EMA,
-                        optimizer: torch.optim.Optimizer, scheduler: torch.optim.lr_scheduler.LRScheduler,
-                        train: TrainConfig) -> Path:
+def save_training_state(
+    out_dir: Path,
+    step: int,
+    total_steps: int,
+    mae: MAE,
+    ema: EMA,
+    optimizer: torch.optim.Optimizer,
+    scheduler: torch.optim.lr_scheduler.LRScheduler,
+    train: TrainConfig,
+) -> Path:
     """Write `<out>/checkpoints/step_<step>/` (skipped if it exists: the same step is the same state)."""
     target = checkpoint_folder(out_dir, step)
     if target.is_dir():
@@ -86,8 +93,14 @@ def save_training_state(out_dir: Path, step: int, total_steps: int, mae: MAE, em
         save_weights(tmp / "model.safetensors", mae)
         save_weights(tmp / "ema.safetensors", ema.module)
         save_tensors(tmp / "optimizer.safetensors", tensors, {"format": "touchwild.optimizer/1"})
-        record = {"step": step, "total_steps": total_steps, "mae_config": to_dict(mae.config),
-                  "train_config": to_dict(train), "optimizer": rest, "scheduler": scheduler.state_dict()}
+        record = {
+            "step": step,
+            "total_steps": total_steps,
+            "mae_config": to_dict(mae.config),
+            "train_config": to_dict(train),
+            "optimizer": rest,
+            "scheduler": scheduler.state_dict(),
+        }
         (tmp / "state.json").write_text(json.dumps(record, indent=1))
     return target
 
@@ -103,19 +116,31 @@ def _differences(saved: dict, now: dict, prefix: str = "") -> list[str]:
     return out
 
 
-def load_training_state(folder: Path, total_steps: int, mae: MAE, ema: EMA, optimizer: torch.optim.Optimizer,
-                        scheduler: torch.optim.lr_scheduler.LRScheduler, train: TrainConfig) -> int:
+def load_training_state(
+    folder: Path,
+    total_steps: int,
+    mae: MAE,
+    ema: EMA,
+    optimizer: torch.optim.Optimizer,
+    scheduler: torch.optim.lr_scheduler.LRScheduler,
+    train: TrainConfig,
+) -> int:
     """Restore everything from `folder` into the given objects; returns the step it was written at.
 
     Raises ValueError when the checkpoint was written by another config or for another data size.
     """
     record = json.loads((folder / "state.json").read_text())
-    saved = {"model": record["mae_config"], "train": record["train_config"],
-             "total_steps": record["total_steps"]}
+    saved = {
+        "model": record["mae_config"],
+        "train": record["train_config"],
+        "total_steps": record["total_steps"],
+    }
     now = {"model": to_dict(mae.config), "train": to_dict(train), "total_steps": total_steps}
     if differences := _differences(saved, json.loads(json.dumps(now))):
-        raise ValueError(f"{folder}: written by another run than this one ({'; '.join(differences)}); "
-                         "resume with the same configs and data, or start in a fresh out_dir")
+        raise ValueError(
+            f"{folder}: written by another run than this one ({'; '.join(differences)}); "
+            "resume with the same configs and data, or start in a fresh out_dir"
+        )
     device = str(next(mae.parameters()).device)
     for module, name in ((mae, "model.safetensors"), (ema.module, "ema.safetensors")):
         load_into(module, load_file(str(folder / name), device=device), str(folder / name))

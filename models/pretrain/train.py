@@ -81,15 +81,22 @@ def _seeds(*key: int) -> tuple[int, int]:
 def _to_device(batch: Batch, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
     missing = {"image", "tactile"} - set(batch)
     if missing:
-        raise ValueError(f"a training batch lacks {sorted(missing)}; a batch maps 'image' (B, 3, H, W) and "
-                         "'tactile' (B, 1, 24, 32)")
+        raise ValueError(
+            f"a training batch lacks {sorted(missing)}; a batch maps 'image' (B, 3, H, W) and "
+            "'tactile' (B, 1, 24, 32)"
+        )
     return batch["image"].to(device, non_blocking=True), batch["tactile"].to(device, non_blocking=True)
 
 
 def _masks(config: MAEConfig, batch_size: int, seed: int, device: torch.device) -> torch.Tensor:
     generator = torch.Generator().manual_seed(seed)
-    mask = random_masking(batch_size, generator, config.encoder.num_tactile_patches, config.mask_ratio_range,
-                          config.unmasked_share)  # (B, 48)
+    mask = random_masking(
+        batch_size,
+        generator,
+        config.encoder.num_tactile_patches,
+        config.mask_ratio_range,
+        config.unmasked_share,
+    )  # (B, 48)
     return mask.to(device)
 
 
@@ -118,9 +125,17 @@ def evaluate(mae: MAE, batches: Iterable[Batch], seed: int, encoder: nn.Module |
     return total / count
 
 
-def train_mae(config: MAEConfig, train: TrainConfig, batches: BatchSource, out_dir: Path,
-              val_batches: Iterable[Batch] | None = None, *, logger: MetricsLogger | None = None,
-              device: str | torch.device | None = None, stop_at_step: int | None = None) -> TrainResult:
+def train_mae(
+    config: MAEConfig,
+    train: TrainConfig,
+    batches: BatchSource,
+    out_dir: Path,
+    val_batches: Iterable[Batch] | None = None,
+    *,
+    logger: MetricsLogger | None = None,
+    device: str | torch.device | None = None,
+    stop_at_step: int | None = None,
+) -> TrainResult:
     """Train the MAE for `train.epochs` epochs of `batches`, resuming from `out_dir`'s newest checkpoint.
 
     Writes checkpoints every `train.checkpoint_every_steps` steps and when it stops, then, once all
@@ -135,8 +150,10 @@ def train_mae(config: MAEConfig, train: TrainConfig, batches: BatchSource, out_d
     device = torch.device(device)
     per_epoch = len(batches)
     if per_epoch < 1:
-        raise ValueError("the batch source gives no batch per epoch (too small a training set for the batch "
-                         "size); add data or lower the batch size")
+        raise ValueError(
+            "the batch source gives no batch per epoch (too small a training set for the batch "
+            "size); add data or lower the batch size"
+        )
     total, out_dir = train.epochs * per_epoch, Path(out_dir)
     end = total if stop_at_step is None else min(stop_at_step, total)
     run, step = _start(config, train, total, device, out_dir, rank, world)
@@ -150,8 +167,10 @@ def train_mae(config: MAEConfig, train: TrainConfig, batches: BatchSource, out_d
         waited = time.perf_counter()
         batch = next(iterator, None)
         if batch is None:
-            raise RuntimeError(f"the batch source gave fewer than its {per_epoch} batches in epoch {epoch} "
-                               f"(ran out at batch {index}); its len() must count the batches it yields")
+            raise RuntimeError(
+                f"the batch source gave fewer than its {per_epoch} batches in epoch {epoch} "
+                f"(ran out at batch {index}); its len() must count the batches it yields"
+            )
         image, tactile = _to_device(batch, device)
         window.wait += time.perf_counter() - waited
         mask_seed, dropout_seed = _seeds(train.seed, rank, step)
@@ -174,12 +193,26 @@ def train_mae(config: MAEConfig, train: TrainConfig, batches: BatchSource, out_d
     if done:
         save_weights(out_dir / MAE_WEIGHTS, run.mae)
         save_weights(out_dir / EMA_WEIGHTS, run.ema.module)
-    return TrainResult(step, total, run.checkpoint, out_dir / MAE_WEIGHTS if done else None,
-                       out_dir / EMA_WEIGHTS if done else None, val, val_ema)
+    return TrainResult(
+        step,
+        total,
+        run.checkpoint,
+        out_dir / MAE_WEIGHTS if done else None,
+        out_dir / EMA_WEIGHTS if done else None,
+        val,
+        val_ema,
+    )
 
 
-def _start(config: MAEConfig, train: TrainConfig, total: int, device: torch.device, out_dir: Path,
-           rank: int, world: int) -> tuple[_Run, int]:
+def _start(
+    config: MAEConfig,
+    train: TrainConfig,
+    total: int,
+    device: torch.device,
+    out_dir: Path,
+    rank: int,
+    world: int,
+) -> tuple[_Run, int]:
     """A fresh run (seeded by `train.seed`), or the one in `out_dir`'s newest checkpoint; and its step."""
     torch.manual_seed(train.seed)
     mae = MAE(config).to(device)
@@ -199,8 +232,15 @@ def _start(config: MAEConfig, train: TrainConfig, total: int, device: torch.devi
     return _Run(mae, model, ema, optimizer, scheduler, checkpoint), step
 
 
-def _step(run: _Run, train: TrainConfig, image: torch.Tensor, tactile: torch.Tensor, mask: torch.Tensor,
-          number: int, world: int) -> float:
+def _step(
+    run: _Run,
+    train: TrainConfig,
+    image: torch.Tensor,
+    tactile: torch.Tensor,
+    mask: torch.Tensor,
+    number: int,
+    world: int,
+) -> float:
     """The `number`-th optimizer step; returns its loss (averaged over ranks)."""
     with _autocast(image.device):
         loss = run.model(image, tactile, mask).loss
@@ -210,15 +250,18 @@ def _step(run: _Run, train: TrainConfig, image: torch.Tensor, tactile: torch.Ten
     value = reported.item() / world
     kept = f"the last good checkpoint, {run.checkpoint}, is kept" if run.checkpoint else "none was written"
     if not math.isfinite(value):
-        raise TrainingDiverged(f"loss is {value} at step {number}; training stopped and {kept}. Look for "
-                               "NaN/inf in that step's batch, or lower the learning rate")
+        raise TrainingDiverged(
+            f"loss is {value} at step {number}; training stopped and {kept}. Look for "
+            "NaN/inf in that step's batch, or lower the learning rate"
+        )
     run.optimizer.zero_grad(set_to_none=True)
     loss.backward()
     if train.grad_clip_norm is not None:
         norm = torch.nn.utils.clip_grad_norm_(run.mae.parameters(), train.grad_clip_norm)
         if not torch.isfinite(norm):
-            raise TrainingDiverged(f"gradient norm is {norm.item()} at step {number}; training stopped and "
-                                   f"{kept}")
+            raise TrainingDiverged(
+                f"gradient norm is {norm.item()} at step {number}; training stopped and {kept}"
+            )
     run.optimizer.step()
     run.ema.update(run.mae.encoder)
     return value
@@ -254,6 +297,11 @@ class _Window:
 
     def metrics(self, epoch: float) -> dict[str, float]:
         elapsed = max(time.perf_counter() - self.start, 1e-9)
-        return {"loss": float(np.mean(self.losses)), "lr": self.lrs["main"], "lr_clip": self.lrs["clip"],
-                "epoch": epoch, "samples_per_s": self.samples / elapsed,
-                "data_wait_share": self.wait / elapsed}
+        return {
+            "loss": float(np.mean(self.losses)),
+            "lr": self.lrs["main"],
+            "lr_clip": self.lrs["clip"],
+            "epoch": epoch,
+            "samples_per_s": self.samples / elapsed,
+            "data_wait_share": self.wait / elapsed,
+        }

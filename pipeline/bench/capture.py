@@ -149,7 +149,8 @@ def capture(frames: int, baud: int, seconds: float) -> None:
     measured, n_rows, counters = _measure_link(baud, seconds)
     click.echo(f"\nlink at {baud} baud, 8N1 ({baud // WIRE_BITS_PER_BYTE} bytes/s), {FRAME_LEN}-byte frames:")
     click.echo(
-        f"  computed max pad rate        {computed:8.1f} Hz  ({computed / PAPER_RATE_HZ:.1f}x the paper's 23 Hz)"
+        f"  computed max pad rate        {computed:8.1f} Hz  "
+        f"({computed / PAPER_RATE_HZ:.1f}x the paper's 23 Hz)"
     )
     click.echo(
         f"  measured on the emulator     {measured:8.1f} Hz  ({measured / computed:.1%} of computed; "

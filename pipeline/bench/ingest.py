@@ -7,8 +7,9 @@ For each demo length, on the same generated videos and in the same run:
   figures) is left out. MLflow is off unless `--mlflow`. Both contenders read the same videos:
   by default the generated ones re-encoded as H.264 at a camera's size (`--frame-size`, 1920x1440:
   a GoPro's 4:3 1440p; x264 `ultrafast`, which decodes faster than a camera's own H.264 or HEVC
-  and so keeps the baseline conservative; `--codec hevc10` for 10-bit HEVC), or with `--frame-size native` the procedural source's
-  own 640x480 MPEG-4, so cheap to decode that the per-frame work around it weighs twice as much.
+  and so keeps the baseline conservative; `--codec hevc10` for 10-bit HEVC), or with
+  `--frame-size native` the procedural source's own 640x480 MPEG-4, so cheap to decode that the
+  per-frame work around it weighs twice as much.
 Printed per length: frames/s of both and their ratio (target >= 0.5; `cpu ratio` is the same
 from CPU seconds, steadier than wall time on a shared machine), peak memory of the whole
 process tree (PSS summed over all processes, sampled every 50 ms), and CPU seconds per wall
@@ -117,7 +118,8 @@ CODECS = {  # --codec -> (encoder, pixel format, its options): what cameras reco
 
 
 def reencode(video: Path, size_wh: tuple[int, int], codec: str = "h264") -> Path:
-    """Re-encode one video in place at `size_wh` with a camera's codec, frame for frame (same count and times)."""
+    """Re-encode one video in place at `size_wh` with a camera's codec, frame for frame
+    (same count and times)."""
     import av
 
     encoder, pixel_format, options = CODECS[codec]
@@ -226,13 +228,16 @@ def report(cases: list[Case], workers: int) -> dict:
     ]
     for c in cases:
         lines.append(
-            f"{c.seconds:7g} {c.frames:7d} {c.frames / c.plain.wall_s:10.0f} {c.frames / c.ingest.wall_s:11.0f} "
-            f"{c.ratio:6.2f} {c.plain.cpu_s / c.ingest.cpu_s:9.2f} {c.plain.peak_mb:9.0f} {c.ingest.peak_mb:10.0f} {c.plain.cores:12.2f} {c.ingest.cores:13.2f}"
+            f"{c.seconds:7g} {c.frames:7d} {c.frames / c.plain.wall_s:10.0f} "
+            f"{c.frames / c.ingest.wall_s:11.0f} "
+            f"{c.ratio:6.2f} {c.plain.cpu_s / c.ingest.cpu_s:9.2f} {c.plain.peak_mb:9.0f} "
+            f"{c.ingest.peak_mb:10.0f} {c.plain.cores:12.2f} {c.ingest.cores:13.2f}"
         )
         lines.append(
             "        stages: "
             + ", ".join(
-                f"{name} {u.wall_s:.1f} s ({c.plain.wall_s / u.wall_s:.2f}x plain alone, {u.cores:.2f} cores, "
+                f"{name} {u.wall_s:.1f} s ({c.plain.wall_s / u.wall_s:.2f}x plain alone, "
+                f"{u.cores:.2f} cores, "
                 f"{u.peak_busy_processes} processes running at once, {u.peak_mb:.0f} MB)"
                 for name, u in c.stages.items()
             )
@@ -248,11 +253,14 @@ def report(cases: list[Case], workers: int) -> dict:
         "cores_ok": longest.ingest.cores >= min(CORES_TARGET, workers - 0.5),
     }
     lines += [
-        f"ingest / plain decode at {longest.seconds:g} s demos: {longest.ratio:.2f}x (target >= {RATIO_TARGET}): "
+        f"ingest / plain decode at {longest.seconds:g} s demos: {longest.ratio:.2f}x "
+        f"(target >= {RATIO_TARGET}): "
         f"{'ok' if verdict['ratio_ok'] else 'BELOW TARGET'}",
-        f"peak memory {cases[0].seconds:g} s -> {longest.seconds:g} s demos: x{growth:.2f} (target <= {MEMORY_GROWTH_TARGET}): "
+        f"peak memory {cases[0].seconds:g} s -> {longest.seconds:g} s demos: x{growth:.2f} "
+        f"(target <= {MEMORY_GROWTH_TARGET}): "
         f"{'flat' if verdict['memory_flat'] else 'GROWS'}",
-        f"ingest CPU: {longest.ingest.cores:.2f} cores busy of {workers} workers (target >= {min(CORES_TARGET, workers - 0.5)}): "
+        f"ingest CPU: {longest.ingest.cores:.2f} cores busy of {workers} workers "
+        f"(target >= {min(CORES_TARGET, workers - 0.5)}): "
         f"{'ok' if verdict['cores_ok'] else 'BELOW TARGET'}",
     ]
     lines.append(
@@ -298,7 +306,8 @@ def report(cases: list[Case], workers: int) -> dict:
     default="1920x1440",
     show_default=True,
     metavar="WxH|native",
-    help="re-encode the generated videos at this size first (a GoPro's 4:3 1440p by default; codec: --codec); "
+    help="re-encode the generated videos at this size first "
+    "(a GoPro's 4:3 1440p by default; codec: --codec); "
     "native: the generator's 640x480 MPEG-4 as it is",
 )
 @click.option(

@@ -5,13 +5,13 @@ Each task's scripted expert decides on one hidden variable (``DownstreamTask.hid
 the rod's in-hand angle (test tube, pencil), the bulb's compression that sets the drawn volume
 (fluid), the eraser's normal force on the board (whiteboard). Episodes are played through the
 closed-loop env (``touchwild.sim.make``), so the features are exactly a policy's observations
-(the dataset's preprocessing: calibrated 24x32 tactile, 224 px JPEG-round-tripped image); episodes cycle
-through the world's environments; frames are kept while the object is in the hand (and, for the whiteboard, pressing the board). As a
-policy sees two observations (the paper's obs horizon), each feature is the frame now and its
-change since the previous step. Ridge probes (``probe_features.probe_score``: alpha by inner folds over
-episodes, R^2 on held-out episodes) map tactile, a 16x12 thumbnail and a random-init CNN's
-features to the variable. The env's speed (simulated seconds per wall second, one core,
-rendering included) is printed beside.
+(the dataset's preprocessing: calibrated 24x32 tactile, 224 px JPEG-round-tripped image); episodes
+cycle through the world's environments; frames are kept while the object is in the hand (and, for
+the whiteboard, pressing the board). As a policy sees two observations (the paper's obs horizon),
+each feature is the frame now and its change since the previous step. Ridge probes
+(``probe_features.probe_score``: alpha by inner folds over episodes, R^2 on held-out episodes) map
+tactile, a 16x12 thumbnail and a random-init CNN's features to the variable. The env's speed
+(simulated seconds per wall second, one core, rendering included) is printed beside.
 """
 
 from __future__ import annotations

@@ -181,7 +181,8 @@ def sync(
             for hz, page in CASES
         }
     click.echo(
-        f"\nbench sync: {sessions} sessions x {demos} demos x {duration_s:g} s per display case, camera {CAMERA_FPS} fps"
+        f"\nbench sync: {sessions} sessions x {demos} demos x {duration_s:g} s per display case, "
+        f"camera {CAMERA_FPS} fps"
     )
     click.echo(f"{'display':>14} {'quantity':>8} {'method':>22} {'median ms':>10} {'p99 ms':>8} {'n':>7}")
     for (hz, page), (ours, simple, quarantined) in results.items():

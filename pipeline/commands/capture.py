@@ -104,23 +104,34 @@ def session_new(
     force,
 ) -> None:
     """Create <root>/<session_id>/session.yaml and print the folder."""
-    from touchwild.formats.session import SESSION_FILE, Sensors, SessionMeta, write_session_meta
+    from pydantic import ValidationError
+
+    from touchwild.formats.session import SESSION_FILE, SessionMeta, write_session_meta
 
     session_id = session_id or datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
-    folder = root / session_id
+    options = {"session_id": "--session-id", "gripper": "--gripper", "sensors": "--left/--right-sensor"}
+    try:  # validated before anything is made: ids become file names (formats.session.ID_PATTERN)
+        meta = SessionMeta(
+            session_id=session_id,
+            task=task,
+            environment=environment,
+            gripper=gripper,
+            sensors={"left": left_sensor, "right": right_sensor},
+            qr_display_latency_ms=qr_display_latency_ms,
+            notes=notes,
+        )
+    except ValidationError as error:
+        problems = "; ".join(
+            f"{options.get(str(e['loc'][0]), str(e['loc'][0]))}"
+            f"{'.' + '.'.join(map(str, e['loc'][1:])) if len(e['loc']) > 1 else ''}: {e['msg']}"
+            for e in error.errors()
+        )
+        raise click.BadParameter(problems) from error
+    folder = root / meta.session_id
     if (folder / SESSION_FILE).exists() and not force:
         raise click.ClickException(
             f"{folder / SESSION_FILE} exists; pick another --session-id or pass --force"
         )
-    meta = SessionMeta(
-        session_id=session_id,
-        task=task,
-        environment=environment,
-        gripper=gripper,
-        sensors=Sensors(left=left_sensor, right=right_sensor),
-        qr_display_latency_ms=qr_display_latency_ms,
-        notes=notes,
-    )
     folder.mkdir(parents=True, exist_ok=True)
     write_session_meta(meta, folder)
     click.echo(str(folder))

@@ -55,8 +55,14 @@ def stage_commands(raw: Path, out: Path, params: Path | None, figures: bool) -> 
 
 
 def run_ingest(raw: Path, out: Path, params: Path | None, figures: bool = True) -> None:
+    """Run the stages into `out`; the dataset there is marked stale first, so a run that does not
+    finish (killed, failed) never leaves one that looks current (`formats.dataset.mark_stale`)."""
+    from touchwild.formats.dataset import mark_stale
     from touchwild.pipeline.commands.stage import stage
 
+    mark_stale(
+        Path(out) / "dataset", f"`touchwild ingest --raw {raw} --out {out}` began and has not finished"
+    )
     for args in stage_commands(Path(raw), Path(out), params, figures):
         click.echo(f"== touchwild stage {args[0]}")
         stage.main(args, prog_name="touchwild stage", standalone_mode=False)
@@ -67,17 +73,31 @@ def summary_lines(dataset_dir: Path) -> list[str]:
     from touchwild.formats.dataset import open_dataset
 
     handle = open_dataset(dataset_dir)
-    episodes, quarantine = handle.episodes, handle.quarantine
-    reasons = Counter(zip(quarantine["stage"].to_pylist(), quarantine["reason"].to_pylist()))
+    episodes, table = handle.episodes, handle.quarantine.to_pylist()
+    quarantine = [q for q in table if q["kind"] != "skipped"]
+    skipped = [q for q in table if q["kind"] == "skipped"]
+    reasons = Counter((q["stage"], q["reason"]) for q in quarantine)
     card = (handle.root / "README.md").read_text().splitlines()
     demos_line = next((line.strip("- ") for line in card if line.startswith("- demos:")), "")
     lines = [
         f"ingest: {demos_line}",
-        f"  samples out: {sum(episodes['samples'].to_pylist())} in {episodes.num_rows} episodes -> {handle.root}",
-        f"  quarantine entries: {quarantine.num_rows}",
+        f"  samples out: {sum(episodes['samples'].to_pylist())} in {episodes.num_rows} episodes "
+        f"-> {handle.root}",
+        f"  quarantine entries: {len(quarantine)}",
     ]
     lines += [f"    [{stage}] {n}x {reason}" for (stage, reason), n in reasons.most_common()]
+    lines.append(f"  skipped (not read): {len(skipped)}")
+    lines += [f"    {q['reason']}" for q in skipped]
+    lines.append(f"  input fingerprint: {handle.input_fingerprint}")
     return lines
+
+
+def exit_code(dataset_dir: Path) -> int:
+    """EXIT_COMPLETE when the quarantine table is empty, else EXIT_QUARANTINED (docs/pipeline.md)."""
+    from touchwild.formats.dataset import open_dataset
+    from touchwild.pipeline.stage_record import EXIT_COMPLETE, EXIT_QUARANTINED
+
+    return EXIT_QUARANTINED if open_dataset(dataset_dir).quarantine.num_rows else EXIT_COMPLETE
 
 
 @click.command("ingest")
@@ -102,9 +122,22 @@ def summary_lines(dataset_dir: Path) -> list[str]:
 )
 @click.option("--figures/--no-figures", default=True, help="also draw reports/sync/ figures under --out")
 def ingest(raw: Path, out: Path, params: Path | None, figures: bool) -> None:
-    """Turn a folder of raw sessions into the dataset, without DVC, and print what happened."""
+    """Turn a folder of raw sessions into the dataset, without DVC, and print what happened.
+
+    Exit status: 0 complete, 3 complete with quarantine (anything in the quarantine table,
+    skipped files included), 1 failed (no current dataset: the old one, if any, is marked stale).
+    """
     if params is None and (repo_root() / "params.yaml").is_file():
         params = repo_root() / "params.yaml"
-    run_ingest(raw, out, params, figures)
+    try:
+        run_ingest(raw, out, params, figures)
+    except (click.ClickException, click.exceptions.Exit, click.Abort):
+        raise
+    except Exception as error:  # a stage crashed: one line naming it, not a traceback
+        raise click.ClickException(
+            f"ingest failed: {type(error).__name__}: {error}; the dataset in {out} is marked stale "
+            "(run the failing `touchwild stage ...` alone to see its traceback)"
+        ) from error
     for line in summary_lines(Path(out) / "dataset"):
         click.echo(line)
+    click.get_current_context().exit(exit_code(Path(out) / "dataset"))

@@ -7,6 +7,7 @@ signal handlers and stop together on Ctrl-C.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -103,8 +104,8 @@ def server_env(root: Path, dagster_home: Path, mlflow_port: int) -> dict[str, st
 
 def start(argv: list[str], cwd: Path, env: dict[str, str], log: Path | None = None) -> subprocess.Popen:
     """Start a server in its own process group, default signal handlers, output to `log` if given."""
-    out = open(log, "ab") if log else None
-    try:
+    # the child keeps its own copy of the descriptor; ours is closed once Popen returns
+    with open(log, "ab") if log else contextlib.nullcontext() as out:
         return subprocess.Popen(
             argv,
             cwd=cwd,
@@ -115,9 +116,6 @@ def start(argv: list[str], cwd: Path, env: dict[str, str], log: Path | None = No
             start_new_session=True,
             preexec_fn=reset_signals,
         )
-    finally:
-        if out:
-            out.close()
 
 
 def wait_http(url: str, proc: subprocess.Popen, timeout_s: float) -> None:
@@ -161,7 +159,7 @@ def ui(root: Path | None, dagster_port: int, mlflow_port: int, startup_timeout_s
         "MLflow": (start(mlflow_argv(root, mlflow_port), root, env), f"http://{HOST}:{mlflow_port}"),
     }
     try:
-        for name, (proc, url) in servers.items():
+        for name, (_proc, url) in servers.items():
             click.echo(f"{name}: {url}  (starting)")
         for name, (proc, url) in servers.items():
             wait_http(url, proc, startup_timeout_s)

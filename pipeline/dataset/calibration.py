@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from touchwild.formats.preprocess import PadCalibration, fit_baseline
+from touchwild.formats.session import check_id
 from touchwild.pipeline.dataset.config import CalibrationParams
 
 CALIBRATION_DIR = "calibration"
@@ -30,7 +31,8 @@ class SensorScale:
 
 
 def calibration_file(raw_root: Path, sensor_id: str) -> Path:
-    return Path(raw_root) / CALIBRATION_DIR / f"{sensor_id}.json"
+    """`<raw root>/calibration/<sensor_id>.json`; the id is checked first, so it cannot leave that folder."""
+    return Path(raw_root) / CALIBRATION_DIR / f"{check_id(sensor_id, 'sensor id')}.json"
 
 
 def sensor_scale(raw_root: Path, sensor_id: str, params: CalibrationParams) -> SensorScale:

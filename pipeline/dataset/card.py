@@ -27,11 +27,16 @@ class DatasetSummary:
     quarantine_reasons: list[tuple[str, str, int]] = field(default_factory=list)  # (stage, reason, count)
     flags: dict[str, int] = field(default_factory=dict)  # episodes per flag
     notes: list[str] = field(default_factory=list)  # problems of kept episodes, e.g. an unreadable trajectory
+    skipped_files: int = 0  # files and folders under the raw root that are no demo and were not read
+    skipped: list[str] = field(default_factory=list)  # their reasons (each names the path)
+    input_fingerprint: str = (
+        ""  # sha256 over every session's inputs (raw bytes, upstream outputs, params, code)
+    )
 
     def metrics(self) -> dict:
         data = asdict(self)
-        data.pop("quarantine_reasons")
-        data.pop("notes")
+        for name in ("quarantine_reasons", "notes", "skipped", "input_fingerprint"):
+            data.pop(name)
         return data
 
 
@@ -39,6 +44,8 @@ def summarize(
     episodes: list[dict], quarantine: list[dict], demos_per_session: dict[str, int]
 ) -> DatasetSummary:
     in_dataset = {(e["session_id"], e["demo_id"]) for e in episodes}
+    skipped = [q for q in quarantine if q.get("kind") == "skipped"]
+    quarantine = [q for q in quarantine if q.get("kind") != "skipped"]
     whole = {q["session_id"] for q in quarantine if not q["demo_id"]}
     quarantined = {
         (q["session_id"], q["demo_id"]) for q in quarantine if q["demo_id"] and q["session_id"] not in whole
@@ -70,6 +77,8 @@ def summarize(
             for e in episodes
             if e.get("trajectory_problem")
         ],
+        skipped_files=len(skipped),
+        skipped=sorted(q["reason"] for q in skipped),
     )
 
 
@@ -111,17 +120,21 @@ def render_card(summary: DatasetSummary) -> str:
     lines = [
         "# touchwild dataset",
         "",
-        "Aligned visuo-tactile samples (224x224 JPEG + calibrated 24x32 tactile, left pad rows 0-11, right 12-23), "
-        "hive-partitioned by task under `samples/`; one row per demo in `episodes.parquet`; every quarantined demo "
+        "Aligned visuo-tactile samples (224x224 JPEG + calibrated 24x32 tactile, "
+        "left pad rows 0-11, right 12-23), "
+        "hive-partitioned by task under `samples/`; one row per demo in `episodes.parquet`; "
+        "every quarantined demo "
         "with its stage and reason in `quarantine.parquet`; per-sensor calibration in `calibration/`. "
         "Read it with `touchwild.formats.dataset.open_dataset` (training: `touchwild.models.reader`).",
         "",
         "## Counts",
         "",
         f"- sessions: {summary.sessions}",
-        f"- demos: {summary.demos} = {summary.episodes} in the dataset + {summary.demos_quarantined} quarantined"
+        f"- demos: {summary.demos} = {summary.episodes} in the dataset "
+        f"+ {summary.demos_quarantined} quarantined"
         + (f" + {summary.demos_unaccounted} UNACCOUNTED" if summary.demos_unaccounted else ""),
-        f"- samples: {summary.samples} (pair rows left out of kept demos: {summary.rows_in_lead_in} in the QR lead-in, "
+        f"- samples: {summary.samples} "
+        f"(pair rows left out of kept demos: {summary.rows_in_lead_in} in the QR lead-in, "
         f"{summary.rows_dropped} without a frame or tactile row)",
         "",
     ]
@@ -162,4 +175,14 @@ def render_card(summary: DatasetSummary) -> str:
             f"| {stage} | {reason.replace('|', '/')} | {n} |"
             for stage, reason, n in summary.quarantine_reasons
         ]
+    if summary.input_fingerprint:
+        lines += ["", "## Inputs", ""]
+        lines.append(
+            f"- input fingerprint: `{summary.input_fingerprint}` (sha256 of every session's inputs, params "
+            "and code; also in `episodes.parquet`'s metadata)"
+        )
+    lines += ["", "## Skipped (not read)", ""]
+    if not summary.skipped:
+        lines.append("Nothing skipped: every file under the raw root is a demo video or a session file.")
+    lines += [f"- {reason}" for reason in summary.skipped]
     return "\n".join(lines) + "\n"

@@ -66,7 +66,10 @@ def demo_strip(samples_file: Path, count: int) -> np.ndarray:
     for r in rows:
         r = int(r)
         dt_ms = (table.column("tactile_time_ns")[r].as_py() - table.column("image_time_ns")[r].as_py()) / 1e6
-        caption = f"f{table.column('frame_index')[r].as_py()} {(table.column('image_time_ns')[r].as_py() - t0) / 1e9:.2f}s dt{dt_ms:+.1f}ms"
+        caption = (
+            f"f{table.column('frame_index')[r].as_py()} "
+            f"{(table.column('image_time_ns')[r].as_py() - t0) / 1e9:.2f}s dt{dt_ms:+.1f}ms"
+        )
         tiles.append(_tile(table.column("image_jpeg")[r].as_py(), tactile[r], caption))
     return np.hstack(tiles)
 

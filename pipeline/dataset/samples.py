@@ -59,7 +59,8 @@ class PoseTrack:
 
 @dataclass
 class DemoCounts:
-    """Where each pair row went: `samples + rows_in_lead_in + rows_without_frame + rows_without_tactile = pair_rows`."""
+    """Where each pair row went:
+    `samples + rows_in_lead_in + rows_without_frame + rows_without_tactile = pair_rows`."""
 
     pair_rows: int = 0
     rows_in_lead_in: int = 0
@@ -238,6 +239,7 @@ def write_demo_samples(
     counts.video_frames = stream.frames_read
     if stream.frames_read <= last_needed:
         counts.video_error = stream.error or (
-            f"video ended after {stream.frames_read} frames but align paired frames up to {last_needed} (truncated MP4?)"
+            f"video ended after {stream.frames_read} frames but align paired frames up to {last_needed} "
+            "(truncated MP4?)"
         )
     return counts

@@ -16,10 +16,10 @@ import numpy as np
 
 from touchwild.formats.preprocess import ImagePrep
 from touchwild.formats.quarantine import QuarantineEntry, read_quarantine, write_quarantine
-from touchwild.formats.session import PAD_FILES, TRAJECTORY_FILE, demo_videos, read_session_meta
+from touchwild.formats.session import PAD_FILES, TRAJECTORY_FILE, demo_videos, list_session, read_session_meta
 from touchwild.formats.stage_files import CLOCK_SUFFIX, PADS_FILE, PAIRS_SUFFIX
 from touchwild.formats.tactile_csv import read_tactile_csv
-from touchwild.formats.trajectory import TrajectoryFormatError, demo_poses, read_trajectory
+from touchwild.formats.trajectory import TrajectoryFormatError, demo_poses, read_trajectory_report
 from touchwild.formats.video import VideoFormatError
 from touchwild.pipeline.dataset.calibration import fit_pad, sensor_scale
 from touchwild.pipeline.dataset.config import DatasetParams
@@ -80,7 +80,7 @@ class DatasetSessionWork:
         pairs = read_pairs(self.align_dir / session_id / f"{demo_id}{PAIRS_SUFFIX}")
         left, right = (np.load(tmp / _PADS[side], mmap_mode="r") for side in ("left", "right"))
         out = tmp / samples_file(demo_id)
-        poses, trajectory_problem = self._poses(session_dir, demo_id)
+        poses, trajectory_problem, trajectory_rows_dropped = self._poses(session_dir, demo_id)
         clock = read_json(self.qr_dir / session_id / f"{demo_id}{CLOCK_SUFFIX}")
         first_frame = (
             lead_in_end_frame(clock, self.params.lead_in_margin_s) if self.params.skip_lead_in else 0
@@ -110,8 +110,11 @@ class DatasetSessionWork:
             return {"quarantine": _entry(demo_id, "dataset", video, reason)}
         episode = self._episode_row(labels, counts, pairs, clock)
         if trajectory_problem:
-            episode["flags"].append("trajectory_unreadable")
+            episode["flags"].append(
+                "trajectory_rows_dropped" if trajectory_rows_dropped else "trajectory_unreadable"
+            )
             episode["trajectory_problem"] = trajectory_problem
+        episode["trajectory_rows_dropped"] = trajectory_rows_dropped
         return {"episode": episode}
 
     def finish(self, session_dir: Path, tmp: Path, results: dict[str, dict], errors: dict[str, str]) -> dict:
@@ -131,8 +134,8 @@ class DatasetSessionWork:
         episodes = [r["episode"] for r in results.values() if "episode" in r]
         quarantine += [r["quarantine"] for r in results.values() if "quarantine" in r]
         quarantine += [_entry(demo, "dataset", session_dir, error) for demo, error in errors.items()]
-        covered = {e.demo_id for e in quarantine} | {e["demo_id"] for e in episodes}
-        whole_session = "" in covered
+        covered = {e.demo_id for e in quarantine if e.kind == "demo"} | {e["demo_id"] for e in episodes}
+        whole_session = any(e.whole_session for e in quarantine)
         for video in demo_videos(session_dir):
             if video.stem not in covered and not whole_session:
                 quarantine.append(
@@ -142,9 +145,11 @@ class DatasetSessionWork:
                 )
         (tmp / EPISODES_FILE).write_text(json.dumps(episodes))
         write_quarantine(tmp, quarantine, keep_order=True)
-        demos = len(demo_videos(session_dir))
+        demos = len(list_session(session_dir).demo_ids)  # usable videos and quarantined ones
         kept = {e["demo_id"] for e in episodes}
-        quarantined = demos if whole_session else len({e.demo_id for e in quarantine} - kept)
+        quarantined = (
+            demos if whole_session else len({e.demo_id for e in quarantine if e.kind == "demo"} - kept)
+        )
         return {
             "demos": demos,
             "episodes": len(episodes),
@@ -157,16 +162,19 @@ class DatasetSessionWork:
             "tactile_gap_samples": sum(e["tactile_gap_samples"] for e in episodes),
         }
 
-    def _poses(self, session_dir: Path, demo_id: str) -> tuple[PoseTrack | None, str | None]:
-        """The demo's trajectory (None without one) and, if trajectory.csv is unreadable, why."""
+    def _poses(self, session_dir: Path, demo_id: str) -> tuple[PoseTrack | None, str | None, int]:
+        """The demo's trajectory (None without one), what is wrong with trajectory.csv (unreadable, or
+        malformed rows of this demo dropped) and how many of its rows were dropped."""
         path = session_dir / TRAJECTORY_FILE
         if not path.is_file():
-            return None, None
+            return None, None, 0
         try:
-            frames, pose, width, valid = demo_poses(read_trajectory(path), demo_id)
+            table, report = read_trajectory_report(path)
         except TrajectoryFormatError as error:  # poses are optional: keep the demo, flag it
-            return None, str(error)
-        return (PoseTrack(frames, pose, width, valid) if len(frames) else None), None
+            return None, str(error), 0
+        frames, pose, width, valid = demo_poses(table, demo_id)
+        track = PoseTrack(frames, pose, width, valid) if len(frames) else None
+        return track, report.note(demo_id), report.bad_rows.get(demo_id, 0)
 
     def _episode_row(self, labels: DemoLabels, counts, pairs, clock_json: dict | None) -> dict:
         clock = clock_summary(clock_json)

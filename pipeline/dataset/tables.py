@@ -17,9 +17,10 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from touchwild.formats.atomic import atomic_dir
-from touchwild.formats.dataset import EPISODES_TABLE, QUARANTINE_TABLE
+from touchwild.formats.dataset import EPISODES_TABLE, INPUT_FINGERPRINT_KEY, QUARANTINE_TABLE
 from touchwild.formats.quarantine import read_quarantine
 from touchwild.formats.schema import EPISODES_SCHEMA, QUARANTINE_SCHEMA, SAMPLES_SCHEMA, check_schema
+from touchwild.formats.session import check_id
 from touchwild.pipeline.dataset.calibration import merge_sensor_records
 from touchwild.pipeline.dataset.session import CALIBRATION_FILE, EPISODES_FILE, samples_file
 
@@ -37,6 +38,7 @@ EPISODES_EXTRA = pa.schema(
         ("rows_without_frame", pa.int32()),
         ("rows_without_tactile", pa.int32()),
         ("samples_without_pose", pa.int32()),
+        ("trajectory_rows_dropped", pa.int32()),  # malformed rows of trajectory.csv for this demo
         ("duration_s", pa.float64()),
     ]
 )
@@ -58,7 +60,7 @@ def episodes_table(rows: list[dict]) -> pa.Table:
 def quarantine_table(rows: list[dict]) -> pa.Table:
     rows = sorted(rows, key=lambda r: (r["session_id"], r["demo_id"], r["stage"]))
     return pa.Table.from_pylist(
-        [{name: r[name] for name in QUARANTINE_SCHEMA.names} for r in rows], schema=QUARANTINE_SCHEMA
+        [{name: r.get(name) for name in QUARANTINE_SCHEMA.names} for r in rows], schema=QUARANTINE_SCHEMA
     )
 
 
@@ -82,6 +84,7 @@ def collect(
                     "stage": "dataset",
                     "path": str(cache_dir / session_id),
                     "reason": failed[session_id],
+                    "kind": "session",
                 }
             )
             continue
@@ -101,24 +104,25 @@ def assemble(
     quarantine: list[dict],
     calibration: list[dict],
     card: str,
+    input_fingerprint: str = "",
 ) -> None:
-    """Write the whole dataset folder atomically."""
+    """Write the whole dataset folder atomically; `input_fingerprint` goes into episodes.parquet's
+    metadata (`formats.dataset.INPUT_FINGERPRINT_KEY`)."""
     with atomic_dir(target) as tmp:
         for row in episodes:
             source = cache_dir / row["session_id"] / samples_file(row["demo_id"])
             check_schema(pq.read_schema(source).empty_table(), SAMPLES_SCHEMA, source)
             _link(source, tmp / row["file"])
-        pq.write_table(
-            check_schema(episodes_table(episodes), EPISODES_SCHEMA, target / EPISODES_TABLE),
-            tmp / EPISODES_TABLE,
-        )
+        table = check_schema(episodes_table(episodes), EPISODES_SCHEMA, target / EPISODES_TABLE)
+        metadata = {**(table.schema.metadata or {}), INPUT_FINGERPRINT_KEY: input_fingerprint.encode()}
+        pq.write_table(table.replace_schema_metadata(metadata), tmp / EPISODES_TABLE)
         pq.write_table(
             check_schema(quarantine_table(quarantine), QUARANTINE_SCHEMA, target / QUARANTINE_TABLE),
             tmp / QUARANTINE_TABLE,
         )
         (tmp / CALIBRATION_DIR).mkdir()
         for sensor_id, doc in merge_sensor_records(calibration).items():
-            (tmp / CALIBRATION_DIR / f"{sensor_id}.json").write_text(json.dumps(doc))
+            (tmp / CALIBRATION_DIR / f"{check_id(sensor_id, 'sensor id')}.json").write_text(json.dumps(doc))
         (tmp / "README.md").write_text(card)
 
 

@@ -76,7 +76,8 @@ def lead_in_end_frame(clock: dict | None, margin_s: float) -> int:
 
 
 def clock_summary(clock: dict | None) -> dict:
-    """Sync quality of one demo's QR clock fit (qr_decode's clock.json): codes read, residual p99, uncertainty, drift."""
+    """Sync quality of one demo's QR clock fit (qr_decode's clock.json): codes read, residual p99,
+    uncertainty, drift."""
     clock = clock or {}
     return {
         "qr_codes": int(clock.get("codes_read") or 0),
@@ -87,7 +88,8 @@ def clock_summary(clock: dict | None) -> dict:
 
 
 def pad_summary(pads: dict | None, align_done: dict | None, demo_id: str, side: str) -> dict:
-    """One pad's drops during the demo (align's per-demo metrics; else the session's) and clock fit residual."""
+    """One pad's drops during the demo (align's per-demo metrics; else the session's) and clock fit
+    residual."""
     pad = (pads or {}).get(side) or {}
     per_demo = ((align_done or {}).get("metrics") or {}).get("per_demo", {}).get(demo_id, {})
     drops = per_demo.get(f"drops_{side}", pad.get("drops"))

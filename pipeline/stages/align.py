@@ -30,7 +30,7 @@ from touchwild.formats.session import (
     read_session_meta,
 )
 from touchwild.formats.stage_files import CLOCK_SUFFIX, PADS_FILE, PAIRS_SCHEMA, PAIRS_SUFFIX
-from touchwild.formats.tactile_csv import TactileFormatError, TactileLog, read_tactile_csv
+from touchwild.formats.tactile_csv import TactileFormatError, TactileLog, TactileReadReport, read_tactile_csv
 from touchwild.pipeline.session_cache import (
     StageReport,
     cache_key,
@@ -153,13 +153,16 @@ class AlignWork:
     ) -> tuple[str | None, dict]:
         if clock is None:
             return (
-                f"no {demo_id}{CLOCK_SUFFIX} in {self.qr_dir / session_id}; run `touchwild stage qr-decode` first",
+                f"no {demo_id}{CLOCK_SUFFIX} in {self.qr_dir / session_id}; "
+                "run `touchwild stage qr-decode` first",
                 {},
             )
         image_ns = frame_host_times(clock)  # (F,)
-        inside = [(t >= image_ns[0]) & (t <= image_ns[-1]) for t in times.values()]
-        if len(image_ns) == 0 or not all(m.any() for m in inside):
-            return "no tactile frames of both pads during the video; check the pad logs cover the demo", {}
+        if len(image_ns) == 0:
+            return f"{clock.get('video')}: qr_decode timed no frame of this video; re-run qr-decode", {}
+        for side, t in times.items():
+            if not ((t >= image_ns[0]) & (t <= image_ns[-1])).any():
+                return no_overlap_reason(side, image_ns, t, logs[side].report), {}
         pairs = pair_frames(image_ns, times["left"], times["right"], self.params.pairing)
         write_pairs(tmp / f"{demo_id}{PAIRS_SUFFIX}", pairs)
         drops = {side: _drops_between(logs[side], times[side], image_ns[0], image_ns[-1]) for side in logs}
@@ -174,6 +177,68 @@ class AlignWork:
             "qr_uncertainty_ms": clock.get("uncertainty_ms"),
             "qr_codes": clock.get("codes_read"),
         }
+
+
+_CLOCKS_DISAGREE_NS = 10 * 60 * 10**9  # farther apart than a recorder started late or stopped early
+
+
+def no_overlap_reason(side: str, image_ns: np.ndarray, pad_ns: np.ndarray, read: TactileReadReport) -> str:
+    """Why a demo has no frames of pad `side`: how far apart the video (on the QR clock) and the pad
+    log (on the recording host's clock, `read` says what reading it kept) are, and which clock or
+    log to check."""
+    pad_file = read.path
+    if len(pad_ns) == 0:
+        return (
+            f"{pad_file}: no usable rows ({read.rows_in_file} in the file, {read.garbage_rows} garbage, "
+            f"{read.out_of_range_rows} out of range); check the pad log and the recorder's capture_log.jsonl"
+        )
+    video_span = f"{_utc(image_ns[0])} .. {_utc(image_ns[-1])}"
+    pad_span = f"{_utc(pad_ns.min())} .. {_utc(pad_ns.max())}"
+    if image_ns[0] > pad_ns.max():
+        apart, order = int(image_ns[0] - pad_ns.max()), "after"
+    elif image_ns[-1] < pad_ns.min():
+        apart, order = int(pad_ns.min() - image_ns[-1]), "before"
+    else:
+        return (
+            f"no {side} pad frames during the video ({video_span} UTC on the QR clock): {pad_file} "
+            f"({pad_span}) has a gap over the whole demo; check capture_log.jsonl for a disconnect"
+        )
+    where = (
+        f"the QR clock puts the video at {video_span} (UTC), {_duration(apart)} {order} {pad_file} "
+        f"({pad_span}, the recording host's clock)"
+    )
+    if apart > _CLOCKS_DISAGREE_NS:
+        return (
+            f"no {side} pad frames during the video: the two clocks disagree by at least "
+            f"{_duration(apart)} (the QR clock is {'ahead' if order == 'after' else 'behind'}): {where}; "
+            "check the clock of the device that showed the QR page (its codes carry that clock) against "
+            "the recording host's clock (host_time_ns), or whether this video belongs to another session"
+        )
+    return (
+        f"no {side} pad frames during the video: {where}; the pads were not recording during the demo: "
+        "check capture_log.jsonl for a late start, an early stop or a disconnect"
+    )
+
+
+def _utc(time_ns) -> str:
+    from datetime import UTC, datetime
+
+    return datetime.fromtimestamp(int(time_ns) / 1e9, UTC).strftime("%Y-%m-%d %H:%M:%S.%f")[:-3]
+
+
+def _duration(ns: int) -> str:
+    """'1 d 0 h 00 min 03.250 s', '2 min 05.000 s', '0.250 s'."""
+    seconds = ns / 1e9
+    days, rest = divmod(seconds, 86400)
+    hours, rest = divmod(rest, 3600)
+    minutes, secs = divmod(rest, 60)
+    if days:
+        return f"{int(days)} d {int(hours)} h {int(minutes):02d} min {secs:06.3f} s"
+    if hours:
+        return f"{int(hours)} h {int(minutes):02d} min {secs:06.3f} s"
+    if minutes:
+        return f"{int(minutes)} min {secs:06.3f} s"
+    return f"{secs:.3f} s"
 
 
 def _drops_between(log: TactileLog, times: np.ndarray, start_ns: int, end_ns: int) -> int:
@@ -205,7 +270,7 @@ def run_align(raw: Path, qr: Path, out: Path, params: AlignParams) -> StageRepor
     )
 
 
-def main(run: StageRun) -> None:
+def main(run: StageRun) -> int:
     from touchwild.pipeline.commands.metrics_file import write_metrics
     from touchwild.pipeline.tracking import stage_run
 
@@ -214,6 +279,13 @@ def main(run: StageRun) -> None:
         result = session_metrics(report, ("demos", "quarantined"))
         tracked.tag_input("sessions", fingerprint([], dict(sorted(report.fingerprints.items()))))
         tracked.log_metrics({k: v for k, v in result.items() if isinstance(v, (int, float))})
+        tracked.log_json(
+            "pad_fits.json",
+            {
+                sid: {"pads": m.get("pads"), "per_demo": m.get("per_demo")}
+                for sid, m in result["sessions"].items()
+            },
+        )
     write_metrics(run.metrics, result)
     click.echo(
         f"align: {result['demos']} demos paired, {result['quarantined']} quarantined "
@@ -224,11 +296,13 @@ def main(run: StageRun) -> None:
             click.echo(f"  {sid}: QUARANTINED: {m.get('reason')}")
         for demo, d in m.get("per_demo", {}).items():
             click.echo(
-                f"  {sid}/{demo}: {d['pairs']} pairs, {d['gaps']} gaps, |dt| median {d['dt_ms_median']:.1f} ms, "
+                f"  {sid}/{demo}: {d['pairs']} pairs, {d['gaps']} gaps, "
+                f"|dt| median {d['dt_ms_median']:.1f} ms, "
                 f"drops L/R {d['drops_left']}/{d['drops_right']}"
             )
     for sid, error in sorted(report.failed.items()):
         click.echo(f"  session {sid} failed: {error}", err=True)
+    return result["quarantined"] + len(report.failed)
 
 
 STAGE = Stage(

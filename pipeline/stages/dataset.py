@@ -13,8 +13,10 @@ from pathlib import Path
 
 import click
 
+from touchwild.formats.atomic import clean_stale_temps
+from touchwild.formats.dataset import mark_stale
 from touchwild.formats.quarantine import QuarantineEntry, read_quarantine
-from touchwild.formats.session import demo_videos
+from touchwild.formats.session import list_session, scan_raw_root
 from touchwild.pipeline.dataset.calibration import CALIBRATION_DIR
 from touchwild.pipeline.dataset.card import DatasetSummary, render_card, summarize
 from touchwild.pipeline.dataset.config import DatasetParams
@@ -59,12 +61,15 @@ def dataset_inputs(session_dir: Path, inputs: dict[str, Path]) -> list[Path]:
 def run_dataset(raw: Path, qr: Path, align: Path, out: Path, params: DatasetParams) -> DatasetResult:
     """Build `<out>/dataset/` (and its per-session cache `<out>/dataset_cache/`)."""
     raw, qr, align, out = map(Path, (raw, qr, align, out))
+    target = out / DATASET_DIR
+    mark_stale(target, "`touchwild stage dataset` began rebuilding it and has not finished")
+    clean_stale_temps(out, names={DATASET_DIR})
+    root = scan_raw_root(raw)
     jobs = STAGE.session_jobs({"raw": raw, "qr": qr, "align": align})
     cache = out / CACHE_DIR
     work = DatasetSessionWork(raw, qr, align, params)
-    report = run_sessions(
-        STAGE.name, jobs, cache, cache_key(params, STAGE.code), work, workers=params.workers or None
-    )
+    key = cache_key(params, STAGE.code)
+    report = run_sessions(STAGE.name, jobs, cache, key, work, workers=params.workers or None)
 
     def upstream_quarantine(session_id: str) -> list[QuarantineEntry]:
         return read_quarantine(qr / session_id) + read_quarantine(align / session_id)
@@ -72,12 +77,23 @@ def run_dataset(raw: Path, qr: Path, align: Path, out: Path, params: DatasetPara
     sessions = sorted(jobs)
     episodes, quarantine, calibration = collect(cache, sessions, report.failed, upstream_quarantine)
     demos = {
-        sid: report.metrics[sid]["demos"] if sid in report.metrics else len(demo_videos(jobs[sid][0]))
+        sid: report.metrics[sid]["demos"]
+        if sid in report.metrics
+        else len(list_session(jobs[sid][0]).demo_ids)
         for sid in sessions
     }
+    for item in root.rejected:  # folders no stage read: two of one name, a bad name, no session.yaml
+        quarantine.append(QuarantineEntry.rejected(item, STAGE.name).row(item.session_id))
+        if item.kind == "session":
+            demos[item.session_id] = demos.get(item.session_id, 0) + len(list_session(item.path).demo_ids)
     summary = summarize(episodes, quarantine, demos)
-    target = out / DATASET_DIR
-    assemble(target, cache, episodes, quarantine, calibration, render_card(summary))
+    rejected = sorted((r.path.relative_to(raw).as_posix(), r.kind) for r in root.rejected)
+    summary.input_fingerprint = fingerprint(
+        [], {"params": key, "sessions": report.fingerprints, "rejected": rejected}
+    )
+    assemble(
+        target, cache, episodes, quarantine, calibration, render_card(summary), summary.input_fingerprint
+    )
     return DatasetResult(target, summary, report)
 
 
@@ -124,7 +140,7 @@ def run_dataset_stage(run: StageRun) -> DatasetResult:
     return result
 
 
-def main(run: StageRun) -> None:
+def main(run: StageRun) -> int:
     result = run_dataset_stage(run)
     s = result.summary
     click.echo(
@@ -134,6 +150,9 @@ def main(run: StageRun) -> None:
     )
     for session_id, error in sorted(result.report.failed.items()):
         click.echo(f"  session {session_id} quarantined: {error}", err=True)
+    for reason in s.skipped:
+        click.echo(f"  skipped: {reason}", err=True)
+    return s.demos_quarantined + s.skipped_files
 
 
 STAGE = Stage(

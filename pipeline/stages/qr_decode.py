@@ -17,8 +17,20 @@ from pydantic import Field
 
 from touchwild.formats.atomic import atomic_write_text
 from touchwild.formats.params import Params
-from touchwild.formats.quarantine import QUARANTINE_FILE, QuarantineEntry, whole_session, write_quarantine
-from touchwild.formats.session import SESSION_FILE, SessionFormatError, demo_videos, read_session_meta
+from touchwild.formats.quarantine import (
+    QUARANTINE_FILE,
+    QuarantineEntry,
+    listing_entries,
+    whole_session,
+    write_quarantine,
+)
+from touchwild.formats.session import (
+    SESSION_FILE,
+    SessionFormatError,
+    demo_videos,
+    list_session,
+    read_session_meta,
+)
 from touchwild.formats.stage_files import CLOCK_SUFFIX
 from touchwild.formats.video import VideoFormatError
 from touchwild.pipeline.session_cache import (
@@ -64,7 +76,8 @@ def decode_demo(video: Path, display_latency_ms: float, params: QrDecodeParams) 
     reason = _video_problem(video, scan, params)
     if reason is None and not scan.sightings:
         reason = (
-            f"no QR clock code in the first {scan.frames_scanned} frames; record the lead-in with the QR clock "
+            f"no QR clock code in the first {scan.frames_scanned} frames; "
+            "record the lead-in with the QR clock "
             "page held before the lens"
             + (f" ({scan.foreign_codes} other QR codes seen)" if scan.foreign_codes else "")
         )
@@ -180,7 +193,8 @@ def _video_problem(video: Path, scan: QrScan, params: QrDecodeParams) -> str | N
     worst = max(abs(t - i / scan.fps) for i, t in checks)
     if worst > tol_s:
         return (
-            f"container timestamps differ from frame_index / fps by {worst * 1000:.1f} ms (variable frame rate?); "
+            f"container timestamps differ from frame_index / fps by {worst * 1000:.1f} ms "
+            "(variable frame rate?); "
             "re-encode at a constant frame rate"
         )
     return None
@@ -196,9 +210,8 @@ class QrDecodeWork:
         try:
             read_session_meta(session_dir)
         except SessionFormatError as error:
-            write_quarantine(
-                tmp, whole_session(session_dir, STAGE.name, session_dir / SESSION_FILE, str(error))
-            )
+            entries = whole_session(session_dir, STAGE.name, session_dir / SESSION_FILE, str(error))
+            write_quarantine(tmp, entries + listing_entries(session_dir, STAGE.name))
             return []
         return [v.name for v in demo_videos(session_dir)]
 
@@ -222,10 +235,12 @@ class QrDecodeWork:
         }
 
     def finish(self, session_dir: Path, tmp: Path, results: dict[str, dict], errors: dict[str, str]) -> dict:
+        listing = list_session(session_dir)
         if (Path(tmp) / QUARANTINE_FILE).is_file():  # written by units(): the whole session
             return {
-                "demos": 0,
-                "quarantined": len(demo_videos(session_dir)),
+                "demos": len(listing.demo_ids),
+                "quarantined": len(listing.demo_ids),
+                "skipped_files": sum(r.kind == "skipped" for r in listing.rejected),
                 "session_quarantined": True,
                 "per_demo": {},
             }
@@ -238,17 +253,27 @@ class QrDecodeWork:
             for u, r in results.items()
             if r["status"] != "ok"
         ]
+        entries += listing_entries(session_dir, STAGE.name)  # bad or clashing video names, other files
         write_quarantine(tmp, entries)
         per_demo = {Path(u).stem: r for u, r in sorted(results.items())}
         ok = [r for r in per_demo.values() if r["status"] == "ok"]
         return {
-            "demos": len(results) + len(errors),
-            "quarantined": len(entries),
+            "demos": len(listing.demo_ids),
+            "quarantined": sum(e.kind != "skipped" for e in entries),
+            "skipped_files": sum(e.kind == "skipped" for e in entries),
             "session_quarantined": False,
             "uncertainty_ms_max": max((r["uncertainty_ms"] for r in ok), default=None),
             "codes_read_min": min((r["codes_read"] for r in ok), default=None),
             "per_demo": per_demo,
         }
+
+
+def qr_decode_inputs(session_dir: Path) -> list[Path]:
+    """session.yaml, the demo videos and the files the listing rejected (its quarantine entries name
+    them: adding or removing one must not leave a cached listing)."""
+    listing = list_session(session_dir)
+    rejected = [r.path for r in listing.rejected if r.path.is_file()]
+    return [session_dir / SESSION_FILE, *listing.videos, *rejected]
 
 
 def run_qr_decode(raw: Path, out: Path, params: QrDecodeParams) -> StageReport:
@@ -264,13 +289,13 @@ def run_qr_decode(raw: Path, out: Path, params: QrDecodeParams) -> StageReport:
     )
 
 
-def main(run: StageRun) -> None:
+def main(run: StageRun) -> int:
     from touchwild.pipeline.commands.metrics_file import write_metrics
     from touchwild.pipeline.tracking import stage_run
 
     with stage_run(STAGE.name, params={STAGE.name: run.params.model_dump()}) as tracked:
         report = run_qr_decode(run.inputs["raw"], run.out, run.params)
-        result = session_metrics(report, ("demos", "quarantined"))
+        result = session_metrics(report, ("demos", "quarantined", "skipped_files"))
         tracked.tag_input("sessions", fingerprint([], dict(sorted(report.fingerprints.items()))))
         tracked.log_metrics({k: v for k, v in result.items() if isinstance(v, (int, float))})
         tracked.log_metrics(
@@ -281,6 +306,7 @@ def main(run: StageRun) -> None:
                 }
             }
         )
+        tracked.log_json("clock_fits.json", {sid: m["per_demo"] for sid, m in result["sessions"].items()})
     write_metrics(run.metrics, result)
     click.echo(
         f"qr_decode: {result['demos']} demos, {result['quarantined']} quarantined "
@@ -289,13 +315,15 @@ def main(run: StageRun) -> None:
     for sid, m in result["sessions"].items():
         for demo, d in m["per_demo"].items():
             line = (
-                f"{d['codes_read']} codes, ±{d['uncertainty_ms']:.1f} ms ({d['method']}), drift {d['drift_ppm']:.1f} ppm"
+                f"{d['codes_read']} codes, ±{d['uncertainty_ms']:.1f} ms ({d['method']}), "
+                f"drift {d['drift_ppm']:.1f} ppm"
                 if d["status"] == "ok"
                 else f"QUARANTINED: {d['reason']}"
             )
             click.echo(f"  {sid}/{demo}: {line}")
     for sid, error in sorted(report.failed.items()):
         click.echo(f"  session {sid} failed: {error}", err=True)
+    return result["quarantined"] + result["skipped_files"] + len(report.failed)
 
 
 STAGE = Stage(
@@ -305,6 +333,6 @@ STAGE = Stage(
     inputs=("raw",),
     params=QrDecodeParams,
     code=("touchwild.pipeline.stages.qr_decode", "touchwild.pipeline.sync", "touchwild.formats"),
-    session_files=lambda session_dir, inputs: [session_dir / SESSION_FILE, *demo_videos(session_dir)],
+    session_files=lambda session_dir, inputs: qr_decode_inputs(session_dir),
     ingest="data",
 )

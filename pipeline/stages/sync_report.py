@@ -76,7 +76,7 @@ def run_sync_report(
     return run_sessions(STAGE.name, STAGE.session_jobs(inputs), Path(out), key, work)
 
 
-def main(run: StageRun) -> None:
+def main(run: StageRun) -> int:
     from touchwild.pipeline.commands.metrics_file import write_metrics
     from touchwild.pipeline.tracking import stage_run
 
@@ -100,6 +100,7 @@ def main(run: StageRun) -> None:
     )
     for session_id, error in sorted(report.failed.items()):
         click.echo(f"  session {session_id}: no figures ({error})", err=True)
+    return len(report.failed)
 
 
 STAGE = Stage(

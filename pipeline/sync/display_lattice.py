@@ -91,12 +91,13 @@ def fit_lattice(
         period = 1e9 / rate
         phases = np.arange(0.0, period, params.phase_step_ms * 1e6)  # (G,)
 
+        # B023: lit is only called within this iteration, on this rate's period and phases
         def lit(e):  # (G, n) lit times of codes e (n,) under each phase
             return (
                 latency_ns
-                - period / 2
-                + phases[:, None]
-                + period * np.ceil((e[None] - phases[:, None]) / period)
+                - period / 2  # noqa: B023
+                + phases[:, None]  # noqa: B023
+                + period * np.ceil((e[None] - phases[:, None]) / period)  # noqa: B023
             )
 
         y = lit(code) - t_b[None]  # (G, B) = offset + x k

@@ -55,7 +55,8 @@ def _plot_qr(ax, clocks: list[dict]) -> None:
             "v",
             ms=3,
             color=f"C{k}",
-            label=f"{clock['demo_id']}: {clock['codes_read']} codes, {clock.get('method', 'interval')}, ±{clock['uncertainty_ms']:.1f} ms",
+            label=f"{clock['demo_id']}: {clock['codes_read']} codes, {clock.get('method', 'interval')}, "
+            f"±{clock['uncertainty_ms']:.1f} ms",
         )
         ax.plot(x, np.array(codes["last_ms"]) - lit, "^", ms=3, color=f"C{k}")
     ax.axhline(0, color="k", lw=0.5)
@@ -80,7 +81,8 @@ def _plot_pads(ax, pads: dict) -> None:
             ".",
             ms=2,
             color=f"C{k}",
-            label=f"{side}: drops {pad['drops']}, resets {pad['resets']}, p99 {pad['residual_p99_ms']:.2f} ms",
+            label=f"{side}: drops {pad['drops']}, resets {pad['resets']}, "
+            f"p99 {pad['residual_p99_ms']:.2f} ms",
         )
     ax.set_yscale("symlog", linthresh=1.0)
     ax.set_xlabel("session time (s)")

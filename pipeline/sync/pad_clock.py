@@ -12,6 +12,7 @@ the data; it is a parameter (`min_latency_ms`, default 0).
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -95,7 +96,7 @@ def split_segments(device_time_us: np.ndarray, seq: np.ndarray) -> list[tuple[in
     back = (np.diff(seq) <= 0) | below_two
     cuts = np.flatnonzero(back) + 1
     edges = [0, *cuts.tolist(), n]
-    return list(zip(edges[:-1], edges[1:]))
+    return list(itertools.pairwise(edges))
 
 
 def lower_envelope(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:

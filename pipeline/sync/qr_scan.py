@@ -149,7 +149,8 @@ def _pyzbar(gray: np.ndarray, origin: tuple[int, int], unscale: float = 1.0) -> 
 
 
 def code_window(corners: np.ndarray, shape_hw: tuple[int, int], params: QrScanParams) -> Window:
-    """The corners' (4, 2) bounding box grown by `roi_margin` of its size, inside the image, and its shrink."""
+    """The corners' (4, 2) bounding box grown by `roi_margin` of its size, inside the image, and its
+    shrink."""
     lo, hi = corners.min(axis=0), corners.max(axis=0)
     side = float(max(hi - lo))
     pad = params.roi_margin * side
@@ -214,10 +215,11 @@ def scan_lead_in(path: Path, params: QrScanParams = QrScanParams()) -> QrScan:
 
 
 def check_tail(path: Path, frame_count: int) -> tuple[float | None, str | None]:
-    """The container time (s) of the last frame, decoded from the last keyframe: (it, None) or (None, why not).
+    """The container time (s) of the last frame, decoded from the last keyframe.
 
-    A file cut short after its index was written (or with a damaged end) claims frames it cannot
-    deliver; decoding only the end is cheap, unlike decoding the whole video.
+    Returns (it, None) or (None, why not). A file cut short after its index was written (or with a
+    damaged end) claims frames it cannot deliver; decoding only the end is cheap, unlike decoding the
+    whole video.
     """
     if frame_count <= 0:
         return None, "container reports no frames"

@@ -39,6 +39,35 @@ def _wait_rows(path: Path, rows: int, timeout_s: float = 20.0) -> None:
     raise TimeoutError(f"{path} did not reach {rows} rows")
 
 
+@pytest.mark.parametrize(
+    "option, value",
+    [
+        ("--session-id", "../../x"),
+        ("--left-sensor", "../../x"),
+        ("--right-sensor", "a/b"),
+        ("--gripper", ".."),
+    ],
+)
+def test_session_new_refuses_an_id_that_is_a_path_and_writes_nothing(tmp_path, option, value):
+    from click.testing import CliRunner
+
+    from touchwild.pipeline.cli import main
+
+    root = tmp_path / "a" / "b" / "raw"
+    args = {"--session-id": "s1", "--left-sensor": "L", "--right-sensor": "R", "--gripper": "g"} | {
+        option: value
+    }
+    result = CliRunner().invoke(
+        main,
+        ["capture", "session", "new", "--root", str(root), "--task", "t", "--environment", "e"]
+        + [x for pair in args.items() for x in pair],
+    )
+    assert (
+        result.exit_code == 2 and "not a valid id" in result.output and option.split("-")[-1] in result.output
+    )
+    assert [p for p in tmp_path.rglob("*") if p.is_file()] == []
+
+
 def test_session_new_writes_a_valid_session_yaml(tmp_path):
     out = subprocess.run(
         [

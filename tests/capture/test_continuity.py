@@ -46,3 +46,25 @@ def test_reset_restarts_on_the_pads_own_clock():
         tracker.step(1, 300_000 + PERIOD_US, 2_000_000_000 + PERIOD_US * 1000).device_time_us
         == 300_000 + PERIOD_US
     )
+
+
+def test_a_resent_old_chunk_is_stale_not_a_reset():
+    tracker = PadContinuity()
+    boot_us = 60_000_000  # the pad has been up a minute
+    for k in range(200):
+        tracker.step(k, boot_us + k * PERIOD_US, k * PERIOD_US * 1000)
+    now_ns = 200 * PERIOD_US * 1000
+    for k in range(150, 163):  # the link hands over 13 old frames again, as they were
+        step = tracker.step(k, boot_us + k * PERIOD_US, now_ns + (k - 150) * 1000)
+        assert step.verdict is Verdict.STALE
+    step = tracker.step(200, boot_us + 200 * PERIOD_US, now_ns + 20_000)
+    assert step.verdict is Verdict.OK and step.device_time_us == boot_us + 200 * PERIOD_US
+    assert (tracker.stats.resets, tracker.stats.stale, tracker.stats.drops) == (0, 13, 0)
+
+
+def test_a_reset_seen_late_still_counts_when_the_pads_clock_restarted():
+    tracker = PadContinuity()
+    tracker.step(5000, 400_000_000, 0)
+    # unplugged 2 min; after its restart the pad numbered frames while no host listened
+    step = tracker.step(2700, 117_000_000, 120_000_000_000)
+    assert step.verdict is Verdict.RESET and tracker.stats.resets == 1

@@ -1,5 +1,6 @@
 """The QR clock page in headless Debian chromium: screenshots decoded with pyzbar."""
 
+import itertools
 import shutil
 import time
 
@@ -50,7 +51,7 @@ def test_decoded_times_track_the_host_clock(page):
         # the screenshot was taken somewhere in [before, after]; the code must be within 100 ms of it
         assert before - TOLERANCE_NS <= shown <= after + TOLERANCE_NS, (before, shown, after)
     shown = [s for _, s, _ in shots]
-    assert all(b > a for a, b in zip(shown, shown[1:])), "times must advance"
+    assert all(b > a for a, b in itertools.pairwise(shown)), "times must advance"
     assert len(gray) >= 600 and np.mean(gray < 128) > 0.1  # a screen-filling code, not a thumbnail
 
 

@@ -2,10 +2,15 @@
 
 Oracle: the emulators' own account of what they sent intact; every such frame must be in
 the CSVs with its values, nothing else may be, and every bad frame must be counted.
+
+Nothing here waits on the clock: each emulator unplugs only once the recorder has read every
+byte it sent (`drained`), and the recording stops once each reader has seen its pad's last
+unplug (a fixed record duration and a quiet pause lost frames when a reader stalled).
 """
 
 import io
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -28,7 +33,63 @@ FAULTS = dict(
     disconnect_every_s=1.4,
     disconnect_for_s=0.4,
     duration_s=4.2,
+    send_timeout_s=30.0,  # a reader stalled by fsync on a busy disk is slow, not gone
 )
+
+
+def _wait_until(condition, what: str, timeout_s: float = 60.0, state=lambda: "") -> None:
+    """Wait for an event another thread brings about (the timeout only bounds a broken run)."""
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"{what} did not happen within {timeout_s} s; {state()}")
+        time.sleep(0.01)
+
+
+def _record_emulated(session, configs: dict, root, status=None, asked: threading.Event | None = None):
+    """Run emulators for `configs` (side -> EmulatorConfig, each with a duration) into a recorder
+    until each pad has run its course and its reader has seen it unplug; returns (emulators, final).
+    `asked` is set when an emulator first waits for its reader before an unplug."""
+    readers: dict = {}
+
+    def drained(side):  # the host read every byte this pad sent
+        def check(sent: int) -> bool:
+            if asked is not None:
+                asked.set()
+            return side in readers and readers[side].decoder.stats.bytes_in >= sent
+
+        return check
+
+    emulators = {side: PadEmulator(cfg, root / f"pad-{side}", drained(side)) for side, cfg in configs.items()}
+    stop_recording, stop_emulators, final = threading.Event(), threading.Event(), {}
+    config = RecordConfig(session, {s: str(e.link) for s, e in emulators.items()}, status_interval_s=0.1)
+    recorder = threading.Thread(
+        target=lambda: final.update(record(config, stop_recording, status_stream=status, readers=readers))
+    )
+    threads = [threading.Thread(target=e.run, args=(stop_emulators,)) for e in emulators.values()]
+    recorder.start()
+    try:
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        unplugged = lambda: all(
+            readers[s].link.disconnects == e.counts.host_unplugs for s, e in emulators.items()
+        )
+        state = lambda: {
+            s: {
+                "reader": readers[s].counters(),
+                "error": repr(readers[s].error),
+                "emulator": {k: v for k, v in vars(e.counts).items() if k != "good"},
+            }
+            for s, e in emulators.items()
+        }
+        _wait_until(unplugged, "every reader seeing its pad's last unplug", state=state)
+    finally:
+        stop_emulators.set()
+        stop_recording.set()
+        recorder.join()
+    return emulators, final
 
 
 @pytest.fixture(scope="module")
@@ -40,26 +101,8 @@ def recording(tmp_path_factory):
         ),  # wraps at 1.5 s
         "right": EmulatorConfig(pad_id=1, seed=2, drift_ppm=500.0, reset_on_reconnect=True, **FAULTS),
     }
-    emulators = {side: PadEmulator(cfg, root / f"pad-{side}") for side, cfg in configs.items()}
-    stop = threading.Event()
-    threads = [threading.Thread(target=e.run, args=(stop,)) for e in emulators.values()]
-    for t in threads:
-        t.start()
     status = io.StringIO()
-    try:
-        final = record(
-            RecordConfig(
-                root / "session",
-                {s: str(e.link) for s, e in emulators.items()},
-                duration_s=5.0,
-                status_interval_s=0.1,
-            ),
-            status_stream=status,
-        )
-    finally:
-        stop.set()
-        for t in threads:
-            t.join()
+    emulators, final = _record_emulated(root / "session", configs, root, status)
     return root / "session", emulators, final, status.getvalue()
 
 
@@ -89,8 +132,11 @@ def test_every_bad_frame_is_counted(recording, side):
     assert (sum(e.get("partial_bytes", 0) > 0 for e in mine) > 0) == (sent.truncated_cut_off > 0)
     assert c["version_errors"] == sent.wrong_version
     assert c["skipped_bytes"] == sent.noise_bytes + sent.corrupted * p.FRAME_LEN + sent.truncated_bytes
-    unplugs = sent.disconnects + 1  # the emulator's exit unplugs the pad once more
-    assert c["disconnects"] == unplugs and c["connects"] == sent.disconnects + 1
+    # every unplug while the recorder held the port, the emulator's exit included; a reader held up
+    # through a whole connection (a loaded machine) sees fewer than were scheduled
+    unplugs = sent.host_unplugs
+    assert sent.disconnects + 1 >= unplugs >= 2
+    assert c["disconnects"] == unplugs and c["connects"] == unplugs
     seq = read_tactile_csv(session / f"tactile_{side}.csv").seq
     step = np.diff(seq)
     assert c["drops"] == int((step[step > 0] - 1).sum())
@@ -109,7 +155,7 @@ def test_device_clock_unwrapped_per_power_cycle(recording):
     right = read_tactile_csv(session / "tactile_right.csv")
     assert (np.diff(left) > 0).all() and left.max() > 2**32  # crossed the 32-bit wrap, over replugs
     assert final["left"]["resets"] == 0
-    resets = emulators["right"].counts.disconnects  # each replug restarted the right pad
+    resets = emulators["right"].counts.host_unplugs - 1  # each replug the recorder saw restarted it
     assert final["right"]["resets"] == resets
     back = np.diff(right.device_time_us) < 0
     assert back.sum() == resets and np.array_equal(back, np.diff(right.seq) < 0)
@@ -123,21 +169,48 @@ def test_status_line_and_log_bracket_the_run(recording):
     assert events[-1]["counters"] == final
 
 
-def test_swapped_pad_is_flagged_and_still_recorded(tmp_path):
-    emulator = PadEmulator(
-        EmulatorConfig(pad_id=1, rate_hz=100.0, pattern="zeros", duration_s=1.0), tmp_path / "pad"
+def test_a_reader_stalled_across_an_unplug_loses_no_frame(tmp_path, monkeypatch):
+    """The flake's cause, made to happen on purpose: the reader stalls (a slow fsync) while the
+    emulator's last frames before an unplug are still in the pty; destroying the pty then threw
+    them away. Now the unplug waits until the reader has read every byte."""
+    import touchwild.capture.csv_appender as appender
+
+    config = EmulatorConfig(
+        rate_hz=150.0,
+        pattern="ramp",
+        disconnect_every_s=0.8,
+        disconnect_for_s=0.3,
+        duration_s=1.2,
+        send_timeout_s=30.0,
     )
-    stop = threading.Event()
-    thread = threading.Thread(target=emulator.run, args=(stop,))
-    thread.start()
-    try:
-        final = record(
-            RecordConfig(tmp_path / "s", {"left": str(emulator.link)}, duration_s=1.6, status_interval_s=0.1),
-            status_stream=None,
-        )
-    finally:
-        stop.set()
-        thread.join()
+    asked, emulators, real_fsync, stalled = threading.Event(), {}, appender.os.fsync, []
+
+    def slow_fsync(fd):
+        if not stalled and emulators and emulators["left"].counts.sent_good >= 20:
+            stalled.append(True)  # stall until the emulator is unplugging: it waits for us, or has unplugged
+            _wait_until(lambda: asked.is_set() or not emulators["left"].linked.is_set(), "the unplug")
+        real_fsync(fd)
+
+    monkeypatch.setattr(appender.os, "fsync", slow_fsync)
+    original_init = PadEmulator.__init__
+
+    def remember(self, *args, **kwargs):
+        original_init(self, *args, **kwargs)
+        emulators["left"] = self
+
+    monkeypatch.setattr(PadEmulator, "__init__", remember)
+    _, final = _record_emulated(tmp_path / "s", {"left": config}, tmp_path, asked=asked)
+    sent = emulators["left"].counts
+    log = read_tactile_csv(tmp_path / "s" / "tactile_left.csv")
+    assert stalled and sent.disconnects >= 1 and sent.torn == 0
+    assert list(zip(log.seq.tolist(), log.device_time_us.tolist())) == sent.good
+    assert final["left"]["rows_written"] == sent.sent_good
+
+
+def test_swapped_pad_is_flagged_and_still_recorded(tmp_path):
+    config = EmulatorConfig(pad_id=1, rate_hz=100.0, pattern="zeros", duration_s=1.0, send_timeout_s=30.0)
+    emulators, final = _record_emulated(tmp_path / "s", {"left": config}, tmp_path)
+    emulator = emulators["left"]
     assert (
         final["left"]["pad_id_mismatches"] == final["left"]["rows_written"] == emulator.counts.sent_good > 0
     )

@@ -40,7 +40,7 @@ def test_missing_field_names_file_and_field(tmp_path):
 
 def test_find_sessions_skips_ground_truth(tmp_path):
     for name in ("a", "b/c"):
-        write_session_meta(_meta(session_id=name), tmp_path / name)
+        write_session_meta(_meta(session_id=name.split("/")[-1]), tmp_path / name)
     (tmp_path / "a" / "ground_truth").mkdir()
     (tmp_path / "a" / "ground_truth" / "session.yaml").write_text("x: 1")
     assert [p.relative_to(tmp_path).as_posix() for p in find_sessions(tmp_path)] == ["a", "b/c"]
@@ -53,6 +53,9 @@ def test_find_sessions_skips_ground_truth(tmp_path):
         ("2025-12-13T18:40:00.123456Z", 1765651200123456000),
         ("hello", None),
         ("12", None),
+        ("17656512001234567\u00b2\u00b3", None),  # superscript digits pass str.isdigit(), not int()
+        ("\u0661\u0667\u0666\u0665\u0666\u0665\u0661\u0662\u0660\u0660\u0661\u0662\u0663\u0664\u0665", None),
+        ("99999999999999999999", None),  # beyond int64
     ],
 )
 def test_payload_formats(text, expected):

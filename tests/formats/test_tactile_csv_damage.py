@@ -87,3 +87,37 @@ def test_blank_padded_crlf_log_reads_whole_in_one_pass(pad_csv):
     log = read_tactile_csv(pad_csv)
     assert log.report.rows_removed == 0 and len(log) == len(clean)
     np.testing.assert_array_equal(log.values, clean.values)
+
+
+def _replace_field(path, row, column, value):
+    """Set field `column` of data row `row` (0-based after the header) to the text `value`."""
+    lines = path.read_text().split("\n")
+    fields = lines[row + 1].split(",")
+    fields[column] = value
+    lines[row + 1] = ",".join(fields)
+    path.write_text("\n".join(lines))
+
+
+@pytest.mark.parametrize(
+    "column, value",
+    [(0, "9000000000000000000"), (0, "99999999999999999999"), (7, "99999999999999999999"), (0, "0")],
+)
+def test_one_wild_integer_is_one_garbage_row_and_the_rest_kept(pad_csv, column, value):
+    clean = read_tactile_csv(pad_csv)
+    _replace_field(pad_csv, 12, column, value)
+    log = read_tactile_csv(pad_csv)
+    assert log.report.garbage_rows == 1 and log.report.out_of_order_rows == 0
+    assert log.report.rows_kept == len(clean) - 1 == log.report.rows_in_file - 1
+    np.testing.assert_array_equal(log.seq, np.delete(clean.seq, 12))
+    np.testing.assert_array_equal(log.values, np.delete(clean.values, 12, axis=0))
+
+
+def test_a_host_clock_step_is_kept_not_taken_for_garbage(tmp_path):
+    host = np.r_[np.arange(20) * 43_000_000, 600 * 10**9 + np.arange(20) * 43_000_000]  # 10 min unplug
+    back = np.r_[np.arange(20) * 43_000_000, np.arange(20) * 43_000_000 - 30 * 10**9]  # clock set back 30 s
+    values = np.zeros((40, 12, 32), np.uint16)
+    for name, times in (("step.csv", host), ("back.csv", back)):
+        write_tactile_csv(tmp_path / name, times, np.arange(40) * 43_000, np.arange(40), values)
+    assert read_tactile_csv(tmp_path / "step.csv").report.rows_removed == 0
+    report = read_tactile_csv(tmp_path / "back.csv").report
+    assert report.garbage_rows == 0 and report.out_of_order_rows == 20  # as before: arrivals going back

@@ -95,3 +95,29 @@ def test_last_frame_time_and_a_damaged_end(tmp_path, damage):
     damage.corrupt_video_tail(path, 0.5)
     with pytest.raises(VideoFormatError, match="t.mp4.*(damaged|truncated)"):
         last_frame_time(path)
+
+
+@pytest.mark.parametrize(
+    "make, what",
+    [
+        (lambda p: cv2.imwrite(str(p.with_suffix(".png")), np.zeros((8, 8, 3), np.uint8)), "a PNG image"),
+        (lambda p: cv2.imwrite(str(p.with_suffix(".jpg")), np.zeros((8, 8, 3), np.uint8)), "a JPEG image"),
+        (lambda p: p.with_suffix(".png").write_bytes(b""), "empty"),
+        (lambda p: p.with_suffix(".png").write_text("some notes\n"), "text"),
+    ],
+)
+def test_a_file_renamed_mp4_is_not_a_video_rather_than_truncated(tmp_path, make, what):
+    path = tmp_path / "demo_00.MP4"
+    make(path)
+    path.with_suffix(".png" if what != "a JPEG image" else ".jpg").rename(path)
+    with pytest.raises(VideoFormatError) as error:
+        probe_video(path)
+    assert (
+        "not a video" in str(error.value) and what in str(error.value) and "demo_00.MP4" in str(error.value)
+    )
+    assert "truncated" not in str(error.value)
+    from touchwild.pipeline.stages.qr_decode import QrDecodeParams, decode_demo
+
+    record = decode_demo(path, 0.0, QrDecodeParams())
+    assert record["status"] == "quarantined" and "not a video" in record["reason"]
+    assert "truncated" not in record["reason"]

@@ -39,8 +39,11 @@ def _keys_of(batch_tactile: torch.Tensor) -> list[bytes]:
 def _dataset_rows(handle) -> list[tuple[bytes, bytes]]:
     """Every (JPEG, tactile) row of the dataset's samples files."""
     tables = [pq.read_table(path, columns=["image_jpeg", "tactile"]) for path in handle.files()]
-    return sorted((row["image_jpeg"], np.asarray(row["tactile"], np.float32).tobytes())
-                  for table in tables for row in table.to_pylist())
+    return sorted(
+        (row["image_jpeg"], np.asarray(row["tactile"], np.float32).tobytes())
+        for table in tables
+        for row in table.to_pylist()
+    )
 
 
 def test_pairs_are_every_row_of_the_dataset_decoded(dataset_dir):

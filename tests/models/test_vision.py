@@ -9,8 +9,13 @@ from torch import nn
 from touchwild.models.config import VisionConfig, ViTDims
 from touchwild.models.vision import VisionTower
 
-SMALL = VisionConfig(model_name=None, pretrained=None, dims=ViTDims(width=64, layers=2, heads=4),
-                     image_size_px=32, quick_gelu=False)
+SMALL = VisionConfig(
+    model_name=None,
+    pretrained=None,
+    dims=ViTDims(width=64, layers=2, heads=4),
+    image_size_px=32,
+    quick_gelu=False,
+)
 
 
 @pytest.fixture(scope="module")

@@ -128,6 +128,27 @@ def test_unreadable_trajectory_keeps_the_demo_without_poses_and_says_why(handmad
     assert "trajectory_unreadable: 1" in card and "trajectory.csv" in card
 
 
+def test_nan_and_malformed_trajectory_rows_cost_only_their_frames_poses(handmade):
+    raw = handmade[0]
+    path = raw / "hand-00" / "trajectory.csv"
+    lines = path.read_text().split("\n")
+    x = lines[0].replace('"', "").split(",").index("x")
+    for row, value in ((3, "nan"), (7, "abc")):
+        fields = lines[row + 1].split(",")
+        fields[x] = value
+        lines[row + 1] = ",".join(fields)
+    path.write_text("\n".join(lines))
+    result = run_dataset(*handmade, PARAMS)
+    handle, table = _samples(result.dataset_dir)
+    poses = table.column("pose").to_pylist()
+    assert [i for i, p in enumerate(poses) if p is None] == [3, 5, 7]  # 5: SLAM lost it
+    assert all(np.isfinite(p).all() for p in poses if p is not None)
+    (episode,) = handle.episodes.to_pylist()
+    assert episode["has_pose"] and episode["samples_without_pose"] == 3
+    assert episode["trajectory_rows_dropped"] == 2 and "trajectory_rows_dropped" in episode["flags"]
+    assert "2 malformed rows" in (result.dataset_dir / "README.md").read_text()
+
+
 def test_pair_rows_without_a_frame_quarantine_a_truncated_demo(handmade):
     raw, qr, align, out = handmade
     pairs_path = align / "hand-00" / "demo_00.pairs.parquet"

@@ -1,4 +1,5 @@
-"""Camera-like videos: the ingest reads H.264 and 10-bit HEVC at other sizes as it reads the generator's MPEG-4."""
+"""Camera-like videos: the ingest reads H.264 and 10-bit HEVC at other sizes as it reads the generator's
+MPEG-4."""
 
 from __future__ import annotations
 

@@ -7,6 +7,7 @@ from click.testing import CliRunner
 
 from touchwild.formats.dataset import open_dataset
 from touchwild.pipeline.cli import main
+from touchwild.pipeline.stage_record import EXIT_QUARANTINED
 
 
 def test_ingest_quarantines_damaged_demos_and_accounts_for_every_row(
@@ -32,7 +33,7 @@ def test_ingest_quarantines_damaged_demos_and_accounts_for_every_row(
     result = CliRunner().invoke(
         main, ["ingest", "--raw", str(raw), "--out", str(out)], catch_exceptions=False
     )
-    assert result.exit_code == 0, result.output
+    assert result.exit_code == EXIT_QUARANTINED, result.output  # complete, with quarantine
 
     handle = open_dataset(out / "dataset")
     entries = {

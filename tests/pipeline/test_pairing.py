@@ -48,3 +48,21 @@ def test_tactile_rate_one_row_per_left_frame_inside_the_video():
 def test_rate_must_be_known():
     with pytest.raises(ValueError, match="'video' or 'tactile'"):
         PairingParams(rate="sometimes")
+
+
+def test_pads_on_different_clocks_each_pair_on_their_own_times():
+    """Left and right pads 17 ms apart and at slightly different rates: each pad's row is the one
+    nearest on its own times, and tactile_time_ns is the mean of the two (a pairing that took
+    it from the left pad alone is 8.5 ms off here)."""
+    image = (np.arange(0, 2000, 1000 / 60) * MS).astype(np.int64)  # (120,) 60 fps
+    left = (np.arange(-100, 2100, 1000 / 23) * MS).astype(np.int64)
+    right = (17 * MS + np.arange(-100, 2100, 1000 / 22.9) * MS).astype(np.int64)
+    pairs = pair_frames(image, left, right)
+    want_left = np.argmin(
+        np.abs(left[None, :] - image[:, None]), axis=1
+    )  # (120,) first minimum: ties earlier
+    want_right = np.argmin(np.abs(right[None, :] - image[:, None]), axis=1)
+    assert pairs.left_row.tolist() == want_left.tolist() and pairs.right_row.tolist() == want_right.tolist()
+    np.testing.assert_array_equal(pairs.tactile_time_ns, (left[want_left] + right[want_right]) // 2)
+    assert np.abs(pairs.tactile_time_ns - left[want_left]).max() > 5 * MS
+    np.testing.assert_allclose(pairs.right_dt_ms, (right[want_right] - image) / 1e6, atol=1e-3)

@@ -7,10 +7,12 @@ import json
 import shutil
 
 import pytest
+import torch
 import yaml
 from _dataset_fixtures import oracle_sync
 from _params_fixtures import TINY_PRETRAIN
 from click.testing import CliRunner
+from safetensors.torch import load_file
 
 from touchwild.formats.dataset import open_dataset
 from touchwild.pipeline.cli import main
@@ -122,10 +124,11 @@ def test_a_rerun_resumes_the_same_run_and_restarts_after_a_change(dataset_dir, t
     monkeypatch.setenv("TOUCHWILD_MLFLOW", "0")
     params = _params(tmp_path)
     assert _pretrain(dataset_dir, tmp_path, "full", params).exit_code == 0
-    weights = (tmp_path / "out" / "full" / "encoder_ema.safetensors").read_bytes()
+    weights = load_file(tmp_path / "out" / "full" / "encoder_ema.safetensors")
     again = _pretrain(dataset_dir, tmp_path, "full", params)
-    assert "starting afresh" not in again.output
-    assert (tmp_path / "out" / "full" / "encoder_ema.safetensors").read_bytes() == weights
+    assert "starting afresh" not in again.output  # the finished run's last checkpoint, not a new run
+    resumed = load_file(tmp_path / "out" / "full" / "encoder_ema.safetensors")
+    assert weights.keys() == resumed.keys() and all(torch.equal(weights[k], resumed[k]) for k in weights)
     changed = _params(tmp_path, train={**TINY["train"], "lr": 3e-4})
     assert "starting afresh" in _pretrain(dataset_dir, tmp_path, "full", changed).output
 

@@ -1,4 +1,5 @@
-"""Refresh lattice from blended frames: exact offset on a 144 Hz display, no answer (but a constant wait) on 60 Hz."""
+"""Refresh lattice from blended frames: exact offset on a 144 Hz display, no answer (but a constant
+wait) on 60 Hz."""
 
 import numpy as np
 import pytest
@@ -20,7 +21,7 @@ def _shares(refresh_hz, exposure_ms, offset_ns, seconds=1.5, seed=0):
     lit = phase + np.rint(np.ceil((drawn - phase) / period) * period + 8e6).astype(np.int64)  # latency 8 ms
     latency_ms = 8.0 + 500 / refresh_hz  # mean delay drawn -> lit
     half = exposure_ms * 1e6 / 2
-    out, code_at = [], {}
+    out = []
     for k in range(int(seconds * FPS)):
         t = k / FPS
         mid = offset_ns + t * 1e9
@@ -74,10 +75,10 @@ def test_canonical_corner_order():
 def test_switch_events_drop_a_misread_neighbour():
     shares, _ = _shares(60.0, 11.0, T0 + 21_000_000, seed=1)
     e0 = min(f.encoded_ns for f in shares)
-    code, t, k = switch_events(shares, e0, 1.0, 0.05)
+    code, _t, k = switch_events(shares, e0, 1.0, 0.05)
     first = shares[0]  # its "next" misread as a code two periods later, seen at an even share
     bad = FrameShare(
         first.index, first.time_s, first.encoded_ns, None, first.encoded_ns + 3 * 33_333_333, 0.0, 0.5, 1.0
     )
-    code2, t2, k2 = switch_events([bad] + shares, e0, 1.0, 0.05)
+    code2, _t2, k2 = switch_events([bad] + shares, e0, 1.0, 0.05)
     assert len(code) >= 4 and np.array_equal(code2, code) and np.array_equal(k2, k)

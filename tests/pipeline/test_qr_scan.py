@@ -33,8 +33,7 @@ def _video(path, texts_per_frame, wh=(640, 480), fps=59.94):
 
 def _iso(ns: int) -> str:
     return (
-        datetime.fromtimestamp(ns // 10**9, UTC).strftime("%Y-%m-%dT%H:%M:%S.")
-        + f"{ns % 10**9 // 1000:06d}Z"
+        datetime.fromtimestamp(ns // 10**9, UTC).strftime("%Y-%m-%dT%H:%M:%S.") + f"{ns % 10**9 // 1000:06d}Z"
     )
 
 
@@ -79,7 +78,8 @@ def test_damaged_videos(tmp_path, damage):
 
 
 def test_h264_camera_file_is_read(tmp_path):
-    """OpenCV here cannot write H.264, so read one shipped with an installed package (GoPro files are H.264/HEVC)."""
+    """OpenCV here cannot write H.264, so read one shipped with an installed package (GoPro files are
+    H.264/HEVC)."""
     from pathlib import Path
 
     import dagster_webserver
@@ -99,7 +99,8 @@ def test_h264_camera_file_is_read(tmp_path):
 
 
 def test_code_that_jumps_out_of_the_search_window_is_found_again(tmp_path):
-    """The window around the last code misses a code that moved far; the whole frame finds it one frame later."""
+    """The window around the last code misses a code that moved far; the whole frame finds it one frame
+    later."""
     codes = [T0 + i * 33_333_333 for i in range(6)]
     with VideoWriter(tmp_path / "jump.mp4", 59.94, (640, 480)) as writer:
         for k in range(12 + 40):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -100,3 +101,110 @@ def test_changed_stage_code_recomputes_cached_sessions(make_sessions, tmp_path, 
     other_code = (*qr_decode.STAGE.code, "touchwild.pipeline.stages.align")  # other source
     monkeypatch.setattr(qr_decode, "STAGE", dataclasses.replace(qr_decode.STAGE, code=other_code))
     assert qr_decode.run_qr_decode(session.parent, tmp_path, params).computed == [session.name]
+
+
+def test_editing_a_stage_modules_source_recomputes_its_sessions(tmp_path, monkeypatch):
+    """The code fingerprint follows the bytes of the source, not the names of its files: the
+    same module, edited in place (same file name, same length), recomputes every session."""
+    package = tmp_path / "pkg" / "twtmp_stage"
+    package.mkdir(parents=True)
+    (package / "__init__.py").write_text("")
+    module = package / "work.py"
+    module.write_text("SCALE = 1\n")
+    monkeypatch.syspath_prepend(str(tmp_path / "pkg"))
+    jobs = _sessions(tmp_path / "raw", {"a": {"d0": "xy"}, "b": {"d0": "z"}})
+    out = tmp_path / "out"
+
+    def run():
+        key = {"p": 1, "code": source_fingerprint("twtmp_stage.work", "twtmp_stage")}
+        return run_sessions("t", jobs, out, key, CountingWork(), workers=1)
+
+    assert sorted(run().computed) == ["a", "b"]
+    assert sorted(run().cached) == ["a", "b"]
+    module.write_text("SCALE = 2\n")  # one byte changed; names and sizes as before
+    assert sorted(run().computed) == ["a", "b"]
+    assert sorted(run().cached) == ["a", "b"]
+
+
+def test_a_copied_output_folder_elsewhere_is_still_cached(tmp_path):
+    """Fingerprints hold names and bytes only: moving the raw root and outputs keeps the cache."""
+    import shutil
+
+    jobs = _sessions(tmp_path / "one" / "raw", {"a": {"d0": "xy"}})
+    run_sessions("t", jobs, tmp_path / "one" / "out", {"p": 1}, CountingWork(), workers=1)
+    shutil.copytree(tmp_path / "one", tmp_path / "two")
+    moved = {"a": (tmp_path / "two" / "raw" / "a", sorted((tmp_path / "two" / "raw" / "a").glob("*.txt")))}
+    assert run_sessions("t", moved, tmp_path / "two" / "out", {"p": 1}, CountingWork(), workers=1).cached == [
+        "a"
+    ]
+
+
+def test_temp_folders_of_a_killed_run_are_removed_on_the_next(tmp_path):
+    jobs = _sessions(tmp_path / "raw", {"a": {"d0": "xy"}})
+    out = tmp_path / "out"
+    out.mkdir()
+    dead = out / ".a.999999999.abcd_123.tmp"  # a writer that no longer exists
+    (dead / "sub").mkdir(parents=True)
+    old_style = out / ".b.x1y2z3w4.tmp"  # an older temp name, without the writer's id
+    old_style.mkdir()
+    live = out / f".c.{os.getpid()}.abcdefgh.tmp"  # a writer still at work
+    live.mkdir()
+    run_sessions("t", jobs, out, {"p": 1}, CountingWork(), workers=1)
+    assert not dead.exists() and not old_style.exists() and live.is_dir()
+
+
+_ORPHAN_SCRIPT = """
+import os, sys, time
+from pathlib import Path
+from touchwild.pipeline.session_cache import run_sessions
+
+def work(session_dir, tmp):
+    (Path(sys.argv[1]) / f"{os.getpid()}.pid").write_text("")
+    time.sleep(120)
+    return {}
+
+if __name__ == "__main__":
+    root = Path(sys.argv[1])
+    jobs = {}
+    for sid in ("a", "b"):
+        (root / "raw" / sid).mkdir(parents=True)
+        jobs[sid] = (root / "raw" / sid, [])
+    run_sessions("t", jobs, root / "out", {}, work, workers=2)
+"""
+
+
+def test_workers_exit_when_the_stage_process_is_killed(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    script = tmp_path / "stage.py"
+    script.write_text(_ORPHAN_SCRIPT)
+    parent = subprocess.Popen([sys.executable, str(script), str(tmp_path)])
+    try:
+        deadline = time.monotonic() + 60
+        while len(list(tmp_path.glob("*.pid"))) < 2:  # both workers are at work
+            assert time.monotonic() < deadline and parent.poll() is None, "workers never started"
+            time.sleep(0.05)
+        workers = [int(p.stem) for p in tmp_path.glob("*.pid")]
+        parent.send_signal(signal.SIGKILL)
+        parent.wait()
+        deadline = time.monotonic() + 20
+        while alive := [pid for pid in workers if _alive(pid)]:
+            assert time.monotonic() < deadline, f"workers {alive} outlived their killed parent"
+            time.sleep(0.05)
+    finally:
+        parent.kill()
+        for pid in [int(p.stem) for p in tmp_path.glob("*.pid")]:
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)
+
+
+def _alive(pid: int) -> bool:
+    """True while `pid` runs (a zombie, dead but not yet reaped by init, counts as gone)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return state not in ("Z", "X")

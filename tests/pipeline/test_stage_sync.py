@@ -1,6 +1,7 @@
 """qr_decode and align stages on generated sessions: accuracy against ground truth, damaged inputs."""
 
 import json
+import re
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -46,6 +47,8 @@ def test_generated_session_through_both_stages(make_sessions, tmp_path, display_
         err_ms = (np.array(pairs["image_time_ns"]) - demo.host_time_ns[pairs["frame_index"]]) / 1e6
         assert np.abs(err_ms).max() <= clock["uncertainty_ms"] + refresh_half_ms + 0.5
         assert np.abs(err_ms).max() <= 2 * HALF_FRAME_MS
+        if display_hz == 144.0:  # the bench's accuracy: medians of 0.25-0.9 ms (docs/sync.md)
+            assert np.median(np.abs(err_ms)) <= 1.0, np.median(np.abs(err_ms))
         for side in ("left", "right"):  # the chosen pad frame is the truly nearest one (bar near-ties)
             true_ns = truth.pads[side].sample_ns_by_csv_row()  # (R,)
             frame_ns = demo.host_time_ns[pairs["frame_index"]]
@@ -89,7 +92,7 @@ def test_tactile_times_meet_target(make_sessions):
     for side in ("left", "right"):
         fit = fit_pad_clock(read_tactile_csv(session / f"tactile_{side}.csv"), side, ALIGN.pad_clock)
         errors.append((fit.sample_time_ns - truth.pads[side].sample_ns_by_csv_row()) / 1e6)
-    assert np.median(np.abs(np.concatenate(errors))) <= 1.0
+    assert np.median(np.abs(np.concatenate(errors))) <= 0.05  # the bench: 0.002-0.005 ms
 
 
 def test_damaged_demos_are_quarantined_and_the_rest_goes_on(make_sessions, damage, tmp_path):
@@ -103,7 +106,7 @@ def test_damaged_demos_are_quarantined_and_the_rest_goes_on(make_sessions, damag
     damage.swap_rows(left, [30])
     damage.insert_garbage_rows(left, n=3)
     damage.tear_last_line(left)
-    qr, out, qr_report, align_report = _run(session.parent, tmp_path)
+    qr, out, _qr_report, _align_report = _run(session.parent, tmp_path)
     q = _quarantine(qr / session.name)
     assert sorted(q) == ["demo_01", "demo_02"]
     assert "no QR clock code" in q["demo_01"]["reason"] and "unreadable video" in q["demo_02"]["reason"]
@@ -147,3 +150,57 @@ def test_params_yaml_sections_load(tmp_path):
         ParamsError, match=r"align.pairing.rat: unknown key; known keys here: gap_pad_periods, rate"
     ):
         load_section(AlignParams, tmp_path / "p.yaml", "align")
+
+
+@pytest.mark.parametrize("drift_ppm", [200.0, -200.0])
+def test_align_applies_the_camera_drift_of_the_clock_fit_to_the_microsecond(
+    make_sessions, tmp_path, drift_ppm
+):
+    """A camera 200 ppm fast (or slow) over a 6 s demo, its clock.json set to the true offset and
+    drift (a least-squares line through the ground truth): align's frame times match the truth
+    to the microsecond. A drift applied with the wrong sign is off by 2 * 200e-6 * t (2.4 ms at
+    the end); with the fitted drift near 0 (the prior wins on a short lead-in) the other tests
+    here could not see that."""
+    (session,) = make_sessions(
+        n_sessions=1, demos=1, duration_s=6.0, seed=11, camera={"drift_ppm_range": (drift_ppm, drift_ppm)}
+    )
+    qr, out = tmp_path / "qr", tmp_path / "align"
+    run_qr_decode(session.parent, qr, QrDecodeParams(workers=1))
+    truth = read_ground_truth(session)
+    for demo_id, demo in truth.demos.items():
+        path = qr / session.name / f"{demo_id}.clock.json"
+        clock = json.loads(path.read_text())
+        t_s = np.arange(len(demo.host_time_ns)) / clock["fps"]  # (F,) container times
+        rate, start = np.polyfit(t_s, (demo.host_time_ns - demo.host_time_ns[0]).astype(np.float64), 1)
+        clock.update(offset_ns=int(demo.host_time_ns[0] + round(start)), drift_ppm=(rate / 1e9 - 1) * 1e6)
+        assert abs(clock["drift_ppm"] - drift_ppm) < 1.0
+        path.write_text(json.dumps(clock))
+    run_align(session.parent, qr, out, ALIGN)
+    for demo_id, demo in truth.demos.items():
+        pairs = pq.read_table(out / session.name / f"{demo_id}.pairs.parquet").to_pydict()
+        frames = np.array(pairs["frame_index"])
+        err_ms = np.abs(np.array(pairs["image_time_ns"]) - demo.host_time_ns[frames]) / 1e6
+        assert err_ms.max() <= 0.002, err_ms.max()
+        span_s = (demo.host_time_ns[frames[-1]] - demo.host_time_ns[frames[0]]) / 1e9
+        assert 2 * abs(drift_ppm) * 1e-6 * span_s * 1e3 > 2.0  # what a flipped sign would cost
+
+
+@pytest.mark.parametrize("shift_s, words", [(-86400, "ahead"), (86400 + 3, "behind")])
+def test_a_qr_clock_a_day_off_the_pad_clock_is_named_as_such(make_sessions, damage, tmp_path, shift_s, words):
+    """The pad logs a day earlier (later) than the QR codes: the reason says the two clocks
+    disagree, by how much, which is ahead, and which two clocks to compare; not 'check the pad logs'."""
+    from touchwild.formats.tactile_csv import read_tactile_csv, write_tactile_csv
+
+    (shared,) = make_sessions(n_sessions=1, demos=1, duration_s=2.0, seed=9)
+    session = damage.copy(shared, tmp_path / "raw")
+    for side in ("left", "right"):
+        path = session / f"tactile_{side}.csv"
+        log = read_tactile_csv(path)
+        write_tactile_csv(path, log.host_time_ns + shift_s * 10**9, log.device_time_us, log.seq, log.values)
+    _, out, _, _ = _run(session.parent, tmp_path)
+    entry = _quarantine(out / session.name)["demo_00"]
+    assert entry["stage"] == "align" and "the two clocks disagree by at least" in entry["reason"]
+    assert re.search(r"by at least (23 h 59 min|1 d 0 h 00 min)", entry["reason"]), entry["reason"]
+    assert f"the QR clock is {words}" in entry["reason"]
+    assert "QR page" in entry["reason"] and "host_time_ns" in entry["reason"]
+    assert "tactile_left.csv" in entry["reason"]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from pathlib import Path
 
 import pytest
 
@@ -67,3 +68,50 @@ def test_tree_hash_changes_with_content(tmp_path):
     before = tree_hash(tmp_path)
     (tmp_path / "x").write_text("2")
     assert tree_hash(tmp_path) != before
+
+
+def test_the_experiment_opens_on_its_runs_not_the_genai_view(local_mlflow):
+    """MLflow 3 shows an experiment without a kind as GenAI ("Send your first trace"); ours is
+    tagged for model development, also when it was made before the tag existed."""
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(f"sqlite:///{local_mlflow / 'mlflow.db'}")
+    with stage_run("qr_decode"):
+        pass
+    experiment = client.get_experiment_by_name(tracking.EXPERIMENT)
+    assert experiment.tags["mlflow.experimentKind"] == "custom_model_development"
+    client.delete_experiment_tag(experiment.experiment_id, "mlflow.experimentKind")
+    with stage_run("align"):
+        pass
+    tags = client.get_experiment_by_name(tracking.EXPERIMENT).tags
+    assert tags["mlflow.experimentKind"] == "custom_model_development"
+
+
+def test_qr_decode_and_align_log_their_clock_fits(local_mlflow, make_sessions):
+    import json
+    import shutil
+
+    from click.testing import CliRunner
+    from mlflow.tracking import MlflowClient
+
+    from touchwild.pipeline.cli import main
+
+    (session,) = make_sessions(n_sessions=1, demos=1, duration_s=2.0, seed=3)
+    raw = local_mlflow / "raw"
+    shutil.copytree(session, raw / session.name)
+    for args in (
+        ["qr-decode", "--raw", str(raw), "--out", str(local_mlflow / "qr")],
+        ["align", "--raw", str(raw), "--qr", str(local_mlflow / "qr"), "--out", str(local_mlflow / "al")],
+    ):
+        assert CliRunner().invoke(main, ["stage", *args]).exit_code == 0
+    client = MlflowClient(f"sqlite:///{local_mlflow / 'mlflow.db'}")
+    (experiment,) = [e for e in client.search_experiments() if e.name == tracking.EXPERIMENT]
+    runs = {r.data.tags["stage"]: r for r in client.search_runs([experiment.experiment_id])}
+    for stage, name in (("qr_decode", "clock_fits.json"), ("align", "pad_fits.json")):
+        assert name in [a.path for a in client.list_artifacts(runs[stage].info.run_id)]
+        doc = json.loads(
+            Path(client.download_artifacts(runs[stage].info.run_id, name, str(local_mlflow))).read_text()
+        )
+        assert session.name in doc
+    fits = json.loads((local_mlflow / "clock_fits.json").read_text())[session.name]
+    assert fits["demo_00"]["status"] == "ok" and fits["demo_00"]["uncertainty_ms"] > 0

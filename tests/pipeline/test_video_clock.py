@@ -84,7 +84,8 @@ def test_too_few_codes_is_an_error():
 
 
 def _switches(offset_ns, drift_ppm, exposure_ms, latency_ms, n=40, seed=0):
-    """Exact switch observations: frame 2j sees the switch to code j at a share-given point of its exposure."""
+    """Exact switch observations: frame 2j sees the switch to code j at a share-given point of its
+    exposure."""
     rng = np.random.default_rng(seed)
     t = 2 * np.arange(n) / 59.94  # (n,) s: a switch every other frame, as 30 Hz codes on a 59.94 fps camera
     k = rng.uniform(-0.4, 0.4, n)  # (n,) 1/2 - the new code's share

@@ -78,7 +78,7 @@ def run(env, edit, until=None):
     """Expert actions passed through ``edit(env, action)`` until the episode (or ``until``) ends."""
     env.reset()
     while True:
-        obs, info = env.step(edit(env, env.expert_action()))
+        _obs, info = env.step(edit(env, env.expert_action()))
         if info["done"] or (until and until(env)):
             return info
 

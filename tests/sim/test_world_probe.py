@@ -17,7 +17,7 @@ def test_ridge_recovers_a_linear_map_and_shrinks():
     np.testing.assert_allclose(ridge_predict(model, x), y, atol=1e-6)
     assert r2(y, ridge_predict(model, x)) == pytest.approx(1.0)
     # closed form on centred data with one global scale s: w_z = (Z'Z + a n I)^-1 Z'y
-    weights, intercept, mean, scale = ridge_fit(x, y, alpha=0.5)
+    weights, intercept, _mean, scale = ridge_fit(x, y, alpha=0.5)
     z = (x - x.mean(0)) / scale
     expected = np.linalg.solve(z.T @ z + 0.5 * len(z) * np.eye(5), z.T @ (y - y.mean()))
     np.testing.assert_allclose(weights, expected)

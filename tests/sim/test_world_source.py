@@ -39,7 +39,7 @@ def test_fixed_seed_is_bit_identical_and_seeds_differ():
     np.testing.assert_array_equal(counts_a, counts_b)
     np.testing.assert_array_equal(frames_a, frames_b)
     assert states_a == states_b
-    counts_c, frames_c, _ = _run(DemoSpec("lift_box", "kitchen", 8, 5.0), render_every=10)
+    _counts_c, frames_c, _ = _run(DemoSpec("lift_box", "kitchen", 8, 5.0), render_every=10)
     assert not np.array_equal(frames_a, frames_c)
 
 

@@ -5,9 +5,9 @@ Scene (randomised as the paper's appendix lists): the gripper's start pose aroun
 and water levels; the water's colour and opacity; the bulb's width and stiffness.
 
 Bulb and liquid: the bulb is two halves on a sprung slide joint, so the pads feel its spring (and
-the fixed half through the grasp); its compression ``c`` moves air ``A * dc`` (0.8 ml/mm; the bulb is stiff, 2.5-3.5 N/mm, so its few millimetres of travel are hard to see
-and easy to feel), with
-a meniscus dead band (0.04 ml) that small jitters do not cross. Squeezing pushes liquid out of the
+the fixed half through the grasp); its compression ``c`` moves air ``A * dc`` (0.8 ml/mm; the
+bulb is stiff, 2.5-3.5 N/mm, so its few millimetres of travel are hard to see and easy to feel),
+with a meniscus dead band (0.04 ml) that small jitters do not cross. Squeezing pushes liquid out of the
 tip (into the beaker below it, else spilled); releasing draws liquid in while the tip is under a
 beaker's water, air otherwise; over the 2.5 ml capacity the liquid reaches the bulb.
 
@@ -69,17 +69,22 @@ class FluidTask(DownstreamTask):
         top = tube_len + bulb_h / 2
         pipette = (
             f'<body name="pipette" pos="{vec(tip)}" quat="{vec(quat)}"><freejoint name="pipette_free"/>'
-            f'<geom type="capsule" fromto="0 0 0.004 0 0 {tube_len:.4f}" size="0.004" rgba="0.9 0.95 1 0.25" density="400" {RIGID}/>'
-            f'<geom name="pip_liquid" type="cylinder" pos="0 0 0.001" size="0.0032 0.0005" rgba="{water}" contype="0" conaffinity="0" mass="0"/>'
+            f'<geom type="capsule" fromto="0 0 0.004 0 0 {tube_len:.4f}" size="0.004" '
+            f'rgba="0.9 0.95 1 0.25" density="400" {RIGID}/>'
+            '<geom name="pip_liquid" type="cylinder" pos="0 0 0.001" size="0.0032 0.0005" '
+            f'rgba="{water}" contype="0" conaffinity="0" mass="0"/>'
             f'<geom type="box" pos="{-bulb_w / 4:.4f} 0 {top:.4f}" {half}/>'
-            f'<body name="bulb" pos="0 0 0"><joint name="bulb_slide" type="slide" axis="1 0 0" range="-0.006 0" '
-            f'stiffness="{k_bulb:.1f}" damping="4"/><geom type="box" pos="{bulb_w / 4:.4f} 0 {top:.4f}" {half}/></body></body>'
+            '<body name="bulb" pos="0 0 0">'
+            '<joint name="bulb_slide" type="slide" axis="1 0 0" range="-0.006 0" '
+            f'stiffness="{k_bulb:.1f}" damping="4"/>'
+            f'<geom type="box" pos="{bulb_w / 4:.4f} 0 {top:.4f}" {half}/></body></body>'
         )
         bodies = [pipette]
         for name, xy, r, h, level in (("beaker1", b1, r1, h1, level1), ("beaker2", b2, r2, h2, level2)):
             bodies.append(
                 f'<body name="{name}" pos="{vec(xy)} 0">{beaker(name, r, h, "0.85 0.9 0.95 0.3")}'
-                f'<geom name="{name}_water" type="cylinder" pos="0 0 {0.004 + level / 2:.4f}" size="{r - 0.001:.4f} {level / 2:.4f}" '
+                f'<geom name="{name}_water" type="cylinder" pos="0 0 {0.004 + level / 2:.4f}" '
+                f'size="{r - 0.001:.4f} {level / 2:.4f}" '
                 f'rgba="{water}" contype="0" conaffinity="0"/></body>'
             )
         bulb_centre = tip + rotate(quat, (0.0, 0.0, top))

@@ -62,10 +62,13 @@ class PencilTask(DownstreamTask):
         pencil_q = quat_mul(quat, axis_angle((1, 0, 0), theta0))  # local +z: tip -> top
         body = (
             f'<body name="pencil" pos="{vec(origin)}" quat="{vec(pencil_q)}"><freejoint name="pencil_free"/>'
-            f'<geom type="cylinder" fromto="0 0 0.012 0 0 {length:.4f}" size="{radius:.4f}" rgba="{colour(rng, 0.5, 0.95)}" '
+            f'<geom type="cylinder" fromto="0 0 0.012 0 0 {length:.4f}" size="{radius:.4f}" '
+            f'rgba="{colour(rng, 0.5, 0.95)}" '
             f'contype="0" conaffinity="0" mass="0"/>'
-            f'<geom type="cylinder" fromto="0 0 0.0 0 0 0.012" size="{radius * 0.6:.4f}" rgba="0.85 0.7 0.5 1" '
-            f'contype="0" conaffinity="0" mass="0"/>{sphere_chain(length, radius, 0.004, 700, friction=0.8)}</body>'
+            f'<geom type="cylinder" fromto="0 0 0.0 0 0 0.012" size="{radius * 0.6:.4f}" '
+            'rgba="0.85 0.7 0.5 1" '
+            f'contype="0" conaffinity="0" mass="0"/>'
+            f"{sphere_chain(length, radius, 0.004, 700, friction=0.8)}</body>"
         )
         sharp, hole, face_point, normal = self._sharpener(rng, radius, wrist)
         start = Command(wrist, quat, squeeze_width(2 * radius, rng.uniform(6, 9)))
@@ -99,10 +102,13 @@ class PencilTask(DownstreamTask):
         wall_t = half[1] - inner  # the side whose face the pencil is pressed on: local -y
         geoms = (
             f'<geom name="sharpener_face" type="box" pos="0 {-half[1] + wall_t / 2:.4f} {height / 2:.4f}" '
-            f'size="{half[0]:.4f} {wall_t / 2:.4f} {height / 2:.4f}" rgba="{tint}" friction="0.1 0.01 0.001" {RIGID}/>'
-            f'<geom type="box" pos="0 {half[1] - wall_t / 2:.4f} {height / 2:.4f}" size="{half[0]:.4f} {wall_t / 2:.4f} {height / 2:.4f}" '
+            f'size="{half[0]:.4f} {wall_t / 2:.4f} {height / 2:.4f}" rgba="{tint}" '
+            f'friction="0.1 0.01 0.001" {RIGID}/>'
+            f'<geom type="box" pos="0 {half[1] - wall_t / 2:.4f} {height / 2:.4f}" '
+            f'size="{half[0]:.4f} {wall_t / 2:.4f} {height / 2:.4f}" '
             f'rgba="{tint}" {RIGID}/>'
-            f'<geom type="box" pos="0 0 {(height - depth) / 2:.4f}" size="{half[0]:.4f} {inner:.4f} {(height - depth) / 2:.4f}" '
+            f'<geom type="box" pos="0 0 {(height - depth) / 2:.4f}" '
+            f'size="{half[0]:.4f} {inner:.4f} {(height - depth) / 2:.4f}" '
             f'rgba="{tint}" {RIGID}/>'
         )
         for sign in (-1, 1):

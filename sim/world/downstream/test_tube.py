@@ -79,7 +79,8 @@ class TestTubeTask(DownstreamTask):
             f'<geom type="sphere" pos="0 0 {radius:.4f}" size="{radius:.4f}" rgba="{glass}" contype="0" '
             f'conaffinity="0" mass="0"/>'
             f'<geom name="cork" type="cylinder" fromto="0 0 {length - 0.014:.4f} 0 0 {length:.4f}" '
-            f'size="{radius + 0.0006:.4f}" rgba="{vec(np.clip(cork_rgb, 0, 1))} 1" contype="0" conaffinity="0" mass="0"/>'
+            f'size="{radius + 0.0006:.4f}" rgba="{vec(np.clip(cork_rgb, 0, 1))} 1" '
+            'contype="0" conaffinity="0" mass="0"/>'
             f"{sphere_chain(length, radius, 0.006, 900, friction=0.9)}</body>"
         )
         grasp_s = rng.uniform(0.04, 0.05)  # grasp point from the cork end, along the tube
@@ -117,16 +118,16 @@ class TestTubeTask(DownstreamTask):
         ]
         tint = colour(rng, 0.3, 0.7)
         geoms = [
-            f'<geom type="box" pos="0 0 {FLOOR_Z / 2}" size="{vec(half)} {FLOOR_Z / 2}" rgba="{tint}" {RIGID}/>'
+            f'<geom type="box" pos="0 0 {FLOOR_Z / 2}" size="{vec(half)} {FLOOR_Z / 2}" '
+            f'rgba="{tint}" {RIGID}/>'
         ]
         geoms += [
             f'<geom type="box" pos="{vec(p)} {hz:.4f}" size="{vec(s)} {hz:.4f}" rgba="{tint}" {RIGID}/>'
             for p, s in walls
         ]
         axis = (bottom - top)[:2] / np.linalg.norm((bottom - top)[:2])
-        for k in range(
-            int(rng.integers(5, 9))
-        ):  # clutter beside the tube's buried half, clear of the fingers
+        # clutter beside the tube's buried half, clear of the fingers
+        for _ in range(int(rng.integers(5, 9))):
             size = rng.uniform(0.006, 0.012)
             run = float(np.linalg.norm((bottom - top)[:2]))
             along = rng.uniform(grasp_frac + (0.0125 + size + 0.004) / run, 1.0)
@@ -159,22 +160,26 @@ class TestTubeTask(DownstreamTask):
         slot_y = 0.012 + radius
         inner = radius + clearance
         front = (
-            f'<geom name="rack_face" type="box" pos="0 0.004 {height / 2:.4f}" size="0.07 0.004 {height / 2:.4f}" '
+            f'<geom name="rack_face" type="box" pos="0 0.004 {height / 2:.4f}" '
+            f'size="0.07 0.004 {height / 2:.4f}" '
             f'rgba="0.92 0.92 0.95 1" friction="0.05 0.01 0.001" {RIGID}/>'
         )
         base_h = (height - depth - 0.006) / 2
         block = (
-            f'<geom type="box" pos="0 {slot_y:.4f} {base_h:.4f}" size="0.07 {inner + 0.006:.4f} {base_h:.4f}" '
+            f'<geom type="box" pos="0 {slot_y:.4f} {base_h:.4f}" '
+            f'size="0.07 {inner + 0.006:.4f} {base_h:.4f}" '
             f'rgba="0.92 0.92 0.95 1" {RIGID}/>'
         )
         holes = "".join(
-            f'<geom type="box" pos="{dx:.3f} {slot_y:.4f} {height + 0.0005:.4f}" size="{inner:.4f} {inner:.4f} 0.0005" '
+            f'<geom type="box" pos="{dx:.3f} {slot_y:.4f} {height + 0.0005:.4f}" '
+            f'size="{inner:.4f} {inner:.4f} 0.0005" '
             f'rgba="0.2 0.2 0.25 1" contype="0" conaffinity="0"/>'
             for dx in (-0.04, 0.04)
         )
         body = (
             f'<body name="rack" pos="{vec(centre)} 0" quat="{vec(q)}">{front}{block}{holes}'
-            f'<body name="slot" pos="0 {slot_y:.4f} {height:.4f}">{socket("slot", inner, depth, 0.006, "0.92 0.92 0.95 1")}</body></body>'
+            f'<body name="slot" pos="0 {slot_y:.4f} {height:.4f}">'
+            f"{socket('slot', inner, depth, 0.006, '0.92 0.92 0.95 1')}</body></body>"
         )
         slot = np.append(centre, 0.0) + rotate(q, (0.0, slot_y, height))
         face_point = np.append(centre, 0.0) + rotate(q, (0.0, 0.0, height))

@@ -91,8 +91,10 @@ class WhiteboardTask(DownstreamTask):
             ]
         board = (
             f'<body name="board" pos="{vec(board_xy)} 0" quat="{vec(bq)}">'
-            f'<geom name="board" type="box" pos="0 0 {board_z / 2:.4f}" size="0.17 0.12 {board_z / 2:.4f}" '
-            f'rgba="0.97 0.97 0.97 1" friction="0.3 0.01 0.001" contype="3" conaffinity="3" {RIGID}/>{"".join(cells)}</body>'
+            f'<geom name="board" type="box" pos="0 0 {board_z / 2:.4f}" '
+            f'size="0.17 0.12 {board_z / 2:.4f}" '
+            f'rgba="0.97 0.97 0.97 1" friction="0.3 0.01 0.001" contype="3" conaffinity="3" {RIGID}/>'
+            f"{''.join(cells)}</body>"
         )
         eraser, width, geometry = self._eraser(rng)
         psi = board_yaw + rng.uniform(-0.15, 0.15)
@@ -128,7 +130,8 @@ class WhiteboardTask(DownstreamTask):
         tint = colour(rng, 0.2, 0.9)
         body = (
             f'<body name="eraser" pos="0 0 0"><freejoint name="eraser_free"/>'
-            f'<geom type="box" size="{core_hx:.4f} {hy:.4f} {hz:.4f}" rgba="{tint}" density="300" contype="0" conaffinity="0"/>'
+            f'<geom type="box" size="{core_hx:.4f} {hy:.4f} {hz:.4f}" rgba="{tint}" density="300" '
+            'contype="0" conaffinity="0"/>'
         )
         bumps = [
             (y, z) for y in np.arange(-0.015, 0.0151, 0.005) for z in np.linspace(-0.9 * hz, 0.9 * hz, 5)
@@ -143,14 +146,19 @@ class WhiteboardTask(DownstreamTask):
             )
             body += (
                 f'<body name="plate_{side}" pos="{sign * (core_hx + plate):.4f} 0 0">'
-                f'<joint name="plate_{side}_slide" type="slide" axis="{axis}" range="0 0.01" damping="2" armature="0.05" solreflimit="0.004 1"/>'
-                f'<geom type="box" size="{plate:.4f} {hy:.4f} {hz:.4f}" rgba="{tint}" density="300" contype="0" conaffinity="0"/>{skin}</body>'
+                f'<joint name="plate_{side}_slide" type="slide" axis="{axis}" range="0 0.01" damping="2" '
+                'armature="0.05" solreflimit="0.004 1"/>'
+                f'<geom type="box" size="{plate:.4f} {hy:.4f} {hz:.4f}" rgba="{tint}" density="300" '
+                f'contype="0" conaffinity="0"/>{skin}</body>'
             )
         body += (
             f'<body name="foam" pos="0 0 {-hz - foot_hz:.4f}">'
-            f'<joint name="foam_slide" type="slide" axis="0 0 1" range="0 0.004" stiffness="{k_foam:.0f}" damping="20" armature="0.2" solreflimit="0.004 1"/>'
-            f'<geom name="foam" type="box" size="{core_hx + 2 * plate:.4f} {hy:.4f} {foot_hz:.4f}" rgba="0.2 0.25 0.6 1" '
-            f'density="60" contype="2" conaffinity="2" friction="0.4 0.01 0.001" solref="0.01 1"/></body></body>'
+            '<joint name="foam_slide" type="slide" axis="0 0 1" range="0 0.004" '
+            f'stiffness="{k_foam:.0f}" damping="20" armature="0.2" solreflimit="0.004 1"/>'
+            f'<geom name="foam" type="box" size="{core_hx + 2 * plate:.4f} {hy:.4f} {foot_hz:.4f}" '
+            'rgba="0.2 0.25 0.6 1" '
+            'density="60" contype="2" conaffinity="2" friction="0.4 0.01 0.001" solref="0.01 1"/>'
+            "</body></body>"
         )
         width = 2 * (core_hx + 2 * plate)
         top_z = -0.068 + rng.uniform(-0.002, 0.002)  # core top, wrist frame

@@ -54,7 +54,7 @@ class Task(ABC):
         """Let the expert correct its planned command from privileged state (default: none)."""
         return command
 
-    def update(self, world: World, scene: Scene, t_s: float) -> None:
+    def update(self, world: World, scene: Scene, t_s: float) -> None:  # noqa: B027 - optional hook
         """Drive scripted scene actors (a second hand, ...); most tasks have none."""
 
     def success(self, world: World, scene: Scene) -> bool:

@@ -27,9 +27,9 @@ class SyntheticPairs(Dataset):
         row, col = divmod(int(self.where[i]), 2)
         half = self.image_px // 2
         image = torch.full((3, self.image_px, self.image_px), 0.2)  # (3, S, S)
-        image[:, row * half:(row + 1) * half, col * half:(col + 1) * half] = 0.9
+        image[:, row * half : (row + 1) * half, col * half : (col + 1) * half] = 0.9
         tactile = torch.zeros(1, 24, 32)  # (1, 24, 32)
-        tactile[:, row * 12 + 3:row * 12 + 9, col * 16 + 4:col * 16 + 12] = self.strength[i]
+        tactile[:, row * 12 + 3 : row * 12 + 9, col * 16 + 4 : col * 16 + 12] = self.strength[i]
         return {"image": image, "tactile": tactile}
 
 
@@ -39,6 +39,13 @@ def tiny_model(fusion: str = "cls") -> MAEConfig:
 
 
 def tiny_training(**changes) -> TrainConfig:
-    base = TrainConfig(epochs=2, lr=1e-3, clip_lr=3e-4, checkpoint_every_steps=2, val_every_steps=4,
-                       log_every_steps=1, warmup_ratio=0.25)
+    base = TrainConfig(
+        epochs=2,
+        lr=1e-3,
+        clip_lr=3e-4,
+        checkpoint_every_steps=2,
+        val_every_steps=4,
+        log_every_steps=1,
+        warmup_ratio=0.25,
+    )
     return replace(base, **changes)

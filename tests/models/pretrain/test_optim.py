@@ -47,8 +47,9 @@ def test_ten_percent_linear_warmup_then_cosine(mae):
     assert seen[4] == pytest.approx([1.5e-5, 5e-5])
     assert seen[9] == pytest.approx([3e-5, 1e-4]) and seen[10] == pytest.approx([3e-5, 1e-4])
     assert seen[55] == pytest.approx([1.5e-5, 5e-5])  # half way through the 90 cosine steps
-    assert seen[99] == pytest.approx([3e-5 * 0.5 * (1 + math.cos(math.pi * 89 / 90)),
-                                      1e-4 * 0.5 * (1 + math.cos(math.pi * 89 / 90))])
+    assert seen[99] == pytest.approx(
+        [3e-5 * 0.5 * (1 + math.cos(math.pi * 89 / 90)), 1e-4 * 0.5 * (1 + math.cos(math.pi * 89 / 90))]
+    )
 
 
 def test_no_warmup():

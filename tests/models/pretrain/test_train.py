@@ -48,10 +48,15 @@ class Recorder:
 def _everything(out_dir: Path) -> dict[str, torch.Tensor]:
     """Every tensor a finished run leaves: final weights, EMA weights, last optimizer state."""
     last = latest_checkpoint(out_dir)
-    files = {"mae": out_dir / MAE_WEIGHTS, "ema": out_dir / EMA_WEIGHTS,
-             "optimizer": last / "optimizer.safetensors", "checkpoint_ema": last / "ema.safetensors"}
-    return {f"{prefix}/{name}": t for prefix, path in files.items()
-            for name, t in load_file(str(path)).items()}
+    files = {
+        "mae": out_dir / MAE_WEIGHTS,
+        "ema": out_dir / EMA_WEIGHTS,
+        "optimizer": last / "optimizer.safetensors",
+        "checkpoint_ema": last / "ema.safetensors",
+    }
+    return {
+        f"{prefix}/{name}": t for prefix, path in files.items() for name, t in load_file(str(path)).items()
+    }
 
 
 def _assert_identical(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) -> None:
@@ -72,8 +77,14 @@ def test_loss_decreases_and_metrics_are_logged(tmp_path):
     torch.manual_seed(42)
     initial = evaluate(MAE(tiny_model()), _val(), seed=42)
     recorder = Recorder()
-    result = train_mae(tiny_model(), tiny_training(epochs=6, val_every_steps=12), _batches(), tmp_path,
-                       _val(), logger=recorder)
+    result = train_mae(
+        tiny_model(),
+        tiny_training(epochs=6, val_every_steps=12),
+        _batches(),
+        tmp_path,
+        _val(),
+        logger=recorder,
+    )
     assert result.val_loss < 0.35 * initial
     keys = set().union(*(m.keys() for _, m in recorder.records))
     assert {"loss", "lr", "lr_clip", "samples_per_s", "data_wait_share", "val_loss", "val_loss_ema"} <= keys
@@ -164,8 +175,15 @@ def test_resuming_with_another_config_is_refused(tmp_path):
 
 
 def _torchrun(*args: str) -> str:
-    command = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=2",
-               str(CHILD.with_name("_ddp_child.py")), *args]
+    command = [
+        sys.executable,
+        "-m",
+        "torch.distributed.run",
+        "--standalone",
+        "--nproc_per_node=2",
+        str(CHILD.with_name("_ddp_child.py")),
+        *args,
+    ]
     done = subprocess.run(command, capture_output=True, text=True, timeout=180)
     assert done.returncode == 0, done.stderr[-3000:]
     return done.stdout

@@ -2,6 +2,7 @@
 stage assets, session partitions, a materialization launched by clicks, run to success, its
 metadata; screenshots under reports/dagster/<project>/. And `touchwild ui` up and down."""
 
+import contextlib
 import json
 import shutil
 import time
@@ -55,7 +56,8 @@ def partition_keys(url: str, asset: str) -> list[str]:
 def finished_runs(url: str) -> list[dict]:
     data = graphql(
         url,
-        "{ runsOrError { ... on Runs { results { runId status assetSelection { path } tags { key value } } } } }",
+        "{ runsOrError { ... on Runs { results { runId status assetSelection { path } "
+        "tags { key value } } } } }",
     )
     return [r for r in data["runsOrError"]["results"] if r["status"] in ("SUCCESS", "FAILURE", "CANCELED")]
 
@@ -127,10 +129,8 @@ def test_materialize_from_the_ui(dagster_ui, project, tmp_path):
         browser.open(f"{url}/asset-groups")
         browser.wait_text(list(plan.assets))
         time.sleep(3)  # node details (partitions, checks) load after the names; a zoomed-out graph hides them
-        try:
+        with contextlib.suppress(AssertionError):
             browser.click_text("Skip", timeout_s=5)  # the first-visit newsletter dialog
-        except AssertionError:
-            pass
         browser.screenshot(shots / "asset_graph.png")
 
         browser.open(f"{url}/assets/{stage}?view=partitions")
@@ -221,7 +221,8 @@ def test_touchwild_ui_serves_both_and_stops(toy_project, tmp_path):
         os.killpg(ui.pid, signal.SIGTERM)
         ui.wait(timeout=60)
     for port in ports.values():  # both servers went down with it
-        wait_for(f"port {port} to close", lambda: not _answers(port), 30)
+        # B023: wait_for calls the predicate only before this iteration ends
+        wait_for(f"port {port} to close", lambda: not _answers(port), 30)  # noqa: B023
 
 
 def _answers(port: int) -> bool:

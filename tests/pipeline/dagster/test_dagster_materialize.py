@@ -4,7 +4,6 @@ metadata from the stage's files, checks that name the session, a sensor that fin
 import filecmp
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import dagster as dg
@@ -124,7 +123,9 @@ def test_sensor_adds_only_new_session_folders(toy_project, instance):
 
 def test_failed_stage_fails_the_run_with_its_output(toy_project, instance):
     (toy_project / "dvc.yaml").write_text(
-        "stages:\n  broken:\n    cmd: python -c \"import sys; print('boom in stage'); sys.exit(3)\"\n    outs: [out/x]\n"
+        "stages:\n  broken:\n"
+        "    cmd: python -c \"import sys; print('boom in stage'); sys.exit(3)\"\n"
+        "    outs: [out/x]\n"
     )
     result = materialize(toy_project, "broken", None, instance)
     assert not result.success
@@ -133,31 +134,39 @@ def test_failed_stage_fails_the_run_with_its_output(toy_project, instance):
 
 
 def test_lock_contention_is_retried(toy_project):
+    """Events, not the clock: the other process holds DVC's lock until the first attempt has failed
+    on it (the run then "sleeps"), and lets go before the retry; a slow DVC start cannot change
+    the outcome (it did when the lock was held for a fixed 6 s)."""
     holder = subprocess.Popen(
         [
             sys.executable,
             "-c",
-            "import sys, time; from dvc.repo import Repo\n"
-            "with Repo('.') as repo, repo.lock:\n    print('held', flush=True); time.sleep(6)",
+            "import sys; from dvc.repo import Repo\n"
+            "with Repo('.') as repo, repo.lock:\n    print('held', flush=True); sys.stdin.readline()",
         ],
         cwd=toy_project,
+        stdin=subprocess.PIPE,
         stdout=subprocess.PIPE,
         text=True,
     )
     assert holder.stdout.readline().strip() == "held"
     lines, waits = [], []
     policy = RetryPolicy(attempts=6, first_wait_s=1.5)
+
+    def sleep(seconds: float) -> None:  # called after a locked attempt: release the lock, wait for it
+        waits.append(seconds)
+        if holder.poll() is None:
+            holder.stdin.write("release\n")
+            holder.stdin.flush()
+            holder.wait(timeout=60)
+
     try:
-        run = repro_stage(
-            toy_project,
-            "decode",
-            log=lines.append,
-            retry=policy,
-            sleep=lambda s: (waits.append(s), time.sleep(s)),
-        )
+        run = repro_stage(toy_project, "decode", log=lines.append, retry=policy, sleep=sleep)
     finally:
+        if holder.poll() is None:
+            holder.kill()
         holder.wait(timeout=30)
-    assert run.attempts == len(waits) + 1 >= 2 and waits == [1.5, 3.0, 6.0, 12.0, 24.0][: len(waits)]
+    assert run.attempts == 2 and waits == [1.5]
     assert any("Unable to acquire lock" in line for line in lines)
     assert (toy_project / "out/decode/s01/codes.parquet").is_file()
 

@@ -40,7 +40,7 @@ class Browser:
 
     def __init__(self, profile_dir: Path, log: Path):
         self.port = free_port()
-        self._log = open(log, "ab")
+        self._log = open(log, "ab")  # noqa: SIM115 - chromedriver's log, kept open until close()
         self.driver = subprocess.Popen(
             [CHROMEDRIVER, f"--port={self.port}"],
             stdout=self._log,
@@ -112,11 +112,13 @@ class Browser:
         """Click the last visible (innermost, or newest dialog's) `tag` element whose text is `text`."""
         xpath = f"//{tag}[normalize-space(.)={json.dumps(text, ensure_ascii=False)}]"
         find_visible = """
-            const found = document.evaluate(arguments[0], document, null, XPathResult.ORDERED_NODE_SNAPSHOT_TYPE, null);
+            const found = document.evaluate(
+                arguments[0], document, null, XPathResult.ORDERED_NODE_SNAPSHOT_TYPE, null);
             for (let i = found.snapshotLength - 1; i >= 0; i--) {
                 const node = found.snapshotItem(i);
                 const box = node.getBoundingClientRect();
-                if (box.width > 0 && box.height > 0 && getComputedStyle(node).visibility !== "hidden") return node;
+                if (box.width > 0 && box.height > 0
+                    && getComputedStyle(node).visibility !== "hidden") return node;
             }
             return null;"""
         deadline = time.monotonic() + timeout_s
