@@ -55,11 +55,10 @@ class PairSamples(Dataset):
     """
 
     def __init__(self, dataset: DatasetHandle, keys: Sequence[str] | None = None):
-        files = dataset.files(keys)
-        tables = [pq.read_table(path, columns=["image_jpeg", "tactile"]) for path in files]
-        table = pa.concat_tables(tables) if tables else pa.table({"image_jpeg": [], "tactile": []})
-        self.jpegs = table.column("image_jpeg").combine_chunks() if tables else pa.array([], pa.binary())
-        self.tactile = _tactile_array(table.column("tactile")) if tables else np.zeros((0, 1, *TACTILE_SHAPE))
+        tables = [pq.read_table(path, columns=["image_jpeg", "tactile"]) for path in dataset.files(keys)]
+        self.jpegs = pa.chunked_array([t.column("image_jpeg") for t in tables], pa.binary()).combine_chunks()
+        tactile = [_tactile_array(t.column("tactile")) for t in tables]  # (N_i, 1, 24, 32) each
+        self.tactile = np.concatenate(tactile) if tactile else np.zeros((0, 1, *TACTILE_SHAPE), np.float32)
 
     def __len__(self) -> int:
         return len(self.jpegs)
