@@ -8,6 +8,7 @@ run are removed. One process per session.
 from __future__ import annotations
 
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
 
 import click
 
@@ -16,11 +17,26 @@ from touchwild.sim.batch import SimParams
 
 
 def main(run: StageRun) -> None:
+    from touchwild.pipeline.tracking import stage_run
+    from touchwild.sim.batch import plan_jobs
+
+    params: SimParams = run.params
+    with stage_run(STAGE.name, params={"sim": params.model_dump()}) as tracked:
+        generated, failures = _record(params, run)
+        planned = len(plan_jobs(params))
+        tracked.log_metrics(
+            {"sessions_planned": planned, "sessions_generated": generated, "sessions_failed": len(failures)}
+        )
+        if failures:
+            raise click.ClickException(f"{len(failures)} session(s) failed:\n" + "\n".join(failures))
+
+
+def _record(params: SimParams, run: StageRun) -> tuple[int, list[str]]:
+    """Generate the planned sessions not yet up to date; (how many were written, failures)."""
     from tqdm import tqdm
 
     from touchwild.sim.batch import remove_session, run_job, stale_sessions
 
-    params: SimParams = run.params
     todo, orphans = stale_sessions(params, run.out)
     for orphan in orphans:
         remove_session(orphan)
@@ -29,9 +45,10 @@ def main(run: StageRun) -> None:
         )
         click.echo(f"removed {orphan} ({why})")
     click.echo(f"sim: {len(todo)} session(s) to generate in {run.out}, the others are up to date")
+    Path(run.out).mkdir(parents=True, exist_ok=True)
+    failures: list[str] = []
     if not todo:
-        return
-    failures = []
+        return 0, failures
     with ProcessPoolExecutor(max_workers=min(params.workers, len(todo))) as pool:
         futures = {pool.submit(run_job, params, job, run.out): job for job in todo}
         for future in tqdm(as_completed(futures), total=len(futures), desc="sim sessions", unit="session"):
@@ -40,8 +57,7 @@ def main(run: StageRun) -> None:
                 future.result()
             except Exception as error:  # one broken session must not stop the others
                 failures.append(f"{job.session_id}: {type(error).__name__}: {error}")
-    if failures:
-        raise click.ClickException(f"{len(failures)} session(s) failed:\n" + "\n".join(failures))
+    return len(todo) - len(failures), failures
 
 
 STAGE = Stage(

@@ -115,3 +115,38 @@ def test_qr_decode_and_align_log_their_clock_fits(local_mlflow, make_sessions):
         assert session.name in doc
     fits = json.loads((local_mlflow / "clock_fits.json").read_text())[session.name]
     assert fits["demo_00"]["status"] == "ok" and fits["demo_00"]["uncertainty_ms"] > 0
+
+
+def test_sim_record_is_an_mlflow_run_with_its_params_and_counts(local_mlflow):
+    import yaml
+    from click.testing import CliRunner
+    from mlflow.tracking import MlflowClient
+
+    from touchwild.pipeline.cli import main
+
+    sim = {
+        "source": "procedural",
+        "tasks": ["cube_pick"],
+        "environments": ["lab"],
+        "sessions": 1,
+        "demos_per_session": 1,
+        "demo_duration_s": 1.5,
+        "preroll_s": 0.2,
+        "postroll_s": 0.2,
+        "gap_s_range": [0.2, 0.3],
+        "lead_in": {"hold_s_range": [0.2, 0.3], "remove_s": 0.1},
+        "workers": 1,
+    }
+    (local_mlflow / "params.yaml").write_text(yaml.safe_dump({"sim": sim}))
+    args = ["stage", "sim-record", "--out", str(local_mlflow / "raw"), "--params", "params.yaml"]
+    for _ in range(2):  # the second run generates nothing: every session is up to date
+        assert CliRunner().invoke(main, args, catch_exceptions=False).exit_code == 0
+    client = MlflowClient(f"sqlite:///{local_mlflow / 'mlflow.db'}")
+    experiment = client.get_experiment_by_name(tracking.EXPERIMENT)
+    runs = client.search_runs(
+        [experiment.experiment_id], "tags.stage = 'sim_record'", order_by=["start_time"]
+    )
+    assert [r.data.metrics["sessions_generated"] for r in runs] == [1.0, 0.0]
+    assert (
+        runs[0].data.metrics["sessions_planned"] == 1.0 and runs[0].data.params["sim.source"] == "procedural"
+    )
