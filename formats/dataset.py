@@ -123,8 +123,8 @@ def split_demos(
     two or more keys, a non-zero fraction gets at least one demo and training keeps at least one."""
     if not (0 <= val_fraction < 1 and 0 <= test_fraction < 1 and val_fraction + test_fraction < 1):
         raise ValueError(f"split fractions val={val_fraction}, test={test_fraction}: each in [0, 1), sum < 1")
-    ranked = sorted(keys, key=lambda k: _unit(k, seed))
-    draws = {k: _unit(k, seed) for k in ranked}
+    draws = {k: _unit(k, seed) for k in keys}
+    ranked = sorted(keys, key=draws.__getitem__)
     test = [k for k in ranked if draws[k] < test_fraction]
     val = [k for k in ranked if test_fraction <= draws[k] < test_fraction + val_fraction]
     if len(keys) >= 2:

@@ -104,14 +104,17 @@ def _offline(config: EncoderConfig) -> EncoderConfig:
     return replace(config, vision=replace(config.vision, pretrained=None))
 
 
-def load_mae(path: Path, device: str | torch.device = "cpu") -> MAE:
-    """An `MAE` rebuilt from an "mae" weights file's config, with its weights."""
+def load_mae(path: Path, device: str | torch.device = "cpu", encoder: Path | None = None) -> MAE:
+    """An `MAE` rebuilt from an "mae" weights file's config, with its weights; `encoder` (a weights
+    file such as `encoder_ema.safetensors`) replaces its encoder, as scoring and figures use it."""
     state, kind, config = read_weights(path)
     if kind != "mae":
         raise ValueError(f"{path}: holds an {kind}, not a whole MAE; use load_encoder")
     mae_config = MAEConfig.from_dict(config)
     model = MAE(replace(mae_config, encoder=_offline(mae_config.encoder)))
     load_into(model, state, str(path))
+    if encoder is not None:
+        model.encoder = load_encoder(encoder)
     return model.to(device)
 
 

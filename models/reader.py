@@ -15,6 +15,7 @@ schema-checked open, episode selection by task or key, a seeded split by episode
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -62,6 +63,14 @@ class PairSamples(Dataset):
 
     def __len__(self) -> int:
         return len(self.jpegs)
+
+    def content_hash(self) -> str:
+        """sha256 of every pair held, in order (what a training run saw), from memory, not disk."""
+        digest = hashlib.sha256(self.tactile.tobytes())
+        for buffer in self.jpegs.buffers():
+            if buffer is not None:
+                digest.update(buffer)
+        return digest.hexdigest()
 
     def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
         return {

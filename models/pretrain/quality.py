@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -25,15 +26,12 @@ from touchwild.models.masking import random_masking, unpatchify
 from touchwild.models.pretrain.batches import Batch
 
 
-def taxel_mean(batches: Iterable[Batch]) -> torch.Tensor:
-    """(1, 24, 32) per-taxel mean tactile image over `batches`."""
-    total, count = torch.zeros(1, *TACTILE_SHAPE, dtype=torch.float64), 0
-    for batch in batches:
-        tactile = batch["tactile"].double()  # (B, 1, 24, 32)
-        total, count = total + tactile.sum(dim=0), count + len(tactile)
-    if count == 0:
+def taxel_mean(tactile: np.ndarray) -> torch.Tensor:
+    """(1, 24, 32) per-taxel mean of `tactile` (N, 1, 24, 32), e.g. `PairSamples(...).tactile`:
+    the tactile column alone, no image decoded."""
+    if len(tactile) == 0:
         raise ValueError("no training samples to average; the training split is empty")
-    return (total / count).float()
+    return torch.from_numpy(np.asarray(tactile, dtype=np.float64).mean(axis=0)).float()  # (1, 24, 32)
 
 
 def pixel_mask(mask: torch.Tensor, patch_px: int) -> torch.Tensor:

@@ -30,7 +30,7 @@ def _quality_rows(root: Path, variants: list[str], dataset: Path, params) -> lis
     from torch.utils.data import DataLoader
 
     from touchwild.formats.dataset import open_dataset
-    from touchwild.models.checkpoint import load_encoder, load_mae
+    from touchwild.models.checkpoint import load_mae
     from touchwild.models.pretrain.quality import reconstruction_quality, taxel_mean
     from touchwild.models.reader import PairSamples
 
@@ -43,12 +43,10 @@ def _quality_rows(root: Path, variants: list[str], dataset: Path, params) -> lis
             )
             continue
         corpus = json.loads((folder / "corpus.json").read_text())
-        mae = load_mae(folder / "mae.safetensors")
-        mae.encoder = load_encoder(folder / "encoder_ema.safetensors")
-        load = lambda keys: DataLoader(PairSamples(handle, keys), batch_size=params.batch_size)
-        q = reconstruction_quality(
-            mae, load(corpus["test"]), taxel_mean(load(corpus["train"])), params.split.seed
-        )
+        mae = load_mae(folder / "mae.safetensors", encoder=folder / "encoder_ema.safetensors")
+        test = DataLoader(PairSamples(handle, corpus["test"]), batch_size=params.batch_size)
+        mean = taxel_mean(PairSamples(handle, corpus["train"]).tactile)
+        q = reconstruction_quality(mae, test, mean, params.split.seed)
         comparisons = (  # (model score, baseline, largest ratio that passes)
             ("mse", "mse_mean", 1 - TARGET_GAIN),
             ("mse", "mse_visible_kept", 1 - TARGET_GAIN),  # the bar, met or not

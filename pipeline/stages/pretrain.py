@@ -95,13 +95,12 @@ def _in_order(pairs, params: PretrainParams):
 def main(run: StageRun) -> None:
     from touchwild.formats.atomic import atomic_write_text
     from touchwild.formats.dataset import open_dataset
-    from touchwild.models.checkpoint import load_encoder, load_mae
+    from touchwild.models.checkpoint import load_mae
     from touchwild.models.pretrain import ShuffledBatches, train_mae
     from touchwild.models.pretrain.quality import reconstruction_quality, taxel_mean
     from touchwild.models.reader import PairSamples
     from touchwild.pipeline.commands.metrics_file import write_metrics
     from touchwild.pipeline.pretrain.corpus import select_corpus
-    from touchwild.pipeline.session_cache import fingerprint
     from touchwild.pipeline.tracking import stage_run
 
     params: PretrainParams = run.params
@@ -133,7 +132,7 @@ def main(run: StageRun) -> None:
         )
     except (ValueError, FileNotFoundError) as error:
         raise click.ClickException(f"pretrain@{name}: {error}") from error
-    data_hash = fingerprint(handle.files(corpus.train), {"train": corpus.train})
+    data_hash = pairs["train"].content_hash()
     counts = {side: len(getattr(corpus, side)) for side in ("train", "val", "test", "ood", "excluded")}
     click.echo(
         f"pretrain@{name}: {counts['train']} train demos ({len(pairs['train'])} pairs), {counts['val']} "
@@ -161,9 +160,8 @@ def main(run: StageRun) -> None:
         result = train_mae(config, params.train, batches, out, val, logger=tracked, device=device)
         if rank != 0:
             return
-        ema = load_mae(result.mae_weights)
-        ema.encoder = load_encoder(result.ema_weights)  # scores and figures use the EMA encoder
-        mean = taxel_mean(_in_order(pairs["train"], params))
+        ema = load_mae(result.mae_weights, encoder=result.ema_weights)  # scores and figures: the EMA encoder
+        mean = taxel_mean(pairs["train"].tactile)
         quality = {
             side: reconstruction_quality(ema, _in_order(pairs[side], params), mean, split.seed)
             for side in ("test", "ood")

@@ -9,12 +9,13 @@ samples or sync outputs change).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 
 import click
 
-from touchwild.formats.dataset import open_dataset
+from touchwild.formats.dataset import EPISODES_TABLE, open_dataset
 from touchwild.pipeline.dataset.config import DatasetParams
 from touchwild.pipeline.dataset.contact_sheet import write_contact_sheet
 from touchwild.pipeline.session_cache import StageReport, run_sessions, session_files, source_fingerprint
@@ -46,8 +47,16 @@ class SyncFigureWork:
 
 
 def dataset_samples(dataset: Path) -> dict[str, list[tuple[str, Path]]]:
-    """Session id -> [(demo id, samples file)] of the dataset at `dataset`."""
-    handle = open_dataset(dataset)
+    """Session id -> [(demo id, samples file)] of the dataset at `dataset` (opened once per version
+    of its episodes table, not once per session)."""
+    episodes = Path(dataset) / EPISODES_TABLE
+    version = (episodes.stat().st_mtime_ns, episodes.stat().st_size) if episodes.is_file() else None
+    return _dataset_samples(str(dataset), version)
+
+
+@functools.lru_cache(maxsize=4)
+def _dataset_samples(dataset: str, _version: tuple[int, int] | None) -> dict[str, list[tuple[str, Path]]]:
+    handle = open_dataset(Path(dataset))
     samples: dict[str, list[tuple[str, Path]]] = {}
     for key, path in zip(handle.keys, handle.files()):
         session_id, demo_id = key.split("/", 1)
