@@ -5,7 +5,8 @@
    training mean and against "visible patches kept, masked ones filled with the mean"; and with
    every patch masked (vision alone) against the mean. Target: 20 % below both; vision alone below
    the mean. Also `mse_fill` (visible patches kept, the masked ones from the model) against the
-   visible-kept baseline: the two differ only where the model predicts.
+   visible-kept baseline: the two differ only where the model predicts. Each ratio carries a 95 %
+   bootstrap interval over the test demos (whole demos resampled).
 2. Input pipeline: decoded pairs/s of one DataLoader worker (target >= 800), and the training
    loop's samples/s on the dataset against the same loop fed synthetic tensors of the same shapes
    (target >= 0.9x).
@@ -24,6 +25,21 @@ import click
 TARGET_GAIN = 0.2  # the MAE must be this far below each baseline
 TARGET_PAIRS_PER_WORKER = 800.0
 TARGET_LOOP_RATIO = 0.9
+
+
+def demo_bootstrap(
+    per_demo: list[dict], score: str, baseline: str, draws: int = 10_000
+) -> tuple[float, float]:
+    """95 % interval of the ratio of `score` to `baseline` over the test demos, resampling whole demos
+    (the frames of one demo are not independent): the ratio of sample-weighted sums per resample."""
+    import numpy as np
+
+    n = np.array([d["n"] for d in per_demo], dtype=np.float64)  # (D,)
+    model = np.array([d[score] for d in per_demo]) * n  # (D,) summed errors
+    base = np.array([d[baseline] for d in per_demo]) * n  # (D,)
+    picks = np.random.default_rng(0).integers(0, len(n), size=(draws, len(n)))  # (draws, D)
+    ratios = model[picks].sum(axis=1) / base[picks].sum(axis=1)  # (draws,)
+    return float(np.quantile(ratios, 0.025)), float(np.quantile(ratios, 0.975))
 
 
 def _quality_rows(root: Path, variants: list[str], dataset: Path, params) -> list[str]:
@@ -47,6 +63,15 @@ def _quality_rows(root: Path, variants: list[str], dataset: Path, params) -> lis
         test = DataLoader(PairSamples(handle, corpus["test"]), batch_size=params.batch_size)
         mean = taxel_mean(PairSamples(handle, corpus["train"]).tactile)
         q = reconstruction_quality(mae, test, mean, params.split.seed)
+        per_demo = [
+            reconstruction_quality(
+                mae,
+                DataLoader(PairSamples(handle, [key]), batch_size=params.batch_size),
+                mean,
+                params.split.seed,
+            )
+            for key in corpus["test"]
+        ]
         comparisons = (  # (model score, baseline, largest ratio that passes)
             ("mse", "mse_mean", 1 - TARGET_GAIN),
             ("mse", "mse_visible_kept", 1 - TARGET_GAIN),  # the issue's bar, met or not
@@ -55,9 +80,11 @@ def _quality_rows(root: Path, variants: list[str], dataset: Path, params) -> lis
         )
         for score, baseline, most in comparisons:
             ratio = q[score] / q[baseline]
+            low, high = demo_bootstrap(per_demo, score, baseline)
             lines.append(
                 f"  {'PASS' if ratio < most else 'FAIL'}  {name} ({mae.config.encoder.fusion}): "
                 f"{score} {q[score]:.5f} vs {baseline} {q[baseline]:.5f} = {ratio:.2f}x "
+                f"[95 % {low:.2f}-{high:.2f} over {len(per_demo)} test demos] "
                 f"(target < {most:.2f}x, {q['n']} test samples)"
             )
     return lines
