@@ -6,6 +6,8 @@ UMI and diffusion_policy use; decoded by Gram-Schmidt), and the gripper width co
 Poses are (7,) x, y, z, qx, qy, qz, qw, the dataset's ``pose`` column (the camera, OpenCV axes).
 A policy's proprioception uses the same form without the width: each observed pose in the
 current pose's frame (:func:`relative_pose`, (9,)). The dataset, the models and the env share it.
+A policy's action chunk is relative to one anchor (the pose it observed); :func:`rebase_action`
+expresses each of its targets relative to another reference (a controller's own setpoint).
 """
 
 from __future__ import annotations
@@ -87,3 +89,16 @@ def apply_action(reference: np.ndarray, action: np.ndarray) -> tuple[np.ndarray,
     rel[:3, :3] = rot6d_to_mat(action[3:9])
     rel[:3, 3] = action[:3]
     return mat_to_pose(pose_to_mat(reference) @ rel), float(action[9])
+
+
+def rebase_action(anchor_pose: np.ndarray, action: np.ndarray, reference_pose: np.ndarray) -> np.ndarray:
+    """(10,) action relative to ``anchor_pose`` -> the same target relative to ``reference_pose``.
+
+    The width is unchanged; ``apply_action(reference_pose, out)`` reaches the target of
+    ``apply_action(anchor_pose, action)``. Rebasing onto the anchor itself returns the action (its
+    rotation 6D Gram-Schmidt-normalised, as ``apply_action`` decodes it). For an action chunk
+    predicted relative to the pose the policy observed, run by a controller whose actions are
+    relative to its own setpoint.
+    """
+    target, width = apply_action(anchor_pose, action)
+    return relative_action(reference_pose, target, width)

@@ -9,7 +9,9 @@ trained on. Their raw steps are already through the dataset's preprocessing
 - image: (H, W, 3) uint8 RGB, cropped and resized, JPEG round-tripped;
 - tactile: (24, 32) float32 calibrated, left pad in rows 0-11 (or the dataset's 768 values);
 - pose: (7,) x, y, z, qx, qy, qz, qw (the camera, OpenCV axes, as the dataset's ``pose``);
-- gripper_width: metres, measured.
+- gripper_width: metres, the gripper's own width reading (trajectory.csv's): at the finger bases,
+  which close past an object the compliant fingers squeeze (in the sim the servo setpoint,
+  ``World.finger_base_width``), so it is also the width to command.
 
 The policy's observation stacks To steps (the obs horizon), oldest first, the current step last:
 

@@ -7,13 +7,21 @@
   reset, the sensor's fixed scale from params) and stacked left-over-right (``stack_pads``).
   ``obs = {"image": (S, S, 3) uint8 RGB, "tactile": (24, 32) float32, "pose": (7,) float32 camera
   pose (x, y, z, qx, qy, qz, qw, OpenCV axes, as the dataset's ``pose``), "gripper_width": float,
-  "time_s": float}``: one raw step. ``policy_observation()`` stacks the last ``obs_horizon`` of them
-  (the first repeated at an episode's start, as the dataset reader pads) into the policy's
-  observation through the reader's own converter (``touchwild.formats.observation``).
+  "time_s": float}``: one raw step. ``gripper_width`` is what the recorder writes to trajectory.csv:
+  the gripper's own sensor, at the finger bases (``World.finger_base_width``, the servo setpoint),
+  not the pads' measured width (privileged, ``World.gripper_width``), which stays at an object's
+  width while the compliant fingers squeeze it. ``policy_observation()`` stacks the last
+  ``obs_horizon`` of them (the first repeated at an episode's start, as the dataset reader pads)
+  into the policy's observation through the reader's own converter (``touchwild.formats.observation``).
 - Actions (``touchwild.formats.actions``): (10,) target pose relative to the reference pose (xyz +
   rotation 6D) and a width command. The reference is the last commanded target (``commanded``,
   a robot controller's setpoint, the default) or the pose in the last observation (``observed``).
   Each step lasts ``1 / control_rate_hz``; the command is interpolated linearly over it.
+- Action chunks: ``step_chunk(chunk, steps=None)`` runs the first ``steps`` rows of a (Ta, 10)
+  chunk predicted as a diffusion policy does (UMI): every row relative to the pose in the
+  observation the chunk was predicted from (``last_obs["pose"]`` at the call, the frame of
+  ``policy_observation()``), each rebased onto the env's own reference before its step
+  (``touchwild.formats.actions.rebase_action``); it stops early when the episode ends.
 - Latency: the image (``image_latency_ms``) and the pads (``tactile_latency_ms``) are sampled that
   long before the step ends, at the 2 ms physics resolution.
 - ``info``: ``stages`` (each paper column: bool), ``done``, ``end_reason`` (``done``, ``dropped``,
@@ -28,7 +36,14 @@ from typing import Literal
 import numpy as np
 from pydantic import Field
 
-from touchwild.formats.actions import apply_action, mat_to_pose, pose_to_mat, relative_action
+from touchwild.formats.actions import (
+    ACTION_DIM,
+    apply_action,
+    mat_to_pose,
+    pose_to_mat,
+    rebase_action,
+    relative_action,
+)
 from touchwild.formats.observation import policy_observation
 from touchwild.formats.params import Params
 from touchwild.formats.preprocess import (
@@ -164,12 +179,7 @@ class DownstreamEnv:
     def step(self, action) -> tuple[dict, dict]:
         if self.done:
             return self.last_obs, self._info()
-        reference = (
-            self.commanded_pose()
-            if self.cfg.action_reference == "commanded"
-            else self.last_obs["pose"].astype(float)
-        )
-        target_cam, width = apply_action(reference, action)
+        target_cam, width = apply_action(self.reference_pose(), action)
         target = self._wrist_command(target_cam, width)
         start = self._command
         for j in range(1, self._step_ticks + 1):
@@ -187,6 +197,32 @@ class DownstreamEnv:
         if reason is None and self.time_s >= self.max_duration_s - 1e-9:
             reason = TIME_LIMIT
         self.done, self.end_reason = reason is not None, reason
+        return self.last_obs, self._info()
+
+    def step_chunk(self, chunk, steps: int | None = None) -> tuple[dict, dict]:
+        """Run the first ``steps`` actions (all if None) of a (Ta, 10) chunk; stops when the episode ends.
+
+        Every action in the chunk is relative to the chunk's anchor, the pose in the observation
+        at the time of this call (``last_obs["pose"]``, the current step of
+        ``policy_observation()``), as a diffusion policy predicts them; each is rebased onto the
+        env's own reference (``action_reference``) just before its step.
+        """
+        chunk = np.asarray(chunk, dtype=float)
+        if chunk.ndim != 2 or chunk.shape[1] != ACTION_DIM or len(chunk) == 0:
+            raise ValueError(
+                f"an action chunk is (Ta, {ACTION_DIM}) with Ta >= 1 (xyz, rot6d, width per row), "
+                f"got shape {chunk.shape}"
+            )
+        if not np.all(np.isfinite(chunk)):
+            raise ValueError("an action chunk must be finite: it has NaN or inf")
+        n = len(chunk) if steps is None else int(steps)
+        if not 0 <= n <= len(chunk):
+            raise ValueError(f"steps must be in [0, {len(chunk)}] for this chunk, got {steps}")
+        anchor = self.last_obs["pose"].astype(float)
+        for action in chunk[:n]:
+            if self.done:
+                break
+            self.step(rebase_action(anchor, action, self.reference_pose()))
         return self.last_obs, self._info()
 
     def policy_observation(self) -> dict[str, np.ndarray]:
@@ -248,7 +284,7 @@ class DownstreamEnv:
             "image": image,
             "tactile": tactile,
             "pose": self.world.camera_pose().astype(np.float32),
-            "gripper_width": float(self.world.gripper_width()),
+            "gripper_width": self.world.finger_base_width(),  # the gripper's sensor, as recorded
             "time_s": self.time_s,
         }
 
@@ -284,6 +320,12 @@ class DownstreamEnv:
         x, y, z, w = wrist[3:]
         return Command(wrist[:3], np.array([w, x, y, z]), width_m)
 
+    def reference_pose(self) -> np.ndarray:
+        """The pose the next action is relative to (7,): ``action_reference``'s choice."""
+        if self.cfg.action_reference == "commanded":
+            return self.commanded_pose()
+        return self.last_obs["pose"].astype(float)
+
     def commanded_pose(self) -> np.ndarray:
         """The current setpoint as a camera pose (7,)."""
         c = self._command
@@ -296,12 +338,7 @@ class DownstreamEnv:
         command = self.task.refine(self.world, self.scene, self.plan.command(t_next), self.plan.phase(t_next))
         wrist = np.concatenate([command.pos_m, to_xyzw(command.quat_wxyz)])
         target = mat_to_pose(pose_to_mat(wrist) @ self._cam_in_wrist)
-        reference = (
-            self.commanded_pose()
-            if self.cfg.action_reference == "commanded"
-            else self.last_obs["pose"].astype(float)
-        )
-        return relative_action(reference, target, command.width_m)
+        return relative_action(self.reference_pose(), target, command.width_m)
 
 
 def make(task: str, seed: int = 0, config: EnvConfig | None = None, **overrides) -> DownstreamEnv:

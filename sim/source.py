@@ -43,7 +43,12 @@ class DemoSource(Protocol):
         """Camera pose in the world now: (7,) float64 x, y, z [m], qx, qy, qz, qw."""
 
     def gripper_width(self) -> float:
-        """Distance between the finger pads now, metres."""
+        """The gripper's own width reading now, metres (trajectory.csv's ``gripper_width``).
+
+        A real gripper's sensor reads the finger bases: squeezing an object, they close past the
+        pads by the compliant fingers' give (the MuJoCo world: ``World.finger_base_width``, the
+        servo setpoint; the procedural source closes ``squeeze_m`` past the object).
+        """
 
     def state(self) -> dict[str, float]:
         """Privileged task state now (contact force, in-hand angle, ...) for ``ground_truth/``."""

@@ -134,7 +134,25 @@ class World:
         return z - self._start_z.setdefault(body, z)
 
     def gripper_width(self) -> float:
+        """The measured width between the pads: the sum of both finger joints' openings, m.
+
+        Privileged (the ground truth's ``width_m``): a real gripper has no sensor for it. While
+        the pads squeeze an object it stays at the object's width, above :meth:`finger_base_width`.
+        """
         return float(sum(self.data.qpos[a] for a in self.finger_qpos))
+
+    def finger_base_width(self) -> float:
+        """The width a handheld gripper's own sensor reads: the finger *bases*, m.
+
+        A real gripper measures its width at the trigger / servo side of the fingers, not at the
+        pads. The fingers are compliant (position servos, ``GripperConfig.finger_kp_n_per_m``),
+        so while they squeeze an object the pads stay at the object's width, each pad force / kp
+        further out than its finger's base. The base width is the servo setpoint actually
+        applied: the width command clipped per finger to [0, ``FINGER_RANGE_M``] (``2 * ctrl``,
+        see :meth:`command`). This is what the recorder writes as ``gripper_width`` and what the
+        closed-loop env observes, so a policy that imitates recorded widths commands a squeeze.
+        """
+        return float(self.data.ctrl[0] + self.data.ctrl[1])
 
     def camera_pose(self) -> np.ndarray:
         """(7,) x, y, z, qx, qy, qz, qw of the wrist camera in the world.

@@ -121,7 +121,8 @@ class MujocoDemoSource:
         return self.world.camera_pose()
 
     def gripper_width(self) -> float:
-        return self.world.gripper_width()
+        """The gripper's own width reading: the finger bases (``World.finger_base_width``)."""
+        return self.world.finger_base_width()
 
     def state(self) -> dict[str, float]:
         t = self._steps * self._dt

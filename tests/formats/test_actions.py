@@ -10,6 +10,7 @@ from touchwild.formats.actions import (
     mat_to_quat_xyzw,
     pose_to_mat,
     quat_xyzw_to_mat,
+    rebase_action,
     relative_action,
     relative_pose,
     rot6d_to_mat,
@@ -49,3 +50,20 @@ def test_rotation_helpers_invert_each_other():
     np.testing.assert_allclose(rot6d_to_mat(np.concatenate([m[:, 0], m[:, 1]])), m, atol=1e-12)
     pose = np.concatenate([rng.normal(size=3), q])
     np.testing.assert_allclose(mat_to_pose(pose_to_mat(pose)), pose, atol=1e-12)
+
+
+def test_rebase_action_keeps_the_target_and_the_width():
+    rng = np.random.default_rng(3)
+    anchor, target, reference = (
+        np.concatenate([rng.normal(size=3), q / np.linalg.norm(q)]) for q in rng.normal(size=(3, 4))
+    )
+    action = relative_action(anchor, target, 0.04)
+    np.testing.assert_allclose(rebase_action(anchor, action, anchor), action, atol=1e-12)  # identity
+    rebased = rebase_action(anchor, action, reference)
+    assert rebased.shape == (ACTION_DIM,) and rebased[9] == 0.04
+    assert not np.allclose(rebased, action)  # another reference, another action
+    (want, want_w), (got, got_w) = apply_action(anchor, action), apply_action(reference, rebased)
+    assert got_w == want_w
+    np.testing.assert_allclose(pose_to_mat(got), pose_to_mat(want), atol=1e-12)
+    with pytest.raises(ValueError, match="10 finite floats"):
+        rebase_action(anchor, np.zeros(9), reference)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import touchwild.sim as sim
-from touchwild.formats.actions import apply_action, relative_action
+from touchwild.formats.actions import apply_action, pose_to_mat, relative_action
 from touchwild.formats.observation import image_obs, observation_spec
 from touchwild.sim.env import EnvConfig
 from touchwild.sim.world.camera import FisheyeConfig
@@ -138,6 +138,78 @@ def test_pushing_past_parallel_fails_reorient():
 
     info = run(sim.make("pencil_insertion", seed=0, **SMALL), overpush)
     assert info["stages"]["Reorient"] is False and info["stages"]["Whole Task"] is False
+
+
+def test_the_observed_width_is_the_finger_bases_and_replaying_it_grasps():
+    """The observed (and recorded) width is the gripper's own sensor at the finger bases, the servo
+    setpoint: squeezing the tube it closes past the pads, which stay at the tube's width. So the
+    observed poses and widths, replayed as commands, grasp again; the pads' width would not."""
+    env = sim.make("test_tube_collection", seed=0, **SMALL)
+    observed, pads = [env.reset()], [env.world.gripper_width()]
+    while env.task.decided(env.scene, "Grasp") is None:
+        observed.append(env.step(env.expert_action())[0])
+        pads.append(env.world.gripper_width())
+        assert observed[-1]["gripper_width"] == env.world.finger_base_width()
+    assert env.task.decided(env.scene, "Grasp") is True
+    assert observed[-1]["gripper_width"] < pads[-1] - 0.005  # the pads squeeze, the bases close further
+    for _ in range(5):  # the replay's hand lags the expert's a little: a few steps more
+        observed.append(env.step(env.expert_action())[0])
+        pads.append(env.world.gripper_width())
+
+    def replay(widths):
+        again = sim.make("test_tube_collection", seed=0, action_reference="observed", **SMALL)
+        obs = again.reset()
+        for nxt, width in zip(observed[1:], widths[1:]):
+            obs, _ = again.step(relative_action(obs["pose"].astype(float), nxt["pose"].astype(float), width))
+            if again.task.decided(again.scene, "Grasp") is not None:
+                break
+        return again.task.decided(again.scene, "Grasp")
+
+    assert replay([o["gripper_width"] for o in observed]) is True
+    assert not replay(pads)  # commanding the tube's own width never grips it
+
+
+@pytest.mark.parametrize("reference", ["commanded", "observed"])
+def test_step_chunk_reaches_the_targets_the_chunk_names_relative_to_its_anchor(reference):
+    expert = sim.make("pencil_insertion", seed=1, **SMALL)
+    expert.reset()
+    targets, widths = [], []
+    for _ in range(12):
+        expert.step(expert.expert_action())
+        targets.append(expert.commanded_pose())
+        widths.append(expert.world.width_command_m)
+    env = sim.make("pencil_insertion", seed=1, action_reference=reference, **SMALL)
+    env.reset()
+    setpoints, step = [], env.step
+
+    def recording_step(action):  # step_chunk steps through env.step: note each setpoint
+        out = step(action)
+        setpoints.append((env.commanded_pose(), env.world.width_command_m))
+        return out
+
+    env.step = recording_step
+    horizon, execute = 8, 4
+    for start in (0, execute):  # chunks predicted at steps 0 and 4, each executed for 4 steps
+        anchor = env.last_obs["pose"].astype(float)
+        chunk = [relative_action(anchor, targets[start + i], widths[start + i]) for i in range(horizon)]
+        obs, info = env.step_chunk(np.stack(chunk), steps=execute)
+        assert obs is env.last_obs and env.k == start + execute and not info["done"]
+    assert len(setpoints) == 2 * execute
+    for (pose, width), target, want in zip(setpoints, targets, widths):
+        np.testing.assert_allclose(pose_to_mat(pose), pose_to_mat(target), atol=1e-6)
+        assert width == pytest.approx(want, abs=1e-9)
+
+
+def test_step_chunk_stops_when_the_episode_ends_and_checks_the_chunk():
+    env = sim.make("pencil_insertion", seed=1, max_duration_s=0.3, **SMALL)
+    pose = env.reset()["pose"].astype(float)
+    hold = np.tile(relative_action(pose, pose, 0.0), (8, 1))  # stay put, 8 steps
+    obs, info = env.step_chunk(hold)
+    assert env.k == 3 and info["done"] and info["end_reason"] == "time_limit" and obs is env.last_obs
+    with pytest.raises(ValueError, match=r"\(Ta, 10\)"):
+        env.step_chunk(hold[0])
+    with pytest.raises(ValueError, match="steps must be in"):
+        env.step_chunk(hold, steps=9)
 
 
 def test_config_is_checked():

@@ -100,3 +100,20 @@ def test_environments_render_and_differ(environment):
         source.close()
     assert np.abs(looks[0] - looks[1]).max() > 0.5, f"{environment}: two demos look the same"
     assert 10 < looks[0].mean() < 245, f"{environment}: frame is blank"
+
+
+def test_the_width_reading_is_the_finger_bases_not_the_pads():
+    """The source's (recorded) width is the servo setpoint at the finger bases; squeezing, the
+    compliant fingers leave the pads at the object's width (the ground truth's ``width_m``)."""
+    source = make_source(DemoSpec("lift_box", "lab", 3, 10.0))
+    squeezed = 0
+    for k in range(41):
+        source.advance(k / 4)
+        width, state = source.gripper_width(), source.state()
+        assert width == source.world.finger_base_width()
+        assert width == pytest.approx(np.clip(state["width_command_m"], 0.0, 0.09), abs=1e-9)
+        if min(state["force_left_n"], state["force_right_n"]) > 1.0:
+            assert width < state["width_m"] - 0.001
+            squeezed += 1
+    source.close()
+    assert squeezed >= 5
