@@ -33,10 +33,8 @@ def save_tensors(path: Path, tensors: dict[str, torch.Tensor], metadata: dict[st
     atomic_write_bytes(Path(path), save(cpu, metadata=metadata))
 
 
-def save_weights(path: Path, module: MAE | VisuoTactileEncoder) -> None:
-    """Write `module`'s weights and config. Raises RuntimeError (writing nothing) on a NaN/inf weight."""
-    kind = "mae" if isinstance(module, MAE) else "encoder"
-    state = module.state_dict()
+def save_finite(path: Path, state: dict[str, torch.Tensor], metadata: dict[str, str]) -> None:
+    """`save_tensors`, refusing (writing nothing) when a floating-point tensor holds NaN/inf."""
     bad = [name for name, t in state.items() if t.is_floating_point() and not torch.isfinite(t).all()]
     if bad:
         raise RuntimeError(
@@ -44,8 +42,14 @@ def save_weights(path: Path, module: MAE | VisuoTactileEncoder) -> None:
             "training diverged (lower the learning rate, enable grad_clip_norm, check the "
             "inputs)"
         )
-    metadata = {"format": FORMAT, "kind": kind, "config": json.dumps(to_dict(module.config))}
     save_tensors(path, state, metadata)
+
+
+def save_weights(path: Path, module: MAE | VisuoTactileEncoder) -> None:
+    """Write `module`'s weights and config. Raises RuntimeError (writing nothing) on a NaN/inf weight."""
+    kind = "mae" if isinstance(module, MAE) else "encoder"
+    metadata = {"format": FORMAT, "kind": kind, "config": json.dumps(to_dict(module.config))}
+    save_finite(path, module.state_dict(), metadata)
 
 
 def read_weights(path: Path) -> tuple[dict[str, torch.Tensor], Kind, dict]:
@@ -98,7 +102,7 @@ def load_into(module: nn.Module, state: dict[str, torch.Tensor], source: str) ->
     module.load_state_dict(state)
 
 
-def _offline(config: EncoderConfig) -> EncoderConfig:
+def offline(config: EncoderConfig) -> EncoderConfig:
     """The same architecture with `pretrained=None`: the file supplies the weights, nothing is fetched
     (a loaded model's config says so)."""
     return replace(config, vision=replace(config.vision, pretrained=None))
@@ -111,7 +115,7 @@ def load_mae(path: Path, device: str | torch.device = "cpu", encoder: Path | Non
     if kind != "mae":
         raise ValueError(f"{path}: holds an {kind}, not a whole MAE; use load_encoder")
     mae_config = MAEConfig.from_dict(config)
-    model = MAE(replace(mae_config, encoder=_offline(mae_config.encoder)))
+    model = MAE(replace(mae_config, encoder=offline(mae_config.encoder)))
     load_into(model, state, str(path))
     if encoder is not None:
         model.encoder = load_encoder(encoder)
@@ -124,6 +128,6 @@ def load_encoder(path: Path, device: str | torch.device = "cpu") -> VisuoTactile
     if kind == "mae":
         state = {k.removeprefix("encoder."): v for k, v in state.items() if k.startswith("encoder.")}
         config = config["encoder"]
-    encoder = VisuoTactileEncoder(_offline(EncoderConfig.from_dict(config)))
+    encoder = VisuoTactileEncoder(offline(EncoderConfig.from_dict(config)))
     load_into(encoder, state, str(path))
     return encoder.to(device)

@@ -16,7 +16,7 @@ FUSIONS = ("cls", "tokens")
 TACTILE_HW = (24, 32)  # the stacked tactile image: left pad rows 0-11, right pad rows 12-23
 
 
-def _checked_keys(cls: type, data: dict[str, Any]) -> dict[str, Any]:
+def checked_keys(cls: type, data: dict[str, Any]) -> dict[str, Any]:
     """`data` if every key is a field of `cls`; else a ValueError with the closest names."""
     names = [f.name for f in fields(cls)]
     for key in data:
@@ -67,9 +67,9 @@ class VisionConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> VisionConfig:
-        data = _checked_keys(cls, data)
+        data = checked_keys(cls, data)
         if data.get("dims") is not None:
-            data["dims"] = ViTDims(**_checked_keys(ViTDims, data["dims"]))
+            data["dims"] = ViTDims(**checked_keys(ViTDims, data["dims"]))
         return cls(**data)
 
 
@@ -105,7 +105,7 @@ class EncoderConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> EncoderConfig:
-        data = _checked_keys(cls, data)
+        data = checked_keys(cls, data)
         if "vision" in data:
             data["vision"] = VisionConfig.from_dict(data["vision"])
         return cls(**data)
@@ -132,7 +132,7 @@ class MAEConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> MAEConfig:
-        data = _checked_keys(cls, data)
+        data = checked_keys(cls, data)
         if "encoder" in data:
             data["encoder"] = EncoderConfig.from_dict(data["encoder"])
         if "mask_ratio_range" in data:
@@ -172,7 +172,7 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
-        return cls(**_checked_keys(cls, data))
+        return cls(**checked_keys(cls, data))
 
 
 def to_dict(config: ViTDims | VisionConfig | EncoderConfig | MAEConfig | TrainConfig) -> dict[str, Any]:

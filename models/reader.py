@@ -6,11 +6,12 @@ schema-checked open, episode selection by task or key, a seeded split by episode
 - :class:`PairSamples`: (image, tactile) pairs for stage 1, by index, decoded on access (in the
   DataLoader's workers); `models.pretrain.ShuffledBatches` draws them in a seeded order across
   every row group, resumable at any batch.
-- :class:`EpisodeWindowDataset`: windows inside one episode for stage 2, `obs_horizon` rows up
-  to an anchor and `action_horizon` rows from it, edge rows repeated at episode ends (as
-  diffusion_policy's SequenceSampler pads), with masks saying which rows are padding. The
-  observation is the policy's (`touchwild.formats.observation.policy_observation`, the converter
-  the closed-loop env uses too).
+- :class:`EpisodeWindowDataset`: windows inside one episode for stage 2, `obs_horizon` control
+  steps up to an anchor and `action_horizon` after it (a control step is `round(frame rate /
+  control_rate_hz)` rows), edge rows repeated at episode ends (as diffusion_policy's
+  SequenceSampler pads), with masks saying which rows are padding. The observation is the
+  policy's (`touchwild.formats.observation.policy_observation`, the converter the closed-loop env
+  uses too) and the actions the env's (`touchwild.formats.actions`).
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ import pyarrow.parquet as pq
 import torch
 from torch.utils.data import Dataset
 
-from touchwild.formats.actions import POSE_DIM
+from touchwild.formats.actions import POSE_DIM, relative_action
 from touchwild.formats.dataset import DatasetHandle
 from touchwild.formats.observation import image_obs, policy_observation, tactile_obs
 from touchwild.formats.pads import TACTILE_SHAPE, TACTILE_TAXELS
@@ -51,12 +52,16 @@ class PairSamples(Dataset):
 
     Holds the episodes' `image_jpeg` and `tactile` columns as read (JPEG still encoded, ~15 KB a
     sample at 224 px) and decodes an item when asked, so DataLoader workers do the decoding and
-    any order (`models.pretrain.ShuffledBatches`: a seeded permutation across every row of every
-    row group) costs the same. `keys` selects episodes; `None` takes them all.
+    any order (`models.batches.ShuffledBatches`: a seeded permutation across every row of every
+    row group) costs the same. `keys` selects episodes; `None` takes them all. `row_stride` keeps
+    every n-th row of each episode (consecutive frames at 60 fps are near duplicates).
     """
 
-    def __init__(self, dataset: DatasetHandle, keys: Sequence[str] | None = None):
+    def __init__(self, dataset: DatasetHandle, keys: Sequence[str] | None = None, row_stride: int = 1):
+        if row_stride < 1:
+            raise ValueError(f"row_stride must be >= 1, got {row_stride}")
         tables = [pq.read_table(path, columns=["image_jpeg", "tactile"]) for path in dataset.files(keys)]
+        tables = [t.take(np.arange(0, len(t), row_stride)) if row_stride > 1 else t for t in tables]
         self.jpegs = pa.chunked_array([t.column("image_jpeg") for t in tables], pa.binary()).combine_chunks()
         tactile = [_tactile_array(t.column("tactile")) for t in tables]  # (N_i, 1, 24, 32) each
         self.tactile = np.concatenate(tactile) if tactile else np.zeros((0, 1, *TACTILE_SHAPE), np.float32)
@@ -81,32 +86,46 @@ class PairSamples(Dataset):
 
 @dataclass(frozen=True)
 class WindowSpec:
-    """Rows t-obs_horizon+1..t are observations, t..t+action_horizon-1 actions, for each anchor t."""
+    """For each anchor row t: observations at t - (obs_horizon - 1) k, ..., t and actions at t + k,
+    ..., t + action_horizon k, k rows being one control period (`control_rate_hz`; None: one row)."""
 
     obs_horizon: int = 2
     action_horizon: int = 16
+    control_rate_hz: float | None = None
+
+    def stride(self, frame_rate_hz: float) -> int:
+        """Rows per control step in an episode recorded at `frame_rate_hz`."""
+        if self.control_rate_hz is None:
+            return 1
+        return max(1, round(frame_rate_hz / self.control_rate_hz))
+
+    def steps(self) -> int:
+        """Control steps a window spans: the observations and the actions after them."""
+        return self.obs_horizon + self.action_horizon
 
 
 def window_rows(
-    length: int, anchor: int, spec: WindowSpec
+    length: int, anchor: int, spec: WindowSpec, stride: int = 1
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(obs rows (To,), obs is_pad (To,), action rows (Ta,), action is_pad (Ta,)) in an episode of
-    `length`.
+    `length` rows, `stride` rows per control step.
 
     Rows outside the episode repeat its first or last row and are marked as padding.
     """
-    obs = np.arange(anchor - spec.obs_horizon + 1, anchor + 1)
-    act = np.arange(anchor, anchor + spec.action_horizon)
+    obs = anchor + stride * np.arange(1 - spec.obs_horizon, 1)
+    act = anchor + stride * np.arange(1, spec.action_horizon + 1)
     return np.clip(obs, 0, length - 1), obs < 0, np.clip(act, 0, length - 1), act >= length
 
 
 @dataclass
 class _Episode:
+    key: str
     jpeg: pa.ChunkedArray | None  # (L,) JPEG bytes, None without images
     tactile: np.ndarray  # (L, 1, 24, 32) float32
     pose: np.ndarray  # (L, 7) float32, lost rows filled from the nearest valid one
     pose_valid: np.ndarray  # (L,) bool
     gripper_width: np.ndarray  # (L, 1) float32
+    stride: int  # rows per control step
 
 
 def _fill_nearest(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
@@ -117,14 +136,22 @@ def _fill_nearest(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
     return values[index]
 
 
+def _frame_rate_hz(image_time_ns: np.ndarray) -> float:
+    """The median frame rate of an episode's image times (ns)."""
+    if len(image_time_ns) < 2:
+        return float("inf")
+    return 1e9 / float(np.median(np.diff(image_time_ns.astype(np.float64))))
+
+
 class EpisodeWindowDataset(Dataset):
     """Windows inside one episode for stage 2 (one per anchor row); episodes are loaded once.
 
-    Item: {"obs": the policy's observation (`formats.observation`: "image" (To, 3, 224, 224),
+    Item: {"obs": the policy's observation (`formats.observation`: "image" (To, 3, S, S),
     "tactile" (To, 1, 24, 32), "pose" (To, 9) in the anchor row's frame, "gripper_width" (To, 1)),
-    "action": {"pose" (Ta, 7) absolute, its first row the anchor's, "gripper_width" (Ta, 1)},
-    "obs_is_pad" (To,), "action_is_pad" (Ta,), "pose_valid" (Ta,)}. Episodes without any pose
-    are left out (counted in `skipped`).
+    "action" (Ta, 10): the poses and widths of the next Ta control steps as actions relative to
+    the anchor's pose (`formats.actions.relative_action`, what the env takes), "obs_is_pad" (To,),
+    "action_is_pad" (Ta,), "pose_valid" (Ta,)}. Left out, with their keys listed: episodes without
+    any pose (`skipped`) and episodes with fewer rows than one window spans (`too_short`).
     """
 
     def __init__(
@@ -137,13 +164,18 @@ class EpisodeWindowDataset(Dataset):
         self.spec, self.with_images = spec, with_images
         self.episodes: list[_Episode] = []
         self.skipped: list[str] = []
-        columns = ["frame_index", "tactile", "pose", "gripper_width"]
+        self.too_short: list[str] = []
+        columns = ["frame_index", "image_time_ns", "tactile", "pose", "gripper_width"]
         columns += ["image_jpeg"] if with_images else []
         for key in keys if keys is not None else dataset.keys:
             table = dataset.episode(key, columns)
             valid = pc.is_valid(table.column("pose")).to_numpy(zero_copy_only=False)
             if not valid.any():
                 self.skipped.append(key)
+                continue
+            stride = spec.stride(_frame_rate_hz(table.column("image_time_ns").to_numpy()))
+            if len(table) < spec.steps() * stride:
+                self.too_short.append(key)
                 continue
             no_pose = pa.scalar([0.0] * POSE_DIM, table.schema.field("pose").type)
             pose = pc.list_flatten(pc.fill_null(table.column("pose"), no_pose))
@@ -152,11 +184,13 @@ class EpisodeWindowDataset(Dataset):
             width = width.astype(np.float32)[:, None]  # (L, 1)
             self.episodes.append(
                 _Episode(
+                    key,
                     table.column("image_jpeg") if with_images else None,
                     _tactile_array(table.column("tactile")),
                     _fill_nearest(pose, valid),
                     valid,
                     _fill_nearest(width, valid),
+                    stride,
                 )
             )
         self.index = [(e, t) for e, episode in enumerate(self.episodes) for t in range(len(episode.tactile))]
@@ -165,21 +199,49 @@ class EpisodeWindowDataset(Dataset):
         return len(self.index)
 
     def __getitem__(self, item: int) -> dict:
+        return self._window(item, self.with_images)
+
+    def content_hash(self) -> str:
+        """sha256 of every episode held (key, rows, images), in order: what a training run saw."""
+        digest = hashlib.sha256()
+        for episode in self.episodes:
+            digest.update(f"{episode.key}/{episode.stride}".encode())
+            for array in (episode.tactile, episode.pose, episode.pose_valid, episode.gripper_width):
+                digest.update(array.tobytes())
+            for buffer in episode.jpeg.combine_chunks().buffers() if episode.jpeg is not None else ():
+                if buffer is not None:
+                    digest.update(buffer)
+        return digest.hexdigest()
+
+    def low_dim(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every window's actions (N, Ta, 10) and proprioception (N, To, 10): pose (9) + width,
+        without decoding an image (the normalisers' statistics)."""
+        windows = [self._window(i, with_images=False) for i in range(len(self))]
+        actions = np.stack([w["action"].numpy() for w in windows])
+        proprio = np.stack(
+            [np.concatenate([w["obs"]["pose"], w["obs"]["gripper_width"]], -1) for w in windows]
+        )
+        return actions, proprio
+
+    def _window(self, item: int, with_images: bool) -> dict:
         e, anchor = self.index[item]
         episode = self.episodes[e]
-        obs_rows, obs_pad, act_rows, act_pad = window_rows(len(episode.tactile), anchor, self.spec)
+        obs_rows, obs_pad, act_rows, act_pad = window_rows(
+            len(episode.tactile), anchor, self.spec, episode.stride
+        )
         images = None
-        if episode.jpeg is not None:
+        if with_images and episode.jpeg is not None:
             images = np.stack([decode_jpeg(episode.jpeg[int(r)].as_py()) for r in obs_rows])  # (To, H, W, 3)
         obs = policy_observation(
             episode.tactile[obs_rows], episode.pose[obs_rows], episode.gripper_width[obs_rows, 0], images
         )
+        reference = episode.pose[anchor].astype(np.float64)
+        action = np.stack(
+            [relative_action(reference, episode.pose[r], episode.gripper_width[r, 0]) for r in act_rows]
+        ).astype(np.float32)  # (Ta, 10)
         return {
             "obs": {key: torch.from_numpy(value) for key, value in obs.items()},
-            "action": {
-                "pose": torch.from_numpy(episode.pose[act_rows]),
-                "gripper_width": torch.from_numpy(episode.gripper_width[act_rows]),
-            },
+            "action": torch.from_numpy(action),
             "obs_is_pad": torch.from_numpy(obs_pad),
             "action_is_pad": torch.from_numpy(act_pad),
             "pose_valid": torch.from_numpy(episode.pose_valid[act_rows]),

@@ -1,30 +1,30 @@
-"""Resumable training checkpoints: one folder per step, renamed into place whole, no pickle.
+"""Resumable training checkpoints of both stages: one folder per step, renamed into place whole, no pickle.
 
     <out>/checkpoints/step_00000400/
-        model.safetensors      the online MAE (config in the metadata)
-        ema.safetensors        the EMA encoder (config in the metadata)
+        <name>.safetensors     each module given, e.g. model (the online MAE or policy) and ema,
+                               written by the caller's `save` (its config in the metadata)
         optimizer.safetensors  AdamW's state tensors, as "state.<param index>.<name>"
-        state.json             step, total steps, both configs, optimizer param groups, scheduler state
+        state.json             step, the run's identity (configs, total steps), optimizer param
+                               groups, scheduler state
 
 A folder is built under a hidden temp name and renamed to `step_*` only when complete, so a kill
 -9 at any moment leaves the previous folders intact; temp leftovers are removed on the next run.
-RNG state is not stored: `train_mae` seeds each step from (seed, rank, step), see its docstring.
+RNG state is not stored: the loops seed each step from (seed, rank, step) (`models.training`).
 """
 
 from __future__ import annotations
 
 import json
 import shutil
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import torch
 from safetensors.torch import load_file
+from torch import nn
 
 from touchwild.formats.atomic import atomic_dir
-from touchwild.models.checkpoint import load_into, save_tensors, save_weights
-from touchwild.models.config import TrainConfig, to_dict
-from touchwild.models.ema import EMA
-from touchwild.models.mae import MAE
+from touchwild.models.checkpoint import load_into, save_tensors
 
 STEP_PREFIX = "step_"
 
@@ -77,30 +77,26 @@ def _optimizer_state(tensors: dict[str, torch.Tensor], rest: dict) -> dict:
 def save_training_state(
     out_dir: Path,
     step: int,
-    total_steps: int,
-    mae: MAE,
-    ema: EMA,
+    modules: Mapping[str, nn.Module],
     optimizer: torch.optim.Optimizer,
     scheduler: torch.optim.lr_scheduler.LRScheduler,
-    train: TrainConfig,
+    identity: dict,
+    save: Callable[[Path, nn.Module], None],
 ) -> Path:
-    """Write `<out>/checkpoints/step_<step>/` (skipped if it exists: the same step is the same state)."""
+    """Write `<out>/checkpoints/step_<step>/` (skipped if it exists: the same step is the same state).
+
+    `save(path, module)` writes each of `modules` as `<name>.safetensors`; `identity` (JSON-able:
+    configs, total steps) must be equal when the folder is loaded again.
+    """
     target = checkpoint_folder(out_dir, step)
     if target.is_dir():
         return target
     tensors, rest = _optimizer_parts(optimizer)
     with atomic_dir(target) as tmp:
-        save_weights(tmp / "model.safetensors", mae)
-        save_weights(tmp / "ema.safetensors", ema.module)
+        for name, module in modules.items():
+            save(tmp / f"{name}.safetensors", module)
         save_tensors(tmp / "optimizer.safetensors", tensors, {"format": "touchwild.optimizer/1"})
-        record = {
-            "step": step,
-            "total_steps": total_steps,
-            "mae_config": to_dict(mae.config),
-            "train_config": to_dict(train),
-            "optimizer": rest,
-            "scheduler": scheduler.state_dict(),
-        }
+        record = {"step": step, "identity": identity, "optimizer": rest, "scheduler": scheduler.state_dict()}
         (tmp / "state.json").write_text(json.dumps(record, indent=1))
     return target
 
@@ -118,32 +114,25 @@ def _differences(saved: dict, now: dict, prefix: str = "") -> list[str]:
 
 def load_training_state(
     folder: Path,
-    total_steps: int,
-    mae: MAE,
-    ema: EMA,
+    modules: Mapping[str, nn.Module],
     optimizer: torch.optim.Optimizer,
     scheduler: torch.optim.lr_scheduler.LRScheduler,
-    train: TrainConfig,
+    identity: dict,
 ) -> int:
     """Restore everything from `folder` into the given objects; returns the step it was written at.
 
-    Raises ValueError when the checkpoint was written by another config or for another data size.
+    Raises ValueError when the checkpoint was written by another run (another `identity`).
     """
     record = json.loads((folder / "state.json").read_text())
-    saved = {
-        "model": record["mae_config"],
-        "train": record["train_config"],
-        "total_steps": record["total_steps"],
-    }
-    now = {"model": to_dict(mae.config), "train": to_dict(train), "total_steps": total_steps}
-    if differences := _differences(saved, json.loads(json.dumps(now))):
+    if differences := _differences(record.get("identity", {}), json.loads(json.dumps(identity))):
         raise ValueError(
             f"{folder}: written by another run than this one ({'; '.join(differences)}); "
             "resume with the same configs and data, or start in a fresh out_dir"
         )
-    device = str(next(mae.parameters()).device)
-    for module, name in ((mae, "model.safetensors"), (ema.module, "ema.safetensors")):
-        load_into(module, load_file(str(folder / name), device=device), str(folder / name))
+    for name, module in modules.items():
+        device = str(next(module.parameters()).device)
+        path = folder / f"{name}.safetensors"
+        load_into(module, load_file(str(path), device=device), str(path))
     tensors = load_file(str(folder / "optimizer.safetensors"))
     optimizer.load_state_dict(_optimizer_state(tensors, record["optimizer"]))
     scheduler.load_state_dict(record["scheduler"])

@@ -1,6 +1,6 @@
 """Stage-1 training: `train_mae` (the loop), its batch sources, optimiser and resumable checkpoints."""
 
-from touchwild.models.pretrain.batches import Batch, BatchSource, ShuffledBatches
+from touchwild.models.batches import Batch, BatchSource, ShuffledBatches
 from touchwild.models.pretrain.train import (
     EMA_WEIGHTS,
     MAE_WEIGHTS,

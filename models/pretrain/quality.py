@@ -21,9 +21,9 @@ import torch
 from torch import nn
 
 from touchwild.formats.pads import TACTILE_SHAPE
+from touchwild.models.batches import Batch
 from touchwild.models.mae import MAE
 from touchwild.models.masking import random_masking, unpatchify
-from touchwild.models.pretrain.batches import Batch
 
 
 def taxel_mean(tactile: np.ndarray) -> torch.Tensor:

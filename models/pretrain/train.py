@@ -1,9 +1,9 @@
 """The stage-1 training loop: plain PyTorch, CPU or CUDA (bf16 autocast), DDP under torchrun.
 
-Determinism: every step seeds its own randomness from (seed, rank, step), the masks from a
-`torch.Generator` and dropout from the global RNG, and each epoch's data comes from
+Determinism (`models.training`): every step seeds its own randomness from (seed, rank, step), the
+masks from a `torch.Generator` and dropout from the global RNG, and each epoch's data comes from
 `batches.epoch(epoch, start)`; so a run resumed from any checkpoint ends with the same weights,
-bit for bit on CPU, as a run never interrupted, and no RNG state needs storing.
+bit for bit on CPU, as a run never interrupted.
 """
 
 from __future__ import annotations
@@ -11,36 +11,35 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Protocol
 
-import numpy as np
 import torch
 import torch.distributed as dist
 from torch import nn
 from torch.nn.parallel import DistributedDataParallel
 
+from touchwild.models import training_state as state
+from touchwild.models.batches import Batch, BatchSource
 from touchwild.models.checkpoint import save_weights
 from touchwild.models.config import MAEConfig, TrainConfig
 from touchwild.models.ema import EMA
 from touchwild.models.mae import MAE
 from touchwild.models.masking import random_masking
-from touchwild.models.pretrain import state
-from touchwild.models.pretrain.batches import Batch, BatchSource
 from touchwild.models.pretrain.optim import build_optimizer, build_scheduler
+from touchwild.models.training import (
+    MetricsLogger,
+    MetricsWindow,
+    TrainingDiverged,
+    autocast,
+    default_device,
+    distributed,
+    log,
+    step_seeds,
+)
 
 MAE_WEIGHTS = "mae.safetensors"  # the online MAE at the end of training
 EMA_WEIGHTS = "encoder_ema.safetensors"  # the EMA encoder at the end: what stage 2 and the figures load
-
-
-class MetricsLogger(Protocol):
-    def log_metrics(self, metrics: dict[str, float], step: int) -> None:
-        """E.g. mlflow.log_metrics; called on rank 0 only."""
-
-
-class TrainingDiverged(RuntimeError):
-    """A non-finite loss or gradient norm; nothing was written for that step."""
 
 
 @dataclass
@@ -66,18 +65,6 @@ class _Run:
     checkpoint: Path | None  # the newest checkpoint folder written or resumed from
 
 
-def _distributed() -> tuple[int, int]:
-    if dist.is_available() and dist.is_initialized():
-        return dist.get_rank(), dist.get_world_size()
-    return 0, 1
-
-
-def _seeds(*key: int) -> tuple[int, int]:
-    """Two independent 32-bit seeds from an integer key such as (seed, rank, step)."""
-    first, second = np.random.SeedSequence(list(key)).generate_state(2)
-    return int(first), int(second)
-
-
 def _to_device(batch: Batch, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
     missing = {"image", "tactile"} - set(batch)
     if missing:
@@ -100,10 +87,6 @@ def _masks(config: MAEConfig, batch_size: int, seed: int, device: torch.device) 
     return mask.to(device)
 
 
-def _autocast(device: torch.device) -> torch.autocast:
-    return torch.autocast(device.type, dtype=torch.bfloat16, enabled=device.type == "cuda")
-
-
 @torch.no_grad()
 def evaluate(mae: MAE, batches: Iterable[Batch], seed: int, encoder: nn.Module | None = None) -> float:
     """Mean reconstruction loss over `batches` (per sample), with masks drawn from `seed` alone, so
@@ -114,9 +97,9 @@ def evaluate(mae: MAE, batches: Iterable[Batch], seed: int, encoder: nn.Module |
     mask_seed, total, count = seed, 0.0, 0
     for batch in batches:
         image, tactile = _to_device(batch, device)
-        mask_seed, _ = _seeds(mask_seed)
+        mask_seed, _ = step_seeds(mask_seed)
         mask = _masks(mae.config, len(image), mask_seed, device)  # (B, 48)
-        with _autocast(device):
+        with autocast(device):
             loss = mae(image, tactile, mask, encoder=encoder).loss
         total, count = total + loss.item() * len(image), count + len(image)
     mae.train(was_training)
@@ -144,10 +127,8 @@ def train_mae(
     Under torchrun (torch.distributed initialised, world size > 1) the model is wrapped in DDP and
     only rank 0 writes and logs; `batches` must then give each rank its own share.
     """
-    rank, world = _distributed()
-    if device is None:
-        device = f"cuda:{torch.cuda.current_device()}" if torch.cuda.is_available() else "cpu"
-    device = torch.device(device)
+    rank, world = distributed()
+    device = default_device(device)
     per_epoch = len(batches)
     if per_epoch < 1:
         raise ValueError(
@@ -158,11 +139,11 @@ def train_mae(
     end = total if stop_at_step is None else min(stop_at_step, total)
     run, step = _start(config, train, total, device, out_dir, rank, world)
 
-    iterator, window, val, val_ema = None, _Window(), None, None
+    iterator, window, val, val_ema = None, MetricsWindow(), None, None
     while step < end:
         epoch, index = divmod(step, per_epoch)
         if iterator is None or index == 0:
-            torch.manual_seed(_seeds(train.seed, rank, epoch, index)[0])
+            torch.manual_seed(step_seeds(train.seed, rank, epoch, index)[0])
             iterator = iter(batches.epoch(epoch, index))
         waited = time.perf_counter()
         batch = next(iterator, None)
@@ -173,7 +154,7 @@ def train_mae(
             )
         image, tactile = _to_device(batch, device)
         window.wait += time.perf_counter() - waited
-        mask_seed, dropout_seed = _seeds(train.seed, rank, step)
+        mask_seed, dropout_seed = step_seeds(train.seed, rank, step)
         torch.manual_seed(dropout_seed)
         mask = _masks(config, len(image), mask_seed, device)  # (B, 48)
         loss = _step(run, train, image, tactile, mask, step + 1, world)
@@ -185,10 +166,10 @@ def train_mae(
         if val_batches is not None and rank == 0 and (step % train.val_every_steps == 0 or step == end):
             val = evaluate(run.mae, val_batches, train.seed)
             val_ema = evaluate(run.mae, val_batches, train.seed, encoder=run.ema.module)
-            _log(logger, {"val_loss": val, "val_loss_ema": val_ema}, step)
+            log(logger, {"val_loss": val, "val_loss_ema": val_ema}, step)
         if rank == 0 and (step % train.log_every_steps == 0 or step == end):
-            _log(logger, window.metrics(epoch + (index + 1) / per_epoch), step)
-            window = _Window()
+            log(logger, window.metrics(epoch + (index + 1) / per_epoch), step)
+            window = MetricsWindow()
     done = step == total and rank == 0
     if done:
         save_weights(out_dir / MAE_WEIGHTS, run.mae)
@@ -222,7 +203,10 @@ def _start(
     checkpoint = state.latest_checkpoint(out_dir)
     step = 0
     if checkpoint is not None:
-        step = state.load_training_state(checkpoint, total, mae, ema, optimizer, scheduler, train)
+        modules = {"model": mae, "ema": ema.module}
+        step = state.load_training_state(
+            checkpoint, modules, optimizer, scheduler, _identity(mae, train, total)
+        )
     if rank == 0:
         state.remove_stale(out_dir, train.keep_checkpoints)
     model = mae
@@ -242,7 +226,7 @@ def _step(
     world: int,
 ) -> float:
     """The `number`-th optimizer step; returns its loss (averaged over ranks)."""
-    with _autocast(image.device):
+    with autocast(image.device):
         loss = run.model(image, tactile, mask).loss
     reported = loss.detach().clone()
     if world > 1:
@@ -270,38 +254,17 @@ def _step(
 def _save(run: _Run, out_dir: Path, rank: int, step: int, total: int, train: TrainConfig) -> None:
     """Rank 0 writes the checkpoint of `step`; every rank then points `run.checkpoint` at it."""
     if rank == 0:
-        state.save_training_state(out_dir, step, total, run.mae, run.ema, run.optimizer, run.scheduler, train)
+        modules = {"model": run.mae, "ema": run.ema.module}
+        identity = _identity(run.mae, train, total)
+        state.save_training_state(
+            out_dir, step, modules, run.optimizer, run.scheduler, identity, save_weights
+        )
         state.remove_stale(out_dir, train.keep_checkpoints)
     if dist.is_available() and dist.is_initialized():
         dist.barrier()
     run.checkpoint = state.checkpoint_folder(out_dir, step)
 
 
-def _log(logger: MetricsLogger | None, metrics: dict[str, float], step: int) -> None:
-    if logger is not None:
-        logger.log_metrics(metrics, step)
-
-
-class _Window:
-    """Loss, throughput and data-wait share since the last log."""
-
-    def __init__(self) -> None:
-        self.start, self.wait, self.losses, self.samples = time.perf_counter(), 0.0, [], 0
-        self.lrs: dict[str, float] = {}
-
-    def add(self, loss: float, samples: int, optimizer: torch.optim.Optimizer) -> None:
-        """Count a step, with the learning rates it used."""
-        self.losses.append(loss)
-        self.samples += samples
-        self.lrs = {group["name"]: group["lr"] for group in optimizer.param_groups}
-
-    def metrics(self, epoch: float) -> dict[str, float]:
-        elapsed = max(time.perf_counter() - self.start, 1e-9)
-        return {
-            "loss": float(np.mean(self.losses)),
-            "lr": self.lrs["main"],
-            "lr_clip": self.lrs["clip"],
-            "epoch": epoch,
-            "samples_per_s": self.samples / elapsed,
-            "data_wait_share": self.wait / elapsed,
-        }
+def _identity(mae: MAE, train: TrainConfig, total_steps: int) -> dict:
+    """What a checkpoint must share with this run to be resumed by it."""
+    return {"model": asdict(mae.config), "train": asdict(train), "total_steps": total_steps}

@@ -83,10 +83,18 @@ def test_window_rows_pad_by_repeating_the_episode_ends():
     spec = WindowSpec(obs_horizon=2, action_horizon=3)
     obs, obs_pad, act, act_pad = window_rows(5, 0, spec)
     assert obs.tolist() == [0, 0] and obs_pad.tolist() == [True, False]
-    assert act.tolist() == [0, 1, 2] and not act_pad.any()
-    obs, obs_pad, act, act_pad = window_rows(5, 4, spec)
-    assert obs.tolist() == [3, 4] and not obs_pad.any()
+    assert act.tolist() == [1, 2, 3] and not act_pad.any()  # the actions: the next control steps
+    obs, obs_pad, act, act_pad = window_rows(5, 3, spec)
+    assert obs.tolist() == [2, 3] and not obs_pad.any()
     assert act.tolist() == [4, 4, 4] and act_pad.tolist() == [False, True, True]
+    obs, obs_pad, act, act_pad = window_rows(20, 6, spec, stride=3)  # 3 rows per control step
+    assert obs.tolist() == [3, 6] and act.tolist() == [9, 12, 15] and not (obs_pad.any() or act_pad.any())
+
+
+def test_the_control_rate_sets_the_rows_per_step():
+    spec = WindowSpec(control_rate_hz=10.0)
+    assert spec.stride(59.94) == 6 and spec.stride(30.0) == 3 and spec.stride(5.0) == 1
+    assert WindowSpec().stride(59.94) == 1 and spec.steps() == 18
 
 
 def test_episode_windows_hold_the_rows_of_one_episode(dataset_dir):
@@ -103,10 +111,23 @@ def test_episode_windows_hold_the_rows_of_one_episode(dataset_dir):
     np.testing.assert_allclose(item["obs"]["pose"].numpy(), [[-2, 0, 0, *identity], [0, 0, 0, *identity]])
     np.testing.assert_allclose(item["obs"]["gripper_width"][:, 0].numpy(), [0.076, 0.074], rtol=1e-6)
     np.testing.assert_allclose(item["obs"]["tactile"][:, 0, 3, 4].numpy(), [0.5, 0.6], atol=1e-6)
-    assert item["action"]["pose"][:, 0].tolist() == [6.0, 7.0, 8.0, 9.0] and not item["action_is_pad"].any()
-    assert windows[9]["action_is_pad"].tolist() == [False, True, True, True]
-    assert windows[6]["pose_valid"].tolist() == [True, True, True, True]
-    assert windows[4]["pose_valid"].tolist() == [True, False, True, True]
+    # actions: the next 4 rows' poses relative to the anchor's (x = 6 m), the last one repeated
+    action = item["action"].numpy()  # (4, 10)
+    assert action.shape == (4, 10) and action.dtype == np.float32
+    np.testing.assert_allclose(action[:, 0], [1.0, 2.0, 3.0, 3.0])
+    np.testing.assert_allclose(action[:, 3:9], [identity] * 4, atol=1e-6)
+    assert item["action_is_pad"].tolist() == [False, False, False, True]
+    assert windows[9]["action_is_pad"].tolist() == [True, True, True, True]
+    assert windows[4]["pose_valid"].tolist() == [False, True, True, True]  # frame 5 was lost
+    actions, proprio = windows.low_dim()  # what the normalisers are fitted on, without images
+    assert actions.shape == (HANDMADE_FRAMES, 4, 10) and proprio.shape == (HANDMADE_FRAMES, 2, 10)
+    np.testing.assert_array_equal(actions[6], action)
+
+
+def test_episodes_shorter_than_a_window_are_listed_not_windowed(dataset_dir):
+    handle = open_dataset(dataset_dir)
+    windows = EpisodeWindowDataset(handle, ["hand-00/demo_00"], WindowSpec(obs_horizon=2, action_horizon=9))
+    assert len(windows) == 0 and windows.too_short == ["hand-00/demo_00"]
 
 
 def test_selection_split_and_schema_errors(dataset_dir, tmp_path):

@@ -10,7 +10,8 @@ import torch
 
 from touchwild.models.config import TrainConfig, preset
 from touchwild.models.mae import MAE
-from touchwild.models.pretrain.optim import WarmupCosine, build_optimizer, build_scheduler
+from touchwild.models.pretrain.optim import build_optimizer, build_scheduler
+from touchwild.models.training import WarmupCosine
 
 
 @pytest.fixture(scope="module")

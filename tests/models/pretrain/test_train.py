@@ -24,7 +24,7 @@ from touchwild.models.pretrain import (
     evaluate,
     train_mae,
 )
-from touchwild.models.pretrain.state import latest_checkpoint
+from touchwild.models.training_state import latest_checkpoint
 
 CHILD = Path(__file__).with_name("_pretrain_child.py")
 

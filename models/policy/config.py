@@ -1,0 +1,158 @@
+"""Typed, frozen configs of the stage-2 diffusion policy (paper appendix, downstream training table).
+
+`PolicyConfig()` and `PolicyTrainConfig()` are the paper's values (ViT-B/16 at 224 px, obs horizon
+2, action horizon 16, DDPM 50 / DDIM 16 steps, AdamW (0.95, 0.999), 3e-4 / 3e-5, batch 64 is the
+caller's, 60 epochs). The observation encoder is one of `ENCODERS`, the paper's four rows and
+this project's `tokens`; its architecture is an `EncoderConfig` of stage 1, so a pretrained
+encoder and its policy cannot disagree on shapes.
+"""
+
+from __future__ import annotations
+
+import difflib
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from touchwild.models.config import EncoderConfig, checked_keys
+
+EncoderName = Literal[
+    "vision_only", "without_cross_attention", "without_pretraining", "with_pretraining", "tokens"
+]
+ENCODERS: tuple[str, ...] = (
+    "vision_only",  # the ViT's CLS token (+ proprioception)
+    "without_cross_attention",  # CLS concatenated with a 512-d tactile CNN feature
+    "without_pretraining",  # the stage-1 encoder, not pretrained (CLIP init where weights exist)
+    "with_pretraining",  # the stage-1 encoder with its EMA weights loaded
+    "tokens",  # this project's token-level fusion, pretrained
+)
+PRETRAINED = ("with_pretraining", "tokens")  # the encoders that load stage-1 weights
+FUSION_OF = {"without_pretraining": "cls", "with_pretraining": "cls", "tokens": "tokens"}
+
+
+@dataclass(frozen=True)
+class UNetConfig:
+    """diffusion_policy's ConditionalUnet1D: channels per level, FiLM from the observation."""
+
+    down_dims: tuple[int, ...] = (256, 512, 1024)
+    kernel_size: int = 5
+    groups: int = 8  # GroupNorm groups; every entry of down_dims must be divisible by it
+    step_embed_dim: int = 128
+
+    def __post_init__(self) -> None:
+        if not self.down_dims or any(d % self.groups for d in self.down_dims):
+            raise ValueError(
+                f"UNetConfig: down_dims {self.down_dims} must be divisible by groups {self.groups}"
+            )
+
+
+@dataclass(frozen=True)
+class DiffusionConfig:
+    """The noise schedules (diffusers): DDPM to train, DDIM to act."""
+
+    train_steps: int = 50
+    inference_steps: int = 16
+    beta_schedule: str = "squaredcos_cap_v2"
+    prediction_type: Literal["epsilon"] = "epsilon"
+    clip_sample: bool = True  # actions are normalised to [-1, 1]
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.inference_steps <= self.train_steps:
+            raise ValueError(
+                f"DiffusionConfig: inference_steps {self.inference_steps} must be in 1..train_steps "
+                f"({self.train_steps})"
+            )
+
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    """Observation encoder, denoiser, schedules and horizons of one policy."""
+
+    encoder: EncoderName = "with_pretraining"
+    vision_tactile: EncoderConfig = field(default_factory=EncoderConfig)  # the stage-1 architecture
+    tactile_dim: int = 512  # `without_cross_attention`'s tactile CNN feature
+    obs_horizon: int = 2  # image, tactile and proprioception steps
+    action_horizon: int = 16
+    unet: UNetConfig = field(default_factory=UNetConfig)
+    diffusion: DiffusionConfig = field(default_factory=DiffusionConfig)
+
+    def __post_init__(self) -> None:
+        if self.encoder not in ENCODERS:
+            close = difflib.get_close_matches(str(self.encoder), ENCODERS, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else f"; known: {', '.join(ENCODERS)}"
+            raise ValueError(f"PolicyConfig: unknown encoder {self.encoder!r}{hint}")
+        fusion = FUSION_OF.get(self.encoder)
+        if fusion is not None and self.vision_tactile.fusion != fusion:
+            raise ValueError(
+                f"PolicyConfig: encoder {self.encoder!r} needs vision_tactile.fusion {fusion!r}, "
+                f"got {self.vision_tactile.fusion!r}"
+            )
+        if self.obs_horizon < 1 or self.action_horizon < 1:
+            raise ValueError("PolicyConfig: obs_horizon and action_horizon must be >= 1")
+        levels = len(self.unet.down_dims) - 1
+        if self.action_horizon % (2**levels):
+            raise ValueError(
+                f"PolicyConfig: action_horizon {self.action_horizon} must be divisible by "
+                f"{2**levels} (the U-Net halves it {levels} times)"
+            )
+
+    @property
+    def pretrained(self) -> bool:
+        """Whether this encoder starts from stage-1 weights."""
+        return self.encoder in PRETRAINED
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> PolicyConfig:
+        data = checked_keys(cls, data)
+        if "vision_tactile" in data:
+            data["vision_tactile"] = EncoderConfig.from_dict(data["vision_tactile"])
+        if "unet" in data:
+            unet = checked_keys(UNetConfig, data["unet"])
+            data["unet"] = UNetConfig(
+                **{**unet, "down_dims": tuple(unet.get("down_dims", UNetConfig.down_dims))}
+            )
+        if "diffusion" in data:
+            data["diffusion"] = DiffusionConfig(**checked_keys(DiffusionConfig, data["diffusion"]))
+        return cls(**data)
+
+
+@dataclass(frozen=True)
+class PolicyTrainConfig:
+    """Stage-2 optimisation. The batch size and the split belong to the caller's data."""
+
+    epochs: int = 60
+    lr: float = 3e-4  # the denoiser, and encoder parts trained from scratch
+    encoder_lr: float = 3e-5  # encoder parts that start from weights (stage 1 or CLIP)
+    betas: tuple[float, float] = (0.95, 0.999)
+    weight_decay: float = 1e-6  # diffusion_policy's
+    warmup_steps: int = 500  # linear, then cosine decay to 0
+    ema_power: float = 0.75  # diffusion_policy's EMA: decay = min(ema_max, 1 - (1 + step) ** -power)
+    ema_max: float = 0.9999
+    grad_clip_norm: float | None = 1.0  # the paper is silent
+    seed: int = 42
+    checkpoint_every_steps: int = 500
+    keep_checkpoints: int = 2
+    keep_epochs: tuple[int, ...] = ()  # EMA weights kept at these epochs (the low-epoch ablation)
+    val_every_steps: int = 500
+    log_every_steps: int = 50
+
+    def __post_init__(self) -> None:
+        for name in (
+            "epochs",
+            "checkpoint_every_steps",
+            "keep_checkpoints",
+            "val_every_steps",
+            "log_every_steps",
+        ):
+            if getattr(self, name) < 1:
+                raise ValueError(f"PolicyTrainConfig: {name} must be >= 1, got {getattr(self, name)}")
+        outside = [e for e in self.keep_epochs if not 1 <= e <= self.epochs]
+        if outside:
+            raise ValueError(f"PolicyTrainConfig: keep_epochs {outside} outside 1..epochs ({self.epochs})")
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> PolicyTrainConfig:
+        data = checked_keys(cls, data)
+        for key in ("betas", "keep_epochs"):
+            if key in data:
+                data[key] = tuple(data[key])
+        return cls(**data)

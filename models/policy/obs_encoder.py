@@ -1,0 +1,108 @@
+"""The policy's observation encoders: one per row of the paper's comparison table (+ `tokens`).
+
+Each maps one step's image (N, 3, H, W) in [0, 1] and tactile (N, 1, 24, 32) to features (N, F):
+
+| encoder | modules | F |
+| --- | --- | --- |
+| `vision_only` | the ViT (CLS) | W |
+| `without_cross_attention` | the ViT (CLS) and a tactile CNN (colormap, 3 convs) to 512 | W + 512 |
+| `without_pretraining` | the stage-1 `VisuoTactileEncoder`, fresh (CLIP init where weights exist) | 2d |
+| `with_pretraining`, `tokens` | the same, its stage-1 EMA weights loaded (`load_stage1`) | 2d |
+
+The vision tower is `EncoderConfig.vision` of stage 1 in every row, so the rows differ in what
+the paper varies and nothing else.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from touchwild.models.checkpoint import check_state_dict, offline, read_weights
+from touchwild.models.config import EncoderConfig
+from touchwild.models.encoder import VisuoTactileEncoder
+from touchwild.models.policy.config import PolicyConfig
+from touchwild.models.tactile import Colormap, TactileCNN, as_tactile_image
+from touchwild.models.vision import VisionTower
+
+
+class VisionOnly(nn.Module):
+    def __init__(self, config: EncoderConfig):
+        super().__init__()
+        self.vision = VisionTower(config.vision)
+        self.feature_dim = self.vision.width
+
+    def forward(self, image: torch.Tensor, tactile: torch.Tensor) -> torch.Tensor:
+        cls, _ = self.vision(image)  # (N, W)
+        return cls
+
+
+class ConcatTactile(nn.Module):
+    def __init__(self, config: EncoderConfig, tactile_dim: int):
+        super().__init__()
+        self.vision = VisionTower(config.vision)
+        self.colormap = Colormap()
+        self.tactile_cnn = TactileCNN(tactile_dim)
+        self.feature_dim = self.vision.width + tactile_dim
+
+    def forward(self, image: torch.Tensor, tactile: torch.Tensor) -> torch.Tensor:
+        cls, _ = self.vision(image)  # (N, W)
+        touch = self.tactile_cnn(self.colormap(as_tactile_image(tactile)))  # (N, 512)
+        return torch.cat([cls, touch], dim=-1)  # (N, W + 512)
+
+
+class FusedVisuoTactile(nn.Module):
+    def __init__(self, config: EncoderConfig):
+        super().__init__()
+        self.encoder = VisuoTactileEncoder(config)
+        self.feature_dim = 2 * config.embed_dim
+
+    def forward(self, image: torch.Tensor, tactile: torch.Tensor) -> torch.Tensor:
+        return self.encoder(image, tactile).features  # (N, 2d)
+
+
+def build_obs_encoder(config: PolicyConfig) -> nn.Module:
+    """The encoder named by `config.encoder`, freshly initialised (CLIP weights fetched where its
+    vision config names them, except for the encoders whose weights come from stage 1)."""
+    vision_tactile = offline(config.vision_tactile) if config.pretrained else config.vision_tactile
+    if config.encoder == "vision_only":
+        return VisionOnly(vision_tactile)
+    if config.encoder == "without_cross_attention":
+        return ConcatTactile(vision_tactile, config.tactile_dim)
+    return FusedVisuoTactile(vision_tactile)
+
+
+def stage1_config(path: Path) -> EncoderConfig:
+    """The `EncoderConfig` a stage-1 weights file was written with (its CLIP tag kept: the
+    encoders that load the file build it offline, `without_pretraining` takes CLIP's weights)."""
+    _, kind, config = read_weights(path)
+    return EncoderConfig.from_dict(config["encoder"] if kind == "mae" else config)
+
+
+@dataclass(frozen=True)
+class LoadReport:
+    """What `load_stage1` copied: every tensor of the encoder, or it raised."""
+
+    source: str
+    loaded: int  # tensors copied
+    missing: int  # encoder tensors the file lacked (always 0: a missing one raises)
+
+    def __str__(self) -> str:
+        return f"stage-1 weights from {self.source}: {self.loaded} tensors loaded, {self.missing} missing"
+
+
+def load_stage1(obs_encoder: nn.Module, path: Path) -> LoadReport:
+    """Copy a stage-1 encoder file (`encoder_ema.safetensors`, or an MAE file's encoder) into a
+    `FusedVisuoTactile`, exactly. Raises ValueError naming the missing, unexpected and
+    mismatched keys when the file holds another architecture or fusion."""
+    if not isinstance(obs_encoder, FusedVisuoTactile):
+        raise ValueError(f"{type(obs_encoder).__name__} has no stage-1 encoder to load {path} into")
+    state, kind, _ = read_weights(path)
+    if kind == "mae":
+        state = {k.removeprefix("encoder."): v for k, v in state.items() if k.startswith("encoder.")}
+    check_state_dict(obs_encoder.encoder, state, str(path))
+    obs_encoder.encoder.load_state_dict(state, strict=True)
+    return LoadReport(str(path), len(state), 0)

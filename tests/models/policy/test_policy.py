@@ -1,0 +1,135 @@
+"""The diffusion policy's modules: encoders per paper row, FiLM U-Net, normalisers, schedules, files."""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+
+import numpy as np
+import pytest
+import torch
+from _policy_fixtures import SyntheticWindows, tiny_policy
+
+from touchwild.models.checkpoint import save_weights
+from touchwild.models.encoder import VisuoTactileEncoder
+from touchwild.models.policy import ENCODERS, Policy, PolicyConfig, UNetConfig
+from touchwild.models.policy.normalizer import RangeNormalizer
+from touchwild.models.policy.unet import ConditionalUnet1D
+
+
+def _batch(n: int = 3) -> dict:
+    items = [SyntheticWindows(n, seed=1)[i] for i in range(n)]
+    obs = {key: torch.stack([item["obs"][key] for item in items]) for key in items[0]["obs"]}
+    return {"obs": obs, "action": torch.stack([item["action"] for item in items])}
+
+
+@pytest.mark.parametrize("encoder", ENCODERS)
+def test_every_encoder_trains_and_samples_chunks_of_the_action_horizon(encoder):
+    torch.manual_seed(0)
+    policy = Policy(tiny_policy(encoder))
+    batch = _batch()
+    loss = policy.loss(batch["obs"], batch["action"])
+    loss.backward()
+    assert torch.isfinite(loss) and any(
+        p.grad is not None and p.grad.abs().sum() > 0 for p in policy.unet.parameters()
+    )
+    cond = policy.condition(batch["obs"])
+    assert cond.shape == (3, 2 * (policy.obs_encoder.feature_dim + 10))
+    assert policy.predict(batch["obs"]).shape == (3, 8, 10)
+
+
+def test_the_feature_widths_are_the_papers_rows():
+    widths = {name: Policy(tiny_policy(name)).obs_encoder.feature_dim for name in ENCODERS}
+    vit, d, tactile = 64, 64, 32  # the smoke ViT width, embed_dim, tiny_policy's tactile_dim
+    assert widths == {
+        "vision_only": vit,
+        "without_cross_attention": vit + tactile,
+        "without_pretraining": 2 * d,
+        "with_pretraining": 2 * d,
+        "tokens": 2 * d,
+    }
+
+
+@pytest.mark.parametrize(
+    ("encoder", "sees_touch"),
+    [("vision_only", False), ("without_cross_attention", True), ("without_pretraining", True)],
+)
+def test_only_the_vision_only_encoder_ignores_the_pads(encoder, sees_touch):
+    policy = Policy(tiny_policy(encoder)).eval()
+    obs = _batch()["obs"]
+    pressed = {**obs, "tactile": obs["tactile"] * 0 + 0.9}
+    changed = not torch.allclose(policy.condition(obs), policy.condition(pressed))
+    assert changed == sees_touch
+
+
+def test_the_unet_is_conditioned_on_the_observation_and_the_step():
+    torch.manual_seed(0)
+    unet = ConditionalUnet1D(10, 12, UNetConfig(down_dims=(16, 32, 64), step_embed_dim=16)).eval()
+    x, cond = torch.randn(2, 16, 10), torch.randn(2, 12)
+    steps = torch.tensor([3, 3])
+    out = unet(x, steps, cond)
+    assert out.shape == (2, 16, 10)
+    assert not torch.allclose(out, unet(x, steps, cond + 1.0))
+    assert not torch.allclose(out, unet(x, steps + 20, cond))
+
+
+def test_schedules_are_the_papers():
+    policy = Policy(tiny_policy())
+    assert policy.noise_schedule.config.num_train_timesteps == 50
+    assert policy.noise_schedule.config.beta_schedule == "squaredcos_cap_v2"
+    assert policy.noise_schedule.config.prediction_type == "epsilon"
+    assert len(policy.sampler.timesteps) == 16 and int(policy.sampler.timesteps[0]) < 50
+
+
+def test_the_normaliser_maps_the_training_range_to_plus_minus_one():
+    values = torch.tensor([[0.0, 5.0, 2.0], [4.0, 5.0, 3.0], [2.0, 5.0, 2.5]])
+    norm = RangeNormalizer(3).fit(values)
+    out = norm(values)
+    np.testing.assert_allclose(out[:, 0], [-1, 1, 0])
+    np.testing.assert_allclose(out[:, 1], [0, 0, 0])  # constant: centred, not stretched
+    torch.testing.assert_close(norm.inverse(out), values)
+    with pytest.raises(ValueError, match="non-finite"):
+        RangeNormalizer(3).fit(torch.tensor([[0.0, float("nan"), 1.0]]))
+
+
+def test_a_saved_policy_acts_alone_exactly_as_before(tmp_path):
+    torch.manual_seed(0)
+    policy = Policy(tiny_policy("without_cross_attention"))
+    windows = SyntheticWindows(8)
+    policy.fit_normalizers(*(torch.from_numpy(a) for a in windows.low_dim()))
+    policy.save(tmp_path / "p.safetensors")
+    loaded = Policy.load(tmp_path / "p.safetensors")
+    assert not loaded.training
+    observation = {key: value.numpy() for key, value in windows[0]["obs"].items()}
+    first = policy.act(observation, torch.Generator().manual_seed(4))
+    again = loaded.act(observation, torch.Generator().manual_seed(4))
+    assert first.shape == (8, 10) and first.dtype == np.float32
+    np.testing.assert_array_equal(first, again)
+    torch.testing.assert_close(loaded.action_norm.scale, policy.action_norm.scale)  # the statistics travel
+
+
+def test_act_names_the_key_and_shape_it_needs():
+    policy = Policy(tiny_policy())
+    observation = {key: value.numpy() for key, value in SyntheticWindows(1)[0]["obs"].items()}
+    with pytest.raises(ValueError, match=r"'pose' has shape \(2, 7\), this policy takes \(2, 9\)"):
+        policy.act({**observation, "pose": np.zeros((2, 7))})
+    with pytest.raises(ValueError, match="lacks 'tactile'"):
+        policy.act({k: v for k, v in observation.items() if k != "tactile"})
+
+
+def test_a_stage1_file_is_not_a_policy(tmp_path):
+    save_weights(tmp_path / "enc.safetensors", VisuoTactileEncoder(tiny_policy().vision_tactile))
+    with pytest.raises(ValueError, match="not a touchwild policy file"):
+        Policy.load(tmp_path / "enc.safetensors")
+    with pytest.raises(FileNotFoundError, match="no such policy file"):
+        Policy.load(tmp_path / "missing.safetensors")
+
+
+def test_config_errors_say_what_is_allowed():
+    with pytest.raises(ValueError, match="did you mean 'vision_only'"):
+        PolicyConfig(encoder="vision_onyl")
+    with pytest.raises(ValueError, match="'tokens' needs vision_tactile.fusion 'tokens'"):
+        PolicyConfig(encoder="tokens")
+    with pytest.raises(ValueError, match="action_horizon 10 must be divisible by 4"):
+        PolicyConfig(action_horizon=10)
+    config = tiny_policy("tokens")
+    assert PolicyConfig.from_dict(asdict(config)) == config
