@@ -16,6 +16,17 @@ stages:
       - data/raw/sim:
           persist: true
 
+  sim_record_downstream:  # the downstream tasks' demos for stage 2 (params.yaml sim_downstream)
+    cmd: touchwild stage sim-record-downstream --out data/raw/sim_downstream --params params.yaml
+    deps:
+      - sim
+      - formats
+    params:
+      - sim_downstream
+    outs:
+      - data/raw/sim_downstream:
+          persist: true
+
   qr_decode:
     cmd: >-
       touchwild stage qr-decode --raw data/raw --out out/qr
@@ -125,12 +136,14 @@ stages:
         - out/dataset
         - pipeline/stages/pretrain.py
         - pipeline/pretrain
+        - pipeline/train_run.py
         - models
         - formats
       params:
         - pretrain.model
         - pretrain.train
         - pretrain.batch_size
+        - pretrain.frame_stride
         - pretrain.device
         - pretrain.tasks
         - pretrain.ood_environments
@@ -163,4 +176,56 @@ stages:
           cache: false
     plots:
       - reports/pretrain_summary:
+          cache: false
+
+  policy:  # stage 2, one run per entry of params.yaml policy.runs (docs/policy.md)
+    foreach: ${policy.runs}
+    do:
+      cmd: >-
+        touchwild stage policy --dataset out/dataset --stage1 out/pretrain/${item.pretrain}
+        --out out/policy/${key} --variant ${key} --params params.yaml
+        --metrics out/metrics/policy/${key}.json --plots out/metrics/policy/${key}_loss.csv
+      deps:
+        - out/dataset
+        - out/pretrain/${item.pretrain}
+        - pipeline/stages/policy.py
+        - pipeline/train_run.py
+        - models
+        - formats
+      params:
+        - policy.model
+        - policy.train
+        - policy.batch_size
+        - policy.device
+        - policy.control_rate_hz
+        - policy.anchor_every
+        - policy.split
+        - policy.runs.${key}
+      outs:
+        - out/policy/${key}:
+            persist: true  # its checkpoints: a killed run resumes (policy.py keeps them only for the same run)
+      metrics:
+        - out/metrics/policy/${key}.json:
+            cache: false
+      plots:
+        - out/metrics/policy/${key}_loss.csv:
+            cache: false
+            x: step
+            y: loss
+            title: training loss (denoising MSE)
+
+  policy_report:  # every policy run's losses; the downstream training-loss figure
+    cmd: >-
+      touchwild stage policy-report --curves out/metrics/policy --out reports/policy_summary
+      --params params.yaml --metrics out/metrics/policy_report.json
+    deps:
+      - out/metrics/policy
+      - pipeline/stages/policy_report.py
+    params:
+      - policy.runs
+    metrics:
+      - out/metrics/policy_report.json:
+          cache: false
+    plots:
+      - reports/policy_summary:
           cache: false

@@ -1,4 +1,4 @@
-sim:  # simulated raw sessions (touchwild stage sim-record): the pretraining corpus; see docs/sim_sessions.md
+sim: &sim  # simulated raw sessions (touchwild stage sim-record): the pretraining corpus; see docs/sim_sessions.md
   source: mujoco  # the MuJoCo gripper world (docs/sim_world.md); or procedural (OpenCV-drawn, faster)
   tasks: [lift_box, lift_bottle, lift_ball, lift_foam_block, stack_blocks, pick_from_clutter, squeeze_sponge,
           wipe_table, push_block, peg_insert, open_lid, hand_over,
@@ -10,6 +10,7 @@ sim:  # simulated raw sessions (touchwild stage sim-record): the pretraining cor
   display_refresh_hz: [60.0, 144.0]  # cycled over sessions
   pad_reset_every: 4  # every 4th session has one pad reset
   gripper: tw-sim
+  session_prefix: sim  # session ids sim-<task>-<environment>-<n>
   seed: 0
   workers: 2
   clocks:
@@ -31,6 +32,18 @@ sim:  # simulated raw sessions (touchwild stage sim-record): the pretraining cor
   gap_s_range: [2.0, 4.0]
   postroll_s: 1.0
   adc_noise_counts: 1.5
+
+sim_downstream:  # the downstream tasks' demos for stage 2 (touchwild stage sim-record-downstream); see docs/policy.md
+  <<: *sim  # the clocks, lead-in and noise of `sim`; these keys differ
+  tasks: [test_tube_collection, pencil_insertion, fluid_transfer, whiteboard_erasing]
+  environments: [lab]
+  sessions: null
+  sessions_per_combination: 1
+  demos_per_session: 3  # smoke size; profiles/downstream_paper/ holds the paper's 197/170/160/105
+  demo_duration_s: 19.0  # the longest expert (test tube) with its lead-in; shorter ones hold at the end
+  pad_reset_every: 0
+  session_prefix: simdown
+  seed: 1
 
 qr_decode:  # touchwild stage qr-decode; see docs/sync.md
   scan:
@@ -120,6 +133,7 @@ pretrain:  # touchwild stage pretrain, one DVC stage per variant (pretrain@<vari
           log_every_steps: 10}
   batch_size: 64
   loader_workers: 1
+  frame_stride: 2  # every 2nd pair of each demo (60 fps frames are near duplicates)
   device: auto
   tasks: []  # only these tasks; empty: every task of the dataset
   ood_environments: [street_night]  # never trained on; scored and drawn apart
@@ -132,3 +146,43 @@ pretrain:  # touchwild stage pretrain, one DVC stage per variant (pretrain@<vari
     without_whiteboard_erasing: {exclude_tasks: [whiteboard_erasing]}
     demos_25: {demo_fraction: 0.25}  # test MSE against the amount of pretraining data
     demos_50: {demo_fraction: 0.5}
+
+policy:  # touchwild stage policy, one DVC stage per run (policy@<run>); see docs/policy.md
+  model:  # smoke size for 2 CPU cores (the encoder is pretrain's); profiles/paper.yaml: U-Net 256/512/1024
+    tactile_dim: 512  # without_cross_attention's tactile CNN feature
+    obs_horizon: 2
+    action_horizon: 16
+    unet: {down_dims: [32, 64, 128], kernel_size: 5, groups: 8, step_embed_dim: 32}
+    diffusion: {train_steps: 50, inference_steps: 16, beta_schedule: squaredcos_cap_v2, prediction_type: epsilon,
+                clip_sample: true}
+  # smoke: a few hundred steps, so higher rates and a faster EMA than the paper's 3e-4 / 3e-5 / 0.9999
+  train: {epochs: 8, lr: 1.0e-3, encoder_lr: 3.0e-4, betas: [0.95, 0.999], weight_decay: 1.0e-6, warmup_steps: 20,
+          ema_power: 0.75, ema_max: 0.999, grad_clip_norm: 1.0, seed: 42, checkpoint_every_steps: 100,
+          keep_checkpoints: 2, keep_epochs: [], val_every_steps: 100, log_every_steps: 10}
+  batch_size: 32
+  loader_workers: 1
+  device: auto
+  control_rate_hz: 10.0  # one observation / action step; = env.control_rate_hz of the closed-loop env
+  anchor_every: 2  # every 2nd row anchors a window (1: every row, as diffusion_policy)
+  split: {val_fraction: 0.34, seed: 42}  # whole demos of the task
+  runs:  # <task>-<encoder>: each names its task, encoder and pretrain variant (dvc.yaml reads `pretrain`)
+    test_tube_collection-vision_only: {task: test_tube_collection, encoder: vision_only, pretrain: full}
+    test_tube_collection-without_cross_attention: {task: test_tube_collection, encoder: without_cross_attention, pretrain: full}
+    test_tube_collection-without_pretraining: {task: test_tube_collection, encoder: without_pretraining, pretrain: full}
+    test_tube_collection-with_pretraining: {task: test_tube_collection, encoder: with_pretraining, pretrain: full}
+    test_tube_collection-tokens: {task: test_tube_collection, encoder: tokens, pretrain: tokens}
+    pencil_insertion-vision_only: {task: pencil_insertion, encoder: vision_only, pretrain: full}
+    pencil_insertion-without_cross_attention: {task: pencil_insertion, encoder: without_cross_attention, pretrain: full}
+    pencil_insertion-without_pretraining: {task: pencil_insertion, encoder: without_pretraining, pretrain: full}
+    pencil_insertion-with_pretraining: {task: pencil_insertion, encoder: with_pretraining, pretrain: full}
+    pencil_insertion-tokens: {task: pencil_insertion, encoder: tokens, pretrain: tokens}
+    fluid_transfer-vision_only: {task: fluid_transfer, encoder: vision_only, pretrain: full}
+    fluid_transfer-without_cross_attention: {task: fluid_transfer, encoder: without_cross_attention, pretrain: full}
+    fluid_transfer-without_pretraining: {task: fluid_transfer, encoder: without_pretraining, pretrain: full}
+    fluid_transfer-with_pretraining: {task: fluid_transfer, encoder: with_pretraining, pretrain: full}
+    fluid_transfer-tokens: {task: fluid_transfer, encoder: tokens, pretrain: tokens}
+    whiteboard_erasing-vision_only: {task: whiteboard_erasing, encoder: vision_only, pretrain: full}
+    whiteboard_erasing-without_cross_attention: {task: whiteboard_erasing, encoder: without_cross_attention, pretrain: full}
+    whiteboard_erasing-without_pretraining: {task: whiteboard_erasing, encoder: without_pretraining, pretrain: full}
+    whiteboard_erasing-with_pretraining: {task: whiteboard_erasing, encoder: with_pretraining, pretrain: full}
+    whiteboard_erasing-tokens: {task: whiteboard_erasing, encoder: tokens, pretrain: tokens}

@@ -19,3 +19,20 @@ pretrain:
   batch_size: 128
   loader_workers: 8
   device: auto
+policy:  # the appendix's "Detailed Hyperparameters for Downstream Task Training" (docs/policy.md)
+  model:
+    tactile_dim: 512
+    obs_horizon: 2
+    action_horizon: 16
+    unet: {down_dims: [256, 512, 1024], kernel_size: 5, groups: 8, step_embed_dim: 128}
+    diffusion: {train_steps: 50, inference_steps: 16, beta_schedule: squaredcos_cap_v2, prediction_type: epsilon,
+                clip_sample: true}
+  train: {epochs: 60, lr: 3.0e-4, encoder_lr: 3.0e-5, betas: [0.95, 0.999], weight_decay: 1.0e-6, warmup_steps: 500,
+          ema_power: 0.75, ema_max: 0.9999, grad_clip_norm: 1.0, seed: 42, checkpoint_every_steps: 2000,
+          keep_checkpoints: 2, keep_epochs: [10, 20, 30, 40, 50], val_every_steps: 2000, log_every_steps: 50}
+  batch_size: 64
+  loader_workers: 8
+  anchor_every: 1
+  split: {val_fraction: 0.05, seed: 42}
+# The downstream demos at the paper's counts (197/170/160/105) are recorded per task with
+# profiles/downstream_paper/<task>.yaml (docs/sim_tasks.md), into data/raw/.

@@ -24,7 +24,7 @@ from pydantic import Field
 
 from touchwild.formats.ground_truth import TRUTH_FILE, ground_truth_dir
 from touchwild.formats.params import Params
-from touchwild.formats.session import Sensors, SessionMeta
+from touchwild.formats.session import ID_PATTERN, Sensors, SessionMeta
 from touchwild.sim.clocks import ClockConfig
 from touchwild.sim.qr_screen import LeadInConfig
 from touchwild.sim.recorder import RecorderConfig, record_session
@@ -67,6 +67,9 @@ class SimParams(Params):
     )
     pad_reset_every: int = Field(0, ge=0, description="every n-th session has a pad reset (0: never)")
     gripper: str = "tw-sim"
+    session_prefix: str = Field(
+        "sim", pattern=f"^{ID_PATTERN}$", description="session ids: <prefix>-<task>-<env>-<n>"
+    )
     seed: int = 0
     workers: int = Field(2, ge=1)
     clocks: ClockConfig = ClockConfig()
@@ -98,7 +101,7 @@ def plan_jobs(params: SimParams) -> list[SessionJob]:
         picks = [(t, e, pairs[:n].count((t, e))) for n, (t, e) in enumerate(pairs)]
     jobs = []
     for n, (task, env, i) in enumerate(picks):
-        session_id = f"sim-{task}-{env}-{i:02d}"
+        session_id = f"{params.session_prefix}-{task}-{env}-{i:02d}"
         seed = zlib.crc32(f"{params.seed}/{session_id}".encode())
         hz = params.display_refresh_hz[n % len(params.display_refresh_hz)]
         reset = params.pad_reset_every > 0 and n % params.pad_reset_every == params.pad_reset_every - 1

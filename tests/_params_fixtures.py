@@ -23,9 +23,43 @@ TINY_PRETRAIN = {
 }
 
 
+TINY_POLICY = {
+    "model": {
+        "tactile_dim": 16,
+        "obs_horizon": 2,
+        "action_horizon": 8,
+        "unet": {"down_dims": [16, 32], "kernel_size": 3, "groups": 8, "step_embed_dim": 16},
+    },
+    "train": {
+        "epochs": 1,
+        "warmup_steps": 1,
+        "checkpoint_every_steps": 2,
+        "val_every_steps": 2,
+        "log_every_steps": 1,
+    },
+    "batch_size": 8,
+    "loader_workers": 0,
+    "device": "cpu",
+    "anchor_every": 4,
+    "split": {"val_fraction": 0.0, "seed": 42},
+}
+
+TINY_DOWNSTREAM = {  # one short test-tube demo (the expert played fast)
+    "tasks": ["test_tube_collection"],
+    "environments": ["lab"],
+    "sessions_per_combination": 1,
+    "demos_per_session": 1,
+    "demo_duration_s": 4.0,
+    "display_refresh_hz": [144.0],
+    "preroll_s": 0.5,
+    "gap_s_range": [0.5, 1.0],
+    "postroll_s": 0.5,
+}
+
+
 def tiny_graph(params: dict) -> dict:
     """`params` (a params.yaml mapping) with the pretraining of every variant made tiny, one variant,
-    and splits that a handful of demos can fill."""
+    splits that a handful of demos can fill, one short downstream demo and one tiny policy."""
     pretrain = {
         **params["pretrain"],
         **TINY_PRETRAIN,
@@ -33,4 +67,7 @@ def tiny_graph(params: dict) -> dict:
         "split": {"val_fraction": 0.0, "test_fraction": 0.3, "seed": 42},
         "variants": {"full": {}},
     }
-    return {**params, "pretrain": pretrain}
+    downstream = {**params["sim_downstream"], **TINY_DOWNSTREAM}
+    run = {"task": "test_tube_collection", "encoder": "with_pretraining", "pretrain": "full"}
+    policy = {**params["policy"], **TINY_POLICY, "runs": {"test_tube_collection-with_pretraining": run}}
+    return {**params, "pretrain": pretrain, "sim_downstream": downstream, "policy": policy}

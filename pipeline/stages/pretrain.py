@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 from pathlib import Path
 
 import click
@@ -45,6 +44,7 @@ class PretrainParams(Params):
     train: TrainConfig = TrainConfig()
     batch_size: int = Field(128, ge=1)  # per rank
     loader_workers: int = Field(2, ge=0)  # DataLoader processes decoding JPEG
+    frame_stride: int = Field(1, ge=1)  # every n-th pair of each demo (60 fps frames are near duplicates)
     device: str = Field("auto", pattern="^(auto|cpu|cuda(:[0-9]+)?)$")
     tasks: tuple[str, ...] = ()  # only these tasks (empty: every task of the dataset)
     ood_environments: tuple[str, ...] = ()  # scored and drawn apart, never trained on
@@ -69,22 +69,6 @@ class PretrainParams(Params):
         )
 
 
-def _device(name: str) -> str:
-    import torch
-
-    return ("cuda" if torch.cuda.is_available() else "cpu") if name == "auto" else name
-
-
-def _distributed(device: str) -> tuple[int, int]:
-    """(rank, world size); joins the process group when started by torchrun."""
-    import torch.distributed as dist
-
-    world = int(os.environ.get("WORLD_SIZE", "1"))
-    if world > 1 and not dist.is_initialized():
-        dist.init_process_group("nccl" if device.startswith("cuda") else "gloo")
-    return (dist.get_rank(), world) if world > 1 else (0, 1)
-
-
 def _in_order(pairs, params: PretrainParams):
     """`pairs` in batches, in index order (validation, scoring, the training mean)."""
     from torch.utils.data import DataLoader
@@ -102,11 +86,12 @@ def main(run: StageRun) -> None:
     from touchwild.pipeline.commands.metrics_file import write_metrics
     from touchwild.pipeline.pretrain.corpus import select_corpus
     from touchwild.pipeline.tracking import stage_run
+    from touchwild.pipeline.train_run import join_distributed, resolve_device, resume_only_the_same_run
 
     params: PretrainParams = run.params
     name, variant = run.variant, params.variant(run.variant)
-    config, out, device = params.model_for(variant), Path(run.out), _device(params.device)
-    rank, world = _distributed(device)
+    config, out, device = params.model_for(variant), Path(run.out), resolve_device(params.device)
+    rank, world = join_distributed(device)
     split = params.split
     try:  # what the data allows: a clear error, no traceback
         handle = open_dataset(run.inputs["dataset"])
@@ -120,7 +105,10 @@ def main(run: StageRun) -> None:
             demo_fraction=variant.demo_fraction,
             tasks=params.tasks,
         )
-        pairs = {side: PairSamples(handle, getattr(corpus, side)) for side in ("train", "val", "test", "ood")}
+        pairs = {
+            side: PairSamples(handle, getattr(corpus, side), params.frame_stride)
+            for side in ("train", "val", "test", "ood")
+        }
         batches = ShuffledBatches(
             pairs["train"],
             params.batch_size,
@@ -153,7 +141,7 @@ def main(run: StageRun) -> None:
         "world_size": world,
     }
     if rank == 0:
-        _resume_only_the_same_run(out, identity)
+        resume_only_the_same_run(out, identity)
     with stage_run(f"pretrain@{name}", params=logged) as tracked:
         tracked.tag_input("train_data", data_hash)
         val = _in_order(pairs["val"], params) if len(pairs["val"]) else None
@@ -187,22 +175,6 @@ def main(run: StageRun) -> None:
         f"{test['mse_vision_only']:.5f}) vs per-taxel mean {test['mse_mean']:.5f}, visible kept "
         f"{test['mse_visible_kept']:.5f} -> {out}"
     )
-
-
-def _resume_only_the_same_run(out: Path, identity: dict) -> None:
-    """Keep `out`'s checkpoints for a resume only when they were written with these settings and
-    data (`run.json`); otherwise start afresh, saying why."""
-    import shutil
-
-    from touchwild.formats.atomic import atomic_write_text
-
-    record = out / "run.json"
-    same = record.is_file() and json.loads(record.read_text()) == json.loads(json.dumps(identity))
-    if not same and out.exists():
-        click.echo(f"{out}: written with other settings or data; starting afresh")
-        shutil.rmtree(out)
-    out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(record, json.dumps(identity, indent=1) + "\n")
 
 
 def _figures(mae, pairs: dict, params: PretrainParams, folder: Path, name: str) -> list[Path]:
@@ -241,6 +213,7 @@ STAGE = Stage(
     code=(
         "touchwild.pipeline.stages.pretrain",
         "touchwild.pipeline.pretrain",
+        "touchwild.pipeline.train_run",
         "touchwild.models",
         "touchwild.formats",
     ),

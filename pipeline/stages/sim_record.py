@@ -1,5 +1,8 @@
 """sim_record stage: the simulated raw sessions of the `sim:` section (docs/sim_sessions.md).
 
+`sim_record_downstream` runs the same code on the `sim_downstream:` section (the downstream
+tasks' demos for stage 2).
+
 Writes `<out>/<session>/` in the raw session format with `ground_truth/` beside it. Sessions whose
 plan and generator code are unchanged are kept; planned-away ones and leftovers of an interrupted
 run are removed. One process per session.
@@ -16,12 +19,13 @@ from touchwild.pipeline.stage_record import Stage, StageRun
 from touchwild.sim.batch import SimParams
 
 
-def main(run: StageRun) -> None:
+def main(run: StageRun, stage: str = "sim_record") -> None:
+    """Record the planned sessions; `stage` names the MLflow run (the stage whose section this is)."""
     from touchwild.pipeline.tracking import stage_run
     from touchwild.sim.batch import plan_jobs
 
     params: SimParams = run.params
-    with stage_run(STAGE.name, params={"sim": params.model_dump()}) as tracked:
+    with stage_run(stage, params={"sim": params.model_dump()}) as tracked:
         generated, failures = _record(params, run)
         planned = len(plan_jobs(params))
         tracked.log_metrics(

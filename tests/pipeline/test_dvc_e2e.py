@@ -19,6 +19,7 @@ import yaml
 from _params_fixtures import tiny_graph
 
 from touchwild.formats.dataset import open_dataset
+from touchwild.models.policy import Policy
 
 REPO = Path(__file__).resolve().parents[2]
 MINI_SIM = {
@@ -86,9 +87,9 @@ def test_dvc_repro_end_to_end(tmp_path):
 
     _run(dvc + ["repro"], repo, env)
     handle = open_dataset(repo / "out" / "dataset")  # schema-checked
-    assert (
-        handle.episodes.num_rows == 2 and _metrics(repo, "dataset")["demos_quarantined"] == 0
-    )  # 3.5 s: past the lead-in
+    assert (  # two pretraining demos and one downstream demo, past their lead-ins
+        handle.episodes.num_rows == 3 and _metrics(repo, "dataset")["demos_quarantined"] == 0
+    )
     assert _metrics(repo, "dataset")["demos_unaccounted"] == 0 and _metrics(repo, "dataset")["samples"] > 0
     sessions = sorted(
         p.name for p in (repo / "data" / "raw" / "sim").iterdir() if p.is_dir() and not p.name.startswith(".")
@@ -102,6 +103,11 @@ def test_dvc_repro_end_to_end(tmp_path):
     plots = _run(dvc + ["plots", "show", "--json"], repo, env)
     assert "dataset_episodes.csv" in plots and "contact_sheet.png" in plots
     assert (repo / "mlflow.db").is_file() and (repo / "mlruns").is_dir()
+    policy = Policy.load(
+        repo / "out" / "policy" / "test_tube_collection-with_pretraining" / "policy_ema.safetensors"
+    )
+    assert policy.config.encoder == "with_pretraining"  # stage 2 ran on the stage-1 weights
+    assert (repo / "reports" / "policy_summary" / "loss_curves.png").is_file()
 
     second = _run(dvc + ["repro"], repo, env)
     assert "Running stage" not in second, second
@@ -119,6 +125,6 @@ def test_dvc_repro_end_to_end(tmp_path):
     ]
     for stage in ("qr_decode", "align", "dataset"):
         metrics = _metrics(repo, stage)
-        assert (metrics["sessions_computed"], metrics["sessions_cached"]) == (1, 2), (stage, metrics)
+        assert (metrics["sessions_computed"], metrics["sessions_cached"]) == (1, 3), (stage, metrics)
     assert real.name in open_dataset(repo / "out" / "dataset").episodes.column("session_id").to_pylist()
     assert "up to date" in _run(dvc + ["status"], repo, env)

@@ -1,0 +1,306 @@
+"""policy stage: stage-2 diffusion policy training, one run per entry of `policy.runs` (`policy@<run>`).
+
+A run names a downstream task, an encoder (the paper's four rows or `tokens`) and the pretraining
+variant it stands on, whose folder dvc.yaml passes as `--stage1` (`out/pretrain/<variant>`):
+every encoder takes the architecture of its `encoder_ema.safetensors`, and the pretrained ones
+(`with_pretraining`, `tokens`) its weights, every tensor or an error. Recipe: the task's demos,
+split by whole demo (`policy.split`), the first `demos` training demos where the run says so;
+windows at the env's control rate (`models.reader.EpisodeWindowDataset`);
+`models.policy.train_policy`, resumed from `--out`'s newest checkpoint of the same run. Writes `<out>/policy_ema.safetensors` (what
+evaluation loads), `<out>/policy.safetensors`, `<out>/checkpoints/`, `<out>/epochs/` (kept
+epochs), `<out>/data.json` (demos and data hash), and the loss curve to `--plots`.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+from pathlib import Path
+
+import click
+from pydantic import Field
+
+from touchwild.formats.params import Params
+from touchwild.models.policy.config import ENCODERS, DiffusionConfig, PolicyTrainConfig, UNetConfig
+from touchwild.pipeline.stage_record import Stage, StageRun
+
+STAGE1_FILE = "encoder_ema.safetensors"
+LOSS_COLUMNS = ("step", "epoch", "loss", "val_loss", "lr", "samples_per_s")
+
+
+class PolicyModelParams(Params):
+    """What `models.policy.PolicyConfig` takes beyond the encoder (which comes from stage 1)."""
+
+    tactile_dim: int = Field(512, ge=1)  # `without_cross_attention`'s tactile CNN feature
+    obs_horizon: int = Field(2, ge=1)
+    action_horizon: int = Field(16, ge=1)
+    unet: UNetConfig = UNetConfig()
+    diffusion: DiffusionConfig = DiffusionConfig()
+
+
+class PolicySplitParams(Params):
+    val_fraction: float = Field(0.1, ge=0, lt=1)  # whole demos, seeded
+    seed: int = 42
+
+
+class PolicyRunParams(Params):
+    """One `policy@<run>`: what it trains on and with which encoder."""
+
+    task: str
+    encoder: str = Field(pattern="^(" + "|".join(ENCODERS) + ")$")
+    pretrain: str = (
+        "full"  # the pretrain variant (dvc.yaml: --stage1 out/pretrain/<it>); required by dvc.yaml
+    )
+    demos: int | None = Field(None, ge=1)  # only this many training demos (the low-data ablation)
+    epochs: int | None = Field(None, ge=1)  # overrides train.epochs
+
+
+class PolicyParams(Params):
+    """The `policy:` section of params.yaml (docs/policy.md)."""
+
+    model: PolicyModelParams = PolicyModelParams()
+    train: PolicyTrainConfig = PolicyTrainConfig()
+    batch_size: int = Field(64, ge=1)
+    loader_workers: int = Field(1, ge=0)
+    device: str = Field("auto", pattern="^(auto|cpu|cuda(:[0-9]+)?)$")
+    control_rate_hz: float = Field(10.0, gt=0)  # one obs/action step; the env's control_rate_hz
+    anchor_every: int = Field(1, ge=1)  # every n-th row anchors a window (1: every row, as diffusion_policy)
+    split: PolicySplitParams = PolicySplitParams()
+    runs: dict[str, PolicyRunParams] = Field(min_length=1)
+
+    def run(self, name: str | None) -> PolicyRunParams:
+        if name not in self.runs:
+            raise click.ClickException(
+                f"no policy run {name!r}; params.yaml policy.runs has {', '.join(self.runs)}"
+            )
+        return self.runs[name]
+
+
+class LossCurve:
+    """Forwards the loop's metrics to MLflow and keeps the rows of the loss-curve CSV."""
+
+    def __init__(self, tracked):
+        self.tracked, self.rows = tracked, []
+
+    def log_metrics(self, metrics: dict[str, float], step: int) -> None:
+        self.tracked.log_metrics(metrics, step=step)
+        if self.rows and self.rows[-1]["step"] == step:
+            self.rows[-1].update(metrics)
+        else:
+            self.rows.append({"step": step, **metrics})
+
+    def csv(self) -> str:
+        text = io.StringIO()
+        writer = csv.DictWriter(text, LOSS_COLUMNS, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(self.rows)
+        return text.getvalue()
+
+
+def _demos(handle, params: PolicyParams, name: str, spec: PolicyRunParams):
+    """(train keys, val keys) of the run's task; a ClickException naming the count where too few."""
+    from touchwild.formats.dataset import split_demos
+
+    keys = handle.select(tasks=[spec.task])
+    if not keys:
+        tasks = sorted(set(handle.episodes["task"].to_pylist()))
+        raise click.ClickException(
+            f"policy@{name}: the dataset {handle.root} has no demo of task {spec.task!r} "
+            f"(its tasks: {', '.join(tasks)}); record that task's demos or fix policy.runs.{name}.task"
+        )
+    need = 2 if params.split.val_fraction > 0 else 1
+    if len(keys) < need:
+        raise click.ClickException(
+            f"policy@{name}: task {spec.task!r} has {len(keys)} demo(s); the split needs at least {need} "
+            "(one to train, one to validate); record more or set policy.split.val_fraction: 0"
+        )
+    split = split_demos(keys, params.split.val_fraction, seed=params.split.seed)
+    train = split.train
+    if spec.demos is not None:
+        if spec.demos > len(train):
+            raise click.ClickException(
+                f"policy@{name}: demos: {spec.demos} asked, task {spec.task!r} has {len(train)} "
+                f"training demos ({len(split.val)} more are validation)"
+            )
+        train = train[: spec.demos]
+    return train, split.val
+
+
+def _windows(handle, keys, spec, name: str, side: str):
+    """The windows of `keys`, saying which demos were left out and why; an error if none is left."""
+    from touchwild.models.reader import EpisodeWindowDataset
+
+    windows = EpisodeWindowDataset(handle, keys, spec)
+    for why, left in (("without any pose", windows.skipped), ("shorter than one window", windows.too_short)):
+        if left:
+            click.echo(f"policy@{name}: {len(left)} {side} demo(s) left out, {why}: {', '.join(left)}")
+    if keys and not windows.episodes:
+        raise click.ClickException(
+            f"policy@{name}: none of the {len(keys)} {side} demos is usable (a window spans "
+            f"{spec.steps()} control steps at {spec.control_rate_hz} Hz); lower the horizons or "
+            "record longer demos"
+        )
+    return windows
+
+
+def main(run: StageRun) -> None:
+    from torch.utils.data import DataLoader, Subset
+
+    from touchwild.formats.atomic import atomic_write_text
+    from touchwild.formats.dataset import open_dataset
+    from touchwild.models.batches import ShuffledBatches
+    from touchwild.models.policy import PolicyConfig
+    from touchwild.models.policy.obs_encoder import stage1_config
+    from touchwild.models.policy.train import train_policy
+    from touchwild.models.reader import WindowSpec
+    from touchwild.pipeline.commands.metrics_file import write_metrics
+    from touchwild.pipeline.tracking import stage_run
+    from touchwild.pipeline.train_run import join_distributed, resolve_device, resume_only_the_same_run
+
+    params: PolicyParams = run.params
+    name, spec = run.variant, params.run(run.variant)
+    out, device = Path(run.out), resolve_device(params.device)
+    rank, world = join_distributed(device)
+    stage1 = Path(run.inputs["stage1"]) / STAGE1_FILE
+    try:
+        handle = open_dataset(run.inputs["dataset"])
+        encoder = stage1_config(stage1)
+        model = params.model
+        config = PolicyConfig(
+            encoder=spec.encoder,
+            vision_tactile=encoder,
+            tactile_dim=model.tactile_dim,
+            obs_horizon=model.obs_horizon,
+            action_horizon=model.action_horizon,
+            unet=model.unet,
+            diffusion=model.diffusion,
+        )
+    except FileNotFoundError as error:
+        raise click.ClickException(
+            f"policy@{name}: {error} (run `dvc repro pretrain@{spec.pretrain}`)"
+        ) from error
+    except ValueError as error:
+        raise click.ClickException(f"policy@{name}: {error}") from error
+    train_cfg = params.train if spec.epochs is None else dataclasses.replace(params.train, epochs=spec.epochs)
+    train_keys, val_keys = _demos(handle, params, name, spec)
+    window = WindowSpec(config.obs_horizon, config.action_horizon, params.control_rate_hz)
+    windows = _windows(handle, train_keys, window, name, "training")
+    val = _windows(handle, val_keys, window, name, "validation")
+    _check_image_size(windows, config, name)
+    anchors = Subset(windows, range(0, len(windows), params.anchor_every))
+    try:
+        batches = ShuffledBatches(
+            anchors,
+            params.batch_size,
+            train_cfg.seed,
+            params.loader_workers,
+            rank,
+            world,
+            device.startswith("cuda"),
+        )
+    except ValueError as error:
+        raise click.ClickException(f"policy@{name}: {error}") from error
+    data_hash = windows.content_hash()
+    click.echo(
+        f"policy@{name}: {spec.task}, {spec.encoder} on pretrain@{spec.pretrain}; {len(windows.episodes)} "
+        f"train demos ({len(anchors)} windows), {len(val.episodes)} val; {len(batches)} batches an epoch on "
+        f"{device} x {world}"
+    )
+    logged = {
+        "policy": params.model_dump(exclude={"runs"}),
+        "run": spec.model_dump(),
+        "model": dataclasses.asdict(config),
+        "data": {
+            "train_demos": len(windows.episodes),
+            "val_demos": len(val.episodes),
+            "windows": len(anchors),
+        },
+    }
+    identity = {
+        "model": logged["model"],
+        "train": dataclasses.asdict(train_cfg),
+        "data_hash": data_hash,
+        "batch_size": params.batch_size,
+        "anchor_every": params.anchor_every,
+        "world_size": world,
+    }
+    if rank == 0:
+        resume_only_the_same_run(out, identity)
+    with stage_run(f"policy@{name}", params=logged) as tracked:
+        tracked.tag_input("train_data", data_hash)
+        curve = LossCurve(tracked)
+        val_batches = (
+            DataLoader(val, batch_size=params.batch_size, num_workers=params.loader_workers)
+            if len(val)
+            else None
+        )
+        result = train_policy(
+            config,
+            train_cfg,
+            batches,
+            out,
+            windows.low_dim(),
+            val_batches,
+            stage1=stage1 if config.pretrained else None,
+            logger=curve,
+            device=device,
+        )
+        if rank != 0:
+            return
+        if result.loaded is not None:
+            click.echo(f"policy@{name}: {result.loaded}")
+            tracked.log_metrics({"stage1_tensors_loaded": result.loaded.loaded, "stage1_tensors_missing": 0})
+        data = {
+            "train": list(train_keys),
+            "val": list(val_keys),
+            "data_hash": data_hash,
+            "stage1": str(stage1),
+        }
+        atomic_write_text(out / "data.json", json.dumps(data, indent=1) + "\n")
+        tracked.log_artifact(result.ema_weights)
+    if run.plots is not None:
+        atomic_write_text(Path(run.plots), curve.csv())
+    losses = [row["loss"] for row in curve.rows if "loss" in row]
+    write_metrics(
+        run.metrics,
+        {
+            "run": name,
+            "task": spec.task,
+            "encoder": spec.encoder,
+            "steps": result.step,
+            "train_demos": len(windows.episodes),
+            "final_loss": losses[-1] if losses else None,
+            "val_loss": result.val_loss,
+        },
+    )
+    click.echo(f"policy@{name}: {result.step} steps, val loss {result.val_loss} -> {result.ema_weights}")
+
+
+def _check_image_size(windows, config, name: str) -> None:
+    """The dataset's images must be the size the vision tower was built for."""
+    size = config.vision_tactile.vision.image_size_px
+    got = tuple(windows[0]["obs"]["image"].shape[-2:])
+    if got != (size, size):
+        raise click.ClickException(
+            f"policy@{name}: the dataset's images are {got[0]}x{got[1]} px, the encoder takes {size}x{size} "
+            "(dataset.image_size_px and pretrain.model.encoder.vision.image_size_px must agree)"
+        )
+
+
+STAGE = Stage(
+    name="policy",
+    help="Stage-2 diffusion policy training of one run (params.yaml policy.runs).",
+    main=main,
+    inputs=("dataset", "stage1"),
+    params=PolicyParams,
+    code=(
+        "touchwild.pipeline.stages.policy",
+        "touchwild.pipeline.train_run",
+        "touchwild.models",
+        "touchwild.formats",
+    ),
+    variants=True,
+    plots=True,
+)

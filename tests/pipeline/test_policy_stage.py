@@ -1,0 +1,178 @@
+"""The policy stage end to end on a tiny dataset and a tiny model: outputs, the stage-1 weights it
+stands on, a policy driven in the closed-loop env from its file alone, clear errors on bad input."""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+
+import click
+import numpy as np
+import pytest
+import torch
+import yaml
+from _dataset_fixtures import oracle_sync
+from _params_fixtures import TINY_POLICY, TINY_PRETRAIN
+from click.testing import CliRunner
+from safetensors.torch import load_file
+
+import touchwild.sim as sim
+from touchwild.models.checkpoint import save_weights
+from touchwild.models.config import EncoderConfig
+from touchwild.models.encoder import VisuoTactileEncoder
+from touchwild.models.policy import Policy
+from touchwild.pipeline.cli import main
+from touchwild.pipeline.dataset.config import DatasetParams
+from touchwild.pipeline.stages.dataset import run_dataset
+
+TASK = "test_tube_collection"
+
+
+@pytest.fixture(scope="module")
+def dataset_dir(tmp_path_factory, make_sessions):
+    root = tmp_path_factory.mktemp("policy")
+    raw, qr, align, out = (root / n for n in ("raw", "qr", "align", "out"))
+    for n, session in enumerate(make_sessions(n_sessions=3, demos=1, duration_s=4.0, seed=21, task=TASK)):
+        target = shutil.copytree(session, raw / f"sim-policy-{n:02d}")
+        meta = yaml.safe_load((target / "session.yaml").read_text())
+        (target / "session.yaml").write_text(yaml.safe_dump({**meta, "session_id": target.name}))
+    oracle_sync(raw, qr, align)
+    return run_dataset(
+        raw, qr, align, out, DatasetParams(image_size_px=32, row_group_rows=32, workers=2)
+    ).dataset_dir
+
+
+def _encoder_config(fusion: str = "cls") -> EncoderConfig:
+    return EncoderConfig.from_dict({**TINY_PRETRAIN["model"]["encoder"], "fusion": fusion})
+
+
+@pytest.fixture(scope="module")
+def stage1(tmp_path_factory):
+    """Folders like out/pretrain/<variant>: an EMA encoder file of each fusion."""
+    root = tmp_path_factory.mktemp("stage1")
+    for fusion in ("cls", "tokens"):
+        torch.manual_seed(3)
+        (root / fusion).mkdir()
+        save_weights(root / fusion / "encoder_ema.safetensors", VisuoTactileEncoder(_encoder_config(fusion)))
+    return root
+
+
+def _params(tmp_path, runs: dict, **changes) -> str:
+    path = tmp_path / "params.yaml"
+    path.write_text(
+        yaml.safe_dump(
+            {"policy": {**TINY_POLICY, "split": {"val_fraction": 0.34, "seed": 42}, **changes, "runs": runs}}
+        )
+    )
+    return str(path)
+
+
+def _policy(dataset_dir, stage1_dir, tmp_path, run: str, params: str):
+    outputs = {"--metrics": tmp_path / "metrics.json", "--plots": tmp_path / "loss.csv"}
+    args = ["stage", "policy", "--dataset", str(dataset_dir), "--stage1", str(stage1_dir)]
+    args += ["--out", str(tmp_path / "out" / run), "--variant", run, "--params", params]
+    args += [str(part) for option in outputs.items() for part in option]
+    return CliRunner().invoke(main, args, catch_exceptions=False)
+
+
+def test_a_pretrained_policy_trains_on_its_task_and_drives_the_env_from_its_file(
+    dataset_dir, stage1, tmp_path, monkeypatch
+):
+    monkeypatch.setenv("TOUCHWILD_MLFLOW", "0")
+    run = {"task": TASK, "encoder": "with_pretraining", "pretrain": "cls"}
+    result = _policy(dataset_dir, stage1 / "cls", tmp_path, "tube", _params(tmp_path, {"tube": run}))
+    assert result.exit_code == 0, result.output
+    loaded = len(load_file(str(stage1 / "cls" / "encoder_ema.safetensors")))
+    assert f"{loaded} tensors loaded, 0 missing" in result.output
+    out = tmp_path / "out" / "tube"
+    for name in ("policy_ema.safetensors", "policy.safetensors", "data.json", "run.json"):
+        assert (out / name).is_file(), name
+    data = json.loads((out / "data.json").read_text())
+    assert len(data["train"]) == 2 and len(data["val"]) == 1 and not set(data["train"]) & set(data["val"])
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["task"] == TASK and metrics["steps"] > 0 and metrics["train_demos"] == 2
+    rows = list(csv.DictReader((tmp_path / "loss.csv").open()))
+    assert len(rows) == metrics["steps"] and all(float(r["loss"]) > 0 for r in rows)
+
+    policy = Policy.load(out / "policy_ema.safetensors")  # the file alone, driven through the documented API
+    env = sim.make(TASK, seed=1234, image_size_px=32, action_reference="observed")
+    env.reset()
+    for _ in range(3):
+        chunk = policy.act(env.policy_observation())
+        assert chunk.shape == (8, 10) and np.isfinite(chunk).all()
+        _, info = env.step_chunk(chunk, steps=4)
+    assert env.k == 12 and set(info["stages"]) == {"Grasp", "Reorient", "Insert", "Whole Task"}
+    env.close()
+
+
+def test_every_encoder_row_trains(dataset_dir, stage1, tmp_path, monkeypatch):
+    monkeypatch.setenv("TOUCHWILD_MLFLOW", "0")
+    runs = {
+        enc: {"task": TASK, "encoder": enc, "pretrain": "cls"}
+        for enc in ("vision_only", "without_cross_attention", "without_pretraining")
+    }
+    params = _params(tmp_path, runs, train={**TINY_POLICY["train"], "epochs": 1})
+    for name in runs:
+        result = _policy(dataset_dir, stage1 / "cls", tmp_path, name, params)
+        assert result.exit_code == 0, result.output
+        assert "tensors loaded" not in result.output  # nothing from stage 1 but the architecture
+        Policy.load(tmp_path / "out" / name / "policy_ema.safetensors")
+
+
+BAD_INPUT = {
+    "task not in the dataset": (
+        {"task": "pencil_insertion", "encoder": "with_pretraining"},
+        {},
+        "no demo of task 'pencil_insertion' (its tasks: test_tube_collection)",
+    ),
+    "more demos than the split has": (
+        {"task": TASK, "encoder": "with_pretraining", "demos": 5},
+        {},
+        "demos: 5 asked, task 'test_tube_collection' has 2 training demos",
+    ),
+    "episodes shorter than the horizons": (
+        {"task": TASK, "encoder": "with_pretraining"},
+        {"model": {**TINY_POLICY["model"], "action_horizon": 64}},
+        "none of the 2 training demos is usable",
+    ),
+    "a stage-1 file of the other fusion": (
+        {"task": TASK, "encoder": "with_pretraining", "pretrain": "tokens"},
+        {},
+        "'with_pretraining' needs vision_tactile.fusion 'cls', got 'tokens'",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", BAD_INPUT)
+def test_bad_input_is_a_clear_error(dataset_dir, stage1, tmp_path, monkeypatch, case):
+    monkeypatch.setenv("TOUCHWILD_MLFLOW", "0")
+    run, changes, message = BAD_INPUT[case]
+    folder = stage1 / run.get("pretrain", "cls")
+    result = _policy(dataset_dir, folder, tmp_path, "bad", _params(tmp_path, {"bad": run}, **changes))
+    assert result.exit_code == 1 and message in result.output, result.output
+
+
+def test_a_missing_stage1_file_names_the_stage_to_run(dataset_dir, tmp_path, monkeypatch):
+    monkeypatch.setenv("TOUCHWILD_MLFLOW", "0")
+    params = _params(tmp_path, {"x": {"task": TASK, "encoder": "with_pretraining"}})
+    result = _policy(dataset_dir, tmp_path / "nowhere", tmp_path, "x", params)
+    assert result.exit_code == 1 and "run `dvc repro pretrain@full`" in result.output, result.output
+
+
+def test_a_task_with_one_demo_cannot_be_split(dataset_dir):
+    from touchwild.formats.dataset import open_dataset
+    from touchwild.pipeline.stages.policy import PolicyParams, _demos
+
+    handle = open_dataset(dataset_dir)
+    one = handle.keys[:1]
+    params = PolicyParams.model_validate({"runs": {"x": {"task": TASK, "encoder": "vision_only"}}})
+
+    class OneDemo:  # the dataset seen through a selection of one demo
+        root, episodes = handle.root, handle.episodes
+
+        def select(self, tasks):
+            return one
+
+    with pytest.raises(click.ClickException, match=r"has 1 demo\(s\); the split needs at least 2"):
+        _demos(OneDemo(), params, "x", params.runs["x"])
