@@ -199,6 +199,7 @@ stages:
         - policy.device
         - policy.control_rate_hz
         - policy.anchor_every
+        - policy.sessions
         - policy.split
         - policy.runs.${key}
       outs:
@@ -229,3 +230,34 @@ stages:
     plots:
       - reports/policy_summary:
           cache: false
+
+  evaluate:  # closed-loop rollouts, one per entry of params.yaml evaluate.runs (docs/evaluation.md)
+    foreach: ${evaluate.runs}
+    do:
+      cmd: >-
+        touchwild stage evaluate --policy out/policy/${item.policy} --raw data/raw --out out/evaluate/${key}
+        --variant ${key} --figures reports/evaluate/${key} --params params.yaml
+        --metrics out/metrics/evaluate/${key}.json
+      deps:
+        - out/policy/${item.policy}
+        - data/raw
+        - pipeline/stages/evaluate.py
+        - pipeline/evaluate
+        - sim
+        - models
+        - formats
+      params:
+        - evaluate.episodes
+        - evaluate.seed_start
+        - evaluate.execute_steps
+        - evaluate.videos
+        - evaluate.env
+        - evaluate.runs.${key}
+      outs:
+        - out/evaluate/${key}
+      metrics:
+        - out/metrics/evaluate/${key}.json:
+            cache: false
+      plots:
+        - reports/evaluate/${key}:
+            cache: false

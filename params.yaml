@@ -158,12 +158,13 @@ policy:  # touchwild stage policy, one DVC stage per run (policy@<run>); see doc
   # smoke: a few hundred steps, so higher rates and a faster EMA than the paper's 3e-4 / 3e-5 / 0.9999
   train: {epochs: 8, lr: 1.0e-3, encoder_lr: 3.0e-4, betas: [0.95, 0.999], weight_decay: 1.0e-6, warmup_steps: 20,
           ema_power: 0.75, ema_max: 0.999, grad_clip_norm: 1.0, seed: 42, checkpoint_every_steps: 100,
-          keep_checkpoints: 2, keep_epochs: [], val_every_steps: 100, log_every_steps: 10}
+          keep_checkpoints: 2, keep_epochs: [4], val_every_steps: 100, log_every_steps: 10}  # epoch 4: the low-epoch ablation
   batch_size: 32
   loader_workers: 1
   device: auto
   control_rate_hz: 10.0  # one observation / action step; = env.control_rate_hz of the closed-loop env
   anchor_every: 2  # every 2nd row anchors a window (1: every row, as diffusion_policy)
+  sessions: [simdown-*]  # the downstream recordings (sim_record_downstream), not the pretraining corpus
   split: {val_fraction: 0.34, seed: 42}  # whole demos of the task
   runs:  # <task>-<encoder>: each names its task, encoder and pretrain variant (dvc.yaml reads `pretrain`)
     test_tube_collection-vision_only: {task: test_tube_collection, encoder: vision_only, pretrain: full}
@@ -186,3 +187,47 @@ policy:  # touchwild stage policy, one DVC stage per run (policy@<run>); see doc
     whiteboard_erasing-without_pretraining: {task: whiteboard_erasing, encoder: without_pretraining, pretrain: full}
     whiteboard_erasing-with_pretraining: {task: whiteboard_erasing, encoder: with_pretraining, pretrain: full}
     whiteboard_erasing-tokens: {task: whiteboard_erasing, encoder: tokens, pretrain: tokens}
+    # the paper's ablations (docs/evaluation.md): held-out-task pretraining, fewer demos
+    test_tube_collection-heldout: {task: test_tube_collection, encoder: with_pretraining, pretrain: without_test_tube_collection}
+    whiteboard_erasing-heldout: {task: whiteboard_erasing, encoder: with_pretraining, pretrain: without_whiteboard_erasing}
+    test_tube_collection-with_pretraining-demos_1: {task: test_tube_collection, encoder: with_pretraining, pretrain: full, demos: 1}
+    test_tube_collection-without_pretraining-demos_1: {task: test_tube_collection, encoder: without_pretraining, pretrain: full, demos: 1}
+
+evaluate:  # touchwild stage evaluate, one DVC stage per evaluation (evaluate@<name>); see docs/evaluation.md
+  episodes: 4  # smoke size per evaluation; the paper (profiles/paper.yaml): 20
+  seed_start: 1000000  # episode i: seed_start + i; checked against every training demo's seed
+  execute_steps: 8  # of each predicted chunk of 16
+  workers: 0  # processes; 0 = every core
+  videos: true  # the first success and the first failure of each evaluation (reports/evaluate/<name>/)
+  env:  # the closed-loop env (touchwild.sim.env.EnvConfig); image_size_px and obs_horizon follow the policy
+    environment: lab
+    control_rate_hz: 10.0  # = policy.control_rate_hz
+    action_reference: observed
+  runs:  # <name>: {policy: <policy run>, weights: ema | epoch_<e>, sensor_ids: [left, right]}
+    test_tube_collection-vision_only: {policy: test_tube_collection-vision_only}
+    test_tube_collection-without_cross_attention: {policy: test_tube_collection-without_cross_attention}
+    test_tube_collection-without_pretraining: {policy: test_tube_collection-without_pretraining}
+    test_tube_collection-with_pretraining: {policy: test_tube_collection-with_pretraining}
+    test_tube_collection-tokens: {policy: test_tube_collection-tokens}
+    pencil_insertion-vision_only: {policy: pencil_insertion-vision_only}
+    pencil_insertion-without_cross_attention: {policy: pencil_insertion-without_cross_attention}
+    pencil_insertion-without_pretraining: {policy: pencil_insertion-without_pretraining}
+    pencil_insertion-with_pretraining: {policy: pencil_insertion-with_pretraining}
+    pencil_insertion-tokens: {policy: pencil_insertion-tokens}
+    fluid_transfer-vision_only: {policy: fluid_transfer-vision_only}
+    fluid_transfer-without_cross_attention: {policy: fluid_transfer-without_cross_attention}
+    fluid_transfer-without_pretraining: {policy: fluid_transfer-without_pretraining}
+    fluid_transfer-with_pretraining: {policy: fluid_transfer-with_pretraining}
+    fluid_transfer-tokens: {policy: fluid_transfer-tokens}
+    whiteboard_erasing-vision_only: {policy: whiteboard_erasing-vision_only}
+    whiteboard_erasing-without_cross_attention: {policy: whiteboard_erasing-without_cross_attention}
+    whiteboard_erasing-without_pretraining: {policy: whiteboard_erasing-without_pretraining}
+    whiteboard_erasing-with_pretraining: {policy: whiteboard_erasing-with_pretraining}
+    whiteboard_erasing-tokens: {policy: whiteboard_erasing-tokens}
+    test_tube_collection-heldout: {policy: test_tube_collection-heldout}
+    whiteboard_erasing-heldout: {policy: whiteboard_erasing-heldout}
+    test_tube_collection-with_pretraining-demos_1: {policy: test_tube_collection-with_pretraining-demos_1}
+    test_tube_collection-without_pretraining-demos_1: {policy: test_tube_collection-without_pretraining-demos_1}
+    test_tube_collection-with_pretraining-new_sensors: {policy: test_tube_collection-with_pretraining, sensor_ids: [pad-N001, pad-N002]}
+    test_tube_collection-with_pretraining-epoch_4: {policy: test_tube_collection-with_pretraining, weights: epoch_4}
+    test_tube_collection-without_pretraining-epoch_4: {policy: test_tube_collection-without_pretraining, weights: epoch_4}

@@ -31,6 +31,7 @@
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
 from typing import Literal
 
 import numpy as np
@@ -178,7 +179,7 @@ class DownstreamEnv:
 
     def step(self, action) -> tuple[dict, dict]:
         if self.done:
-            return self.last_obs, self._info()
+            return self.last_obs, self.info()
         target_cam, width = apply_action(self.reference_pose(), action)
         target = self._wrist_command(target_cam, width)
         start = self._command
@@ -197,15 +198,18 @@ class DownstreamEnv:
         if reason is None and self.time_s >= self.max_duration_s - 1e-9:
             reason = TIME_LIMIT
         self.done, self.end_reason = reason is not None, reason
-        return self.last_obs, self._info()
+        return self.last_obs, self.info()
 
-    def step_chunk(self, chunk, steps: int | None = None) -> tuple[dict, dict]:
+    def step_chunk(
+        self, chunk, steps: int | None = None, on_step: Callable[[dict, dict], None] | None = None
+    ) -> tuple[dict, dict]:
         """Run the first ``steps`` actions (all if None) of a (Ta, 10) chunk; stops when the episode ends.
 
         Every action in the chunk is relative to the chunk's anchor, the pose in the observation
         at the time of this call (``last_obs["pose"]``, the current step of
         ``policy_observation()``), as a diffusion policy predicts them; each is rebased onto the
-        env's own reference (``action_reference``) just before its step.
+        env's own reference (``action_reference``) just before its step. ``on_step(obs, info)``
+        is called after each step (e.g. to record a rollout video).
         """
         chunk = np.asarray(chunk, dtype=float)
         if chunk.ndim != 2 or chunk.shape[1] != ACTION_DIM or len(chunk) == 0:
@@ -222,8 +226,10 @@ class DownstreamEnv:
         for action in chunk[:n]:
             if self.done:
                 break
-            self.step(rebase_action(anchor, action, self.reference_pose()))
-        return self.last_obs, self._info()
+            obs, info = self.step(rebase_action(anchor, action, self.reference_pose()))
+            if on_step is not None:
+                on_step(obs, info)
+        return self.last_obs, self.info()
 
     def policy_observation(self) -> dict[str, np.ndarray]:
         """The last ``obs_horizon`` steps as the policy receives them: image (To, 3, S, S), tactile
@@ -238,7 +244,8 @@ class DownstreamEnv:
     def time_s(self) -> float:
         return self._steps * self._dt
 
-    def _info(self) -> dict:
+    def info(self) -> dict:
+        """What `step` returns beside the observation: stages so far, done, end reason, time."""
         return {
             "stages": self.task.results(self.scene),
             "done": self.done,

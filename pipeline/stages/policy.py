@@ -4,17 +4,19 @@ A run names a downstream task, an encoder (the paper's four rows or `tokens`) an
 variant it stands on, whose folder dvc.yaml passes as `--stage1` (`out/pretrain/<variant>`):
 every encoder takes the architecture of its `encoder_ema.safetensors`, and the pretrained ones
 (`with_pretraining`, `tokens`) its weights, every tensor or an error. Recipe: the task's demos,
-split by whole demo (`policy.split`), the first `demos` training demos where the run says so;
-windows at the env's control rate (`models.reader.EpisodeWindowDataset`);
-`models.policy.train_policy`, resumed from `--out`'s newest checkpoint of the same run. Writes `<out>/policy_ema.safetensors` (what
-evaluation loads), `<out>/policy.safetensors`, `<out>/checkpoints/`, `<out>/epochs/` (kept
-epochs), `<out>/data.json` (demos and data hash), and the loss curve to `--plots`.
+split by whole demo (`policy.split`; only the sessions matching `policy.sessions`), the first
+`demos` training demos where the run says so; windows at the env's control rate
+(`models.reader.EpisodeWindowDataset`); `models.policy.train_policy`, resumed from `--out`'s
+newest checkpoint of the same run. Writes `<out>/policy_ema.safetensors` (what evaluation
+loads), `<out>/policy.safetensors`, `<out>/checkpoints/`, `<out>/epochs/` (kept epochs),
+`<out>/data.json` (task, encoder, demos, data hash), and the loss curve to `--plots`.
 """
 
 from __future__ import annotations
 
 import csv
 import dataclasses
+import fnmatch
 import io
 import json
 from pathlib import Path
@@ -67,6 +69,7 @@ class PolicyParams(Params):
     device: str = Field("auto", pattern="^(auto|cpu|cuda(:[0-9]+)?)$")
     control_rate_hz: float = Field(10.0, gt=0)  # one obs/action step; the env's control_rate_hz
     anchor_every: int = Field(1, ge=1)  # every n-th row anchors a window (1: every row, as diffusion_policy)
+    sessions: tuple[str, ...] = ()  # only sessions matching these patterns (fnmatch; empty: every session)
     split: PolicySplitParams = PolicySplitParams()
     runs: dict[str, PolicyRunParams] = Field(min_length=1)
 
@@ -103,11 +106,12 @@ def _demos(handle, params: PolicyParams, name: str, spec: PolicyRunParams):
     """(train keys, val keys) of the run's task; a ClickException naming the count where too few."""
     from touchwild.formats.dataset import split_demos
 
-    keys = handle.select(tasks=[spec.task])
+    keys = [k for k in handle.select(tasks=[spec.task]) if _wanted(k, params.sessions)]
     if not keys:
         tasks = sorted(set(handle.episodes["task"].to_pylist()))
+        within = f" in sessions {', '.join(params.sessions)}" if params.sessions else ""
         raise click.ClickException(
-            f"policy@{name}: the dataset {handle.root} has no demo of task {spec.task!r} "
+            f"policy@{name}: the dataset {handle.root} has no demo of task {spec.task!r}{within} "
             f"(its tasks: {', '.join(tasks)}); record that task's demos or fix policy.runs.{name}.task"
         )
     need = 2 if params.split.val_fraction > 0 else 1
@@ -126,6 +130,12 @@ def _demos(handle, params: PolicyParams, name: str, spec: PolicyRunParams):
             )
         train = train[: spec.demos]
     return train, split.val
+
+
+def _wanted(key: str, patterns: tuple[str, ...]) -> bool:
+    """Whether episode `key` ("session/demo") belongs to a session matching one of `patterns`."""
+    session = key.split("/", 1)[0]
+    return not patterns or any(fnmatch.fnmatchcase(session, p) for p in patterns)
 
 
 def _windows(handle, keys, spec, name: str, side: str):
@@ -253,6 +263,8 @@ def main(run: StageRun) -> None:
             click.echo(f"policy@{name}: {result.loaded}")
             tracked.log_metrics({"stage1_tensors_loaded": result.loaded.loaded, "stage1_tensors_missing": 0})
         data = {
+            "task": spec.task,
+            "encoder": spec.encoder,
             "train": list(train_keys),
             "val": list(val_keys),
             "data_hash": data_hash,

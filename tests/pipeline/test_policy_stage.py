@@ -126,6 +126,11 @@ BAD_INPUT = {
         {},
         "no demo of task 'pencil_insertion' (its tasks: test_tube_collection)",
     ),
+    "no session matching policy.sessions": (
+        {"task": TASK, "encoder": "with_pretraining"},
+        {"sessions": ["simdown-*"]},
+        "no demo of task 'test_tube_collection' in sessions simdown-*",
+    ),
     "more demos than the split has": (
         {"task": TASK, "encoder": "with_pretraining", "demos": 5},
         {},

@@ -1,0 +1,65 @@
+"""A policy's closed-loop episodes, spread over worker processes.
+
+Each worker loads the policy from its file once (one torch thread: the workers are the
+parallelism) and builds its own env; episodes are independent (seeded), so their results do not
+depend on how many workers ran them. `record` names the seeds whose frames come back for videos.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable, Iterator
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+from touchwild.sim.env import EnvConfig
+from touchwild.sim.rollout import EpisodeResult
+
+
+@dataclass(frozen=True)
+class RolloutJob:
+    """What every episode of one evaluation shares."""
+
+    policy_file: Path
+    task: str
+    env: EnvConfig
+    execute_steps: int
+
+
+_worker: dict = {}  # the policy and env of this worker process, built by `_start_worker`
+
+
+def _start_worker(job: RolloutJob) -> None:
+    import torch
+
+    import touchwild.sim as sim
+    from touchwild.models.policy import Policy
+
+    torch.set_num_threads(1)
+    policy = Policy.load(job.policy_file)
+    generator = torch.Generator()
+    _worker.update(
+        job=job,
+        env=sim.make(job.task, config=job.env),
+        act=lambda observation: policy.act(observation, generator),
+        generator=generator,
+    )
+
+
+def _episode(seed: int, record: bool) -> EpisodeResult:
+    from touchwild.sim.rollout import run_episode
+
+    _worker["generator"].manual_seed(seed)  # the DDIM noise of an episode follows from its seed alone
+    job: RolloutJob = _worker["job"]
+    return run_episode(_worker["env"], _worker["act"], seed, job.execute_steps, record)
+
+
+def run_episodes(
+    job: RolloutJob, seeds: Iterable[int], record: set[int] = frozenset(), workers: int = 0
+) -> Iterator[EpisodeResult]:
+    """Every seed's episode, in the order of `seeds`; frames only for the seeds in `record`."""
+    seeds = list(seeds)
+    count = min(workers or os.cpu_count() or 1, len(seeds)) or 1
+    with ProcessPoolExecutor(max_workers=count, initializer=_start_worker, initargs=(job,)) as pool:
+        yield from pool.map(_episode, seeds, [s in record for s in seeds])
