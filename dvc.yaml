@@ -261,3 +261,30 @@ stages:
       plots:
         - reports/evaluate/${key}:
             cache: false
+
+  paper_report:  # the paper's tables and figures in simulation, and reports/index.html (docs/evaluation.md)
+    cmd: >-
+      touchwild stage paper-report --evaluate out/evaluate --policy out/policy --dataset out/dataset
+      --sync reports/sync --pretraining reports/pretrain_summary --losses reports/policy_summary
+      --videos reports/evaluate --out reports --params params.yaml --metrics out/metrics/paper_report.json
+    deps:
+      - out/evaluate
+      - out/policy
+      - out/dataset
+      - reports/sync
+      - reports/pretrain_summary
+      - reports/policy_summary
+      - reports/evaluate
+      - pipeline/stages/paper_report.py
+      - pipeline/report
+    params:
+      - evaluate.episodes
+      - evaluate.runs
+    outs:
+      - reports/paper:
+          cache: false
+      - reports/index.html:
+          cache: false
+    metrics:
+      - out/metrics/paper_report.json:
+          cache: false

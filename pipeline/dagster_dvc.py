@@ -107,6 +107,9 @@ def materialization_metadata(stage: DvcStage, sessions: list[str], root: Path, r
     link = stage_outputs.mlflow_run_link(root, stage.name)
     if link:
         metadata["mlflow_run"] = dg.MetadataValue.url(link)
+    text = stage_outputs.preview(stage)
+    if text:
+        metadata["preview"] = dg.MetadataValue.md(text)
     session_figures = [f for sid in sessions for f in stage_outputs.figures(stage, sid)]
     shown = session_figures or stage_outputs.figures(stage)
     if shown:

@@ -167,6 +167,15 @@ def figures(stage: DvcStage, session_id: str | None = None) -> list[Path]:
     return found
 
 
+def preview(stage: DvcStage) -> str | None:
+    """The Markdown of the first `preview.md` at the top of one of the stage's output folders."""
+    for folder in (*stage.outs, *stage.plots):
+        path = folder / "preview.md"
+        if path.is_file():
+            return path.read_text()
+    return None
+
+
 def thumbnail_data_uri(path: Path, width_px: int = 480) -> str | None:
     """A small JPEG of a raster figure as a data URI (None for vector or unreadable files)."""
     import cv2

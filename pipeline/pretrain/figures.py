@@ -21,6 +21,7 @@ from touchwild.formats.preprocess import colormap
 from touchwild.models.mae import MAE
 from touchwild.models.masking import random_masking
 from touchwild.models.pretrain.quality import pixel_mask
+from touchwild.models.vision import VisionTower
 
 GREY = np.float32(0.5)
 
@@ -81,22 +82,30 @@ def reconstruction_grid(mae: MAE, batch: dict, path: Path, title: str, seed: int
 
 
 @torch.no_grad()
-def attention_grid(mae: MAE, images: torch.Tensor, path: Path, title: str, columns: int = 6) -> Path:
-    """The last ViT block's CLS attention on each patch, over each of `images` (B, 3, H, W)."""
+@torch.no_grad()
+def attention_grid(towers: dict[str, VisionTower], images: torch.Tensor, path: Path, title: str,
+                   columns: int = 6) -> Path:  # fmt: skip
+    """The last ViT block's CLS attention on each patch (mean over heads) over each of `images`
+    (B, 3, H, W): one row per named vision tower (e.g. one model, or policies with and without
+    pretraining on the same frames)."""
     images = images[:columns]
-    vision = mae.encoder.vision
-    weights = vision.cls_attention(images).mean(dim=1)  # (B, N)
-    side = int(round(weights.shape[1] ** 0.5))
-    maps = weights.reshape(-1, 1, side, side)  # (B, 1, gh, gw)
-    maps = torch.nn.functional.interpolate(maps, size=images.shape[-2:], mode="bilinear", align_corners=False)
-    fig = Figure(figsize=(2.2 * len(images), 2.6))
+    fig = Figure(figsize=(2.2 * len(images), 2.4 * len(towers) + 0.3))
     FigureCanvasAgg(fig)
-    for i in range(len(images)):
-        ax = fig.add_subplot(1, len(images), i + 1)
-        ax.imshow(_rgb(images[i]))
-        heat = maps[i, 0].numpy()
-        ax.imshow((heat - heat.min()) / max(float(np.ptp(heat)), 1e-12), cmap="inferno", alpha=0.5)
-        ax.set_xticks([]), ax.set_yticks([])
+    for row, (label, vision) in enumerate(towers.items()):
+        weights = vision.cls_attention(images).mean(dim=1)  # (B, N)
+        side = int(round(weights.shape[1] ** 0.5))
+        maps = weights.reshape(-1, 1, side, side)  # (B, 1, gh, gw)
+        maps = torch.nn.functional.interpolate(
+            maps, size=images.shape[-2:], mode="bilinear", align_corners=False
+        )
+        for i in range(len(images)):
+            ax = fig.add_subplot(len(towers), len(images), row * len(images) + i + 1)
+            ax.imshow(_rgb(images[i]))
+            heat = maps[i, 0].numpy()
+            ax.imshow((heat - heat.min()) / max(float(np.ptp(heat)), 1e-12), cmap="inferno", alpha=0.5)
+            ax.set_xticks([]), ax.set_yticks([])
+            if i == 0 and len(towers) > 1:
+                ax.set_ylabel(label, fontsize=8)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return _save(fig, path)

@@ -195,7 +195,7 @@ def _figures(mae, pairs: dict, params: PretrainParams, folder: Path, name: str) 
         if side == "val":
             drawn.append(
                 attention_grid(
-                    mae,
+                    {name: mae.encoder.vision},
                     batch["image"],
                     folder / "attention.png",
                     f"pretrain@{name}: last-layer CLS attention (EMA encoder)",

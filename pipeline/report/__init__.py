@@ -1,0 +1,1 @@
+"""The paper report: its tables as data, filled from the evaluations, and its figures."""
