@@ -36,3 +36,6 @@ policy:  # the appendix's "Detailed Hyperparameters for Downstream Task Training
   split: {val_fraction: 0.05, seed: 42}
 # The downstream demos at the paper's counts (197/170/160/105) are recorded per task with
 # profiles/downstream_paper/<task>.yaml (docs/sim_tasks.md), into data/raw/.
+evaluate:  # the paper: 20 trials per policy
+  episodes: 20
+  workers: 0
