@@ -57,9 +57,13 @@ TINY_DOWNSTREAM = {  # one short test-tube demo (the expert played fast)
 }
 
 
+TINY_EVALUATE = {"episodes": 1, "workers": 1, "env": {"environment": "lab", "max_duration_s": 2.0}}
+
+
 def tiny_graph(params: dict) -> dict:
     """`params` (a params.yaml mapping) with the pretraining of every variant made tiny, one variant,
-    splits that a handful of demos can fill, one short downstream demo and one tiny policy."""
+    splits that a handful of demos can fill, one short downstream demo, one tiny policy and one
+    short evaluation of it."""
     pretrain = {
         **params["pretrain"],
         **TINY_PRETRAIN,
@@ -70,4 +74,15 @@ def tiny_graph(params: dict) -> dict:
     downstream = {**params["sim_downstream"], **TINY_DOWNSTREAM}
     run = {"task": "test_tube_collection", "encoder": "with_pretraining", "pretrain": "full"}
     policy = {**params["policy"], **TINY_POLICY, "runs": {"test_tube_collection-with_pretraining": run}}
-    return {**params, "pretrain": pretrain, "sim_downstream": downstream, "policy": policy}
+    evaluate = {
+        **params["evaluate"],
+        **TINY_EVALUATE,
+        "runs": {"tube": {"policy": "test_tube_collection-with_pretraining"}},
+    }
+    return {
+        **params,
+        "pretrain": pretrain,
+        "sim_downstream": downstream,
+        "policy": policy,
+        "evaluate": evaluate,
+    }

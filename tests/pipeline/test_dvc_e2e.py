@@ -108,6 +108,10 @@ def test_dvc_repro_end_to_end(tmp_path):
     )
     assert policy.config.encoder == "with_pretraining"  # stage 2 ran on the stage-1 weights
     assert (repo / "reports" / "policy_summary" / "loss_curves.png").is_file()
+    summary = json.loads((repo / "out" / "evaluate" / "tube" / "summary.json").read_text())
+    assert summary["episodes"] == 1 and "Whole Task" in summary["columns"]  # closed loop in the sim
+    assert "Comparison with baselines" in (repo / "reports" / "paper" / "README.md").read_text()
+    assert 'href="paper/index.html"' in (repo / "reports" / "index.html").read_text()
 
     second = _run(dvc + ["repro"], repo, env)
     assert "Running stage" not in second, second
