@@ -27,6 +27,7 @@ BENCHMARKS: dict[str, str] = {
     "sim": "touchwild.pipeline.bench.sim:sim",
     "probe": "touchwild.pipeline.bench.probe:probe",
     "pretrain": "touchwild.pipeline.bench.pretrain:pretrain",
+    "policy": "touchwild.pipeline.bench.policy:policy",
 }
 
 

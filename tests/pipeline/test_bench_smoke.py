@@ -1,10 +1,12 @@
-"""The sync and ingest benchmarks run end to end on tiny cases (their figures are not checked here:
+"""The sync, ingest and policy benchmarks run end to end on tiny cases (their figures are not checked here:
 timing belongs to the benchmarks themselves, not to unit tests on a noisy machine)."""
 
 from __future__ import annotations
 
 import json
 
+import yaml
+from _params_fixtures import TINY_POLICY, TINY_PRETRAIN
 from click.testing import CliRunner
 
 from touchwild.pipeline.cli import main
@@ -76,3 +78,48 @@ def test_bench_ingest_reports_ratio_memory_and_cores(tmp_path, monkeypatch):
     (short, long) = verdict["cases"]
     assert long["frames"] > short["frames"] > 0 and long["samples"] > 0
     assert long["video"] == "640x480 mpeg4"
+
+
+def test_bench_policy_prints_every_section_and_skips_what_it_cannot_measure(tmp_path):
+    run = {"task": "test_tube_collection", "encoder": "with_pretraining", "pretrain": "full"}
+    params = tmp_path / "params.yaml"
+    params.write_text(
+        yaml.safe_dump({"pretrain": TINY_PRETRAIN, "policy": {**TINY_POLICY, "runs": {"r": run}}})
+    )
+    args = ["--params", str(params), "--dataset", str(tmp_path / "no_dataset"), "--no-paper"]
+    result = CliRunner().invoke(
+        main,
+        ["bench", "policy", *args, "--steps", "1", "--chunks", "1", "--threads", "1"],
+        catch_exceptions=False,
+    )
+    assert result.exit_code == 0, result.output
+    for line in (
+        "machine: ",
+        "1. inference latency per action chunk",
+        "ms per chunk",
+        "SKIP  paper model: --no-paper",
+        "SKIP  GPU figures",
+        "2. training samples/s",
+        "denoiser alone",
+        "3. windows reader",
+        "SKIP  reader:",
+        "dvc repro dataset",
+    ):
+        assert line in result.output, line
+    for encoder in (
+        "vision_only",
+        "without_cross_attention",
+        "without_pretraining",
+        "with_pretraining",
+        "tokens",
+    ):
+        assert f"  {encoder}: " in result.output
+
+
+def test_bench_policy_warns_only_when_other_work_holds_the_cores_its_threads_need():
+    from touchwild.pipeline.bench.policy import oversubscribed
+
+    assert oversubscribed(0.1, threads=2, usable=2) is None  # an idle machine
+    assert oversubscribed(1.0, threads=1, usable=2) is None  # one thread fits beside one busy core
+    assert oversubscribed(None, threads=2, usable=2) is None  # nothing to go by
+    assert "--threads 1" in oversubscribed(1.0, threads=2, usable=2)

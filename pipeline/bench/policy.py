@@ -1,0 +1,552 @@
+"""`touchwild bench policy`: stage-2 figures, each beside its baseline measured in the same run.
+
+1. Inference latency of one action chunk (`Policy.act` on one observation: the observation encoder
+   on To frames, then `diffusion.inference_steps` DDIM steps of the U-Net), on the CPU, for the
+   params' model (pretrain.model.encoder + policy.model) and the paper's (ViT-B/16 at 224 px, U-Net
+   256/512/1024), with the share spent in the encoder and in the denoising loop (each timed alone).
+   Baseline: the same chunk under `torch.inference_mode`. On a CUDA GPU also the paper model eager
+   against the whole chunk replayed as a CUDA graph (fp32, and bf16 autocast); target <= 15 ms.
+2. Training samples/s (forward, backward, AdamW) of each of the five encoders on synthetic batches
+   of the params' model, beside the denoiser alone: the same U-Net conditioned on a random vector.
+3. The windows reader (`EpisodeWindowDataset` through a DataLoader, 0 and 1 worker, the params'
+   batch size) against the model's consumption (the `with_pretraining` training samples/s of 2.):
+   the reader must give at least 1x what the model eats. Needs `--dataset` with `--task`'s demos.
+
+Every model is randomly initialised and built offline (no weights are fetched). Latencies are
+medians after one warm-up, training rates follow one warm-up step; a figure and its baselines are
+timed in turn, round after round, so a load that comes and goes on a shared machine weighs on them
+alike; the CPUs other processes kept busy just before the run are printed (and warned about).
+`--threads` sets torch's CPU threads.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import statistics
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import click
+
+TARGET_GPU_CHUNK_MS = 15.0  # the paper model's chunk on one GPU, to act at 10 Hz with room to spare
+TARGET_READER_RATIO = 1.0  # the reader must keep the model fed
+
+
+def _median_s(fn: Callable[[], object], repeats: int, sync: Callable[[], None] = lambda: None) -> float:
+    """Median seconds of `fn()` over `repeats` calls after one warm-up call."""
+    fn()
+    sync()
+    times = []
+    for _ in range(max(1, repeats)):
+        start = time.perf_counter()
+        fn()
+        sync()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def interleaved_medians(fns: dict[str, Callable[[], object]], repeats: int) -> dict[str, float]:
+    """Median seconds of each of `fns` over `repeats` rounds, each round calling every one once (so
+    a load that comes and goes on a shared machine weighs on all alike), after one warm-up call of
+    the first (the others are its parts or variants)."""
+    first = next(iter(fns.values()))
+    first()
+    times: dict[str, list[float]] = {name: [] for name in fns}
+    for _ in range(max(1, repeats)):
+        for name, fn in fns.items():
+            start = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - start)
+    return {name: statistics.median(values) for name, values in times.items()}
+
+
+def _usable_cpus() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+def busy_cpus(seconds: float = 0.5) -> float | None:
+    """CPUs kept busy by other processes over `seconds` while this one sleeps (/proc/stat), or the
+    1-minute load average where there is no /proc/stat; None where neither exists."""
+
+    def ticks() -> tuple[int, int]:
+        fields = [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+        return sum(fields), fields[3] + (fields[4] if len(fields) > 4 else 0)  # all, idle + iowait
+
+    try:
+        total, idle = ticks()
+        time.sleep(seconds)
+        total2, idle2 = ticks()
+    except (OSError, ValueError, IndexError):
+        return os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+    if total2 == total:
+        return 0.0
+    return (os.cpu_count() or 1) * (1 - (idle2 - idle) / (total2 - total))
+
+
+def _machine(busy: float | None) -> str:
+    import torch
+
+    gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else "none"
+    others = f", {busy:.1f} busy with other work before this run" if busy is not None else ""
+    return (
+        f"machine: {os.cpu_count()} CPUs ({_usable_cpus()} usable{others}), torch {torch.__version__} "
+        f"with {torch.get_num_threads()} threads, GPU: {gpu}"
+    )
+
+
+def oversubscribed(busy: float | None, threads: int, usable: int) -> str | None:
+    """A warning when other processes already keep the cores busy: torch's threads then wait on each
+    other (an op's threads meet at a barrier that a descheduled one holds up), and CPU figures
+    taken with more than one thread come out many times slower than on an idle machine."""
+    if busy is None or threads < 2 or busy + threads <= usable + 0.25:
+        return None
+    return (
+        f"  WARNING  {busy:.1f} of {usable} CPUs were busy with other work before this run: "
+        f"{threads}-thread CPU figures stall on each other; rerun when idle, or with --threads 1 to compare"
+    )
+
+
+def _tower(vision) -> str:
+    if vision.dims is None:
+        return f"{vision.model_name} at {vision.image_size_px} px"
+    d = vision.dims
+    return f"ViT width {d.width}, {d.layers} layers, patch {d.patch_size_px} at {vision.image_size_px} px"
+
+
+def policy_config(encoder_config, model, encoder: str = "with_pretraining"):
+    """The `PolicyConfig` of `encoder` on the stage-1 architecture `encoder_config` (built offline:
+    random init) and `model` (params.yaml `policy.model`), the fusion set to what the encoder needs."""
+    from touchwild.models.checkpoint import offline
+    from touchwild.models.policy.config import FUSION_OF, PolicyConfig
+
+    vision_tactile = offline(encoder_config)
+    if encoder in FUSION_OF:
+        vision_tactile = dataclasses.replace(vision_tactile, fusion=FUSION_OF[encoder])
+    return PolicyConfig(
+        encoder=encoder,
+        vision_tactile=vision_tactile,
+        tactile_dim=model.tactile_dim,
+        obs_horizon=model.obs_horizon,
+        action_horizon=model.action_horizon,
+        unet=model.unet,
+        diffusion=model.diffusion,
+    )
+
+
+def paper_config():
+    """The paper's policy: ViT-B/16 at 224 px (random init), U-Net 256/512/1024, To 2, Ta 16."""
+    from touchwild.models.checkpoint import offline
+    from touchwild.models.config import preset
+    from touchwild.models.policy.config import PolicyConfig
+
+    return PolicyConfig(encoder="with_pretraining", vision_tactile=offline(preset("paper").encoder))
+
+
+def synthetic_observation(config, rng) -> dict:
+    """One observation as the env gives it (each key (To, ...), float32), random values."""
+    import numpy as np
+
+    from touchwild.formats.observation import observation_spec
+
+    spec = observation_spec(config.vision_tactile.vision.image_size_px)
+    return {
+        key: rng.random((config.obs_horizon, *entry.shape), dtype=np.float32) for key, entry in spec.items()
+    }
+
+
+def synthetic_batch(config, batch: int, generator) -> tuple[dict, object]:
+    """(obs {key: (B, To, ...)}, action (B, Ta, 10)) of random values, shaped as the reader's batches."""
+    import torch
+
+    from touchwild.formats.actions import ACTION_DIM
+    from touchwild.formats.observation import observation_spec
+
+    spec = observation_spec(config.vision_tactile.vision.image_size_px)
+    obs = {
+        key: torch.rand((batch, config.obs_horizon, *entry.shape), generator=generator)
+        for key, entry in spec.items()
+    }
+    return obs, torch.rand((batch, config.action_horizon, ACTION_DIM), generator=generator)
+
+
+def _denoise(policy, cond, noise):
+    """The DDIM loop of `Policy.predict` from `noise` (B, Ta, 10), given the condition (B, C)."""
+    x = noise
+    for t in policy.sampler.timesteps:
+        x = policy.sampler.step(policy.unet(x, t.to(cond.device).expand(len(cond)), cond), t, x).prev_sample
+    return policy.action_norm.inverse(x)
+
+
+def chunk_latency(config, repeats: int) -> dict[str, float]:
+    """Seconds per chunk on the CPU: `act` as shipped, under inference_mode, the encoder (condition)
+    alone and the denoising loop alone (medians)."""
+    import numpy as np
+    import torch
+
+    from touchwild.formats.actions import ACTION_DIM
+    from touchwild.models.policy.policy import Policy
+
+    torch.manual_seed(0)
+    policy = Policy(config).eval()
+    observation = synthetic_observation(config, np.random.default_rng(0))
+    batch = {key: torch.from_numpy(value)[None] for key, value in observation.items()}
+    noise = torch.randn(1, config.action_horizon, ACTION_DIM)
+    with torch.no_grad():
+        cond = policy.condition(batch)
+
+    def inference_mode_act():
+        with torch.inference_mode():
+            policy.act(observation)
+
+    def encoder():
+        with torch.no_grad():
+            policy.condition(batch)
+
+    def denoise():
+        with torch.no_grad():
+            _denoise(policy, cond, noise)
+
+    return interleaved_medians(
+        {
+            "act": lambda: policy.act(observation),
+            "inference_mode": inference_mode_act,
+            "encoder": encoder,
+            "denoise": denoise,
+        },
+        repeats,
+    )
+
+
+def _latency_rows(label: str, config, repeats: int) -> list[str]:
+    f = chunk_latency(config, repeats)
+    ms = {key: 1000 * value for key, value in f.items()}
+    steps = config.diffusion.inference_steps
+    parts = f["encoder"] + f["denoise"]  # each timed alone; their sum against the whole chunk
+    return [
+        f"  {label}: {ms['act']:.1f} ms per chunk (act, no_grad, median of {repeats}, interleaved); under "
+        f"inference_mode {ms['inference_mode']:.1f} ms = {f['inference_mode'] / f['act']:.2f}x",
+        f"    encoder alone (To={config.obs_horizon} frames) {ms['encoder']:.1f} ms = "
+        f"{100 * f['encoder'] / parts:.0f} %, denoising loop alone ({steps} DDIM U-Net steps, "
+        f"{ms['denoise'] / steps:.2f} ms a step) {ms['denoise']:.1f} ms = {100 * f['denoise'] / parts:.0f} % "
+        f"of their sum {1000 * parts:.1f} ms ({parts / f['act']:.2f}x the chunk)",
+    ]
+
+
+def _graphed_chunk(policy, observation: dict, bf16: bool) -> Callable[[], object]:
+    """A function that copies `observation` to the GPU, replays the whole chunk (encoder + DDIM
+    loop, from fixed noise) captured as one CUDA graph, and returns the chunk (Ta, 10) as numpy."""
+    import torch
+
+    from touchwild.formats.actions import ACTION_DIM
+
+    device = next(policy.parameters()).device
+    config = policy.config
+    static = {key: torch.from_numpy(value)[None].to(device) for key, value in observation.items()}
+    pinned = {key: torch.from_numpy(value)[None].pin_memory() for key, value in observation.items()}
+    noise = torch.randn(1, config.action_horizon, ACTION_DIM, device=device)
+    steps = [t.to(device).expand(1).clone() for t in policy.sampler.timesteps]  # device steps, made once
+
+    def chunk():
+        with torch.autocast("cuda", dtype=torch.bfloat16, enabled=bf16):
+            cond = policy.condition(static)
+            x = noise
+            for t, step in zip(policy.sampler.timesteps, steps, strict=True):
+                x = policy.sampler.step(policy.unet(x, step, cond).float(), t, x).prev_sample
+            return policy.action_norm.inverse(x).float()
+
+    with torch.no_grad():
+        side = torch.cuda.Stream()
+        side.wait_stream(torch.cuda.current_stream())
+        with torch.cuda.stream(side):
+            for _ in range(3):
+                chunk()
+        torch.cuda.current_stream().wait_stream(side)
+        graph = torch.cuda.CUDAGraph()
+        with torch.cuda.graph(graph):
+            out = chunk()
+
+    def replay():
+        for key, value in observation.items():
+            pinned[key][0].copy_(torch.from_numpy(value))
+            static[key].copy_(pinned[key], non_blocking=True)
+        graph.replay()
+        return out[0].cpu().numpy()
+
+    return replay
+
+
+def _gpu_rows(repeats: int) -> list[str]:
+    """The paper model's chunk on the GPU: eager `act` against the chunk replayed as a CUDA graph."""
+    import numpy as np
+    import torch
+
+    from touchwild.models.policy.policy import Policy
+
+    config = paper_config()
+    torch.manual_seed(0)
+    policy = Policy(config).to("cuda").eval()
+    observation = synthetic_observation(config, np.random.default_rng(0))
+    sync = torch.cuda.synchronize
+    repeats = max(repeats, 20)  # a chunk takes milliseconds here
+    eager = _median_s(lambda: policy.act(observation), repeats, sync)
+    lines = [
+        f"  paper model (ViT-B/16, 224 px, U-Net 256/512/1024) on {torch.cuda.get_device_name(0)}: eager "
+        f"act {1000 * eager:.1f} ms per chunk (fp32, median of {repeats})"
+    ]
+    for label, bf16 in (("CUDA graph, fp32", False), ("CUDA graph, bf16 autocast", True)):
+        try:
+            seconds = _median_s(_graphed_chunk(policy, observation, bf16), repeats, sync)
+        except Exception as error:  # a capture that fails is a figure not measured, not a crash
+            lines.append(f"  FAIL  {label}: not measured ({type(error).__name__}: {error})")
+            continue
+        verdict = "PASS" if 1000 * seconds <= TARGET_GPU_CHUNK_MS else "FAIL"
+        lines.append(
+            f"  {verdict}  {label}: {1000 * seconds:.1f} ms per chunk = {eager / seconds:.1f}x faster than "
+            f"eager (target <= {TARGET_GPU_CHUNK_MS:.0f} ms)"
+        )
+    return lines
+
+
+def train_step(config, train, batch: int, denoiser_only: bool = False) -> Callable[[], None]:
+    """One training step on the CPU (forward, backward, AdamW) of a fresh policy on a synthetic batch;
+    `denoiser_only`: the policy's U-Net alone, conditioned on a random vector of the same size."""
+    import torch
+    import torch.nn.functional as F
+
+    from touchwild.models.policy.policy import PROPRIO_DIM, Policy
+    from touchwild.models.policy.train import param_groups
+
+    torch.manual_seed(0)
+    policy = Policy(config).train()
+    generator = torch.Generator().manual_seed(0)
+    obs, action = synthetic_batch(config, batch, generator)
+    if denoiser_only:
+        cond = torch.randn(batch, config.obs_horizon * (policy.obs_encoder.feature_dim + PROPRIO_DIM))
+        optimizer = torch.optim.AdamW(policy.unet.parameters(), lr=train.lr, betas=train.betas)
+
+        def loss():
+            noise = torch.randn(action.shape, generator=generator)
+            t = torch.randint(0, config.diffusion.train_steps, (batch,), generator=generator)
+            noisy = policy.noise_schedule.add_noise(action, noise, t)
+            return F.mse_loss(policy.unet(noisy, t, cond), noise)
+    else:
+        optimizer = torch.optim.AdamW(param_groups(policy, train), lr=train.lr, betas=train.betas)
+
+        def loss():
+            return policy.loss(obs, action, generator)
+
+    def step() -> None:
+        value = loss()
+        optimizer.zero_grad(set_to_none=True)
+        value.backward()
+        optimizer.step()
+
+    return step
+
+
+def train_rates(steps_of: dict[str, Callable[[], None]], batch: int, steps: int) -> dict[str, float]:
+    """samples/s of each training step function: one warm-up step each (it pays for allocation),
+    then `steps` rounds of one step of every one (interleaved, as `interleaved_medians`)."""
+    for step in steps_of.values():
+        step()
+    spent = dict.fromkeys(steps_of, 0.0)
+    for _ in range(max(1, steps)):
+        for name, step in steps_of.items():
+            start = time.perf_counter()
+            step()
+            spent[name] += time.perf_counter() - start
+    return {name: max(1, steps) * batch / seconds for name, seconds in spent.items()}
+
+
+def reader_rates(dataset: Path, task: str, params, samples: int) -> tuple[dict[int, float], str] | str:
+    """Windows/s of `task`'s demos through a DataLoader with 0 and 1 worker ({workers: rate}, a
+    description), or the SKIP line saying what to run."""
+    import numpy as np
+    from torch.utils.data import DataLoader
+
+    from touchwild.formats.dataset import StaleDatasetError, open_dataset
+    from touchwild.models.reader import EpisodeWindowDataset, WindowSpec
+
+    try:
+        handle = open_dataset(dataset)
+    except (FileNotFoundError, StaleDatasetError) as error:
+        return f"  SKIP  reader: {error} (run `dvc repro dataset`)"
+    keys = handle.select(tasks=[task])
+    if not keys:
+        tasks = sorted(set(handle.episodes["task"].to_pylist()))
+        return (
+            f"  SKIP  reader: {handle.root} has no demo of task {task!r} "
+            f"(its tasks: {', '.join(tasks) or 'none'}); "
+            "record them with `dvc repro sim_record_downstream dataset` or pass --task"
+        )
+    model = params.model
+    start = time.perf_counter()
+    windows = EpisodeWindowDataset(
+        handle, keys, WindowSpec(model.obs_horizon, model.action_horizon, params.control_rate_hz)
+    )
+    loaded = time.perf_counter() - start
+    if not len(windows):
+        return f"  SKIP  reader: none of the {len(keys)} demos of {task!r} spans one window (too short)"
+    anchors = np.arange(0, len(windows), params.anchor_every)
+    picks = np.random.default_rng(0).permutation(anchors)[:samples].tolist()  # shuffled, as in training
+    rates = {}
+    for workers in (0, 1):
+        loader = DataLoader(windows, batch_size=params.batch_size, sampler=picks, num_workers=workers)
+        start = time.perf_counter()
+        count = sum(len(b["action"]) for b in loader)
+        rates[workers] = count / (time.perf_counter() - start)
+    size = tuple(windows[0]["obs"]["image"].shape[-2:])
+    about = (
+        f"{task}: {len(windows.episodes)} demos, {len(anchors)} windows "
+        f"(anchor_every {params.anchor_every}), "
+        f"{len(picks)} read, images {size[0]}x{size[1]} px, episodes loaded in {loaded:.1f} s"
+    )
+    return rates, about
+
+
+@click.command("policy")
+@click.option(
+    "--params",
+    "params_file",
+    type=click.Path(path_type=Path, dir_okay=False, exists=True),
+    default="params.yaml",
+    show_default=True,
+)
+@click.option(
+    "--dataset", type=click.Path(path_type=Path, file_okay=False), default="out/dataset", show_default=True
+)
+@click.option("--task", default="test_tube_collection", show_default=True, help="the reader's demos")
+@click.option("--steps", default=5, show_default=True, help="training steps per throughput measurement")
+@click.option("--chunks", default=5, show_default=True, help="action chunks per latency measurement")
+@click.option(
+    "--paper-chunks", default=2, show_default=True, help="chunks of the paper model on the CPU (~1 s each)"
+)
+@click.option(
+    "--paper/--no-paper", default=True, show_default=True, help="measure the paper model (slow on CPU)"
+)
+@click.option("--reader-samples", default=512, show_default=True, help="windows read per reader measurement")
+@click.option(
+    "--threads",
+    type=click.IntRange(min=1),
+    default=None,
+    help="torch CPU threads while measuring (default: torch's own, one per core)",
+)
+def policy(
+    params_file: Path,
+    dataset: Path,
+    task: str,
+    steps: int,
+    chunks: int,
+    paper_chunks: int,
+    paper: bool,
+    reader_samples: int,
+    threads: int | None,
+) -> None:
+    """Stage-2 chunk latency, training throughput and reader throughput, each beside its baseline."""
+    import torch
+
+    previous = torch.get_num_threads()
+    torch.set_num_threads(threads or previous)
+    try:
+        _bench(params_file, dataset, task, steps, chunks, paper_chunks, paper, reader_samples)
+    finally:
+        torch.set_num_threads(previous)
+
+
+def _bench(
+    params_file: Path,
+    dataset: Path,
+    task: str,
+    steps: int,
+    chunks: int,
+    paper_chunks: int,
+    paper: bool,
+    reader_samples: int,
+) -> None:
+    import torch
+
+    from touchwild.formats.params import load_section
+    from touchwild.models.policy.config import ENCODERS
+    from touchwild.pipeline.stages.policy import PolicyParams
+    from touchwild.pipeline.stages.pretrain import PretrainParams
+
+    encoder = load_section(PretrainParams, params_file, "pretrain").model.encoder
+    params = load_section(PolicyParams, params_file, "policy", required=True)
+    default = policy_config(encoder, params.model)
+    busy = busy_cpus()
+    click.echo(_machine(busy))
+    warning = oversubscribed(busy, torch.get_num_threads(), _usable_cpus())
+    if warning:
+        click.echo(warning)
+    click.echo(
+        f"params.yaml model: vision {_tower(default.vision_tactile.vision)}, fusion d "
+        f"{default.vision_tactile.embed_dim}; U-Net {list(default.unet.down_dims)}; "
+        f"To {default.obs_horizon}, Ta {default.action_horizon}, "
+        f"{default.diffusion.inference_steps} DDIM steps; "
+        f"batch {params.batch_size}"
+    )
+
+    click.echo(
+        f"1. inference latency per action chunk (encoder + DDIM loop), CPU, {torch.get_num_threads()} threads"
+    )
+    for line in _latency_rows("params.yaml model", default, chunks):
+        click.echo(line)
+    if paper:
+        for line in _latency_rows(
+            "paper model (ViT-B/16, 224 px, U-Net 256/512/1024)", paper_config(), paper_chunks
+        ):
+            click.echo(line)
+    else:
+        click.echo("  SKIP  paper model: --no-paper")
+    if not paper:
+        click.echo("  SKIP  GPU figures: --no-paper (they measure the paper model)")
+    elif torch.cuda.is_available():
+        for line in _gpu_rows(chunks):
+            click.echo(line)
+    else:
+        click.echo(
+            f"  SKIP  GPU figures (paper model eager vs CUDA graph, target <= {TARGET_GPU_CHUNK_MS:.0f} ms "
+            "per chunk): no CUDA GPU on this machine (torch.cuda.is_available() is False)"
+        )
+
+    click.echo(
+        f"2. training samples/s (forward + backward + AdamW), CPU, synthetic batches of {params.batch_size}, "
+        f"{steps} steps each after one warm-up, interleaved"
+    )
+    batch = params.batch_size
+    setups = {"denoiser": train_step(default, params.train, batch, denoiser_only=True)}
+    for name in ENCODERS:
+        setups[name] = train_step(policy_config(encoder, params.model, name), params.train, batch)
+    rates = train_rates(setups, batch, steps)
+    baseline = rates["denoiser"]
+    click.echo(f"  baseline, denoiser alone (the U-Net on a random condition): {baseline:.1f} samples/s")
+    for name in ENCODERS:
+        click.echo(
+            f"  {name}: {rates[name]:.1f} samples/s = {rates[name] / baseline:.2f}x the denoiser alone "
+            f"(encoder {100 * (1 - rates[name] / baseline):.0f} % of a step)"
+        )
+
+    consumed = rates["with_pretraining"]
+    click.echo(
+        f"3. windows reader (EpisodeWindowDataset, batch {params.batch_size}) vs the model's consumption "
+        f"(with_pretraining training, {consumed:.1f} samples/s)"
+    )
+    measured = reader_rates(dataset, task, params, reader_samples)
+    if isinstance(measured, str):
+        click.echo(measured)
+        return
+    reader, about = measured
+    click.echo(f"  {about}")
+    for workers, rate in reader.items():
+        ratio = rate / consumed
+        click.echo(
+            f"  {'PASS' if ratio >= TARGET_READER_RATIO else 'FAIL'}  {workers} worker(s): "
+            f"{rate:.0f} windows/s "
+            f"= {ratio:.1f}x the model (target >= {TARGET_READER_RATIO:.0f}x)"
+        )
+    click.echo(
+        f"  (policy.loader_workers is {params.loader_workers}; the reader is timed alone, not sharing the "
+        "cores with training)"
+    )
