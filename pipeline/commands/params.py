@@ -46,8 +46,7 @@ def params() -> None:
     """The params file: every section typed and validated (see docs/pipeline.md)."""
 
 
-@params.command()
-@click.option(
+PARAMS_OPTION = click.option(
     "--params",
     "path",
     type=click.Path(path_type=Path, dir_okay=False, exists=True),
@@ -55,6 +54,10 @@ def params() -> None:
     show_default=True,
     help="params file or profile",
 )
+
+
+@params.command()
+@PARAMS_OPTION
 def check(path: Path) -> None:
     """Validate every section of a params file; exit 1 listing each bad key."""
     problems = params_problems(path)
@@ -64,3 +67,22 @@ def check(path: Path) -> None:
             click.echo(f"  {line}", err=True)
         raise SystemExit(1)
     click.echo(f"{path}: every section valid")
+
+
+@params.command()
+@PARAMS_OPTION
+def show(path: Path) -> None:
+    """Print a params file with its `extends:` chain merged, after validating it: what `dvc repro`
+    runs with once written to params.yaml (`touchwild params show --params profiles/X.yaml >
+    params.new && mv params.new params.yaml`)."""
+    import yaml
+
+    from touchwild.formats.params import read_params
+
+    problems = params_problems(path)
+    if problems:
+        raise click.ClickException(
+            f"{path}: {len(problems)} problem(s); see `touchwild params check --params {path}`"
+        )
+    click.echo(f"# {path} with its extends merged (touchwild params show)")
+    click.echo(yaml.safe_dump(read_params(path), sort_keys=False, width=110), nl=False)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+import yaml
 from click.testing import CliRunner
 
 from touchwild.formats.params import ParamsError, load_section, read_params
@@ -118,3 +119,17 @@ def test_params_check_prints_every_error_of_every_section(tmp_path):
     ):
         assert key in result.output, result.output
     assert "6 problem(s)" in result.output
+
+
+def test_params_show_prints_a_profile_merged_as_dvc_would_run_it(tmp_path):
+    from touchwild.pipeline.cli import main
+
+    profile = REPO / "profiles" / "paper.yaml"
+    result = CliRunner().invoke(main, ["params", "show", "--params", str(profile)])
+    assert result.exit_code == 0, result.output
+    shown = yaml.safe_load(result.output)
+    assert shown == read_params(profile) and "extends" not in shown
+    assert shown["evaluate"]["episodes"] == 20 and shown["policy"]["runs"]  # its override, the base's runs
+    bad = _write(tmp_path, "align: {workers: x}\n")
+    result = CliRunner().invoke(main, ["params", "show", "--params", str(bad)])
+    assert result.exit_code == 1 and "1 problem(s)" in result.output

@@ -1,0 +1,20 @@
+# Every table of the paper on a 2-core CPU, sized for about 3 hours (docs/evaluation.md):
+#   touchwild params show --params profiles/cpu_ablation.yaml > params.new && mv params.new params.yaml && dvc repro
+# Planned from rates measured on the 2-core dev machine (touchwild bench policy / bench pretrain /
+# bench sim): the same small encoder as the default (96 px, ViT width 96, 2 layers; every encoder
+# row the same), ~10 downstream demos per task, 15 policy epochs on every 6th window, 20 episodes per
+# evaluation (a Wilson half-width of ~0.2, enough to separate 0.25 from 0.85). Not yet run end to end:
+# the estimate is ~12 min recording, ~5 min sync and dataset, ~15 min pretraining, ~60 min policies,
+# ~20 min evaluation.
+extends: ../params.yaml
+sim_downstream:
+  sessions_per_combination: 2
+  demos_per_session: 5  # 10 demos per task in the lab
+policy:
+  train: {epochs: 15, lr: 1.0e-3, encoder_lr: 3.0e-4, betas: [0.95, 0.999], weight_decay: 1.0e-6, warmup_steps: 50,
+          ema_power: 0.75, ema_max: 0.999, grad_clip_norm: 1.0, seed: 42, checkpoint_every_steps: 200,
+          keep_checkpoints: 2, keep_epochs: [3], val_every_steps: 200, log_every_steps: 10}
+  anchor_every: 6  # one window per control step
+  split: {val_fraction: 0.1, seed: 42}
+evaluate:
+  episodes: 20
