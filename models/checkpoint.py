@@ -52,18 +52,25 @@ def save_weights(path: Path, module: MAE | VisuoTactileEncoder) -> None:
     save_finite(path, module.state_dict(), metadata)
 
 
-def read_weights(path: Path) -> tuple[dict[str, torch.Tensor], Kind, dict]:
-    """(state dict, kind, config as a dict) of a weights file."""
+def read_metadata(path: Path, format: str, what: str, writer: str) -> dict[str, str]:
+    """The metadata of safetensors file `path`, which must be of `format` (else a ValueError saying
+    it is not `what` and that `writer` writes one)."""
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such weights file")
+        raise FileNotFoundError(f"{path}: no such {what}")
     with safe_open(str(path), framework="pt") as handle:
         metadata = handle.metadata() or {}
-    if metadata.get("format") != FORMAT:
+    if metadata.get("format") != format:
         raise ValueError(
-            f"{path}: not a touchwild stage-1 weights file (metadata format "
-            f"{metadata.get('format')!r}, expected {FORMAT!r}); write it with save_weights"
+            f"{path}: not a touchwild {what} (metadata format {metadata.get('format')!r}, expected "
+            f"{format!r}); write it with {writer}"
         )
+    return metadata
+
+
+def read_weights(path: Path) -> tuple[dict[str, torch.Tensor], Kind, dict]:
+    """(state dict, kind, config as a dict) of a weights file."""
+    metadata = read_metadata(path, FORMAT, "stage-1 weights file", "save_weights")
     return load_file(str(path)), metadata["kind"], json.loads(metadata["config"])
 
 

@@ -11,12 +11,15 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 import torch
 import torch.distributed as dist
+
+from touchwild.models.batches import BatchSource
 
 
 class MetricsLogger(Protocol):
@@ -39,6 +42,29 @@ def distributed() -> tuple[int, int]:
     if dist.is_available() and dist.is_initialized():
         return dist.get_rank(), dist.get_world_size()
     return 0, 1
+
+
+def step_batches(
+    batches: BatchSource, start: int, end: int, seed: int, rank: int
+) -> Iterator[tuple[int, float, object, float]]:
+    """(step, epochs done after it, its batch, seconds waited for the batch) for the optimizer
+    steps `start` .. `end` - 1. Epoch e's batches from batch j on come from `batches.epoch(e, j)`,
+    the global RNG seeded from (seed, rank, e, j) where an epoch (or a resumed run) starts."""
+    per_epoch = len(batches)
+    iterator = None
+    for step in range(start, end):
+        epoch, index = divmod(step, per_epoch)
+        if iterator is None or index == 0:
+            torch.manual_seed(step_seeds(seed, rank, epoch, index)[0])
+            iterator = iter(batches.epoch(epoch, index))
+        waited = time.perf_counter()
+        batch = next(iterator, None)
+        if batch is None:
+            raise RuntimeError(
+                f"the batch source gave fewer than its {per_epoch} batches in epoch {epoch} "
+                f"(ran out at batch {index}); its len() must count the batches it yields"
+            )
+        yield step, epoch + (index + 1) / per_epoch, batch, time.perf_counter() - waited
 
 
 def default_device(device: str | torch.device | None) -> torch.device:

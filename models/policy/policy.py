@@ -27,7 +27,7 @@ from torch import nn
 
 from touchwild.formats.actions import ACTION_DIM, RELATIVE_POSE_DIM
 from touchwild.formats.observation import observation_spec
-from touchwild.models.checkpoint import load_into, offline, save_finite
+from touchwild.models.checkpoint import load_into, offline, read_metadata, save_finite
 from touchwild.models.policy.config import PolicyConfig
 from touchwild.models.policy.normalizer import RangeNormalizer
 from touchwild.models.policy.obs_encoder import build_obs_encoder
@@ -124,19 +124,9 @@ class Policy(nn.Module):
     @classmethod
     def load(cls, path: Path, device: str | torch.device = "cpu") -> Policy:
         """A policy rebuilt from its file alone (config, weights, normalisers), in eval mode."""
-        from safetensors import safe_open
         from safetensors.torch import load_file
 
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"{path}: no such policy file")
-        with safe_open(str(path), framework="pt") as handle:
-            metadata = handle.metadata() or {}
-        if metadata.get("format") != FORMAT:
-            raise ValueError(
-                f"{path}: not a touchwild policy file (metadata format {metadata.get('format')!r}, "
-                f"expected {FORMAT!r}); write it with Policy.save"
-            )
+        metadata = read_metadata(path, FORMAT, "policy file", "Policy.save")
         config = PolicyConfig.from_dict(json.loads(metadata["config"]))
         policy = cls(replace(config, vision_tactile=offline(config.vision_tactile)))
         load_into(policy, load_file(str(path)), str(path))

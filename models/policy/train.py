@@ -17,7 +17,6 @@ windows' actions and proprioception (`normalizer_data`), then the EMA copy. Two 
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Iterable, Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -44,6 +43,7 @@ from touchwild.models.training import (
     default_device,
     distributed,
     log,
+    step_batches,
     step_seeds,
 )
 
@@ -165,27 +165,16 @@ def train_policy(
     run, step, loaded = _start(config, train, total, device, out_dir, normalizer_data, stage1, world)
     epoch_weights = _kept_epochs(out_dir, train)
 
-    iterator, window, val = None, MetricsWindow(), None
-    while step < end:
-        epoch, index = divmod(step, per_epoch)
-        if iterator is None or index == 0:
-            torch.manual_seed(step_seeds(train.seed, rank, epoch, index)[0])
-            iterator = iter(batches.epoch(epoch, index))
-        waited = time.perf_counter()
-        batch = next(iterator, None)
-        if batch is None:
-            raise RuntimeError(
-                f"the batch source gave fewer than its {per_epoch} batches in epoch {epoch} "
-                f"(ran out at batch {index}); its len() must count the batches it yields"
-            )
+    window, val = MetricsWindow(), None
+    for number, epochs_done, batch, waited in step_batches(batches, step, end, train.seed, rank):
         obs, action = _to_device(batch, device)
-        window.wait += time.perf_counter() - waited
-        noise_seed, dropout_seed = step_seeds(train.seed, rank, step)
+        window.wait += waited
+        noise_seed, dropout_seed = step_seeds(train.seed, rank, number)
         torch.manual_seed(dropout_seed)
-        loss = _step(run, train, obs, action, torch.Generator().manual_seed(noise_seed), step + 1, world)
+        loss = _step(run, train, obs, action, torch.Generator().manual_seed(noise_seed), number + 1, world)
         window.add(loss, len(action) * world, run.optimizer)
         run.scheduler.step()
-        step += 1
+        step = number + 1
         if rank == 0 and step % per_epoch == 0 and step // per_epoch in train.keep_epochs:
             path = out_dir / EPOCHS_DIR / f"epoch_{step // per_epoch:03d}.safetensors"
             run.ema.module.save(path)
@@ -196,7 +185,7 @@ def train_policy(
             val = evaluate(run.ema.module, val_batches, train.seed)
             log(logger, {"val_loss": val}, step)
         if rank == 0 and (step % train.log_every_steps == 0 or step == end):
-            log(logger, window.metrics(epoch + (index + 1) / per_epoch), step)
+            log(logger, window.metrics(epochs_done), step)
             window = MetricsWindow()
     done = step == total and rank == 0
     if done:

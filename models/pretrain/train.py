@@ -9,7 +9,6 @@ bit for bit on CPU, as a run never interrupted.
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -35,6 +34,7 @@ from touchwild.models.training import (
     default_device,
     distributed,
     log,
+    step_batches,
     step_seeds,
 )
 
@@ -139,28 +139,17 @@ def train_mae(
     end = total if stop_at_step is None else min(stop_at_step, total)
     run, step = _start(config, train, total, device, out_dir, rank, world)
 
-    iterator, window, val, val_ema = None, MetricsWindow(), None, None
-    while step < end:
-        epoch, index = divmod(step, per_epoch)
-        if iterator is None or index == 0:
-            torch.manual_seed(step_seeds(train.seed, rank, epoch, index)[0])
-            iterator = iter(batches.epoch(epoch, index))
-        waited = time.perf_counter()
-        batch = next(iterator, None)
-        if batch is None:
-            raise RuntimeError(
-                f"the batch source gave fewer than its {per_epoch} batches in epoch {epoch} "
-                f"(ran out at batch {index}); its len() must count the batches it yields"
-            )
+    window, val, val_ema = MetricsWindow(), None, None
+    for number, epochs_done, batch, waited in step_batches(batches, step, end, train.seed, rank):
         image, tactile = _to_device(batch, device)
-        window.wait += time.perf_counter() - waited
-        mask_seed, dropout_seed = step_seeds(train.seed, rank, step)
+        window.wait += waited
+        mask_seed, dropout_seed = step_seeds(train.seed, rank, number)
         torch.manual_seed(dropout_seed)
         mask = _masks(config, len(image), mask_seed, device)  # (B, 48)
-        loss = _step(run, train, image, tactile, mask, step + 1, world)
+        loss = _step(run, train, image, tactile, mask, number + 1, world)
         window.add(loss, len(image) * world, run.optimizer)
         run.scheduler.step()
-        step += 1
+        step = number + 1
         if step % train.checkpoint_every_steps == 0 or step == end:
             _save(run, out_dir, rank, step, total, train)
         if val_batches is not None and rank == 0 and (step % train.val_every_steps == 0 or step == end):
@@ -168,7 +157,7 @@ def train_mae(
             val_ema = evaluate(run.mae, val_batches, train.seed, encoder=run.ema.module)
             log(logger, {"val_loss": val, "val_loss_ema": val_ema}, step)
         if rank == 0 and (step % train.log_every_steps == 0 or step == end):
-            log(logger, window.metrics(epoch + (index + 1) / per_epoch), step)
+            log(logger, window.metrics(epochs_done), step)
             window = MetricsWindow()
     done = step == total and rank == 0
     if done:
