@@ -79,8 +79,13 @@ def tiny_graph(params: dict) -> dict:
         **TINY_EVALUATE,
         "runs": {"tube": {"policy": "test_tube_collection-with_pretraining"}},
     }
+    dataset = {
+        **params["dataset"],
+        "image_size_px": TINY_PRETRAIN["model"]["encoder"]["vision"]["image_size_px"],
+    }
     return {
         **params,
+        "dataset": dataset,  # the images the tiny encoder takes (a policy refuses any other size)
         "pretrain": pretrain,
         "sim_downstream": downstream,
         "policy": policy,

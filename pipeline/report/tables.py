@@ -31,7 +31,8 @@ class FilledTable:
     cells: dict[tuple[str, str, str], Cell]  # (row label, task, column) -> cell
 
     def best(self, task: str, column: str, paper: bool) -> set[str]:
-        """The row labels holding the column's highest value (simulated or the paper's)."""
+        """The row labels holding the column's highest value (simulated or the paper's); none
+        where that value is 0 (a column of failures has no best)."""
         values = {}
         for row in self.spec.rows:
             cell = self.cells[(row.label, task, column)]
@@ -39,7 +40,7 @@ class FilledTable:
             if value is not None:
                 values[row.label] = value
         top = max(values.values(), default=None)
-        return {label for label, value in values.items() if value == top}
+        return {label for label, value in values.items() if value == top} if top else set()
 
 
 def read_summaries(evaluate_dir: Path) -> dict[str, dict]:
@@ -156,6 +157,7 @@ def orderings(table: FilledTable) -> list[dict]:
                         "column": column,
                         "pair": f"{better} >= {worse}",
                         "holds": a["rate"] >= b["rate"],
+                        "tie": a["rate"] == b["rate"],
                         "separated": a["low"] > b["high"] or b["low"] > a["high"],
                         "sim": (a["rate"], b["rate"]),
                     }

@@ -70,6 +70,9 @@ def _ordering_text(checks: list[dict]) -> list[str]:
         "estimates); "
         f"{sum(c['separated'] for c in checks)} pairs are separated by their 95 % intervals."
     ]
+    ties = sum(c["tie"] for c in checks)
+    if ties:
+        lines.append(f"{ties} of the holding pairs are ties (equal rates), which support neither order.")
     broken = [c for c in checks if not c["holds"]]
     for c in broken[:12]:
         lines.append(
@@ -205,7 +208,7 @@ def main(run: StageRun) -> None:
         )
     sections.append(videos)
 
-    head = "# The paper's tables and figures, in simulation\n\n" + caption + "\n"
+    head = "# The paper's tables and figures, in simulation\n\n" + caption + "\n\n"
     atomic_write_text(paper / "README.md", head + "\n".join("\n".join(s.md) for s in sections))
     atomic_write_text(paper / "preview.md", markdown(tables["comparison"], caption))
     body = "\n".join("\n".join(s.html) for s in sections)
