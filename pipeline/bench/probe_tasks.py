@@ -17,7 +17,6 @@ tactile, a 16x12 thumbnail and a random-init CNN's features to the variable. The
 from __future__ import annotations
 
 import time
-from concurrent.futures import ProcessPoolExecutor
 
 import click
 import numpy as np
@@ -30,6 +29,7 @@ from touchwild.pipeline.bench.probe_features import (
     shrink,
     tactile_features,
 )
+from touchwild.pipeline.pools import fresh_process_pool
 
 DOWNSTREAM = frozenset({"test_tube_collection", "pencil_insertion", "fluid_transfer", "whiteboard_erasing"})
 SKIP_S = 1.0  # the expert's lead-in hold
@@ -74,7 +74,7 @@ def probe_task(task: str, episodes: int, seed: int, workers: int) -> dict:
 
     seeds = [seed * 1000 + i for i in range(episodes)]
     places = [ENVIRONMENTS[i % len(ENVIRONMENTS)] for i in range(episodes)]  # the image must generalise
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    with fresh_process_pool(workers) as pool:
         runs = list(
             tqdm(
                 pool.map(episode, [task] * episodes, seeds, places), total=episodes, desc=task, unit="episode"

@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterable, Iterator
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
+from touchwild.pipeline.pools import fresh_process_pool
 from touchwild.sim.env import EnvConfig
 from touchwild.sim.rollout import EpisodeResult
 
@@ -61,5 +61,5 @@ def run_episodes(
     """Every seed's episode, in the order of `seeds`; frames only for the seeds in `record`."""
     seeds = list(seeds)
     count = min(workers or os.cpu_count() or 1, len(seeds)) or 1
-    with ProcessPoolExecutor(max_workers=count, initializer=_start_worker, initargs=(job,)) as pool:
+    with fresh_process_pool(count, initializer=_start_worker, initargs=(job,)) as pool:
         yield from pool.map(_episode, seeds, [s in record for s in seeds])

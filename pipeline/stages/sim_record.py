@@ -10,11 +10,12 @@ run are removed. One process per session.
 
 from __future__ import annotations
 
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from pathlib import Path
 
 import click
 
+from touchwild.pipeline.pools import fresh_process_pool
 from touchwild.pipeline.stage_record import Stage, StageRun
 from touchwild.sim.batch import SimParams
 
@@ -53,7 +54,7 @@ def _record(params: SimParams, run: StageRun) -> tuple[int, list[str]]:
     failures: list[str] = []
     if not todo:
         return 0, failures
-    with ProcessPoolExecutor(max_workers=min(params.workers, len(todo))) as pool:
+    with fresh_process_pool(min(params.workers, len(todo))) as pool:
         futures = {pool.submit(run_job, params, job, run.out): job for job in todo}
         for future in tqdm(as_completed(futures), total=len(futures), desc="sim sessions", unit="session"):
             job = futures[future]
