@@ -13,6 +13,7 @@ import math
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Protocol
 
 import numpy as np
@@ -77,6 +78,40 @@ def default_device(device: str | torch.device | None) -> torch.device:
 def autocast(device: torch.device) -> torch.autocast:
     """bf16 autocast on CUDA; a no-op on the CPU (the determinism tests run there)."""
     return torch.autocast(device.type, dtype=torch.bfloat16, enabled=device.type == "cuda")
+
+
+def optimizer_step(
+    loss: torch.Tensor,
+    parameters,
+    optimizer: torch.optim.Optimizer,
+    grad_clip_norm: float | None,
+    number: int,
+    world: int,
+    checkpoint: Path | None,
+) -> float:
+    """The `number`-th optimizer step on `loss`; returns the loss averaged over ranks. A non-finite
+    loss or gradient norm raises TrainingDiverged (nothing stepped), naming `checkpoint`, the
+    newest good one."""
+    reported = loss.detach().clone()
+    if world > 1:
+        dist.all_reduce(reported)  # a sum: gloo has no average
+    value = reported.item() / world
+    kept = f"the last good checkpoint, {checkpoint}, is kept" if checkpoint else "none was written"
+    if not math.isfinite(value):
+        raise TrainingDiverged(
+            f"loss is {value} at step {number}; training stopped and {kept}. Look for "
+            "NaN/inf in that step's batch, or lower the learning rate"
+        )
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    if grad_clip_norm is not None:
+        norm = torch.nn.utils.clip_grad_norm_(parameters, grad_clip_norm)
+        if not torch.isfinite(norm):
+            raise TrainingDiverged(
+                f"gradient norm is {norm.item()} at step {number}; training stopped and {kept}"
+            )
+    optimizer.step()
+    return value
 
 
 def log(logger: MetricsLogger | None, metrics: dict[str, float], step: int) -> None:

@@ -16,7 +16,6 @@ windows' actions and proprioception (`normalizer_data`), then the EMA copy. Two 
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterable, Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -37,12 +36,12 @@ from touchwild.models.policy.policy import Policy
 from touchwild.models.training import (
     MetricsLogger,
     MetricsWindow,
-    TrainingDiverged,
     WarmupCosine,
     autocast,
     default_device,
     distributed,
     log,
+    optimizer_step,
     step_batches,
     step_seeds,
 )
@@ -263,25 +262,9 @@ def _step(
     """The `number`-th optimizer step; returns its loss (averaged over ranks)."""
     with autocast(action.device):
         loss = run.model(obs, action, generator)
-    reported = loss.detach().clone()
-    if world > 1:
-        dist.all_reduce(reported)
-    value = reported.item() / world
-    kept = f"the last good checkpoint, {run.checkpoint}, is kept" if run.checkpoint else "none was written"
-    if not math.isfinite(value):
-        raise TrainingDiverged(
-            f"loss is {value} at step {number}; training stopped and {kept}. Look for NaN/inf in "
-            "that step's batch, or lower the learning rate"
-        )
-    run.optimizer.zero_grad(set_to_none=True)
-    loss.backward()
-    if train.grad_clip_norm is not None:
-        norm = torch.nn.utils.clip_grad_norm_(run.policy.parameters(), train.grad_clip_norm)
-        if not torch.isfinite(norm):
-            raise TrainingDiverged(
-                f"gradient norm is {norm.item()} at step {number}; training stopped and {kept}"
-            )
-    run.optimizer.step()
+    value = optimizer_step(
+        loss, run.policy.parameters(), run.optimizer, train.grad_clip_norm, number, world, run.checkpoint
+    )
     run.ema.decay = ema_decay(train, number)
     run.ema.update(run.policy)
     return value

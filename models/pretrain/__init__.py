@@ -4,12 +4,11 @@ from touchwild.models.batches import Batch, BatchSource, ShuffledBatches
 from touchwild.models.pretrain.train import (
     EMA_WEIGHTS,
     MAE_WEIGHTS,
-    MetricsLogger,
-    TrainingDiverged,
     TrainResult,
     evaluate,
     train_mae,
 )
+from touchwild.models.training import MetricsLogger, TrainingDiverged
 
 __all__ = [
     "EMA_WEIGHTS",

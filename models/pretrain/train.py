@@ -8,7 +8,6 @@ bit for bit on CPU, as a run never interrupted.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -29,11 +28,11 @@ from touchwild.models.pretrain.optim import build_optimizer, build_scheduler
 from touchwild.models.training import (
     MetricsLogger,
     MetricsWindow,
-    TrainingDiverged,
     autocast,
     default_device,
     distributed,
     log,
+    optimizer_step,
     step_batches,
     step_seeds,
 )
@@ -217,25 +216,9 @@ def _step(
     """The `number`-th optimizer step; returns its loss (averaged over ranks)."""
     with autocast(image.device):
         loss = run.model(image, tactile, mask).loss
-    reported = loss.detach().clone()
-    if world > 1:
-        dist.all_reduce(reported)  # a sum: gloo has no average
-    value = reported.item() / world
-    kept = f"the last good checkpoint, {run.checkpoint}, is kept" if run.checkpoint else "none was written"
-    if not math.isfinite(value):
-        raise TrainingDiverged(
-            f"loss is {value} at step {number}; training stopped and {kept}. Look for "
-            "NaN/inf in that step's batch, or lower the learning rate"
-        )
-    run.optimizer.zero_grad(set_to_none=True)
-    loss.backward()
-    if train.grad_clip_norm is not None:
-        norm = torch.nn.utils.clip_grad_norm_(run.mae.parameters(), train.grad_clip_norm)
-        if not torch.isfinite(norm):
-            raise TrainingDiverged(
-                f"gradient norm is {norm.item()} at step {number}; training stopped and {kept}"
-            )
-    run.optimizer.step()
+    value = optimizer_step(
+        loss, run.mae.parameters(), run.optimizer, train.grad_clip_norm, number, world, run.checkpoint
+    )
     run.ema.update(run.mae.encoder)
     return value
 
