@@ -30,7 +30,7 @@ stages:
   qr_decode:
     cmd: >-
       touchwild stage qr-decode --raw data/raw --out out/qr
-      --params params.yaml --metrics out/metrics/qr_decode.json
+      --params params.yaml --metrics out/metrics/qr_decode.json --plots out/metrics/qr_decode_demos.csv
     deps:
       - data/raw
       - pipeline/stages/qr_decode.py
@@ -44,6 +44,13 @@ stages:
     metrics:
       - out/metrics/qr_decode.json:
           cache: false
+    plots:  # one row per demo (the clock fit) and per failed session (its error)
+      - out/metrics/qr_decode_demos.csv:
+          cache: false
+          template: bar_horizontal
+          x: codes_read
+          y: episode
+          title: QR codes read per demo
     meta:
       partitioned_by: session
       sessions_root: data/raw
@@ -51,7 +58,7 @@ stages:
   align:
     cmd: >-
       touchwild stage align --raw data/raw --qr out/qr --out out/align
-      --params params.yaml --metrics out/metrics/align.json
+      --params params.yaml --metrics out/metrics/align.json --plots out/metrics/align_demos.csv
     deps:
       - data/raw
       - out/qr
@@ -66,6 +73,13 @@ stages:
     metrics:
       - out/metrics/align.json:
           cache: false
+    plots:  # one row per paired demo and per failed session (its error)
+      - out/metrics/align_demos.csv:
+          cache: false
+          template: bar_horizontal
+          x: dt_ms_median
+          y: episode
+          title: median |dt| between a frame and its pad frames per demo (ms)
     meta:
       partitioned_by: session
       sessions_root: data/raw

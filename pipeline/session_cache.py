@@ -112,21 +112,22 @@ def cache_key(params, code: tuple[str, ...]) -> dict:
     return {**params.model_dump(exclude={"workers"}), "code": source_fingerprint(*code)}
 
 
-def session_metrics(report: StageReport, keys: tuple[str, ...]) -> dict:
-    """Stage totals of `keys` plus per-session metrics (what `dvc metrics show` and MLflow get)."""
-    sessions = {
-        sid: {k: v for k, v in m.items() if k != "per_demo"} | {"per_demo": m.get("per_demo", {})}
-        for sid, m in sorted(report.metrics.items())
-    }
+def session_totals(report: StageReport, keys: tuple[str, ...]) -> dict:
+    """A per-session stage's headline: its sessions, the sum of each of `keys` over them, and how
+    many failed (each session's own metrics go to `demo_rows`)."""
     totals = {k: sum(int(m.get(k) or 0) for m in report.metrics.values()) for k in keys}
-    return {
-        **totals,
-        "sessions_computed": len(report.computed),
-        "sessions_cached": len(report.cached),
-        "sessions_failed": len(report.failed),
-        "failed": report.failed,
-        "sessions": sessions,
-    }
+    return {"sessions": len(report.fingerprints), **totals, "sessions_failed": len(report.failed)}
+
+
+def demo_rows(report: StageReport) -> list[dict]:
+    """One row per demo (`episode` = session/demo, then the demo's `per_demo` metrics) and one per
+    failed session (`episode` = session/, its `error`): a per-session stage's plots CSV."""
+    rows = [
+        {"episode": f"{sid}/{demo}", **values}
+        for sid, metrics in sorted(report.metrics.items())
+        for demo, values in sorted(metrics.get("per_demo", {}).items())
+    ]
+    return rows + [{"episode": f"{sid}/", "error": error} for sid, error in sorted(report.failed.items())]
 
 
 def session_files(session_dir: Path) -> list[Path]:
@@ -265,7 +266,7 @@ def _run_split(name, pool, work: SplitWork, todo, out_dir: Path, report: StageRe
         tmp = folder.__enter__()
         pending[session_id] = _Pending(session_dir, key, folder, tmp)
         running[pool.submit(work.units, session_dir, tmp)] = (session_id, None)
-    progress = tqdm(desc=name, unit="unit", total=0)
+    progress = None  # made once the first session's demos are known: a bar of total 0 prints "0unit"
     while running:
         finished, _ = wait(running, return_when=FIRST_COMPLETED)
         for future in finished:
@@ -284,8 +285,7 @@ def _run_split(name, pool, work: SplitWork, todo, out_dir: Path, report: StageRe
             if unit is None:
                 units = list(value)
                 state.waiting = len(units)
-                progress.total += len(units)
-                progress.refresh()
+                progress = _more_demos(progress, name, len(units))
                 for name_ in units:
                     running[pool.submit(work.unit, state.session_dir, state.tmp, name_)] = (session_id, name_)
             else:
@@ -295,7 +295,19 @@ def _run_split(name, pool, work: SplitWork, todo, out_dir: Path, report: StageRe
                     state.results[unit] = value
             if state.waiting == 0:
                 _finish(session_id, state, work, pending, report)
-    progress.close()
+    if progress is not None:
+        progress.close()
+
+
+def _more_demos(progress: tqdm | None, name: str, demos: int) -> tqdm | None:
+    """The stage's progress bar with `demos` more to do; none until there is a demo to do."""
+    if not demos:
+        return progress
+    if progress is None:
+        return tqdm(desc=name, unit="demo", total=demos)
+    progress.total += demos
+    progress.refresh()
+    return progress
 
 
 def _finish(session_id: str, state: _Pending, work: SplitWork, pending: dict, report: StageReport) -> None:

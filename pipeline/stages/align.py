@@ -34,9 +34,10 @@ from touchwild.formats.tactile_csv import TactileFormatError, TactileLog, Tactil
 from touchwild.pipeline.session_cache import (
     StageReport,
     cache_key,
+    demo_rows,
     fingerprint,
     run_sessions,
-    session_metrics,
+    session_totals,
 )
 from touchwild.pipeline.stage_record import Stage, StageRun
 from touchwild.pipeline.sync.pad_clock import PadClockFit, PadClockParams, fit_pad_clock
@@ -270,28 +271,43 @@ def run_align(raw: Path, qr: Path, out: Path, params: AlignParams) -> StageRepor
     )
 
 
+def headline(report: StageReport, rows: list[dict]) -> dict:
+    """The stage's metrics file: counts, the paired demos' median and worst frame-to-pad |dt|
+    (`rows`: `demo_rows(report)`) and their pad drops."""
+    paired = [r for r in rows if "pairs" in r]
+    medians = [r["dt_ms_median"] for r in paired]
+    return {
+        **session_totals(report, ("demos", "quarantined")),
+        "dt_ms_median": float(np.median(medians)) if medians else None,
+        "dt_ms_max": max((r["dt_ms_max"] for r in paired), default=None),
+        "pad_drops": sum(r["drops_left"] + r["drops_right"] for r in paired),
+    }
+
+
 def main(run: StageRun) -> int:
-    from touchwild.pipeline.commands.metrics_file import write_metrics
+    from touchwild.pipeline.commands.metrics_file import write_metrics, write_rows
     from touchwild.pipeline.tracking import stage_run
 
     with stage_run(STAGE.name, params={STAGE.name: run.params.model_dump()}) as tracked:
         report = run_align(run.inputs["raw"], run.inputs["qr"], run.out, run.params)
-        result = session_metrics(report, ("demos", "quarantined"))
+        rows = demo_rows(report)
+        result = headline(report, rows)
+        sessions = dict(sorted(report.metrics.items()))
         tracked.tag_input("sessions", fingerprint([], dict(sorted(report.fingerprints.items()))))
-        tracked.log_metrics({k: v for k, v in result.items() if isinstance(v, (int, float))})
+        tracked.log_metrics(
+            {**result, "sessions_computed": len(report.computed), "sessions_cached": len(report.cached)}
+        )
         tracked.log_json(
             "pad_fits.json",
-            {
-                sid: {"pads": m.get("pads"), "per_demo": m.get("per_demo")}
-                for sid, m in result["sessions"].items()
-            },
+            {sid: {"pads": m.get("pads"), "per_demo": m.get("per_demo")} for sid, m in sessions.items()},
         )
     write_metrics(run.metrics, result)
+    write_rows(run.plots, rows)
     click.echo(
         f"align: {result['demos']} demos paired, {result['quarantined']} quarantined "
         f"({len(report.computed)} sessions computed, {len(report.cached)} cached) -> {run.out}"
     )
-    for sid, m in result["sessions"].items():
+    for sid, m in sessions.items():
         if m.get("session_quarantined"):
             click.echo(f"  {sid}: QUARANTINED: {m.get('reason')}")
         for demo, d in m.get("per_demo", {}).items():
@@ -313,5 +329,6 @@ STAGE = Stage(
     params=AlignParams,
     code=("touchwild.pipeline.stages.align", "touchwild.pipeline.sync", "touchwild.formats"),
     session_files=align_inputs,
+    plots=True,
     ingest="data",
 )

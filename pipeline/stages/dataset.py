@@ -37,11 +37,26 @@ class DatasetResult:
     report: StageReport
 
     def metrics(self) -> dict:
+        """Everything the summary counts, and what the cache did (MLflow)."""
         return {
             **self.summary.metrics(),
             "sessions_computed": len(self.report.computed),
             "sessions_cached": len(self.report.cached),
             "sessions_failed": len(self.report.failed),
+        }
+
+    def headline(self) -> dict:
+        """The stage's metrics file: the counts that add up and the median QR clock uncertainty
+        (per demo: the plots CSV; by task, environment, flag and reason: the dataset card; the
+        sessions: qr_decode's)."""
+        s = self.summary
+        return {
+            "demos": s.demos,
+            "episodes": s.episodes,
+            "samples": s.samples,
+            "quarantined": s.demos_quarantined,
+            "demos_unaccounted": s.demos_unaccounted,
+            "qr_uncertainty_ms_median": s.sync.get("qr_uncertainty_ms_median"),
         }
 
 
@@ -98,6 +113,8 @@ def run_dataset(raw: Path, qr: Path, align: Path, out: Path, params: DatasetPara
 
 
 PLOT_COLUMNS = [
+    "task",
+    "environment",
     "qr_codes",
     "qr_uncertainty_ms",
     "qr_residual_p99_ms",
@@ -134,7 +151,7 @@ def run_dataset_stage(run: StageRun) -> DatasetResult:
         tracked.log_metrics(result.metrics())
         tracked.log_metrics({"session": result.report.metrics})
         tracked.log_artifact(result.dataset_dir / "README.md")
-        write_metrics(run.metrics, result.metrics())
+        write_metrics(run.metrics, result.headline())
         if run.plots is not None:
             write_episode_plot(run.plots, result.dataset_dir)
     return result

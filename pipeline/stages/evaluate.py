@@ -150,9 +150,7 @@ def main(run: StageRun) -> None:
         for label, (seed, frames) in videos.items():
             video = Path(run.figures) / f"{label}_seed{seed}.mp4"
             tracked.log_artifact(write_video(frames, video, env.control_rate_hz, f"{name} seed {seed}"))
-    write_metrics(
-        run.metrics, {"evaluation": name, "task": task, **{c: summary["columns"][c]["rate"] for c in columns}}
-    )
+    write_metrics(run.metrics, {c: summary["columns"][c]["rate"] for c in columns})  # counts: summary.json
     whole = summary["columns"]["Whole Task"]
     interval = f"[{whole['low']:.2f}, {whole['high']:.2f}]"
     click.echo(

@@ -219,8 +219,7 @@ def main(run: StageRun) -> None:
     with stage_run("paper_report", params={"evaluations": sorted(summaries)}) as tracked:
         for path in (paper / "index.html", paper / "README.md", root / "index.html"):
             tracked.log_artifact(path)
-    whole = {name: s["columns"]["Whole Task"]["rate"] for name, s in summaries.items()}
-    write_metrics(run.metrics, {"evaluations": len(summaries), "whole_task": whole})
+    write_metrics(run.metrics, {"evaluations": len(summaries)})  # their rates: out/metrics/evaluate/
     click.echo(f"paper_report: {len(summaries)} evaluations -> {paper / 'index.html'}, {root / 'index.html'}")
 
 

@@ -277,13 +277,10 @@ def main(run: StageRun) -> None:
     losses = [row["loss"] for row in curve.rows if "loss" in row]
     write_metrics(
         run.metrics,
-        {
-            "run": name,
-            "task": spec.task,
-            "encoder": spec.encoder,
+        {  # the run's task and encoder: params.yaml policy.runs
             "steps": result.step,
             "train_demos": len(windows.episodes),
-            "final_loss": losses[-1] if losses else None,
+            "loss": losses[-1] if losses else None,  # the last logged; every step: the plots CSV
             "val_loss": result.val_loss,
         },
     )

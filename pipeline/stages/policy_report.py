@@ -18,7 +18,7 @@ import click
 from touchwild.pipeline.stage_record import Stage, StageRun
 from touchwild.pipeline.stages.policy import PolicyParams
 
-COLUMNS = ("run", "task", "encoder", "pretrain", "train_demos", "steps", "final_loss", "val_loss")
+COLUMNS = ("run", "task", "encoder", "pretrain", "train_demos", "steps", "loss", "val_loss")
 EMPHASIS = ("with_pretraining", "without_pretraining")  # the paper's figure compares these two
 
 
@@ -31,7 +31,15 @@ def run_rows(curves: Path, params: PolicyParams) -> tuple[list[dict], dict[str, 
             if not path.is_file():
                 raise click.ClickException(f"{path}: missing; run `dvc repro policy@{name}` first")
         values = json.loads(metrics.read_text())
-        rows.append({**{k: values.get(k) for k in COLUMNS}, "run": name, "pretrain": spec.pretrain})
+        rows.append(
+            {
+                **{k: values.get(k) for k in COLUMNS},
+                "run": name,
+                "task": spec.task,
+                "encoder": spec.encoder,
+                "pretrain": spec.pretrain,
+            }
+        )
         losses[name] = [
             {"epoch": float(r["epoch"]), "loss": float(r["loss"])}
             for r in csv.DictReader(curve.open())

@@ -168,13 +168,25 @@ def main(run: StageRun) -> None:
             result.ema_weights,
         ):
             tracked.log_artifact(path)
-    write_metrics(run.metrics, {"variant": name, "steps": result.step, **quality})
+    write_metrics(run.metrics, headline(quality, result.step))
     test = quality["test"]
     click.echo(
         f"pretrain@{name}: test MSE {test['mse']:.5f} (every tactile patch masked "
         f"{test['mse_vision_only']:.5f}) vs per-taxel mean {test['mse_mean']:.5f}, visible kept "
         f"{test['mse_visible_kept']:.5f} -> {out}"
     )
+
+
+def headline(quality: dict, steps: int) -> dict:
+    """The stage's metrics file: the test MSE beside the per-taxel mean's, and the out-of-distribution
+    MSE (every score of both splits: `quality.json`)."""
+    return {
+        "steps": steps,
+        "train_demos": quality["train_demos"],
+        "test_mse": quality["test"]["mse"],
+        "test_mse_mean": quality["test"]["mse_mean"],
+        "ood_mse": quality.get("ood", {}).get("mse"),
+    }
 
 
 def _figures(mae, pairs: dict, params: PretrainParams, folder: Path, name: str) -> list[Path]:

@@ -112,8 +112,9 @@ def main(run: StageRun) -> None:
         for path in (figure, out / "variants.csv", out / "README.md"):
             tracked.log_artifact(path)
         tracked.log_metrics({r["variant"]: {"test_mse": r["mse"]} for r in rows})
-    write_metrics(
-        run.metrics, {r["variant"]: {k: r[k] for k in ("train_demos", "mse", "mse_mean")} for r in rows}
+    best = min(rows, key=lambda r: r["mse"])
+    write_metrics(  # every variant's scores: variants.csv
+        run.metrics, {"variants": len(rows), "best_variant": best["variant"], "best_test_mse": best["mse"]}
     )
     click.echo(f"pretrain_report: {len(rows)} variants, {len(points)} on the data-size curve -> {out}")
 

@@ -36,9 +36,10 @@ from touchwild.formats.video import VideoFormatError
 from touchwild.pipeline.session_cache import (
     StageReport,
     cache_key,
+    demo_rows,
     fingerprint,
     run_sessions,
-    session_metrics,
+    session_totals,
 )
 from touchwild.pipeline.stage_record import Stage, StageRun
 from touchwild.pipeline.sync.display_lattice import LatticeParams, fit_lattice, switch_events
@@ -289,31 +290,39 @@ def run_qr_decode(raw: Path, out: Path, params: QrDecodeParams) -> StageReport:
     )
 
 
+def headline(report: StageReport) -> dict:
+    """The stage's metrics file: counts and the widest clock uncertainty of a decoded demo."""
+    widest = [
+        m["uncertainty_ms_max"] for m in report.metrics.values() if m.get("uncertainty_ms_max") is not None
+    ]
+    totals = session_totals(report, ("demos", "quarantined", "skipped_files"))
+    return {**totals, "uncertainty_ms_max": max(widest, default=None)}
+
+
 def main(run: StageRun) -> int:
-    from touchwild.pipeline.commands.metrics_file import write_metrics
+    from touchwild.pipeline.commands.metrics_file import write_metrics, write_rows
     from touchwild.pipeline.tracking import stage_run
 
     with stage_run(STAGE.name, params={STAGE.name: run.params.model_dump()}) as tracked:
         report = run_qr_decode(run.inputs["raw"], run.out, run.params)
-        result = session_metrics(report, ("demos", "quarantined", "skipped_files"))
+        result = headline(report)
+        sessions = dict(sorted(report.metrics.items()))
         tracked.tag_input("sessions", fingerprint([], dict(sorted(report.fingerprints.items()))))
-        tracked.log_metrics({k: v for k, v in result.items() if isinstance(v, (int, float))})
         tracked.log_metrics(
-            {
-                "session": {
-                    sid: {k: v for k, v in m.items() if isinstance(v, (int, float))}
-                    for sid, m in result["sessions"].items()
-                }
-            }
+            {**result, "sessions_computed": len(report.computed), "sessions_cached": len(report.cached)}
         )
-        tracked.log_json("clock_fits.json", {sid: m["per_demo"] for sid, m in result["sessions"].items()})
+        tracked.log_metrics(
+            {"session": {sid: {k: v for k, v in m.items() if k != "per_demo"} for sid, m in sessions.items()}}
+        )
+        tracked.log_json("clock_fits.json", {sid: m.get("per_demo", {}) for sid, m in sessions.items()})
     write_metrics(run.metrics, result)
+    write_rows(run.plots, demo_rows(report))
     click.echo(
         f"qr_decode: {result['demos']} demos, {result['quarantined']} quarantined "
         f"({len(report.computed)} sessions computed, {len(report.cached)} cached) -> {run.out}"
     )
-    for sid, m in result["sessions"].items():
-        for demo, d in m["per_demo"].items():
+    for sid, m in sessions.items():
+        for demo, d in m.get("per_demo", {}).items():
             line = (
                 f"{d['codes_read']} codes, ±{d['uncertainty_ms']:.1f} ms ({d['method']}), "
                 f"drift {d['drift_ppm']:.1f} ppm"
@@ -334,5 +343,6 @@ STAGE = Stage(
     params=QrDecodeParams,
     code=("touchwild.pipeline.stages.qr_decode", "touchwild.pipeline.sync", "touchwild.formats"),
     session_files=lambda session_dir, inputs: qr_decode_inputs(session_dir),
+    plots=True,
     ingest="data",
 )

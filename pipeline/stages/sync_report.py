@@ -18,7 +18,13 @@ import click
 from touchwild.formats.dataset import EPISODES_TABLE, open_dataset
 from touchwild.pipeline.dataset.config import DatasetParams
 from touchwild.pipeline.dataset.contact_sheet import write_contact_sheet
-from touchwild.pipeline.session_cache import StageReport, run_sessions, session_files, source_fingerprint
+from touchwild.pipeline.session_cache import (
+    StageReport,
+    run_sessions,
+    session_files,
+    session_totals,
+    source_fingerprint,
+)
 from touchwild.pipeline.stage_record import Stage, StageRun
 
 CONTACT_SHEET = "contact_sheet.png"
@@ -94,16 +100,15 @@ def main(run: StageRun) -> int:
         report = run_sync_report(
             run.inputs["raw"], run.inputs["qr"], run.inputs["align"], run.inputs["dataset"], run.out, frames
         )
-        summary = {
-            "sessions": len(report.metrics),
-            "sessions_computed": len(report.computed),
-            "sessions_cached": len(report.cached),
-            "sessions_failed": len(report.failed),
-        }
-        tracked.log_metrics(summary)
+        summary = session_totals(report, ())
+        tracked.log_metrics(
+            {**summary, "sessions_computed": len(report.computed), "sessions_cached": len(report.cached)}
+        )
+        if report.failed:
+            tracked.log_json("failed.json", report.failed)
         for figure in sorted(Path(run.out).glob("*/*.png")):
             tracked.log_artifact(figure, f"figures/{figure.parent.name}")
-        write_metrics(run.metrics, {**summary, "failed": report.failed})
+        write_metrics(run.metrics, summary)
     click.echo(
         f"sync_report: {len(report.computed)} sessions drawn, {len(report.cached)} cached -> {run.out}"
     )

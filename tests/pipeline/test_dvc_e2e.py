@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from _metrics_checks import assert_headline
 from _params_fixtures import tiny_graph
 
 from touchwild.formats.dataset import open_dataset
@@ -88,7 +89,7 @@ def test_dvc_repro_end_to_end(tmp_path):
     _run(dvc + ["repro"], repo, env)
     handle = open_dataset(repo / "out" / "dataset")  # schema-checked
     assert (  # two pretraining demos and one downstream demo, past their lead-ins
-        handle.episodes.num_rows == 3 and _metrics(repo, "dataset")["demos_quarantined"] == 0
+        handle.episodes.num_rows == 3 and _metrics(repo, "dataset")["quarantined"] == 0
     )
     assert _metrics(repo, "dataset")["demos_unaccounted"] == 0 and _metrics(repo, "dataset")["samples"] > 0
     sessions = sorted(
@@ -100,6 +101,9 @@ def test_dvc_repro_end_to_end(tmp_path):
         dvc + ["metrics", "show", "--json"], cwd=repo, env=env, capture_output=True, text=True
     ).stdout
     assert "qr_uncertainty_ms_median" in shown
+    metrics_dir = repo / "out" / "metrics"
+    for path in sorted(metrics_dir.rglob("*.json")):  # every stage's headline: flat and narrow
+        assert_headline(path, path.stem if path.parent == metrics_dir else path.parent.name)
     plots = _run(dvc + ["plots", "show", "--json"], repo, env)
     assert "dataset_episodes.csv" in plots and "contact_sheet.png" in plots
     assert (repo / "mlflow.db").is_file() and (repo / "mlruns").is_dir()
@@ -127,8 +131,8 @@ def test_dvc_repro_end_to_end(tmp_path):
     assert "sim_record" not in [
         line.split("'")[1] for line in third.splitlines() if line.startswith("Running stage")
     ]
-    for stage in ("qr_decode", "align", "dataset"):
-        metrics = _metrics(repo, stage)
-        assert (metrics["sessions_computed"], metrics["sessions_cached"]) == (1, 3), (stage, metrics)
+    for stage in ("qr_decode", "align", "dataset"):  # each stage's line says what its cache did
+        lines = [line for line in third.splitlines() if line.startswith(f"{stage}: ")]
+        assert any("(1 sessions computed, 3 cached)" in line for line in lines), (stage, lines)
     assert real.name in open_dataset(repo / "out" / "dataset").episodes.column("session_id").to_pylist()
     assert "up to date" in _run(dvc + ["status"], repo, env)

@@ -10,6 +10,7 @@ import pyarrow.parquet as pq
 import pytest
 import torch
 import yaml
+from _metrics_checks import assert_headline
 from _params_fixtures import TINY_PRETRAIN
 from click.testing import CliRunner
 
@@ -61,6 +62,7 @@ def _evaluate(policy_dir, tmp_path, name: str, workers: int, raw=None, **changes
     out, figures = tmp_path / "out" / name, tmp_path / "figures" / name
     args = ["stage", "evaluate", "--policy", str(policy_dir), "--raw", str(raw), "--out", str(out)]
     args += ["--variant", name, "--figures", str(figures), "--params", str(params)]
+    args += ["--metrics", str(tmp_path / "metrics" / f"{name}.json")]
     return CliRunner().invoke(main, args, catch_exceptions=False), out, figures
 
 
@@ -77,6 +79,8 @@ def test_episodes_scores_and_videos(policy_dir, tmp_path, monkeypatch):
     assert sum(summary["end_reasons"].values()) == 3 and all(r["steps"] > 0 for r in rows)
     assert all(r["end_reason"] in {"done", "dropped", "safety_stop", "time_limit"} for r in rows)
     assert 0 < summary["policy_share"] < 1
+    rates = assert_headline(tmp_path / "metrics" / "two.json", "evaluate")
+    assert rates == {column: summary["columns"][column]["rate"] for column in summary["columns"]}
     videos = sorted(figures.glob("*.mp4"))
     assert videos and all(v.stat().st_size > 1000 for v in videos)
 

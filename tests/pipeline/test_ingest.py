@@ -2,12 +2,21 @@
 
 from __future__ import annotations
 
+import csv
+
 import pyarrow.parquet as pq
+from _metrics_checks import assert_headline
 from click.testing import CliRunner
 
 from touchwild.formats.dataset import open_dataset
 from touchwild.pipeline.cli import main
 from touchwild.pipeline.stage_record import EXIT_QUARANTINED
+
+REPORTING_STAGES = ("qr_decode", "align", "dataset", "sync_report")
+
+
+def _rows(path) -> dict[str, dict]:
+    return {row["episode"]: row for row in csv.DictReader(path.open())}
 
 
 def test_ingest_quarantines_damaged_demos_and_accounts_for_every_row(
@@ -62,6 +71,17 @@ def test_ingest_quarantines_damaged_demos_and_accounts_for_every_row(
     assert "[qr_decode]" in result.output and "[align]" in result.output
     assert (out / "reports" / "sync" / good.name / "contact_sheet.png").is_file()
     assert (out / "reports" / "sync" / good.name / "sync.png").is_file()
+
+    metrics = {s: assert_headline(out / "metrics" / f"{s}.json", s) for s in REPORTING_STAGES}
+    assert (metrics["qr_decode"]["sessions"], metrics["dataset"]["quarantined"]) == (3, 5)
+    qr = _rows(out / "metrics" / "qr_decode_demos.csv")  # the detail is per demo, quarantined ones too
+    assert qr[f"{good.name}/demo_00"]["status"] == "ok" and int(qr[f"{good.name}/demo_00"]["codes_read"]) > 0
+    assert "no QR clock code" in qr[f"{good.name}/demo_01"]["reason"]
+    align = _rows(out / "metrics" / "align_demos.csv")
+    assert (
+        list(align) == [f"{good.name}/demo_00"]
+        and int(align[f"{good.name}/demo_00"]["pairs"]) == pairs.num_rows
+    )
 
     again = CliRunner().invoke(
         main, ["ingest", "--raw", str(raw), "--out", str(out), "--no-figures"], catch_exceptions=False

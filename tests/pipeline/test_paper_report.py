@@ -7,6 +7,7 @@ import csv
 import json
 
 import yaml
+from _metrics_checks import assert_headline
 from click.testing import CliRunner
 
 from touchwild.pipeline.cli import main
@@ -53,10 +54,13 @@ def test_tables_put_each_cell_beside_the_paper(tmp_path, monkeypatch):
         str(reports),
         "--params",
         str(params),
+        "--metrics",
+        str(tmp_path / "paper_report.json"),
     ]
     args += [part for name, folder in folders.items() for part in (f"--{name}", str(folder))]
     result = CliRunner().invoke(main, args, catch_exceptions=False)
     assert result.exit_code == 0, result.output
+    assert assert_headline(tmp_path / "paper_report.json", "paper_report") == {"evaluations": len(SUCCESSES)}
 
     readme = (reports / "paper" / "README.md").read_text()
     best = wilson(2, 4)

@@ -13,6 +13,7 @@ import pytest
 import torch
 import yaml
 from _dataset_fixtures import oracle_sync
+from _metrics_checks import assert_headline
 from _params_fixtures import TINY_POLICY, TINY_PRETRAIN
 from click.testing import CliRunner
 from safetensors.torch import load_file
@@ -90,8 +91,8 @@ def test_a_pretrained_policy_trains_on_its_task_and_drives_the_env_from_its_file
         assert (out / name).is_file(), name
     data = json.loads((out / "data.json").read_text())
     assert len(data["train"]) == 2 and len(data["val"]) == 1 and not set(data["train"]) & set(data["val"])
-    metrics = json.loads((tmp_path / "metrics.json").read_text())
-    assert metrics["task"] == TASK and metrics["steps"] > 0 and metrics["train_demos"] == 2
+    metrics = assert_headline(tmp_path / "metrics.json", "policy")
+    assert metrics["steps"] > 0 and metrics["train_demos"] == 2
     rows = list(csv.DictReader((tmp_path / "loss.csv").open()))
     assert len(rows) == metrics["steps"] and all(float(r["loss"]) > 0 for r in rows)
 

@@ -10,6 +10,7 @@ import pytest
 import torch
 import yaml
 from _dataset_fixtures import oracle_sync
+from _metrics_checks import assert_headline
 from _params_fixtures import TINY_PRETRAIN
 from click.testing import CliRunner
 from safetensors.torch import load_file
@@ -94,8 +95,9 @@ def test_variants_share_the_test_split_and_the_report_collects_them(dataset_dir,
         "attention.png",
         "reconstruction_test.png",
     }
-    metrics = json.loads((tmp_path / "metrics" / "full.json").read_text())
-    assert metrics["test"]["n"] > 0 and metrics["test"]["mse_mean"] > 0
+    metrics = assert_headline(tmp_path / "metrics" / "full.json", "pretrain")
+    assert metrics["test_mse_mean"] > 0 and metrics["train_demos"] > 0
+    assert json.loads((full / "quality.json").read_text())["test"]["n"] > 0  # every score: quality.json
 
     report = CliRunner().invoke(
         main,
@@ -110,10 +112,14 @@ def test_variants_share_the_test_split_and_the_report_collects_them(dataset_dir,
             str(tmp_path / "summary"),
             "--params",
             params,
+            "--metrics",
+            str(tmp_path / "metrics" / "pretrain_report.json"),
         ],
         catch_exceptions=False,
     )
     assert report.exit_code == 0, report.output
+    summary = assert_headline(tmp_path / "metrics" / "pretrain_report.json", "pretrain_report")
+    assert summary["variants"] == len(TINY["variants"]) and summary["best_variant"] in TINY["variants"]
     rows = (tmp_path / "summary" / "variants.csv").read_text().splitlines()
     assert sorted(r.split(",")[0] for r in rows[1:]) == sorted(TINY["variants"])
     assert (tmp_path / "summary" / "data_size.png").is_file()

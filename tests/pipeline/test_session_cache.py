@@ -7,7 +7,14 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from touchwild.pipeline.session_cache import DONE_FILE, run_sessions, source_fingerprint
+from touchwild.pipeline.session_cache import (
+    DONE_FILE,
+    StageReport,
+    demo_rows,
+    run_sessions,
+    session_totals,
+    source_fingerprint,
+)
 
 
 @dataclass(frozen=True)
@@ -69,6 +76,29 @@ def test_unit_errors_reach_finish_and_planning_errors_fail_the_session_without_a
     assert not (out / "b").exists()  # nothing that looks finished
     assert not [p for p in out.iterdir() if p.name.startswith(".")]  # temp folders removed
     assert json.loads((out / "a" / DONE_FILE).read_text())["metrics"]["chars"] == 2
+
+
+def test_a_progress_bar_only_where_there_are_demos_to_do(tmp_path, capsys):
+    empty = _sessions(tmp_path / "raw", {"a": {}, "b": {}})  # sessions without a demo: nothing to show
+    run_sessions("t", empty, tmp_path / "out", {}, CountingWork(), workers=1)
+    assert capsys.readouterr().err == ""
+    jobs = _sessions(tmp_path / "raw2", {"a": {"d0": "x", "d1": "y"}, "b": {}})
+    run_sessions("t", jobs, tmp_path / "out2", {}, CountingWork(), workers=1)
+    shown = capsys.readouterr().err
+    assert "2/2" in shown and "demo/s" in shown and "0unit" not in shown, shown
+
+
+def test_totals_and_demo_rows_of_a_report():
+    report = StageReport(
+        metrics={"b": {"demos": 1, "per_demo": {"d0": {"ms": 2.0}}}, "a": {"demos": 2, "per_demo": {}}},
+        failed={"c": "ValueError: broken"},
+        fingerprints=dict.fromkeys("abc", ""),
+    )
+    assert session_totals(report, ("demos",)) == {"sessions": 3, "demos": 3, "sessions_failed": 1}
+    assert demo_rows(report) == [
+        {"episode": "b/d0", "ms": 2.0},
+        {"episode": "c/", "error": "ValueError: broken"},
+    ]
 
 
 def test_removed_sessions_lose_their_folders(tmp_path):
