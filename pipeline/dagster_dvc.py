@@ -1,12 +1,13 @@
 """Dagster assets built from DVC's stage graph, as dagster-dbt builds them from a dbt manifest.
 
 One asset per `dvc.yaml` stage, upstream edges from DVC's deps and outs, a dynamic partition per
-session for stages whose `meta` says `partitioned_by: session`. Materializing an asset (or any
-set of its partitions) runs `dvc repro --single-item <stage>`, so dvc.lock, the DVC cache and
-MLflow stay true; the stage's per-session cache makes that cost only the new sessions' work, so a
-partition's output is by construction what `dvc repro` writes. All stages share one pool ("dvc"),
-since DVC runs one stage per repository at a time; lock contention with other DVC processes is
-retried (see dvc_run). The dataset checks run in the same step, right after the stage.
+session (recorded, or planned by a simulation stage) for stages whose `meta` says
+`partitioned_by: session`. Materializing an asset (or any set of its partitions) runs
+`dvc repro --single-item <stage>`, so dvc.lock, the DVC cache and MLflow stay true; the stage's
+per-session cache makes that cost only the new sessions' work, so a partition's output is by
+construction what `dvc repro` writes. All stages share one pool ("dvc"), since DVC runs one stage
+per repository at a time; lock contention with other DVC processes is retried (see dvc_run). The
+dataset checks run in the same step, right after the stage, on the whole dataset.
 """
 
 import os
@@ -17,6 +18,7 @@ import dagster as dg
 from touchwild.pipeline import stage_outputs
 from touchwild.pipeline.dvc_graph import DvcGraph, DvcStage, read_graph, rel_posix, session_ids
 from touchwild.pipeline.dvc_run import repro_stage
+from touchwild.pipeline.sim_plan import planned_sessions
 from touchwild.pipeline.stage_record import AssetChecks, stage_records
 
 SESSIONS = dg.DynamicPartitionsDefinition(name="sessions")
@@ -63,15 +65,6 @@ def _figures_md(paths: list[Path], root: Path) -> dg.MetadataValue:
     return dg.MetadataValue.md("\n\n".join(lines))
 
 
-def _sessions_md(stage: DvcStage, sessions: list[str]) -> dg.MetadataValue:
-    """One row per session of a multi-partition run: what its `_done.json` recorded."""
-    rows = {sid: stage_outputs.session_metrics(stage, sid) for sid in sessions}
-    keys = sorted({k for metrics in rows.values() for k in metrics})[:12]
-    lines = ["| session | " + " | ".join(keys) + " |", "|" + " --- |" * (len(keys) + 1)]
-    lines += [f"| {sid} | " + " | ".join(str(m.get(k, "")) for k in keys) + " |" for sid, m in rows.items()]
-    return dg.MetadataValue.md("\n".join(lines))
-
-
 def _scalar(value):
     return value if isinstance(value, (int, float, str, bool)) else str(value)
 
@@ -87,49 +80,53 @@ def require_sessions(stage: DvcStage, sessions: list[str]) -> None:
         )
 
 
-def materialization_metadata(stage: DvcStage, sessions: list[str], root: Path, run) -> dict:
-    """Metrics, row counts, MLflow link and figure previews of one finished stage run."""
+def run_metadata(stage: DvcStage, root: Path, run) -> dict:
+    """What every partition of one finished stage run shares: DVC's attempts and time, the MLflow
+    link, the stage's preview."""
     metadata: dict = {"dvc/attempts": run.attempts, "dvc/duration_s": round(run.duration_s, 2)}
-    metrics = stage_outputs.metrics_for(stage, sessions)
-    if len(sessions) == 1:
-        metrics.update(
-            {f"session.{k}": v for k, v in stage_outputs.session_metrics(stage, sessions[0]).items()}
-        )
-    for key, value in list(metrics.items())[:MAX_METRICS]:
-        metadata[f"metrics/{key}"] = _scalar(value)
-    if len(sessions) > 1:
-        metadata["metrics/sessions"] = _sessions_md(stage, sessions)
-    counts = stage_outputs.row_counts(list(stage.data_outs), set(sessions) if sessions else None)
-    for table, rows in counts.items():
-        metadata[f"rows/{table}"] = rows
-    if counts:
-        metadata["dagster/row_count"] = counts.get("samples", sum(counts.values()))
     link = stage_outputs.mlflow_run_link(root, stage.name)
     if link:
         metadata["mlflow_run"] = dg.MetadataValue.url(link)
     text = stage_outputs.preview(stage)
     if text:
         metadata["preview"] = dg.MetadataValue.md(text)
-    session_figures = [f for sid in sessions for f in stage_outputs.figures(stage, sid)]
-    shown = session_figures or stage_outputs.figures(stage)
+    return metadata
+
+
+def scope_metadata(stage: DvcStage, root: Path, session: str | None = None) -> dict:
+    """Metrics, row counts and figures of one session's partition (of the whole stage when None)."""
+    sessions = [session] if session else []
+    metrics = stage_outputs.metrics_for(stage, sessions)
+    if session:
+        metrics.update({f"session.{k}": v for k, v in stage_outputs.session_metrics(stage, session).items()})
+    metadata = {f"metrics/{k}": _scalar(v) for k, v in list(metrics.items())[:MAX_METRICS]}
+    counts = stage_outputs.row_counts(list(stage.data_outs), set(sessions) if session else None)
+    metadata.update({f"rows/{table}": rows for table, rows in counts.items()})
+    if counts:
+        metadata["dagster/row_count"] = counts.get("samples", sum(counts.values()))
+    shown = (stage_outputs.figures(stage, session) if session else []) or stage_outputs.figures(stage)
     if shown:
         metadata["figures"] = _figures_md(shown, root)
     return metadata
 
 
-def check_results(stage: DvcStage, checks: AssetChecks, sessions: list[str], params_file: Path):
-    """The stage record's checks on what this run wrote (only its sessions' rows where partitioned)."""
-    outcomes = checks.run(list(stage.data_outs), set(sessions) if sessions else None, params_file)
+def check_results(stage: DvcStage, checks: AssetChecks, params_file: Path):
+    """The stage record's checks on the whole of what the stage wrote (every session, not only the
+    run's: a check's status is the asset's, whichever partition ran last). An unexpected failure has
+    its check's severity; one that only intended simulated faults explain is a warning."""
+    outcomes = checks.run(list(stage.data_outs), None, params_file)
     for name, outcome in outcomes.items():
+        failed = sorted(outcome.failed_sessions)
         yield dg.AssetCheckResult(
             check_name=name,
             passed=outcome.passed,
             description=outcome.description,
-            severity=SEVERITY[checks.specs[name][1]],
+            severity=SEVERITY[checks.specs[name][1]] if outcome.failures else dg.AssetCheckSeverity.WARN,
             metadata={
                 **outcome.stats,
-                "sessions": ", ".join(sessions) or "all",
+                "failed_sessions": ", ".join(failed) or "none",
                 "failures": dg.MetadataValue.md("\n".join(f"- {f}" for f in outcome.failures) or "none"),
+                "expected": dg.MetadataValue.md("\n".join(f"- {e}" for e in outcome.expected) or "none"),
             },
         )
 
@@ -154,26 +151,45 @@ def stage_asset(stage: DvcStage, graph: DvcGraph, checks: AssetChecks | None) ->
         sessions = sorted(context.partition_keys) if stage.per_session else []
         run = repro_stage(graph.root, stage.name, log=context.log.info)
         require_sessions(stage, sessions)
-        yield dg.MaterializeResult(metadata=materialization_metadata(stage, sessions, graph.root, run))
+        for session in sessions:  # each partition its own numbers
+            context.add_asset_metadata(scope_metadata(stage, graph.root, session), partition_key=session)
+        shared = run_metadata(stage, graph.root, run)
+        yield dg.MaterializeResult(
+            metadata=shared if sessions else {**shared, **scope_metadata(stage, graph.root)}
+        )
         if checks:
-            yield from check_results(stage, checks, sessions, graph.root / "params.yaml")
+            yield from check_results(stage, checks, graph.root / "params.yaml")
 
     return _materialize
 
 
+def planned_session_ids(graph: DvcGraph) -> set[str]:
+    """Ids of the sessions that the graph's simulation stages plan in params.yaml, where they record
+    them under a per-session stage's sessions root (known before they are recorded)."""
+    roots = {root for stage in graph.per_session_stages() for root in stage.sessions_roots()}
+    recorders = [
+        s.name for s in graph.stages.values() if any(o.is_relative_to(r) for o in s.outs for r in roots)
+    ]
+    return set(planned_sessions(graph.root / "params.yaml", recorders))
+
+
 def sessions_sensor(graph: DvcGraph) -> dg.SensorDefinition:
-    """Adds a `sessions` partition for each new session folder under the per-session stages' roots."""
+    """Keeps the `sessions` partitions equal to the session folders under the per-session stages'
+    roots plus the simulated sessions params.yaml plans there."""
 
     @dg.sensor(
         name="new_sessions", minimum_interval_seconds=15, default_status=dg.DefaultSensorStatus.RUNNING
     )
     def new_sessions(context: dg.SensorEvaluationContext):
         known = set(context.instance.get_dynamic_partitions(SESSIONS.name))
-        new = sorted(session_ids(graph) - known)
-        if not new:
-            return dg.SkipReason(f"no new session folders ({len(known)} known)")
-        context.log.info(f"adding {len(new)} session partition(s): {', '.join(new)}")
-        return dg.SensorResult(dynamic_partitions_requests=[SESSIONS.build_add_request(new)])
+        wanted = session_ids(graph) | planned_session_ids(graph)
+        new, gone = sorted(wanted - known), sorted(known - wanted)
+        if not new and not gone:
+            return dg.SkipReason(f"sessions unchanged ({len(known)} known)")
+        context.log.info(f"sessions: adding {new or 'none'}, removing {gone or 'none'}")
+        requests = [SESSIONS.build_add_request(new)] if new else []
+        requests += [SESSIONS.build_delete_request(gone)] if gone else []
+        return dg.SensorResult(dynamic_partitions_requests=requests)
 
     return new_sessions
 

@@ -1,8 +1,10 @@
 """Quality checks on the processed dataset: schema, per-session sync quality, quarantine budget.
 
 Thresholds live in `params.yaml` under `checks:`. Each check returns an outcome whose failures name
-the session (and demo) and the reason, so an orchestrator can show them as they are. Tables are
-found by their columns, not by file names: samples, episodes and quarantine tables (DESIGN.md).
+the session (and demo) and the reason, so an orchestrator can show them as they are. A failure that
+a fault the simulation puts in on purpose explains (a planned pad reset, `sim_plan.intended_faults`)
+is kept apart as expected, with that reason. Tables are found by their columns, not by file names:
+samples, episodes and quarantine tables (DESIGN.md).
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from touchwild.formats.schema import (
     SchemaError,
     check_schema,
 )
+from touchwild.pipeline.sim_plan import intended_faults
 from touchwild.pipeline.stage_outputs import TableFile, table_files
 
 TABLES = {"samples": SAMPLES_SCHEMA, "episodes": EPISODES_SCHEMA, "quarantine": QUARANTINE_SCHEMA}
@@ -46,9 +49,9 @@ class CheckParams(Params):
     quarantine_share_max: float = Field(0.2, ge=0, le=1, description="largest share of demos quarantined")
 
 
-CHECKS = {  # name -> (description, severity of a failure: "error" or "warn")
+CHECKS = {  # name -> (description, severity of an unexpected failure: "error" or "warn")
     "schema_valid": ("samples, episodes and quarantine tables match touchwild.formats.schema", "error"),
-    "sync_quality": ("each demo's QR clock fit and tactile gaps within params.yaml checks.sync", "warn"),
+    "sync_quality": ("each demo's QR clock fit and tactile gaps within params.yaml checks.sync", "error"),
     "quarantine_budget": (
         "share of quarantined demos within params.yaml checks.quarantine_share_max",
         "error",
@@ -64,7 +67,9 @@ def run_dataset_checks(
     tables = find_tables(folders, sessions)
     return {
         "schema_valid": check_tables_schema(tables, sessions),
-        "sync_quality": check_sync_quality(tables["episodes"], params.sync, sessions),
+        "sync_quality": check_sync_quality(
+            tables["episodes"], params.sync, sessions, intended_faults(params_file)
+        ),
         "quarantine_budget": check_quarantine_share(
             tables["episodes"], tables["quarantine"], params.quarantine_share_max, sessions
         ),
@@ -73,16 +78,22 @@ def run_dataset_checks(
 
 @dataclass
 class CheckOutcome:
-    passed: bool
     failures: list[str] = field(default_factory=list)  # "session s1, demo d2: reason"
+    expected: list[str] = field(default_factory=list)  # failures an intended simulated fault explains
+    failed_sessions: set[str] = field(default_factory=set)  # sessions named by either
     stats: dict[str, float | int] = field(default_factory=dict)
+
+    @property
+    def passed(self) -> bool:
+        return not self.failures and not self.expected
 
     @property
     def description(self) -> str:
         if self.passed:
             return "passed"
-        listed = self.failures[:MAX_LISTED]
-        more = len(self.failures) - len(listed)
+        every = self.failures + [f"expected: {e}" for e in self.expected]
+        listed = every[:MAX_LISTED]
+        more = len(every) - len(listed)
         return "; ".join(listed) + (f"; and {more} more" if more > 0 else "")
 
 
@@ -115,7 +126,7 @@ def check_tables_schema(tables: dict[str, list[TableFile]], sessions: set[str] |
     `touchwild.formats.schema`; a missing table fails too."""
     import pyarrow.parquet as pq
 
-    outcome = CheckOutcome(passed=True)
+    outcome = CheckOutcome()
     for kind, expected in TABLES.items():
         if not tables[kind]:
             outcome.failures.append(f"no {kind} table found")
@@ -131,9 +142,10 @@ def check_tables_schema(tables: dict[str, list[TableFile]], sessions: set[str] |
             try:
                 check_schema(schema.empty_table(), expected, file.path)
             except SchemaError as error:
-                outcome.failures.append(f"session {', '.join(sorted(_file_sessions(file))) or '?'}: {error}")
+                file_sessions = _file_sessions(file)
+                outcome.failed_sessions |= file_sessions
+                outcome.failures.append(f"session {', '.join(sorted(file_sessions)) or '?'}: {error}")
         outcome.stats[f"{kind}_files"] = len(files)
-    outcome.passed = not outcome.failures
     return outcome
 
 
@@ -141,48 +153,52 @@ def _rows(files: list[TableFile], columns: list[str], sessions: set[str] | None)
     return [row for file in files for row in file.read(columns, sessions).to_pylist()]
 
 
+def _sync_problems(row: dict, limits: SyncThresholds) -> list[tuple[str, str]]:
+    """What is out of `limits` in one episode row: ("qr" or "tactile_gap", reason) each."""
+    gap_share = row["tactile_gap_samples"] / max(row["samples"], 1)
+    tests = [
+        ("qr", row["qr_codes"] >= limits.min_qr_codes, f"{row['qr_codes']} QR codes < {limits.min_qr_codes}"),
+        (
+            "qr",
+            row["qr_residual_p99_ms"] <= limits.qr_residual_p99_ms_max,
+            f"QR residual p99 {row['qr_residual_p99_ms']:.2f} ms > {limits.qr_residual_p99_ms_max} ms",
+        ),
+        (
+            "qr",
+            row["qr_uncertainty_ms"] <= limits.qr_uncertainty_ms_max,
+            f"QR uncertainty {row['qr_uncertainty_ms']:.2f} ms > {limits.qr_uncertainty_ms_max} ms",
+        ),
+        (
+            "tactile_gap",
+            gap_share <= limits.tactile_gap_share_max,
+            f"tactile gap share {gap_share:.3f} > {limits.tactile_gap_share_max}",
+        ),
+    ]
+    return [(kind, reason) for kind, ok, reason in tests if not ok]
+
+
 def check_sync_quality(
-    episodes: list[TableFile], limits: SyncThresholds, sessions: set[str] | None = None
+    episodes: list[TableFile],
+    limits: SyncThresholds,
+    sessions: set[str] | None = None,
+    faults: dict[str, str] | None = None,
 ) -> CheckOutcome:
-    """Every demo's QR clock fit and tactile gaps are within `limits`; failures name session and demo."""
-    rows = _rows(
-        episodes,
-        [
-            "session_id",
-            "demo_id",
-            "samples",
-            "qr_codes",
-            "qr_residual_p99_ms",
-            "qr_uncertainty_ms",
-            "tactile_gap_samples",
-        ],
-        sessions,
-    )
-    outcome = CheckOutcome(
-        passed=True, stats={"demos": len(rows), "sessions": len({r["session_id"] for r in rows})}
-    )
+    """Every demo's QR clock fit and tactile gaps are within `limits`; failures name session and demo.
+    A tactile gap in a session of `faults` (id -> its intended pad reset) is expected, with that reason."""
+    columns = ["session_id", "demo_id", "samples", "qr_codes", "qr_residual_p99_ms", "qr_uncertainty_ms"]
+    rows = _rows(episodes, [*columns, "tactile_gap_samples"], sessions)
+    outcome = CheckOutcome(stats={"demos": len(rows), "sessions": len({r["session_id"] for r in rows})})
     for row in rows:
-        where = f"session {row['session_id']}, demo {row['demo_id']}"
-        gap_share = row["tactile_gap_samples"] / max(row["samples"], 1)
-        tests = [
-            (row["qr_codes"] >= limits.min_qr_codes, f"{row['qr_codes']} QR codes < {limits.min_qr_codes}"),
-            (
-                row["qr_residual_p99_ms"] <= limits.qr_residual_p99_ms_max,
-                f"QR residual p99 {row['qr_residual_p99_ms']:.2f} ms > {limits.qr_residual_p99_ms_max} ms",
-            ),
-            (
-                row["qr_uncertainty_ms"] <= limits.qr_uncertainty_ms_max,
-                f"QR uncertainty {row['qr_uncertainty_ms']:.2f} ms > {limits.qr_uncertainty_ms_max} ms",
-            ),
-            (
-                gap_share <= limits.tactile_gap_share_max,
-                f"tactile gap share {gap_share:.3f} > {limits.tactile_gap_share_max}",
-            ),
-        ]
-        outcome.failures += [f"{where}: {reason}" for ok, reason in tests if not ok]
+        sid, where = row["session_id"], f"session {row['session_id']}, demo {row['demo_id']}"
+        for kind, reason in _sync_problems(row, limits):
+            fault = (faults or {}).get(sid) if kind == "tactile_gap" else None
+            if fault:
+                outcome.expected.append(f"{where}: {reason} ({fault})")
+            else:
+                outcome.failures.append(f"{where}: {reason}")
+            outcome.failed_sessions.add(sid)
     if rows:
         outcome.stats["qr_residual_p99_ms_worst"] = max(r["qr_residual_p99_ms"] for r in rows)
-    outcome.passed = not outcome.failures
     return outcome
 
 
@@ -197,11 +213,9 @@ def check_quarantine_share(
             reasons.setdefault((row["session_id"], row["demo_id"]), f"{row['stage']}: {row['reason']}")
     total = len(kept | set(reasons))
     share = len(reasons) / total if total else 0.0
-    outcome = CheckOutcome(
-        passed=share <= share_max,
-        stats={"demos": total, "quarantined": len(reasons), "quarantined_share": share},
-    )
-    if not outcome.passed:
+    outcome = CheckOutcome(stats={"demos": total, "quarantined": len(reasons), "quarantined_share": share})
+    if share > share_max:
+        outcome.failed_sessions = {s for s, _ in reasons}
         outcome.failures.append(f"{share:.1%} of demos quarantined > budget {share_max:.1%}")
         outcome.failures += [
             f"session {s}" + (f", demo {d}" if d else " (whole session)") + f": {reason}"

@@ -3,7 +3,8 @@
 Running the stage through DVC (never its command directly) keeps `dvc.lock`, the DVC cache and the
 stage's MLflow run true whichever door started it. DVC holds a repository lock while it runs; when
 another DVC process holds it ("Unable to acquire lock"), the run waits and retries with exponential
-backoff instead of failing. The child starts in its own process group with default signal handlers
+backoff instead of failing. DVC's closing advice to a terminal user (`git add dvc.lock`, `dvc push`)
+is left out of the streamed output. The child starts in its own process group with default signal handlers
 (a parent may have inherited ignored SIGINT/SIGTERM), and is stopped with its group if the caller
 is interrupted.
 """
@@ -22,6 +23,12 @@ from pathlib import Path
 
 LOCK_MESSAGE = "Unable to acquire lock"
 _TAIL_LINES = 40
+# DVC's advice after a repro, for a terminal user (each header may be followed by tab-indented commands)
+DVC_HINTS = (
+    "To track the changes with git, run:",
+    "To enable auto staging, run:",
+    "Use `dvc push` to send your updates to remote storage.",
+)
 
 
 class StageRunError(RuntimeError):
@@ -96,11 +103,14 @@ def _stream(argv: list[str], cwd: Path, log: Callable[[str], None], tail: deque)
         start_new_session=True,
         preexec_fn=reset_signals,
     )
-    lines = 0
+    lines, in_hint = 0, False
     try:
         for raw in proc.stdout:
             line = raw.rstrip("\n").rsplit("\r", 1)[-1].rstrip()  # a progress bar: its last state
-            if line:
+            if not line:
+                continue
+            in_hint = line.startswith(DVC_HINTS) or (in_hint and line.startswith("\t"))
+            if not in_hint:
                 tail.append(line)
                 log(line)
                 lines += 1

@@ -2,7 +2,8 @@
 
 Dagster keeps its state in `<repo>/.dagster_home/` (created, with a dagster.yaml, on first use),
 so a fresh clone needs no setup. Both servers start in their own process groups with default
-signal handlers and stop together on Ctrl-C.
+signal handlers and stop together on Ctrl-C. They print warnings and errors only: no access logs,
+no per-tick daemon lines, no deprecation notices of the servers' own code.
 """
 
 from __future__ import annotations
@@ -23,6 +24,13 @@ import click
 from touchwild.pipeline.dvc_run import child_env, reset_signals, stop_group
 
 HOST = "127.0.0.1"
+LOG_LEVEL = "warning"
+# Notices about the servers' own code, not the user's: `dagster dev` (the location is a dg project,
+# `dg dev` runs it too) and MLflow's use of starlette's WSGI middleware. Message prefixes (-W syntax).
+QUIET_WARNINGS = (
+    "ignore:Function `dev_command` is superseded",
+    "ignore:starlette.middleware.wsgi is deprecated",
+)
 DAGSTER_YAML = """\
 # Written by `touchwild ui` (see docs/dagster.md); edit freely, it is not overwritten.
 concurrency:
@@ -72,6 +80,8 @@ def dagster_argv(home: Path, port: int) -> list[str]:
         str(port),
         "-w",
         str(home / "workspace.yaml"),
+        "--log-level",
+        LOG_LEVEL,
     ]
 
 
@@ -89,6 +99,10 @@ def mlflow_argv(root: Path, port: int) -> list[str]:
         tracking_uri(root),
         "--default-artifact-root",
         (root / "mlruns").as_uri(),
+        "--workers",
+        "1",
+        "--uvicorn-opts",
+        f"--no-access-log --log-level {LOG_LEVEL}",
     ]
 
 
@@ -98,6 +112,8 @@ def server_env(root: Path, dagster_home: Path, mlflow_port: int) -> dict[str, st
         DAGSTER_HOME=str(dagster_home),
         TOUCHWILD_DVC_ROOT=str(root),
         TOUCHWILD_MLFLOW_UI=f"http://{HOST}:{mlflow_port}",
+        MLFLOW_LOGGING_LEVEL=LOG_LEVEL.upper(),
+        PYTHONWARNINGS=",".join(filter(None, [env.get("PYTHONWARNINGS"), *QUIET_WARNINGS])),
     )
     return env
 

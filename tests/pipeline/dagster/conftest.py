@@ -64,14 +64,17 @@ PARAMS = {
 
 
 def add_session(
-    root: Path, session_id: str, residual_ms: float = 1.0, bad_demos: tuple[str, ...] = ()
+    root: Path,
+    session_id: str,
+    residual_ms: float = 1.0,
+    bad_demos: tuple[str, ...] = (),
+    gap_samples: int = 0,
 ) -> Path:
     folder = root / "raw" / session_id
     folder.mkdir(parents=True)
     (folder / "session.yaml").write_text(yaml.safe_dump({"session_id": session_id, "task": "cup"}))
-    (folder / "sync.yaml").write_text(
-        yaml.safe_dump({"residual_ms": residual_ms, "bad_demos": list(bad_demos)})
-    )
+    sync = {"residual_ms": residual_ms, "bad_demos": list(bad_demos), "gap_samples": gap_samples}
+    (folder / "sync.yaml").write_text(yaml.safe_dump(sync))
     return folder
 
 
@@ -132,9 +135,11 @@ def copy_checkout(target: Path) -> Path:
 
 @pytest.fixture(scope="session")
 def recorded_checkout(tmp_path_factory) -> Path:
-    """A copy of this repository whose sim_record stage has run (two mini sessions exist)."""
+    """A copy of this repository whose simulation stages have run (every planned mini session exists:
+    two of sim_record, one of sim_record_downstream)."""
     if not (REPO / "dvc.yaml").is_file():
         pytest.skip("the repository has no dvc.yaml yet")
     root = copy_checkout(tmp_path_factory.mktemp("real") / "recorded")
-    dvc(root, "repro", "--single-item", "sim_record", TOUCHWILD_MLFLOW="0")
+    for stage in ("sim_record", "sim_record_downstream"):
+        dvc(root, "repro", "--single-item", stage, TOUCHWILD_MLFLOW="0")
     return root

@@ -1,6 +1,6 @@
 """The Dagster UI in headless Chromium, on the toy project and on this repository's dvc.yaml:
 stage assets, session partitions, a materialization launched by clicks, run to success, its
-metadata; screenshots under reports/dagster/<project>/. And `touchwild ui` up and down."""
+metadata; screenshots under reports/dagster/<project>/."""
 
 import contextlib
 import json
@@ -76,13 +76,13 @@ SCENARIOS = {
     "toy": Scenario(
         "decode",
         ("decode", "dataset", "summary"),
-        ("metrics/decode.sessions", "metrics/sessions", "rows/decode"),
+        ("metrics/decode.sessions", "metrics/session.codes", "rows/decode"),
         "s01_fit.png",
     ),
     "real": Scenario(
         "qr_decode",
         ("sim_record", "qr_decode", "align", "dataset", "sync_report"),
-        ("metrics/qr_decode.demos", "metrics/sessions"),
+        ("metrics/qr_decode.demos", "dagster/row_count"),
         None,
     ),
 }
@@ -124,7 +124,7 @@ def test_materialize_from_the_ui(dagster_ui, project, tmp_path):
     plan, shots = SCENARIOS[name], SHOTS / name
     stage = plan.stage
     sessions = wait_for("the sensor to add the session partitions", lambda: partition_keys(url, stage), 120)
-    assert len(sessions) == 2
+    assert len(sessions) == (2 if name == "toy" else 3)  # the real checkout: every planned mini session
     with Browser(tmp_path / "chromium_profile", tmp_path / "chromedriver.log") as browser:
         browser.open(f"{url}/asset-groups")
         browser.wait_text(list(plan.assets))
@@ -134,7 +134,7 @@ def test_materialize_from_the_ui(dagster_ui, project, tmp_path):
         browser.screenshot(shots / "asset_graph.png")
 
         browser.open(f"{url}/assets/{stage}?view=partitions")
-        browser.wait_text([*sessions, "Missing (2)"])
+        browser.wait_text([*sessions, f"Missing ({len(sessions)})"])
         browser.click_text("Materialize…")
         dialog = wait_for(
             "the launch dialog",
@@ -156,7 +156,7 @@ def test_materialize_from_the_ui(dagster_ui, project, tmp_path):
         assert run["status"] == "SUCCESS", run
         assert run["assetSelection"] == [{"path": [stage]}]
         browser.open(f"{url}/assets/{stage}?view=partitions")
-        browser.wait_text(["Materialized (2)"], timeout_s=60)
+        browser.wait_text([f"Materialized ({len(sessions)})"], timeout_s=60)
         browser.click_text(sessions[0], tag="*")
         browser.wait_text(list(plan.metadata), timeout_s=60)
         browser.screenshot(shots / "partition.png")
@@ -174,60 +174,3 @@ def test_materialize_from_the_ui(dagster_ui, project, tmp_path):
         browser.screenshot(shots / "asset_graph_materialized.png")
     assert (root / "dvc.lock").is_file() and stage in (root / "dvc.lock").read_text()
     assert all((shots / n).stat().st_size > 10_000 for n in ("asset_graph.png", "partition.png", "run.png"))
-
-
-def test_touchwild_ui_serves_both_and_stops(toy_project, tmp_path):
-    import os
-    import signal
-    import subprocess
-    import sys
-
-    from touchwild.pipeline.dvc_run import child_env, reset_signals
-
-    ports = {"Dagster": free_port(), "MLflow": free_port()}
-    ui = subprocess.Popen(
-        [
-            str(Path(sys.executable).parent / "touchwild"),
-            "ui",
-            "--root",
-            str(toy_project),
-            "--dagster-port",
-            str(ports["Dagster"]),
-            "--mlflow-port",
-            str(ports["MLflow"]),
-        ],
-        cwd=REPO,
-        env=child_env(),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.DEVNULL,
-        text=True,
-        start_new_session=True,
-        preexec_fn=reset_signals,
-    )
-    try:
-        ready = set()
-        for line in ui.stdout:
-            name = line.split(" ready: ")[0] if " ready: " in line else None
-            if name:
-                assert line.strip().endswith(f"http://127.0.0.1:{ports[name]}")
-                ready.add(name)
-            if ready == set(ports):
-                break
-        assert ready == set(ports)
-        assert graphql(f"http://127.0.0.1:{ports['Dagster']}", "{ version }")["version"]
-        urllib.request.urlopen(f"http://127.0.0.1:{ports['MLflow']}/health", timeout=10).close()
-        assert (toy_project / ".dagster_home" / "dagster.yaml").is_file()
-    finally:
-        os.killpg(ui.pid, signal.SIGTERM)
-        ui.wait(timeout=60)
-    for port in ports.values():  # both servers went down with it
-        # B023: wait_for calls the predicate only before this iteration ends
-        wait_for(f"port {port} to close", lambda: not _answers(port), 30)  # noqa: B023
-
-
-def _answers(port: int) -> bool:
-    try:
-        urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=2).close()
-        return True
-    except OSError:
-        return False

@@ -17,7 +17,10 @@ from touchwild.pipeline.dataset_checks import (
     find_tables,
 )
 from touchwild.pipeline.dvc_graph import DvcStage
+from touchwild.pipeline.sim_plan import intended_faults
 from touchwild.pipeline.stage_outputs import flatten, metrics_for, row_counts, table_files
+
+REPO_PARAMS = Path(__file__).resolve().parents[3] / "params.yaml"
 
 LIMITS = SyncThresholds(
     min_qr_codes=10, qr_residual_p99_ms_max=5.0, qr_uncertainty_ms_max=10.0, tactile_gap_share_max=0.25
@@ -117,6 +120,24 @@ def test_sync_quality_names_session_demo_and_value(dataset):
     assert check_sync_quality(tables["episodes"], LIMITS, {"a"}).passed
 
 
+def test_a_planned_pad_reset_explains_a_tactile_gap_only(dataset):
+    outcome = check_sync_quality(
+        find_tables([dataset])["episodes"], LIMITS, faults={"b": "simulated pad reset"}
+    )
+    assert outcome.failures == ["session b, demo d0: 4 QR codes < 10"]
+    assert outcome.expected == ["session b, demo d0: tactile gap share 0.300 > 0.25 (simulated pad reset)"]
+    assert outcome.failed_sessions == {"b"} and not outcome.passed
+
+
+def test_intended_faults_are_every_nth_planned_session(tmp_path):
+    (tmp_path / "params.yaml").write_text(
+        "sim: {tasks: [cup], environments: [lab], sessions: 8, pad_reset_every: 4}\n"
+        "sim_downstream: {tasks: [cup], environments: [lab], session_prefix: simdown}\n"
+    )
+    reason = "simulated pad reset (params.yaml sim.pad_reset_every)"
+    assert intended_faults(tmp_path / "params.yaml") == {"sim-cup-lab-03": reason, "sim-cup-lab-07": reason}
+
+
 def test_quarantine_share_against_its_budget(dataset):
     tables = find_tables([dataset])
     outcome = check_quarantine_share(tables["episodes"], tables["quarantine"], share_max=0.2)
@@ -127,8 +148,7 @@ def test_quarantine_share_against_its_budget(dataset):
 
 
 def test_check_params_from_the_repository_and_errors(tmp_path):
-    repo_params = Path(__file__).resolve().parents[3] / "params.yaml"
-    assert load_section(CheckParams, repo_params, "checks").sync.tactile_gap_share_max == 0.25
+    assert load_section(CheckParams, REPO_PARAMS, "checks").sync.tactile_gap_share_max == 0.25
     (tmp_path / "p.yaml").write_text("checks: {sync: {min_qr_codes: -3}}\n")
     with pytest.raises(ParamsError, match=r"p.yaml: checks.sync.min_qr_codes = -3: .*\(allowed: >= 0\)"):
         load_section(CheckParams, tmp_path / "p.yaml", "checks")

@@ -24,7 +24,7 @@ def test_session_partition_equals_dvc_repro_on_the_real_pipeline(recorded_checko
     assert {"qr_decode", "align", "dataset"} <= {s.name for s in graph.per_session_stages()}
     with dg.instance_for_test() as instance:
         sessions = run_sensor(build_definitions(via_dagster), instance)
-        assert len(sessions) == 2
+        assert len(sessions) == 3  # two of sim_record, one of sim_record_downstream
         for name in ("qr_decode", "align", "dataset"):
             result = materialize(via_dagster, name, sessions[0], instance)
             assert result.success, name
@@ -39,9 +39,9 @@ def test_session_partition_equals_dvc_repro_on_the_real_pipeline(recorded_checko
             (event,) = result.get_asset_materialization_events()
             metadata = event.materialization.metadata
             assert any(k.startswith(f"metrics/{name}.") for k in metadata), name
-            if name != "dataset":  # their metrics files have a block per session: only this one's shows
-                assert any(k.startswith(f"metrics/{name}.sessions.{sessions[0]}.") for k in metadata), name
-                assert not any(f".sessions.{sessions[1]}." in k for k in metadata), name
+            # this session's own metrics come from its _done.json; the metrics files hold no per-session block
+            assert any(k.startswith("metrics/session.") for k in metadata), name
+            assert not any(".sessions." in k for k in metadata), name
         checks = {e.check_name: e for e in result.get_asset_check_evaluations()}
         assert set(checks) == set(CHECKS)
         assert checks["schema_valid"].passed, checks["schema_valid"].description

@@ -5,7 +5,8 @@ dataset contract (schema, episodes, quarantine, hive samples), small enough to r
     python toy_stages.py dataset RAW DECODED OUT per session cache, then <OUT>/dataset/ assembled
     python toy_stages.py summary DATASET OUT     one JSON over the whole dataset
 
-A session's `sync.yaml` may set `residual_ms` (its QR residual) and `bad_demos` (quarantined).
+A session's `sync.yaml` may set `residual_ms` (its QR residual), `gap_samples` (each demo's samples
+near a missing pad frame) and `bad_demos` (quarantined).
 """
 
 import json
@@ -83,7 +84,7 @@ def dataset_work(session_dir: Path, tmp: Path) -> dict:
                 "qr_uncertainty_ms": 0.5,
                 "pad_drops_left": 0,
                 "pad_drops_right": 0,
-                "tactile_gap_samples": 0,
+                "tactile_gap_samples": int(sync.get("gap_samples", 0)),
                 "has_pose": False,
                 "flags": [],
             }
