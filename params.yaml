@@ -139,9 +139,8 @@ pretrain:  # touchwild stage pretrain, one DVC stage per variant (pretrain@<vari
   ood_environments: [street_night]  # never trained on; scored and drawn apart
   split: {val_fraction: 0.1, test_fraction: 0.15, seed: 42}  # whole demos; the test split is every variant's
   figure_samples: 6  # rows of each reconstruction figure
-  variants:  # the paper's pretraining ablations
+  variants:  # the paper's pretraining ablations (`tokens: {fusion: tokens}` is in the profiles: not the 40-min default)
     full: {}
-    tokens: {fusion: tokens}
     without_test_tube_collection: {exclude_tasks: [test_tube_collection]}
     without_whiteboard_erasing: {exclude_tasks: [whiteboard_erasing]}
     demos_25: {demo_fraction: 0.25}  # test MSE against the amount of pretraining data
@@ -156,9 +155,9 @@ policy:  # touchwild stage policy, one DVC stage per run (policy@<run>); see doc
     diffusion: {train_steps: 50, inference_steps: 16, beta_schedule: squaredcos_cap_v2, prediction_type: epsilon,
                 clip_sample: true}
   # smoke: a few hundred steps, so higher rates and a faster EMA than the paper's 3e-4 / 3e-5 / 0.9999
-  train: {epochs: 6, lr: 1.0e-3, encoder_lr: 3.0e-4, betas: [0.95, 0.999], weight_decay: 1.0e-6, warmup_steps: 20,
+  train: {epochs: 4, lr: 1.0e-3, encoder_lr: 3.0e-4, betas: [0.95, 0.999], weight_decay: 1.0e-6, warmup_steps: 20,
           ema_power: 0.75, ema_max: 0.999, grad_clip_norm: 1.0, seed: 42, checkpoint_every_steps: 100,
-          keep_checkpoints: 2, keep_epochs: [3], val_every_steps: 100, log_every_steps: 10}  # epoch 3: the low-epoch ablation
+          keep_checkpoints: 2, keep_epochs: [2], val_every_steps: 100, log_every_steps: 10}  # epoch 2: the low-epoch ablation
   batch_size: 32
   loader_workers: 1
   device: auto
@@ -166,27 +165,24 @@ policy:  # touchwild stage policy, one DVC stage per run (policy@<run>); see doc
   anchor_every: 4  # every 4th row anchors a window (1: every row, as diffusion_policy)
   sessions: [simdown-*]  # the downstream recordings (sim_record_downstream), not the pretraining corpus
   split: {val_fraction: 0.34, seed: 42}  # whole demos of the task
-  runs:  # <task>-<encoder>: each names its task, encoder and pretrain variant (dvc.yaml reads `pretrain`)
+  runs:  # <task>-<encoder>: each names its task, encoder and pretrain variant (dvc.yaml reads `pretrain`);
+    # the paper's four encoders here, this project's `tokens` rows in profiles/ (they would push the default past 40 min)
     test_tube_collection-vision_only: {task: test_tube_collection, encoder: vision_only, pretrain: full}
     test_tube_collection-without_cross_attention: {task: test_tube_collection, encoder: without_cross_attention, pretrain: full}
     test_tube_collection-without_pretraining: {task: test_tube_collection, encoder: without_pretraining, pretrain: full}
     test_tube_collection-with_pretraining: {task: test_tube_collection, encoder: with_pretraining, pretrain: full}
-    test_tube_collection-tokens: {task: test_tube_collection, encoder: tokens, pretrain: tokens}
     pencil_insertion-vision_only: {task: pencil_insertion, encoder: vision_only, pretrain: full}
     pencil_insertion-without_cross_attention: {task: pencil_insertion, encoder: without_cross_attention, pretrain: full}
     pencil_insertion-without_pretraining: {task: pencil_insertion, encoder: without_pretraining, pretrain: full}
     pencil_insertion-with_pretraining: {task: pencil_insertion, encoder: with_pretraining, pretrain: full}
-    pencil_insertion-tokens: {task: pencil_insertion, encoder: tokens, pretrain: tokens}
     fluid_transfer-vision_only: {task: fluid_transfer, encoder: vision_only, pretrain: full}
     fluid_transfer-without_cross_attention: {task: fluid_transfer, encoder: without_cross_attention, pretrain: full}
     fluid_transfer-without_pretraining: {task: fluid_transfer, encoder: without_pretraining, pretrain: full}
     fluid_transfer-with_pretraining: {task: fluid_transfer, encoder: with_pretraining, pretrain: full}
-    fluid_transfer-tokens: {task: fluid_transfer, encoder: tokens, pretrain: tokens}
     whiteboard_erasing-vision_only: {task: whiteboard_erasing, encoder: vision_only, pretrain: full}
     whiteboard_erasing-without_cross_attention: {task: whiteboard_erasing, encoder: without_cross_attention, pretrain: full}
     whiteboard_erasing-without_pretraining: {task: whiteboard_erasing, encoder: without_pretraining, pretrain: full}
     whiteboard_erasing-with_pretraining: {task: whiteboard_erasing, encoder: with_pretraining, pretrain: full}
-    whiteboard_erasing-tokens: {task: whiteboard_erasing, encoder: tokens, pretrain: tokens}
     # the paper's ablations (docs/evaluation.md): held-out-task pretraining, fewer demos
     test_tube_collection-heldout: {task: test_tube_collection, encoder: with_pretraining, pretrain: without_test_tube_collection}
     whiteboard_erasing-heldout: {task: whiteboard_erasing, encoder: with_pretraining, pretrain: without_whiteboard_erasing}
@@ -208,26 +204,22 @@ evaluate:  # touchwild stage evaluate, one DVC stage per evaluation (evaluate@<n
     test_tube_collection-without_cross_attention: {policy: test_tube_collection-without_cross_attention}
     test_tube_collection-without_pretraining: {policy: test_tube_collection-without_pretraining}
     test_tube_collection-with_pretraining: {policy: test_tube_collection-with_pretraining}
-    test_tube_collection-tokens: {policy: test_tube_collection-tokens}
     pencil_insertion-vision_only: {policy: pencil_insertion-vision_only}
     pencil_insertion-without_cross_attention: {policy: pencil_insertion-without_cross_attention}
     pencil_insertion-without_pretraining: {policy: pencil_insertion-without_pretraining}
     pencil_insertion-with_pretraining: {policy: pencil_insertion-with_pretraining}
-    pencil_insertion-tokens: {policy: pencil_insertion-tokens}
     fluid_transfer-vision_only: {policy: fluid_transfer-vision_only}
     fluid_transfer-without_cross_attention: {policy: fluid_transfer-without_cross_attention}
     fluid_transfer-without_pretraining: {policy: fluid_transfer-without_pretraining}
     fluid_transfer-with_pretraining: {policy: fluid_transfer-with_pretraining}
-    fluid_transfer-tokens: {policy: fluid_transfer-tokens}
     whiteboard_erasing-vision_only: {policy: whiteboard_erasing-vision_only}
     whiteboard_erasing-without_cross_attention: {policy: whiteboard_erasing-without_cross_attention}
     whiteboard_erasing-without_pretraining: {policy: whiteboard_erasing-without_pretraining}
     whiteboard_erasing-with_pretraining: {policy: whiteboard_erasing-with_pretraining}
-    whiteboard_erasing-tokens: {policy: whiteboard_erasing-tokens}
     test_tube_collection-heldout: {policy: test_tube_collection-heldout}
     whiteboard_erasing-heldout: {policy: whiteboard_erasing-heldout}
     test_tube_collection-with_pretraining-demos_1: {policy: test_tube_collection-with_pretraining-demos_1}
     test_tube_collection-without_pretraining-demos_1: {policy: test_tube_collection-without_pretraining-demos_1}
     test_tube_collection-with_pretraining-new_sensors: {policy: test_tube_collection-with_pretraining, sensor_ids: [pad-N001, pad-N002]}
-    test_tube_collection-with_pretraining-epoch_3: {policy: test_tube_collection-with_pretraining, weights: epoch_3}
-    test_tube_collection-without_pretraining-epoch_3: {policy: test_tube_collection-without_pretraining, weights: epoch_3}
+    test_tube_collection-with_pretraining-early: {policy: test_tube_collection-with_pretraining, weights: epoch_2}
+    test_tube_collection-without_pretraining-early: {policy: test_tube_collection-without_pretraining, weights: epoch_2}

@@ -25,8 +25,10 @@ class EMA:
 
     @torch.no_grad()
     def update(self, online: nn.Module) -> None:
-        for ema, param in zip(self.module.parameters(), online.parameters(), strict=True):
-            ema.lerp_(param.detach(), 1.0 - self.decay)
+        emas, params = list(self.module.parameters()), [p.detach() for p in online.parameters()]
+        if len(emas) != len(params):
+            raise ValueError(f"EMA of {len(emas)} parameters updated from a module of {len(params)}")
+        torch._foreach_lerp_(emas, params, 1.0 - self.decay)  # one fused call, not one per tensor
         for ema, buffer in zip(self.module.buffers(), online.buffers(), strict=True):
             ema.copy_(buffer)
 

@@ -3,18 +3,34 @@
 # Planned from rates measured on the 2-core dev machine (touchwild bench policy / bench pretrain /
 # bench sim): the same small encoder as the default (96 px, ViT width 96, 2 layers; every encoder
 # row the same), ~10 downstream demos per task, 15 policy epochs on every 6th window, 20 episodes per
-# evaluation (a Wilson half-width of ~0.2, enough to separate 0.25 from 0.85). Not yet run end to end:
+# evaluation (a Wilson half-width of ~0.2, enough to separate 0.25 from 0.85), and this project's
+# `tokens` rows (added below to the default's runs). Not yet run end to end:
 # the estimate is ~12 min recording, ~5 min sync and dataset, ~15 min pretraining, ~60 min policies,
 # ~20 min evaluation.
 extends: ../params.yaml
 sim_downstream:
   sessions_per_combination: 2
   demos_per_session: 5  # 10 demos per task in the lab
+pretrain:
+  variants:
+    tokens: {fusion: tokens}  # this project's token fusion (left out of the 40-min default)
 policy:
   train: {epochs: 15, lr: 1.0e-3, encoder_lr: 3.0e-4, betas: [0.95, 0.999], weight_decay: 1.0e-6, warmup_steps: 50,
           ema_power: 0.75, ema_max: 0.999, grad_clip_norm: 1.0, seed: 42, checkpoint_every_steps: 200,
-          keep_checkpoints: 2, keep_epochs: [3], val_every_steps: 200, log_every_steps: 10}
+          keep_checkpoints: 2, keep_epochs: [5], val_every_steps: 200, log_every_steps: 10}
   anchor_every: 6  # one window per control step
   split: {val_fraction: 0.1, seed: 42}
+  runs:  # added to params.yaml's runs
+    test_tube_collection-tokens: {task: test_tube_collection, encoder: tokens, pretrain: tokens}
+    pencil_insertion-tokens: {task: pencil_insertion, encoder: tokens, pretrain: tokens}
+    fluid_transfer-tokens: {task: fluid_transfer, encoder: tokens, pretrain: tokens}
+    whiteboard_erasing-tokens: {task: whiteboard_erasing, encoder: tokens, pretrain: tokens}
 evaluate:
   episodes: 20
+  runs:  # added to params.yaml's runs; the early-epoch evaluations at epoch 5 of 15
+    test_tube_collection-tokens: {policy: test_tube_collection-tokens}
+    pencil_insertion-tokens: {policy: pencil_insertion-tokens}
+    fluid_transfer-tokens: {policy: fluid_transfer-tokens}
+    whiteboard_erasing-tokens: {policy: whiteboard_erasing-tokens}
+    test_tube_collection-with_pretraining-early: {weights: epoch_5}
+    test_tube_collection-without_pretraining-early: {weights: epoch_5}

@@ -19,6 +19,8 @@ pretrain:
   batch_size: 128
   loader_workers: 8
   device: auto
+  variants:
+    tokens: {fusion: tokens}  # this project's token fusion (left out of the 40-min default)
 policy:  # the appendix's "Detailed Hyperparameters for Downstream Task Training" (docs/policy.md)
   model:
     tactile_dim: 512
@@ -34,8 +36,22 @@ policy:  # the appendix's "Detailed Hyperparameters for Downstream Task Training
   loader_workers: 8
   anchor_every: 1
   split: {val_fraction: 0.05, seed: 42}
+  runs:  # added to params.yaml's runs
+    test_tube_collection-tokens: {task: test_tube_collection, encoder: tokens, pretrain: tokens}
+    pencil_insertion-tokens: {task: pencil_insertion, encoder: tokens, pretrain: tokens}
+    fluid_transfer-tokens: {task: fluid_transfer, encoder: tokens, pretrain: tokens}
+    whiteboard_erasing-tokens: {task: whiteboard_erasing, encoder: tokens, pretrain: tokens}
 # The downstream demos at the paper's counts (197/170/160/105) are recorded per task with
 # profiles/downstream_paper/<task>.yaml (docs/sim_tasks.md), into data/raw/.
 evaluate:  # the paper: 20 trials per policy
   episodes: 20
   workers: 0
+  runs:  # added to params.yaml's runs; the low-epoch evaluations at kept epochs 10 and 30 of 60
+    test_tube_collection-tokens: {policy: test_tube_collection-tokens}
+    pencil_insertion-tokens: {policy: pencil_insertion-tokens}
+    fluid_transfer-tokens: {policy: fluid_transfer-tokens}
+    whiteboard_erasing-tokens: {policy: whiteboard_erasing-tokens}
+    test_tube_collection-with_pretraining-early: {weights: epoch_10}
+    test_tube_collection-without_pretraining-early: {weights: epoch_10}
+    test_tube_collection-with_pretraining-epoch_30: {policy: test_tube_collection-with_pretraining, weights: epoch_30}
+    test_tube_collection-without_pretraining-epoch_30: {policy: test_tube_collection-without_pretraining, weights: epoch_30}

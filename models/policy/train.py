@@ -232,7 +232,9 @@ def _start(
     policy, loaded = initial_policy(config, train.seed, normalizer_data, stage1)
     policy = policy.to(device)
     ema = EMA(policy, decay=0.0)
-    optimizer = torch.optim.AdamW(param_groups(policy, train), lr=train.lr, betas=train.betas)
+    optimizer = torch.optim.AdamW(
+        param_groups(policy, train), lr=train.lr, betas=train.betas, foreach=True
+    )  # foreach: one fused update per group (CPU's default is a loop over tensors)
     scheduler = LambdaLR(optimizer, WarmupCosine(total, min(train.warmup_steps, total)))
     checkpoint = state.latest_checkpoint(out_dir)
     step = 0

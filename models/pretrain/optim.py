@@ -23,7 +23,9 @@ def param_groups(mae: MAE, config: TrainConfig) -> list[dict]:
 
 
 def build_optimizer(mae: MAE, config: TrainConfig) -> torch.optim.AdamW:
-    return torch.optim.AdamW(param_groups(mae, config), lr=config.lr, weight_decay=config.weight_decay)
+    return torch.optim.AdamW(  # foreach: one fused update per group, not a loop over tensors
+        param_groups(mae, config), lr=config.lr, weight_decay=config.weight_decay, foreach=True
+    )
 
 
 def build_scheduler(optimizer: torch.optim.Optimizer, total_steps: int, warmup_ratio: float) -> LambdaLR:

@@ -100,9 +100,11 @@ def _ablation_panels(summaries: dict, policies: Path) -> dict:
         run = _json(policies / f"{TUBE}-{kind}" / "run.json")
         if final and run:
             epochs.append((run["train"]["epochs"], final["columns"]["Whole Task"]))
-        for name, summary in summaries.items():
-            if name.startswith(f"{TUBE}-{kind}-epoch_"):
-                epochs.append((int(name.rsplit("_", 1)[1]), summary["columns"]["Whole Task"]))
+        for summary in summaries.values():  # the evaluations of this policy's kept epochs
+            if summary.get("policy") == f"{TUBE}-{kind}" and summary["weights"].startswith("epoch_"):
+                epochs.append(
+                    (int(summary["weights"].removeprefix("epoch_")), summary["columns"]["Whole Task"])
+                )
         label = kind.replace("_", " ")
         panels["training demos"][label], panels["training epochs"][label] = demos, epochs
     return panels

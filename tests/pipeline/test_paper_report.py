@@ -84,3 +84,24 @@ def test_tables_put_each_cell_beside_the_paper(tmp_path, monkeypatch):
     assert 'href="paper/index.html"' in index and "success_seed7.mp4" in index
     assert "<table>" in (reports / "paper" / "index.html").read_text()
     assert "Ours w/ Pretraining" in (reports / "paper" / "preview.md").read_text()
+
+
+def test_the_low_epoch_panel_takes_each_epoch_from_the_evaluated_weights(tmp_path):
+    from touchwild.pipeline.stages.paper_report import _ablation_panels
+
+    policy = tmp_path / f"{TUBE}-with_pretraining"
+    policy.mkdir()
+    (policy / "run.json").write_text(json.dumps({"train": {"epochs": 4}}))
+    final, early = wilson(3, 4).as_dict(), wilson(1, 4).as_dict()
+    summaries = {
+        f"{TUBE}-with_pretraining": {
+            "policy": policy.name,
+            "weights": "ema",
+            "columns": {"Whole Task": final},
+        },
+        "early": {"policy": policy.name, "weights": "epoch_2", "columns": {"Whole Task": early}},
+        "other": {"policy": f"{TUBE}-vision_only", "weights": "epoch_3", "columns": {"Whole Task": early}},
+    }
+    panels = _ablation_panels(summaries, tmp_path)
+    assert panels["training epochs"]["with pretraining"] == [(4, final), (2, early)]
+    assert panels["training epochs"]["without pretraining"] == []

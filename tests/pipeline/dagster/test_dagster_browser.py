@@ -82,7 +82,7 @@ SCENARIOS = {
     "real": Scenario(
         "qr_decode",
         ("sim_record", "qr_decode", "align", "dataset", "sync_report"),
-        ("metrics/qr_decode.demos", "dagster/row_count"),
+        ("metrics/qr_decode.demos", "metrics/session.demos"),  # qr_decode writes no tables: no row count
         None,
     ),
 }
