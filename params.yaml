@@ -139,8 +139,9 @@ pretrain:  # touchwild stage pretrain, one DVC stage per variant (pretrain@<vari
   ood_environments: [street_night]  # never trained on; scored and drawn apart
   split: {val_fraction: 0.1, test_fraction: 0.15, seed: 42}  # whole demos; the test split is every variant's
   figure_samples: 6  # rows of each reconstruction figure
-  variants:  # the paper's pretraining ablations (`tokens: {fusion: tokens}` is in the profiles: not the 40-min default)
+  variants:  # the paper's pretraining ablations, and this project's token fusion
     full: {}
+    tokens: {fusion: tokens}  # its policies (`<task>-tokens`) are in the profiles only: not in the 40-min default
     without_test_tube_collection: {exclude_tasks: [test_tube_collection]}
     without_whiteboard_erasing: {exclude_tasks: [whiteboard_erasing]}
     demos_25: {demo_fraction: 0.25}  # test MSE against the amount of pretraining data
@@ -162,7 +163,7 @@ policy:  # touchwild stage policy, one DVC stage per run (policy@<run>); see doc
   loader_workers: 1
   device: auto
   control_rate_hz: 10.0  # one observation / action step; = env.control_rate_hz of the closed-loop env
-  anchor_every: 4  # every 4th row anchors a window (1: every row, as diffusion_policy)
+  anchor_every: 6  # every 6th row (60 fps) anchors a window: one per control step (1: every row, as diffusion_policy)
   sessions: [simdown-*]  # the downstream recordings (sim_record_downstream), not the pretraining corpus
   split: {val_fraction: 0.34, seed: 42}  # whole demos of the task
   runs:  # <task>-<encoder>: each names its task, encoder and pretrain variant (dvc.yaml reads `pretrain`);
@@ -190,7 +191,7 @@ policy:  # touchwild stage policy, one DVC stage per run (policy@<run>); see doc
     test_tube_collection-without_pretraining-demos_1: {task: test_tube_collection, encoder: without_pretraining, pretrain: full, demos: 1}
 
 evaluate:  # touchwild stage evaluate, one DVC stage per evaluation (evaluate@<name>); see docs/evaluation.md
-  episodes: 4  # smoke size per evaluation; the paper (profiles/paper.yaml): 20
+  episodes: 2  # smoke size per evaluation (one round of the 2 workers); the paper (profiles/paper.yaml): 20
   seed_start: 1000000  # episode i: seed_start + i; checked against every training demo's seed
   execute_steps: 8  # of each predicted chunk of 16
   workers: 0  # processes; 0 = every core

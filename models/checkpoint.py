@@ -13,7 +13,6 @@ from pathlib import Path
 from typing import Literal
 
 import torch
-from safetensors import safe_open
 from safetensors.torch import load_file, save
 from torch import nn
 
@@ -21,6 +20,7 @@ from touchwild.formats.atomic import atomic_write_bytes
 from touchwild.models.config import EncoderConfig, MAEConfig, to_dict
 from touchwild.models.encoder import VisuoTactileEncoder
 from touchwild.models.mae import MAE
+from touchwild.models.weights_metadata import read_metadata
 
 FORMAT = "touchwild.stage1/1"
 Kind = Literal["mae", "encoder"]
@@ -50,22 +50,6 @@ def save_weights(path: Path, module: MAE | VisuoTactileEncoder) -> None:
     kind = "mae" if isinstance(module, MAE) else "encoder"
     metadata = {"format": FORMAT, "kind": kind, "config": json.dumps(to_dict(module.config))}
     save_finite(path, module.state_dict(), metadata)
-
-
-def read_metadata(path: Path, format: str, what: str, writer: str) -> dict[str, str]:
-    """The metadata of safetensors file `path`, which must be of `format` (else a ValueError saying
-    it is not `what` and that `writer` writes one)."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such {what}")
-    with safe_open(str(path), framework="pt") as handle:
-        metadata = handle.metadata() or {}
-    if metadata.get("format") != format:
-        raise ValueError(
-            f"{path}: not a touchwild {what} (metadata format {metadata.get('format')!r}, expected "
-            f"{format!r}); write it with {writer}"
-        )
-    return metadata
 
 
 def read_weights(path: Path) -> tuple[dict[str, torch.Tensor], Kind, dict]:

@@ -16,6 +16,16 @@ FUSIONS = ("cls", "tokens")
 TACTILE_HW = (24, 32)  # the stacked tactile image: left pad rows 0-11, right pad rows 12-23
 
 
+COUNTS = ("epochs", "checkpoint_every_steps", "keep_checkpoints", "val_every_steps", "log_every_steps")
+
+
+def require_counts(config) -> None:
+    """A training config's counts (`COUNTS`) must be >= 1; the error names the config and field."""
+    for name in COUNTS:
+        if getattr(config, name) < 1:
+            raise ValueError(f"{type(config).__name__}: {name} must be >= 1, got {getattr(config, name)}")
+
+
 def checked_keys(cls: type, data: dict[str, Any]) -> dict[str, Any]:
     """`data` if every key is a field of `cls`; else a ValueError with the closest names."""
     names = [f.name for f in fields(cls)]
@@ -158,15 +168,7 @@ class TrainConfig:
     log_every_steps: int = 50
 
     def __post_init__(self) -> None:
-        for name in (
-            "epochs",
-            "checkpoint_every_steps",
-            "keep_checkpoints",
-            "val_every_steps",
-            "log_every_steps",
-        ):
-            if getattr(self, name) < 1:
-                raise ValueError(f"TrainConfig: {name} must be >= 1, got {getattr(self, name)}")
+        require_counts(self)
         if not 0.0 <= self.warmup_ratio < 1.0:
             raise ValueError(f"TrainConfig: warmup_ratio {self.warmup_ratio} must be in [0, 1)")
 

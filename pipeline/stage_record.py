@@ -15,7 +15,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
-from typing import Literal
+from typing import Literal, TypeVar
+
+import click
 
 from touchwild.formats.params import Params, load_section
 from touchwild.formats.session import scan_raw_root
@@ -90,6 +92,16 @@ class Stage:
     def session_jobs(self, inputs: dict[str, Path]) -> dict[str, tuple[Path, list[Path]]]:
         """Session id -> (folder, the files its work reads), for every session under inputs["raw"]."""
         return session_jobs(Path(inputs["raw"]), lambda folder: self.session_files(folder, inputs))
+
+
+T = TypeVar("T")
+
+
+def variant_entry(entries: dict[str, T], name: str | None, what: str, key: str) -> T:
+    """The entry `name` of the params mapping `key` (e.g. "policy.runs"), or an error listing them."""
+    if name not in entries:
+        raise click.ClickException(f"no {what} {name!r}; params.yaml {key} has {', '.join(entries)}")
+    return entries[name]
 
 
 def params_sections() -> dict[str, type[Params]]:

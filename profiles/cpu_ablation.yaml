@@ -11,9 +11,6 @@ extends: ../params.yaml
 sim_downstream:
   sessions_per_combination: 2
   demos_per_session: 5  # 10 demos per task in the lab
-pretrain:
-  variants:
-    tokens: {fusion: tokens}  # this project's token fusion (left out of the 40-min default)
 policy:
   train: {epochs: 15, lr: 1.0e-3, encoder_lr: 3.0e-4, betas: [0.95, 0.999], weight_decay: 1.0e-6, warmup_steps: 50,
           ema_power: 0.75, ema_max: 0.999, grad_clip_norm: 1.0, seed: 42, checkpoint_every_steps: 200,

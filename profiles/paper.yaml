@@ -19,8 +19,6 @@ pretrain:
   batch_size: 128
   loader_workers: 8
   device: auto
-  variants:
-    tokens: {fusion: tokens}  # this project's token fusion (left out of the 40-min default)
 policy:  # the appendix's "Detailed Hyperparameters for Downstream Task Training" (docs/policy.md)
   model:
     tactile_dim: 512

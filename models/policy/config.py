@@ -10,10 +10,15 @@ encoder and its policy cannot disagree on shapes.
 from __future__ import annotations
 
 import difflib
+import json
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Literal
 
-from touchwild.models.config import EncoderConfig, checked_keys
+from touchwild.models.config import EncoderConfig, checked_keys, require_counts
+from touchwild.models.weights_metadata import read_metadata
+
+FORMAT = "touchwild.policy/1"  # a policy file's metadata format (`Policy.save`)
 
 EncoderName = Literal[
     "vision_only", "without_cross_attention", "without_pretraining", "with_pretraining", "tokens"
@@ -136,15 +141,7 @@ class PolicyTrainConfig:
     log_every_steps: int = 50
 
     def __post_init__(self) -> None:
-        for name in (
-            "epochs",
-            "checkpoint_every_steps",
-            "keep_checkpoints",
-            "val_every_steps",
-            "log_every_steps",
-        ):
-            if getattr(self, name) < 1:
-                raise ValueError(f"PolicyTrainConfig: {name} must be >= 1, got {getattr(self, name)}")
+        require_counts(self)
         outside = [e for e in self.keep_epochs if not 1 <= e <= self.epochs]
         if outside:
             raise ValueError(f"PolicyTrainConfig: keep_epochs {outside} outside 1..epochs ({self.epochs})")
@@ -156,3 +153,10 @@ class PolicyTrainConfig:
             if key in data:
                 data[key] = tuple(data[key])
         return cls(**data)
+
+
+def read_policy_config(path: Path) -> PolicyConfig:
+    """The config of a policy file from its header alone (no torch): what an evaluation sets its env
+    up from before its workers load the weights."""
+    metadata = read_metadata(path, FORMAT, "policy file", "Policy.save")
+    return PolicyConfig.from_dict(json.loads(metadata["config"]))

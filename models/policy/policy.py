@@ -27,13 +27,12 @@ from torch import nn
 
 from touchwild.formats.actions import ACTION_DIM, RELATIVE_POSE_DIM
 from touchwild.formats.observation import observation_spec
-from touchwild.models.checkpoint import load_into, offline, read_metadata, save_finite
-from touchwild.models.policy.config import PolicyConfig
+from touchwild.models.checkpoint import load_into, offline, save_finite
+from touchwild.models.policy.config import FORMAT, PolicyConfig, read_policy_config
 from touchwild.models.policy.normalizer import RangeNormalizer
 from touchwild.models.policy.obs_encoder import build_obs_encoder
 from touchwild.models.policy.unet import ConditionalUnet1D
 
-FORMAT = "touchwild.policy/1"
 PROPRIO_DIM = RELATIVE_POSE_DIM + 1  # pose in the current frame (9) + gripper width
 Observation = Mapping[str, torch.Tensor]
 
@@ -126,8 +125,7 @@ class Policy(nn.Module):
         """A policy rebuilt from its file alone (config, weights, normalisers), in eval mode."""
         from safetensors.torch import load_file
 
-        metadata = read_metadata(path, FORMAT, "policy file", "Policy.save")
-        config = PolicyConfig.from_dict(json.loads(metadata["config"]))
+        config = read_policy_config(path)
         policy = cls(replace(config, vision_tactile=offline(config.vision_tactile)))
         load_into(policy, load_file(str(path)), str(path))
         return policy.to(device).eval()

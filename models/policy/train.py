@@ -73,6 +73,11 @@ class _Run:
     checkpoint: Path | None
 
 
+def build_optimizer(policy: Policy, train: PolicyTrainConfig) -> torch.optim.AdamW:
+    """AdamW over `param_groups`; foreach: one fused update per group (CPU's default loops over tensors)."""
+    return torch.optim.AdamW(param_groups(policy, train), lr=train.lr, betas=train.betas, foreach=True)
+
+
 def ema_decay(train: PolicyTrainConfig, number: int) -> float:
     """diffusion_policy's warm-up EMA after optimizer step `number` (1-based): 0 after the first (a
     copy), then min(ema_max, 1 - number ** -power)."""
@@ -232,9 +237,7 @@ def _start(
     policy, loaded = initial_policy(config, train.seed, normalizer_data, stage1)
     policy = policy.to(device)
     ema = EMA(policy, decay=0.0)
-    optimizer = torch.optim.AdamW(
-        param_groups(policy, train), lr=train.lr, betas=train.betas, foreach=True
-    )  # foreach: one fused update per group (CPU's default is a loop over tensors)
+    optimizer = build_optimizer(policy, train)
     scheduler = LambdaLR(optimizer, WarmupCosine(total, min(train.warmup_steps, total)))
     checkpoint = state.latest_checkpoint(out_dir)
     step = 0

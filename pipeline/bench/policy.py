@@ -22,90 +22,24 @@ alike; the CPUs other processes kept busy just before the run are printed (and w
 from __future__ import annotations
 
 import dataclasses
-import os
-import statistics
 import time
 from collections.abc import Callable
 from pathlib import Path
 
 import click
 
+from touchwild.pipeline.bench.timing import (
+    busy_cpus,
+    interleaved_medians,
+    machine_line,
+    median_s,
+    oversubscribed,
+    step_rates,
+    usable_cpus,
+)
+
 TARGET_GPU_CHUNK_MS = 15.0  # the paper model's chunk on one GPU, to act at 10 Hz with room to spare
 TARGET_READER_RATIO = 1.0  # the reader must keep the model fed
-
-
-def _median_s(fn: Callable[[], object], repeats: int, sync: Callable[[], None] = lambda: None) -> float:
-    """Median seconds of `fn()` over `repeats` calls after one warm-up call."""
-    fn()
-    sync()
-    times = []
-    for _ in range(max(1, repeats)):
-        start = time.perf_counter()
-        fn()
-        sync()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
-
-
-def interleaved_medians(fns: dict[str, Callable[[], object]], repeats: int) -> dict[str, float]:
-    """Median seconds of each of `fns` over `repeats` rounds, each round calling every one once (so
-    a load that comes and goes on a shared machine weighs on all alike), after one warm-up call of
-    the first (the others are its parts or variants)."""
-    first = next(iter(fns.values()))
-    first()
-    times: dict[str, list[float]] = {name: [] for name in fns}
-    for _ in range(max(1, repeats)):
-        for name, fn in fns.items():
-            start = time.perf_counter()
-            fn()
-            times[name].append(time.perf_counter() - start)
-    return {name: statistics.median(values) for name, values in times.items()}
-
-
-def _usable_cpus() -> int:
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-
-
-def busy_cpus(seconds: float = 0.5) -> float | None:
-    """CPUs kept busy by other processes over `seconds` while this one sleeps (/proc/stat), or the
-    1-minute load average where there is no /proc/stat; None where neither exists."""
-
-    def ticks() -> tuple[int, int]:
-        fields = [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
-        return sum(fields), fields[3] + (fields[4] if len(fields) > 4 else 0)  # all, idle + iowait
-
-    try:
-        total, idle = ticks()
-        time.sleep(seconds)
-        total2, idle2 = ticks()
-    except (OSError, ValueError, IndexError):
-        return os.getloadavg()[0] if hasattr(os, "getloadavg") else None
-    if total2 == total:
-        return 0.0
-    return (os.cpu_count() or 1) * (1 - (idle2 - idle) / (total2 - total))
-
-
-def _machine(busy: float | None) -> str:
-    import torch
-
-    gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else "none"
-    others = f", {busy:.1f} busy with other work before this run" if busy is not None else ""
-    return (
-        f"machine: {os.cpu_count()} CPUs ({_usable_cpus()} usable{others}), torch {torch.__version__} "
-        f"with {torch.get_num_threads()} threads, GPU: {gpu}"
-    )
-
-
-def oversubscribed(busy: float | None, threads: int, usable: int) -> str | None:
-    """A warning when other processes already keep the cores busy: torch's threads then wait on each
-    other (an op's threads meet at a barrier that a descheduled one holds up), and CPU figures
-    taken with more than one thread come out many times slower than on an idle machine."""
-    if busy is None or threads < 2 or busy + threads <= usable + 0.25:
-        return None
-    return (
-        f"  WARNING  {busy:.1f} of {usable} CPUs were busy with other work before this run: "
-        f"{threads}-thread CPU figures stall on each other; rerun when idle, or with --threads 1 to compare"
-    )
 
 
 def _tower(vision) -> str:
@@ -290,14 +224,14 @@ def _gpu_rows(repeats: int) -> list[str]:
     observation = synthetic_observation(config, np.random.default_rng(0))
     sync = torch.cuda.synchronize
     repeats = max(repeats, 20)  # a chunk takes milliseconds here
-    eager = _median_s(lambda: policy.act(observation), repeats, sync)
+    eager = median_s(lambda: policy.act(observation), repeats, sync)
     lines = [
         f"  paper model (ViT-B/16, 224 px, U-Net 256/512/1024) on {torch.cuda.get_device_name(0)}: eager "
         f"act {1000 * eager:.1f} ms per chunk (fp32, median of {repeats})"
     ]
     for label, bf16 in (("CUDA graph, fp32", False), ("CUDA graph, bf16 autocast", True)):
         try:
-            seconds = _median_s(_graphed_chunk(policy, observation, bf16), repeats, sync)
+            seconds = median_s(_graphed_chunk(policy, observation, bf16), repeats, sync)
         except Exception as error:  # a capture that fails is a figure not measured, not a crash
             lines.append(f"  FAIL  {label}: not measured ({type(error).__name__}: {error})")
             continue
@@ -316,7 +250,7 @@ def train_step(config, train, batch: int, denoiser_only: bool = False) -> Callab
     import torch.nn.functional as F
 
     from touchwild.models.policy.policy import PROPRIO_DIM, Policy
-    from touchwild.models.policy.train import param_groups
+    from touchwild.models.policy.train import build_optimizer
 
     torch.manual_seed(0)
     policy = Policy(config).train()
@@ -324,7 +258,7 @@ def train_step(config, train, batch: int, denoiser_only: bool = False) -> Callab
     obs, action = synthetic_batch(config, batch, generator)
     if denoiser_only:
         cond = torch.randn(batch, config.obs_horizon * (policy.obs_encoder.feature_dim + PROPRIO_DIM))
-        optimizer = torch.optim.AdamW(policy.unet.parameters(), lr=train.lr, betas=train.betas)
+        optimizer = torch.optim.AdamW(policy.unet.parameters(), lr=train.lr, betas=train.betas, foreach=True)
 
         def loss():
             noise = torch.randn(action.shape, generator=generator)
@@ -332,7 +266,7 @@ def train_step(config, train, batch: int, denoiser_only: bool = False) -> Callab
             noisy = policy.noise_schedule.add_noise(action, noise, t)
             return F.mse_loss(policy.unet(noisy, t, cond), noise)
     else:
-        optimizer = torch.optim.AdamW(param_groups(policy, train), lr=train.lr, betas=train.betas)
+        optimizer = build_optimizer(policy, train)
 
         def loss():
             return policy.loss(obs, action, generator)
@@ -344,20 +278,6 @@ def train_step(config, train, batch: int, denoiser_only: bool = False) -> Callab
         optimizer.step()
 
     return step
-
-
-def train_rates(steps_of: dict[str, Callable[[], None]], batch: int, steps: int) -> dict[str, float]:
-    """samples/s of each training step function: one warm-up step each (it pays for allocation),
-    then `steps` rounds of one step of every one (interleaved, as `interleaved_medians`)."""
-    for step in steps_of.values():
-        step()
-    spent = dict.fromkeys(steps_of, 0.0)
-    for _ in range(max(1, steps)):
-        for name, step in steps_of.items():
-            start = time.perf_counter()
-            step()
-            spent[name] += time.perf_counter() - start
-    return {name: max(1, steps) * batch / seconds for name, seconds in spent.items()}
 
 
 def reader_rates(dataset: Path, task: str, params, samples: int) -> tuple[dict[int, float], str] | str:
@@ -476,8 +396,8 @@ def _bench(
     params = load_section(PolicyParams, params_file, "policy", required=True)
     default = policy_config(encoder, params.model)
     busy = busy_cpus()
-    click.echo(_machine(busy))
-    warning = oversubscribed(busy, torch.get_num_threads(), _usable_cpus())
+    click.echo(machine_line(busy))
+    warning = oversubscribed(busy, torch.get_num_threads(), usable_cpus())
     if warning:
         click.echo(warning)
     click.echo(
@@ -519,7 +439,7 @@ def _bench(
     setups = {"denoiser": train_step(default, params.train, batch, denoiser_only=True)}
     for name in ENCODERS:
         setups[name] = train_step(policy_config(encoder, params.model, name), params.train, batch)
-    rates = train_rates(setups, batch, steps)
+    rates = step_rates(setups, batch, steps)
     baseline = rates["denoiser"]
     click.echo(f"  baseline, denoiser alone (the U-Net on a random condition): {baseline:.1f} samples/s")
     for name in ENCODERS:

@@ -22,6 +22,8 @@ from pathlib import Path
 
 import click
 
+from touchwild.pipeline.bench.timing import step_rates
+
 TARGET_GAIN = 0.2  # the MAE must be this far below each baseline
 TARGET_PAIRS_PER_WORKER = 800.0
 TARGET_LOOP_RATIO = 0.9
@@ -163,14 +165,14 @@ def _step_rate(config, batch: int, steps: int) -> float:
         torch.rand(batch, 1, 24, 32),
     )  # (B, 3, S, S), (B, 1, 24, 32)
     generator = torch.Generator().manual_seed(0)
-    for step in range(steps + 1):
-        if step == 1:  # the first step pays for allocation
-            start = time.perf_counter()
+
+    def step() -> None:
         loss = mae(image, tactile, random_masking(batch, generator)).loss
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
-    return steps * batch / (time.perf_counter() - start)
+
+    return step_rates({"mae": step}, batch, steps)["mae"]
 
 
 @click.command("pretrain")

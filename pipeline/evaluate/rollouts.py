@@ -1,7 +1,8 @@
 """A policy's closed-loop episodes, spread over worker processes.
 
-Each worker loads the policy from its file once (one torch thread: the workers are the
-parallelism) and builds its own env; episodes are independent (seeded), so their results do not
+Each worker loads the policy from its file at its first episode (one torch thread: the workers
+are the parallelism; an error loading it reaches the caller as that episode's exception) and builds
+its own env; episodes are independent (seeded), so their results do not
 depend on how many workers ran them. `record` names the seeds whose frames come back for videos.
 """
 
@@ -47,11 +48,12 @@ def _start_worker(job: RolloutJob) -> None:
     )
 
 
-def _episode(seed: int, record: bool) -> EpisodeResult:
+def _episode(job: RolloutJob, seed: int, record: bool) -> EpisodeResult:
     from touchwild.sim.rollout import run_episode
 
+    if _worker.get("job") != job:
+        _start_worker(job)
     _worker["generator"].manual_seed(seed)  # the DDIM noise of an episode follows from its seed alone
-    job: RolloutJob = _worker["job"]
     return run_episode(_worker["env"], _worker["act"], seed, job.execute_steps, record)
 
 
@@ -61,5 +63,5 @@ def run_episodes(
     """Every seed's episode, in the order of `seeds`; frames only for the seeds in `record`."""
     seeds = list(seeds)
     count = min(workers or os.cpu_count() or 1, len(seeds)) or 1
-    with fresh_process_pool(count, initializer=_start_worker, initargs=(job,)) as pool:
-        yield from pool.map(_episode, seeds, [s in record for s in seeds])
+    with fresh_process_pool(count) as pool:
+        yield from pool.map(_episode, [job] * len(seeds), seeds, [s in record for s in seeds])

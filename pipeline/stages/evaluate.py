@@ -22,7 +22,7 @@ import click
 from pydantic import Field
 
 from touchwild.formats.params import Params
-from touchwild.pipeline.stage_record import Stage, StageRun
+from touchwild.pipeline.stage_record import Stage, StageRun, variant_entry
 from touchwild.sim.env import EnvConfig
 
 WEIGHTS = re.compile(r"^(ema|epoch_[0-9]+)$")
@@ -48,11 +48,7 @@ class EvaluateParams(Params):
     runs: dict[str, EvaluationParams] = Field(min_length=1)
 
     def run(self, name: str | None) -> EvaluationParams:
-        if name not in self.runs:
-            raise click.ClickException(
-                f"no evaluation {name!r}; params.yaml evaluate.runs has {', '.join(self.runs)}"
-            )
-        return self.runs[name]
+        return variant_entry(self.runs, name, "evaluation", "evaluate.runs")
 
 
 def weights_file(policy_dir: Path, weights: str) -> Path:
@@ -88,7 +84,7 @@ def main(run: StageRun) -> None:
     import pyarrow.parquet as pq
 
     from touchwild.formats.atomic import atomic_path, atomic_write_text
-    from touchwild.models.policy import Policy
+    from touchwild.models.policy.config import read_policy_config
     from touchwild.pipeline.commands.metrics_file import write_metrics
     from touchwild.pipeline.evaluate.rollouts import RolloutJob, run_episodes
     from touchwild.pipeline.evaluate.video import write_video
@@ -99,7 +95,7 @@ def main(run: StageRun) -> None:
     policy_dir, out = Path(run.inputs["policy"]), Path(run.out)
     path = weights_file(policy_dir, spec.weights)
     try:
-        policy = Policy.load(path)
+        config = read_policy_config(path)  # the header only: the workers load the weights
         data = json.loads((policy_dir / "data.json").read_text())
     except (FileNotFoundError, ValueError) as error:
         raise click.ClickException(
@@ -114,14 +110,13 @@ def main(run: StageRun) -> None:
             f"({', '.join(used[s] for s in clash[:5])}); move evaluate.seed_start"
         )
     changes = {
-        "image_size_px": policy.config.vision_tactile.vision.image_size_px,
-        "obs_horizon": policy.config.obs_horizon,
+        "image_size_px": config.vision_tactile.vision.image_size_px,
+        "obs_horizon": config.obs_horizon,
     }
     if spec.sensor_ids is not None:
         changes["sensor_ids"] = spec.sensor_ids
     env = params.env.model_copy(update=changes)
     job = RolloutJob(path, task, env, params.execute_steps)
-    del policy  # the workers load their own
     click.echo(f"evaluate@{name}: {task}, {path}, {len(seeds)} episodes from seed {seeds[0]}")
     logged = {"evaluate": params.model_dump(exclude={"runs"}), "evaluation": spec.model_dump(), "task": task}
     with stage_run(f"evaluate@{name}", params=logged) as tracked:

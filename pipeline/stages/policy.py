@@ -26,7 +26,7 @@ from pydantic import Field
 
 from touchwild.formats.params import Params
 from touchwild.models.policy.config import ENCODERS, DiffusionConfig, PolicyTrainConfig, UNetConfig
-from touchwild.pipeline.stage_record import Stage, StageRun
+from touchwild.pipeline.stage_record import Stage, StageRun, variant_entry
 
 STAGE1_FILE = "encoder_ema.safetensors"
 LOSS_COLUMNS = ("step", "epoch", "loss", "val_loss", "lr", "samples_per_s")
@@ -74,11 +74,7 @@ class PolicyParams(Params):
     runs: dict[str, PolicyRunParams] = Field(min_length=1)
 
     def run(self, name: str | None) -> PolicyRunParams:
-        if name not in self.runs:
-            raise click.ClickException(
-                f"no policy run {name!r}; params.yaml policy.runs has {', '.join(self.runs)}"
-            )
-        return self.runs[name]
+        return variant_entry(self.runs, name, "policy run", "policy.runs")
 
 
 class LossCurve:

@@ -20,7 +20,7 @@ from pydantic import Field
 
 from touchwild.formats.params import Params
 from touchwild.models.config import MAEConfig, TrainConfig
-from touchwild.pipeline.stage_record import Stage, StageRun
+from touchwild.pipeline.stage_record import Stage, StageRun, variant_entry
 
 
 class SplitParams(Params):
@@ -55,11 +55,7 @@ class PretrainParams(Params):
     )
 
     def variant(self, name: str | None) -> VariantParams:
-        if name not in self.variants:
-            raise click.ClickException(
-                f"no pretrain variant {name!r}; params.yaml pretrain.variants has {', '.join(self.variants)}"
-            )
-        return self.variants[name]
+        return variant_entry(self.variants, name, "pretrain variant", "pretrain.variants")
 
     def model_for(self, variant: VariantParams) -> MAEConfig:
         if variant.fusion is None:

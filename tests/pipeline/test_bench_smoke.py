@@ -117,7 +117,7 @@ def test_bench_policy_prints_every_section_and_skips_what_it_cannot_measure(tmp_
 
 
 def test_bench_policy_warns_only_when_other_work_holds_the_cores_its_threads_need():
-    from touchwild.pipeline.bench.policy import oversubscribed
+    from touchwild.pipeline.bench.timing import oversubscribed
 
     assert oversubscribed(0.1, threads=2, usable=2) is None  # an idle machine
     assert oversubscribed(1.0, threads=1, usable=2) is None  # one thread fits beside one busy core
