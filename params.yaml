@@ -156,9 +156,9 @@ policy:  # touchwild stage policy, one DVC stage per run (policy@<run>); see doc
     diffusion: {train_steps: 50, inference_steps: 16, beta_schedule: squaredcos_cap_v2, prediction_type: epsilon,
                 clip_sample: true}
   # smoke: a few hundred steps, so higher rates and a faster EMA than the paper's 3e-4 / 3e-5 / 0.9999
-  train: {epochs: 4, lr: 1.0e-3, encoder_lr: 3.0e-4, betas: [0.95, 0.999], weight_decay: 1.0e-6, warmup_steps: 20,
+  train: {epochs: 3, lr: 1.0e-3, encoder_lr: 3.0e-4, betas: [0.95, 0.999], weight_decay: 1.0e-6, warmup_steps: 20,
           ema_power: 0.75, ema_max: 0.999, grad_clip_norm: 1.0, seed: 42, checkpoint_every_steps: 100,
-          keep_checkpoints: 2, keep_epochs: [2], val_every_steps: 100, log_every_steps: 10}  # epoch 2: the low-epoch ablation
+          keep_checkpoints: 2, keep_epochs: [1], val_every_steps: 100, log_every_steps: 10}  # epoch 1: the low-epoch ablation
   batch_size: 32
   loader_workers: 1
   device: auto
@@ -222,5 +222,5 @@ evaluate:  # touchwild stage evaluate, one DVC stage per evaluation (evaluate@<n
     test_tube_collection-with_pretraining-demos_1: {policy: test_tube_collection-with_pretraining-demos_1}
     test_tube_collection-without_pretraining-demos_1: {policy: test_tube_collection-without_pretraining-demos_1}
     test_tube_collection-with_pretraining-new_sensors: {policy: test_tube_collection-with_pretraining, sensor_ids: [pad-N001, pad-N002]}
-    test_tube_collection-with_pretraining-early: {policy: test_tube_collection-with_pretraining, weights: epoch_2}
-    test_tube_collection-without_pretraining-early: {policy: test_tube_collection-without_pretraining, weights: epoch_2}
+    test_tube_collection-with_pretraining-early: {policy: test_tube_collection-with_pretraining, weights: epoch_1}
+    test_tube_collection-without_pretraining-early: {policy: test_tube_collection-without_pretraining, weights: epoch_1}

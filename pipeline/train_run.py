@@ -32,13 +32,17 @@ def join_distributed(device: str) -> tuple[int, int]:
     return (dist.get_rank(), world) if world > 1 else (0, 1)
 
 
-def resume_only_the_same_run(out: Path, identity: dict) -> None:
-    """Keep `out`'s checkpoints for a resume only when they were written with these settings and
-    data (`run.json`); otherwise start afresh, saying why."""
+def resume_only_the_same_run(out: Path, identity: dict, code: tuple[str, ...]) -> None:
+    """Keep `out`'s checkpoints for a resume only when they were written with these settings, data
+    and source of the `code` modules (`run.json`); otherwise start afresh, saying why. (DVC re-runs
+    a stage whose code changed: its finished checkpoints must not stand in for the new code's.)"""
+    from touchwild.pipeline.session_cache import source_fingerprint
+
+    identity = {**identity, "code": source_fingerprint(*code)}
     record = out / RUN_RECORD
     same = record.is_file() and json.loads(record.read_text()) == json.loads(json.dumps(identity))
     if not same and out.exists():
-        click.echo(f"{out}: written with other settings or data; starting afresh")
+        click.echo(f"{out}: written with other settings, data or code; starting afresh")
         shutil.rmtree(out)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(record, json.dumps(identity, indent=1) + "\n")

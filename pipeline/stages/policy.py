@@ -233,7 +233,7 @@ def main(run: StageRun) -> None:
         "world_size": world,
     }
     if rank == 0:
-        resume_only_the_same_run(out, identity)
+        resume_only_the_same_run(out, identity, STAGE.code)
     with stage_run(f"policy@{name}", params=logged) as tracked:
         tracked.tag_input("train_data", data_hash)
         curve = LossCurve(tracked)

@@ -137,7 +137,7 @@ def main(run: StageRun) -> None:
         "world_size": world,
     }
     if rank == 0:
-        resume_only_the_same_run(out, identity)
+        resume_only_the_same_run(out, identity, STAGE.code)
     with stage_run(f"pretrain@{name}", params=logged) as tracked:
         tracked.tag_input("train_data", data_hash)
         val = _in_order(pairs["val"], params) if len(pairs["val"]) else None
