@@ -63,16 +63,15 @@ def _caption(summaries: dict, params_file: Path | None, commit: str, smoke: bool
 
 
 def _ordering_text(checks: list[dict]) -> list[str]:
-    held = [c for c in checks if c["holds"]]
-    lines = [
-        f"The paper's ordering (with pretraining >= without >= without cross-attention >= vision only) "
-        f"holds in simulation for {len(held)} of {len(checks)} adjacent pairs (task x column, point "
-        "estimates); "
-        f"{sum(c['separated'] for c in checks)} pairs are separated by their 95 % intervals."
-    ]
+    strict = sum(c["holds"] and not c["tie"] for c in checks)
     ties = sum(c["tie"] for c in checks)
-    if ties:
-        lines.append(f"{ties} of the holding pairs are ties (equal rates), which support neither order.")
+    lines = [
+        f"The paper's ordering (with pretraining >= without >= without cross-attention >= vision only), "
+        f"over {len(checks)} adjacent pairs (task x column, point estimates): the simulation agrees "
+        f"strictly on {strict}, ties on {ties} (equal rates support neither order) and disagrees on "
+        f"{len(checks) - strict - ties}; {sum(c['separated'] for c in checks)} pairs are separated by "
+        "their 95 % intervals."
+    ]
     broken = [c for c in checks if not c["holds"]]
     for c in broken[:12]:
         lines.append(

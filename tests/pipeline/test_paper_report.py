@@ -78,7 +78,8 @@ def test_tables_put_each_cell_beside_the_paper(tmp_path, monkeypatch):
     assert len(checks) == 4 * 3 and all(
         c["holds"] for c in checks
     )  # the counts above follow the paper's order
-    assert "holds in simulation for 12 of 12 adjacent pairs" in readme
+    # Grasp: 4/4 everywhere (3 ties); each other column has one tie among its 3 pairs
+    assert "agrees strictly on 6, ties on 6 (equal rates support neither order) and disagrees on 0" in readme
     assert "was not written" in readme  # the figures of stages that did not run are named, not faked
     index = (reports / "index.html").read_text()
     assert 'href="paper/index.html"' in index and "success_seed7.mp4" in index
