@@ -18,6 +18,7 @@ COMMANDS: dict[str, str] = {
     "sim": "touchwild.pipeline.commands.sim:sim",
     "ui": "touchwild.pipeline.commands.ui:ui",
     "params": "touchwild.pipeline.commands.params:params",
+    "metrics": "touchwild.pipeline.commands.metrics:metrics",
 }
 
 BENCHMARKS: dict[str, str] = {
