@@ -20,6 +20,7 @@ from touchwild.pipeline.dataset.config import DatasetParams
 from touchwild.pipeline.dataset.contact_sheet import write_contact_sheet
 from touchwild.pipeline.session_cache import (
     StageReport,
+    fingerprint,
     run_sessions,
     session_files,
     session_totals,
@@ -100,6 +101,7 @@ def main(run: StageRun) -> int:
         report = run_sync_report(
             run.inputs["raw"], run.inputs["qr"], run.inputs["align"], run.inputs["dataset"], run.out, frames
         )
+        tracked.tag_input("sessions", fingerprint([], dict(sorted(report.fingerprints.items()))))
         summary = session_totals(report, ())
         tracked.log_metrics(
             {**summary, "sessions_computed": len(report.computed), "sessions_cached": len(report.cached)}

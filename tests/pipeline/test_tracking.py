@@ -87,7 +87,7 @@ def test_the_experiment_opens_on_its_runs_not_the_genai_view(local_mlflow):
     assert tags["mlflow.experimentKind"] == "custom_model_development"
 
 
-def test_qr_decode_and_align_log_their_clock_fits(local_mlflow, make_sessions):
+def test_the_session_stages_log_their_clock_fits_and_input_hashes(local_mlflow, make_sessions):
     import json
     import shutil
 
@@ -102,11 +102,26 @@ def test_qr_decode_and_align_log_their_clock_fits(local_mlflow, make_sessions):
     for args in (
         ["qr-decode", "--raw", str(raw), "--out", str(local_mlflow / "qr")],
         ["align", "--raw", str(raw), "--qr", str(local_mlflow / "qr"), "--out", str(local_mlflow / "al")],
+        ["dataset", "--raw", str(raw), "--qr", str(local_mlflow / "qr"), "--align", str(local_mlflow / "al")]
+        + ["--out", str(local_mlflow / "out")],
+        [
+            "sync-report",
+            "--raw",
+            str(raw),
+            "--qr",
+            str(local_mlflow / "qr"),
+            "--align",
+            str(local_mlflow / "al"),
+        ]
+        + ["--dataset", str(local_mlflow / "out" / "dataset"), "--out", str(local_mlflow / "figures")],
     ):
         assert CliRunner().invoke(main, ["stage", *args]).exit_code == 0
     client = MlflowClient(f"sqlite:///{local_mlflow / 'mlflow.db'}")
     (experiment,) = [e for e in client.search_experiments() if e.name == tracking.EXPERIMENT]
     runs = {r.data.tags["stage"]: r for r in client.search_runs([experiment.experiment_id])}
+    assert {s: "input_hash.sessions" in r.data.tags for s, r in runs.items()} == dict.fromkeys(
+        ("qr_decode", "align", "dataset", "sync_report"), True
+    )
     for stage, name in (("qr_decode", "clock_fits.json"), ("align", "pad_fits.json")):
         assert name in [a.path for a in client.list_artifacts(runs[stage].info.run_id)]
         doc = json.loads(
