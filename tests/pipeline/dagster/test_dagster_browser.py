@@ -160,8 +160,9 @@ def test_materialize_from_the_ui(dagster_ui, project, tmp_path):
         browser.click_text(sessions[0], tag="*")
         browser.wait_text(list(plan.metadata), timeout_s=60)
         browser.screenshot(shots / "partition.png")
-        if plan.figure:
-            browser.click_text("[Show Markdown]", tag="*")  # the figures' preview
+        if plan.figure:  # the figures' preview: inline, or behind a toggle where the markdown is long
+            with contextlib.suppress(AssertionError):
+                browser.click_text("[Show Markdown]", tag="*", timeout_s=10)
             browser.wait_text([plan.figure])
             time.sleep(1)  # the dialog fades in
             browser.screenshot(shots / "figures.png")
@@ -174,3 +175,40 @@ def test_materialize_from_the_ui(dagster_ui, project, tmp_path):
         browser.screenshot(shots / "asset_graph_materialized.png")
     assert (root / "dvc.lock").is_file() and stage in (root / "dvc.lock").read_text()
     assert all((shots / n).stat().st_size > 10_000 for n in ("asset_graph.png", "partition.png", "run.png"))
+
+
+@pytest.mark.parametrize("project", ["toy"], indirect=True)
+def test_materialize_all_runs_the_whole_graph_from_one_launch(dagster_ui, project, tmp_path):
+    """A new user's one click: "Materialize all" on the asset graph, every partition, one launch."""
+    url, (_, root) = dagster_ui, project
+    assets = SCENARIOS["toy"].assets
+    wait_for("the sensor to add the session partitions", lambda: partition_keys(url, "decode"), 120)
+    with Browser(tmp_path / "chromium_profile", tmp_path / "chromedriver.log") as browser:
+        browser.open(f"{url}/asset-groups")
+        browser.wait_text(list(assets))
+        time.sleep(3)
+        with contextlib.suppress(AssertionError):
+            browser.click_text("Skip", timeout_s=5)
+        browser.click_text("Materialize all…")  # the ellipsis: partitioned assets ask which partitions
+        with contextlib.suppress(AssertionError):
+            browser.click_text("Confirm", timeout_s=5)
+        browser.wait_text(["Launch backfill"], timeout_s=30)
+        browser.screenshot(SHOTS / "toy" / "materialize_all.png")
+        browser.click_text("All")
+        browser.click_text("Launch backfill")
+        wait_for(
+            "every stage in dvc.lock",
+            lambda: (
+                (root / "dvc.lock").is_file() and all(a in (root / "dvc.lock").read_text() for a in assets)
+            ),
+            400,
+            every_s=2,
+        )
+
+    def every_run_finished():
+        data = graphql(url, "{ runsOrError { ... on Runs { results { runId status } } } }")
+        runs = data["runsOrError"]["results"]
+        return runs if runs and all(r["status"] in ("SUCCESS", "FAILURE", "CANCELED") for r in runs) else None
+
+    runs = wait_for("the runs to finish", every_run_finished, 120, every_s=2)
+    assert {r["status"] for r in runs} == {"SUCCESS"}, runs
