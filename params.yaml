@@ -6,7 +6,7 @@ sim: &sim  # simulated raw sessions (touchwild stage sim-record): the pretrainin
   environments: [kitchen, office, lab, workshop, garden, market, street_night]  # street_night: pretrain OOD
   sessions: 18  # every task and environment at least once (docs/sim_sessions.md)
   demos_per_session: 2
-  demo_duration_s: 6.0
+  demo_duration_s: 4.5  # the task, after the QR lead-in and settle (~2.5 s more video)
   display_refresh_hz: [60.0, 144.0]  # cycled over sessions
   pad_reset_every: 4  # every 4th session has one pad reset
   gripper: tw-sim
@@ -40,7 +40,7 @@ sim_downstream:  # the downstream tasks' demos for stage 2 (touchwild stage sim-
   sessions: null
   sessions_per_combination: 1
   demos_per_session: 3  # smoke size; profiles/downstream_paper/ holds the paper's 197/170/160/105
-  demo_duration_s: 19.0  # the longest expert (test tube) with its lead-in; shorter ones hold at the end
+  demo_duration_s: 17.5  # the longest expert (test tube), after the lead-in; shorter ones hold at the end
   pad_reset_every: 0
   session_prefix: simdown
   seed: 1

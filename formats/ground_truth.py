@@ -134,6 +134,14 @@ class GroundTruth:
     def demo_state(self, demo_id: str) -> pa.Table:
         return self.state.filter(pc.equal(self.state.column("demo_id"), demo_id))
 
+    def task_start_s(self, demo_id: str) -> float:
+        """Video time at which the demo's task starts (after its QR lead-in and settle): the
+        source's time 0."""
+        for demo in self.meta.get("demos", []):
+            if demo.get("demo_id") == demo_id:
+                return float(demo.get("task_start_s", 0.0))
+        raise GroundTruthError(f"{self.session_id}: truth.yaml lists no demo {demo_id!r}")
+
 
 def ground_truth_dir(session_dir: Path) -> Path:
     return Path(session_dir) / GROUND_TRUTH_DIR

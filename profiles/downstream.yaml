@@ -7,7 +7,7 @@ sim:
   environments: [lab]
   sessions_per_combination: 1
   demos_per_session: 2
-  demo_duration_s: 19.0  # the longest expert (test tube) with its lead-in; shorter ones hold at the end
+  demo_duration_s: 17.5  # the longest expert (test tube), after the lead-in; shorter ones hold at the end
   display_refresh_hz: [60.0, 144.0]
   pad_reset_every: 0
   seed: 0

@@ -32,7 +32,7 @@ from touchwild.sim.source import DemoSpec
 from touchwild.sim.sources import SOURCES, get_source_factory
 
 _LEFTOVER = re.compile(r"^\..+\.(tmp|old)$")  # formats.atomic.atomic_dir's temp names
-GENERATOR_VERSION = 1  # bump when the recorder's output format changes
+GENERATOR_VERSION = 2  # bump when the recorder's output format changes
 
 
 @functools.lru_cache(maxsize=4)
@@ -61,7 +61,7 @@ class SimParams(Params):
         None, ge=1, description="instead: this many sessions, cycling over the tasks and the environments"
     )
     demos_per_session: int = Field(2, ge=1)
-    demo_duration_s: float = Field(6.0, gt=0.1)
+    demo_duration_s: float = Field(4.5, gt=0.1, description="each demo's task, after its lead-in")
     display_refresh_hz: list[float] = Field(
         default_factory=lambda: [60.0, 144.0], description="cycled over sessions"
     )

@@ -1,11 +1,17 @@
 """The QR lead-in: a phone screen showing the host clock, held before the lens, then taken away.
 
+The demonstrator holds the gripper still through it and a moment after (``settle_s_range``), then
+starts the task (``LeadIn.task_start_s``): a video's first frames without a code are still ones of
+the task's start state, as the closed-loop env starts its episodes.
+
 The screen image shows whatever the display has lit during the exposure: a blend of codes,
 weighted by their share of it (ghosting). It is warped into the rendered frame with a
 perspective that wobbles like a hand, scaled in brightness, and slides out at the end.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -28,6 +34,34 @@ class LeadInConfig(Params):
     tremor_px: float = 5.0  # hand tremor amplitude
     tilt_fraction: float = 0.08  # perspective: corner displacement / screen size
     defocus_sigma_px: float = 0.8  # in screen pixels
+    # still after the screen is gone, before the task starts: longer than the dataset's
+    # `lead_in_margin_s` (0.5 s), so the frames the dataset keeps begin at the task's start state
+    settle_s_range: tuple[float, float] = (0.6, 1.0)
+
+    def draw(self, rng: np.random.Generator, with_screen: bool = True) -> LeadIn:
+        """One demo's lead-in; `with_screen` False: the settle alone (a demo without a QR code)."""
+        hold_s = float(rng.uniform(*self.hold_s_range)) if with_screen else None
+        return LeadIn(self, hold_s, float(rng.uniform(*self.settle_s_range)), rng)
+
+
+@dataclass(frozen=True)
+class LeadIn:
+    """The start of one demo's video: the screen held for `hold_s` (None: no screen) and taken
+    away, then `settle_s` still; `rng` draws the screen's look once the frame size is known."""
+
+    config: LeadInConfig
+    hold_s: float | None
+    settle_s: float
+    rng: np.random.Generator
+
+    @property
+    def task_start_s(self) -> float:
+        """Video time at which the demonstrator starts the task."""
+        screen_s = 0.0 if self.hold_s is None else self.hold_s + self.config.remove_s
+        return screen_s + self.settle_s
+
+    def screen(self, frame_wh: tuple[int, int]) -> QrScreen | None:
+        return None if self.hold_s is None else QrScreen(self.config, self.hold_s, frame_wh, self.rng)
 
 
 def code_image(host_time_ns: int) -> np.ndarray:
@@ -68,10 +102,12 @@ def code_region(screen_corners: np.ndarray) -> np.ndarray:
 class QrScreen:
     """One demo's lead-in: where the screen is at each moment and how it looks."""
 
-    def __init__(self, config: LeadInConfig, frame_wh: tuple[int, int], rng: np.random.Generator):
+    def __init__(
+        self, config: LeadInConfig, hold_s: float, frame_wh: tuple[int, int], rng: np.random.Generator
+    ):
         self.config = config
         self.frame_wh = frame_wh
-        self.hold_s = float(rng.uniform(*config.hold_s_range))
+        self.hold_s = hold_s
         self.brightness = float(rng.uniform(*config.brightness_range))
         width, height = frame_wh
         screen_h = height * rng.uniform(*config.height_fraction_range)

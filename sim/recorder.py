@@ -3,9 +3,11 @@
 The recorder owns time. It lays out the session (pre-roll, demos, gaps), draws the clocks,
 then walks each demo's events in true-time order: a video frame (mid-exposure) or a pad sample.
 Frames are rendered, given the QR lead-in and streamed to the MP4; pad samples get ADC noise
-and are streamed to the CSVs (dropped ones are not written). Pads stream between demos too,
-reading the next demo's start state (after the last demo: its end state). The whole folder
-appears at once (atomic rename).
+and are streamed to the CSVs (dropped ones are not written). Each video is its lead-in (the QR
+screen, then a still settle: the source held at its start, time 0) followed by the demo's
+`duration_s`, so the task starts once the code is gone, as a demonstrator would start it. Pads
+stream between demos too, reading the next demo's start state (after the last demo: its end
+state). The whole folder appears at once (atomic rename).
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ from touchwild.sim.clocks import (
     draw_clocks,
     pad_schedule,
 )
-from touchwild.sim.qr_screen import LeadInConfig, QrScreen
+from touchwild.sim.qr_screen import LeadIn, LeadInConfig
 from touchwild.sim.source import DemoSource, DemoSpec, SourceFactory
 
 EPOCH_NS = 1_767_225_600 * NS_PER_S  # 2026-01-01T00:00:00Z; sessions start within a year after
@@ -51,7 +53,7 @@ class RecorderConfig:
     gap_s_range: tuple[float, float] = (2.0, 4.0)  # between videos
     postroll_s: float = 1.0
     adc_noise_counts: float = 1.5  # std of pad read noise
-    no_qr_demos: tuple[int, ...] = field(default=())  # demo indices recorded without a lead-in
+    no_qr_demos: tuple[int, ...] = field(default=())  # demo indices recorded without a QR screen
 
 
 @dataclass(frozen=True)
@@ -59,6 +61,13 @@ class _DemoPlan:
     demo_id: str
     spec: DemoSpec
     frame_ns: np.ndarray  # (F,) int64 mid-exposure host times
+    lead_in: LeadIn
+
+    def task_time_s(self, host_ns: int) -> float:
+        """The source's time at host time `host_ns`: 0 through the lead-in, then the video's clock,
+        held at the demo's end."""
+        t_s = (int(host_ns) - self.start_ns) / NS_PER_S - self.lead_in.task_start_s
+        return min(max(t_s, 0.0), self.spec.duration_s)
 
     @property
     def start_ns(self) -> int:
@@ -107,25 +116,33 @@ class _PadWriter:
         }
 
 
-def _plan(meta: SessionMeta, specs: list[DemoSpec], config: RecorderConfig, rng: np.random.Generator):
+def _plan(
+    meta: SessionMeta,
+    specs: list[DemoSpec],
+    lead_ins: list[LeadIn],
+    config: RecorderConfig,
+    rng: np.random.Generator,
+):
     """Session start, demo plans and end (host ns), with the clocks drawn."""
     start = EPOCH_NS + int(rng.integers(0, 365 * 86_400)) * NS_PER_S + int(rng.integers(0, NS_PER_S))
     sensor_ids = (meta.sensors.left, meta.sensors.right)
     fps = config.clocks.camera.fps
-    n_frames = [int(np.floor(spec.duration_s * fps)) for spec in specs]
-    if min(n_frames) < 2:
+    if min(spec.duration_s for spec in specs) * fps < 2:
         raise ValueError(
             f"demo durations {[s.duration_s for s in specs]} s: each needs at least 2 video frames"
         )
+    n_frames = [
+        int(np.floor((lead_in.task_start_s + spec.duration_s) * fps))
+        for spec, lead_in in zip(specs, lead_ins)
+    ]
     gaps_s = rng.uniform(*config.gap_s_range, len(specs))  # (D,) the last one is unused
     total_s = config.preroll_s + sum(n / fps for n in n_frames) + gaps_s[:-1].sum() + config.postroll_s
     clocks = draw_clocks(config.clocks, start, start + int(total_s * NS_PER_S), rng)
     plans, t = [], start + int(config.preroll_s * NS_PER_S)
-    for index, (spec, n) in enumerate(zip(specs, n_frames)):
+    for index, (spec, n, lead_in) in enumerate(zip(specs, n_frames, lead_ins)):
         frame_ns = clocks.camera.frame_host_ns(t, n)
-        plans.append(
-            _DemoPlan(f"demo_{index:02d}", dataclasses.replace(spec, sensor_ids=sensor_ids), frame_ns)
-        )
+        spec = dataclasses.replace(spec, sensor_ids=sensor_ids)
+        plans.append(_DemoPlan(f"demo_{index:02d}", spec, frame_ns, lead_in))
         t = int(frame_ns[-1]) + int(gaps_s[index] * NS_PER_S)
     end = plans[-1].end_ns + int(config.postroll_s * NS_PER_S)
     return start, plans, end, clocks
@@ -136,15 +153,11 @@ def _record_demo(
     plan: _DemoPlan,
     source: DemoSource,
     pads: dict[str, _PadWriter],
-    lead_in: tuple[LeadInConfig, np.random.Generator] | None,
     qr: QrSchedule,
     clocks: SessionClocks,
     truth: dict[str, list],
 ) -> None:
-    """Walk one demo's frames and the pad samples up to its last frame, in true-time order.
-
-    `lead_in`: how to draw this demo's QR screen (None: the demo has no lead-in).
-    """
+    """Walk one demo's frames and the pad samples up to its last frame, in true-time order."""
     camera = clocks.camera
     screen = None
     exp_start, exp_end = camera.exposure_ns(plan.frame_ns)
@@ -152,11 +165,11 @@ def _record_demo(
         writer = None
         for k, host_ns in enumerate(plan.frame_ns):
             _sample_pads(pads, source, plan, int(host_ns))
-            t_s = (int(host_ns) - plan.start_ns) / NS_PER_S
-            source.advance(min(t_s, plan.spec.duration_s))
+            t_s = (int(host_ns) - plan.start_ns) / NS_PER_S  # video time
+            source.advance(plan.task_time_s(host_ns))
             image = source.render()  # (H, W, 3) uint8
-            if k == 0 and lead_in is not None:
-                screen = QrScreen(lead_in[0], (image.shape[1], image.shape[0]), lead_in[1])
+            if k == 0:
+                screen = plan.lead_in.screen((image.shape[1], image.shape[0]))
             lit = [
                 (j, int(qr.drawn_ns[j]), share)
                 for j, share in qr.lit_during(int(exp_start[k]), int(exp_end[k]))
@@ -219,8 +232,7 @@ def _sample_pads(pads: dict[str, _PadWriter], source: DemoSource, plan: _DemoPla
         if not due:
             return
         sample_ns, side = min(due)
-        t_s = (int(sample_ns) - plan.start_ns) / NS_PER_S
-        source.advance(min(max(t_s, 0.0), plan.spec.duration_s))
+        source.advance(plan.task_time_s(sample_ns))
         pads[side].sample(source.tactile_counts()[SIDES.index(side)])  # (12, 32)
 
 
@@ -240,7 +252,11 @@ def record_session(
     if not demo_specs:
         raise ValueError("record_session needs at least one DemoSpec")
     rng = np.random.default_rng([seed, 0])
-    start, plans, end, clocks = _plan(meta, demo_specs, config, rng)
+    lead_ins = [
+        config.lead_in.draw(np.random.default_rng([seed, 4, i]), with_screen=i not in config.no_qr_demos)
+        for i in range(len(demo_specs))
+    ]
+    start, plans, end, clocks = _plan(meta, demo_specs, lead_ins, config, rng)
     qr = clocks.display.schedule(start - NS_PER_S, end, np.random.default_rng([seed, 1]))
     target = Path(out_dir) / meta.session_id
     with atomic_dir(target) as tmp:
@@ -256,14 +272,9 @@ def record_session(
         truth: dict[str, list] = {"frames": [], "trajectory": [], "state": []}
         source = None
         try:
-            for index, plan in enumerate(plans):
+            for plan in plans:
                 source = source_factory(plan.spec)
-                lead_in = (
-                    None
-                    if index in config.no_qr_demos
-                    else (config.lead_in, np.random.default_rng([seed, 4, index]))
-                )
-                _record_demo(tmp, plan, source, pads, lead_in, qr, clocks, truth)
+                _record_demo(tmp, plan, source, pads, qr, clocks, truth)
             _sample_pads(pads, source, plans[-1], end + 1)  # post-roll: the last demo's final state
         finally:
             for pad in pads.values():
@@ -330,6 +341,7 @@ def _write_outputs(
                     "video_start_ns": p.start_ns,
                     "frames": len(p.frame_ns),
                     "qr_lead_in": i not in config.no_qr_demos,
+                    "task_start_s": round(p.lead_in.task_start_s, 6),
                 }
                 for i, p in enumerate(plans)
             ],

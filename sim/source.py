@@ -21,14 +21,14 @@ class DemoSpec:
     task: str
     environment: str
     seed: int
-    duration_s: float
+    duration_s: float  # the task; a recorded video adds its lead-in before (sim.recorder)
     sensor_ids: tuple[str, str] = ("pad-L0", "pad-R0")  # (left, right)
 
 
 class DemoSource(Protocol):
     """A simulated demonstration, advanced monotonically in true (host) time."""
 
-    duration_s: float
+    duration_s: float  # the task; a recorded video adds its lead-in before (sim.recorder)
 
     def advance(self, t_s: float) -> None:
         """Move the world to true time ``t_s`` seconds since the demo start (non-decreasing)."""

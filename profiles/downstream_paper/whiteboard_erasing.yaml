@@ -7,7 +7,7 @@ sim:
   environments: [lab]
   sessions_per_combination: 105
   demos_per_session: 1
-  demo_duration_s: 16.0
+  demo_duration_s: 14.5
   pad_reset_every: 0
   seed: 0
   workers: 16

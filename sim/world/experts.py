@@ -74,12 +74,6 @@ class Plan:
         out.waypoints = [replace(w, duration_s=w.duration_s * factor) for w in self.waypoints]
         return out
 
-    def delayed(self, lead_s: float) -> Plan:
-        """The same path starting after holding the start command for ``lead_s``."""
-        out = Plan(self.start).hold(lead_s, "lead_in")
-        out.waypoints += self.waypoints
-        return out
-
     def _locate(self, t_s: float) -> tuple[int, float]:
         elapsed = 0.0
         for i, w in enumerate(self.waypoints):
@@ -106,14 +100,14 @@ class Plan:
 
 
 def fit_to_duration(plan: Plan, duration_s: float, rng: np.random.Generator) -> Plan:
-    """Start after a lead-in hold (the QR clock is shown then) and end before the demo does.
+    """Start at once and end 0.3 s before the demo does (the recorder holds the start still
+    through the QR lead-in, before time 0: ``touchwild.sim.qr_screen.LeadIn``).
 
-    The lead-in is 1.2-1.8 s; a plan too long for what remains is sped up, a short one is
-    slowed by up to 25% (drawn) and then held, so demos of one task differ in tempo too.
+    A plan too long for the demo is sped up, a short one is slowed by up to 25% (drawn) and then
+    held, so demos of one task differ in tempo too.
     """
-    lead_s = min(float(rng.uniform(1.2, 1.8)), 0.25 * duration_s)
-    room_s = max(duration_s - lead_s - 0.3, 0.1)
+    room_s = max(duration_s - 0.3, 0.1)
     factor = float(rng.uniform(0.9, 1.25))
     if plan.duration_s * factor > room_s:
         factor = room_s / plan.duration_s
-    return plan.scaled(factor).delayed(lead_s)
+    return plan.scaled(factor)

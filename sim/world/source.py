@@ -138,7 +138,6 @@ class MujocoDemoSource:
 
 
 PHASES = (
-    "lead_in",
     "approach",
     "descend",
     "grasp",

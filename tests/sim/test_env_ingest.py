@@ -2,7 +2,7 @@
 
 Tolerances: the recorded image went through the MP4 (H.264) before the dataset's crop, resize
 and JPEG; the live one skips the MP4, so the two differ by its compression (mean absolute
-difference < 5 grey levels; measured 3.5, where 0.5 s of motion changes 15). The recorded pads
+difference < 5 grey levels; measured 3.5, where 1 s of motion changes more than 10). The recorded pads
 carry the recorder's ADC noise (1.5 counts, i.e. 0.0025 of the 600-count scale) where the live
 reading is taken noise-free here: max difference 0.02, mean 0.004. The task opens with the
 fingers free (fluid transfer), so the dataset's quiet-frame baseline is the unloaded pad's.
@@ -56,16 +56,19 @@ def test_ingested_frame_equals_the_live_observation(tmp_path, monkeypatch):
     )
     observer = Observer(EnvConfig(), calibrations)
 
-    picks = [k for k in (200, 240, 280) if not frames.qr_in_view[k]]
-    assert picks, "the chosen frames still show the QR lead-in"
+    task_start_ns = start_ns + int(truth.task_start_s("demo_00") * 1e9)  # the source's time 0
+    picks = [int(np.searchsorted(frames.host_time_ns, task_start_ns + s * 1e9)) for s in (1.8, 2.5, 3.2)]
+    assert not frames.qr_in_view[picks].any(), "the chosen frames still show the QR lead-in"
     by_frame = {r["frame_index"]: r for r in rows}
     pair_at = {f: i for i, f in enumerate(pairs["frame_index"])}
     events = []  # (true time s, kind, frame)
     for k in picks:
-        events.append(((int(frames.host_time_ns[k]) - start_ns) / 1e9, "image", k))
+        events.append(((int(frames.host_time_ns[k]) - task_start_ns) / 1e9, "image", k))
         for side in ("left", "right"):
             row = pairs[f"{side}_row"][pair_at[k]]
-            events.append(((int(truth.pads[side].sample_ns_by_csv_row()[row]) - start_ns) / 1e9, side, k))
+            events.append(
+                ((int(truth.pads[side].sample_ns_by_csv_row()[row]) - task_start_ns) / 1e9, side, k)
+            )
     live = MujocoDemoSource(DemoSpec("fluid_transfer", "office", 4, 6.0, ("pad-L3", "pad-R3")))
     images, pads = {}, {}
     for t, kind, k in sorted(events):
@@ -81,5 +84,5 @@ def test_ingested_frame_equals_the_live_observation(tmp_path, monkeypatch):
         stored = np.asarray(by_frame[k]["tactile"], np.float32).reshape(24, 32)
         assert stored.max() > 0.05  # the bulb is held: the comparison is not of two blanks
         assert np.abs(stored - tactile).max() < 0.02 and np.abs(stored - tactile).mean() < 0.004
-    far = decode_jpeg(by_frame[picks[0] + 30]["image_jpeg"]).astype(float)
+    far = decode_jpeg(by_frame[picks[0] + 60]["image_jpeg"]).astype(float)  # 1 s later
     assert np.abs(far - images[picks[0]]).mean() > 2 * IMAGE_TOL  # the image check can fail

@@ -10,14 +10,14 @@ source reports at the image time, and the one converter both sides call
 
 Tolerances (test_env_ingest's reasoning): the dataset's image went through the MP4 (H.264) before
 the crop, resize and JPEG, the live one skips the MP4: mean absolute difference < 5 grey levels
-(measured 2.6; the same view 0.5 s later differs by 15). The recorded pads carry the recorder's ADC
-noise (1.5 counts, 0.0025 of the 600-count scale), the live reading is noise-free: max 0.02, mean
-0.004 (measured 0.008, 0.0009). The task opens with the fingers free, so the dataset's quiet-frame
-baseline is the unloaded pad's. Pose and width are the very numbers the recorder wrote to
-trajectory.csv (float64, read back as the dataset's float32, as the env casts them): equal to
-float32 rounding, 1e-6 (measured 0). The policy (random init, normalisers fitted on the dataset's
-windows) acts on both with the same noise; its chunks are compared in its own normalised units
-(each action dimension's [-1, 1] range), so no dimension's scale dominates.
+(measured 2.6; the same view 1 s later differs by more than twice that). The recorded pads carry
+the recorder's ADC noise (1.5 counts, 0.0025 of the 600-count scale), the live reading is noise-
+free: max 0.02, mean 0.004 (measured 0.008, 0.0009). The task opens with the fingers free, so the
+dataset's quiet-frame baseline is the unloaded pad's. Pose and width are the very numbers the
+recorder wrote to trajectory.csv (float64, read back as the dataset's float32, as the env casts
+them): equal to float32 rounding, 1e-6 (measured 0). The policy (random init, normalisers fitted on
+the dataset's windows) acts on both with the same noise; its chunks are compared in its own
+normalised units (each action dimension's [-1, 1] range), so no dimension's scale dominates.
 """
 
 import itertools
@@ -41,7 +41,7 @@ from touchwild.models.policy.config import PolicyConfig, UNetConfig
 # when first loaded after an EGL context exists (run_ingest loads it through the stage records).
 from touchwild.models.policy.policy import Policy
 from touchwild.models.reader import EpisodeWindowDataset, WindowSpec
-from touchwild.sim.env import EnvConfig, Observer
+from touchwild.sim.env import EnvConfig, Observer, make
 from touchwild.sim.recorder import RecorderConfig, record_session
 from touchwild.sim.source import DemoSpec
 from touchwild.sim.world.source import MujocoDemoSource, make_source
@@ -95,9 +95,14 @@ def test_env_and_dataset_observations_give_the_same_actions(tmp_path, monkeypatc
     table = handle.episode(key, ["frame_index", "tactile"])
     frame_of_row = table.column("frame_index").to_numpy()
     tactile_of_row = np.stack(table.column("tactile").to_numpy(zero_copy_only=False))  # (L, 768)
-    anchors = [int(np.flatnonzero(frame_of_row == f)[0]) for f in (200, 240, 280)]  # rows
+    truth = gt.read_ground_truth(session)
+    frames = truth.demos["demo_00"]
+    task_start_ns = int(frames.host_time_ns[0]) + int(truth.task_start_s("demo_00") * 1e9)  # source time 0
+    # the rows 1.5, 3.0 and 4.5 s into the task
+    picks = [int(np.searchsorted(frames.host_time_ns, task_start_ns + s * 1e9)) for s in (1.5, 3.0, 4.5)]
+    anchors = [int(np.flatnonzero(frame_of_row == f)[0]) for f in picks]  # rows
     assert all(tactile_of_row[t].max() > 0.05 for t in anchors)  # the bulb is held: not two blanks
-    far = anchors[0] + 30  # a row 30 frames (0.5 s) later: the checks can fail
+    far = anchors[0] + 60  # a row 60 frames (1 s) later: the checks can fail
     items = {t: windows[t] for t in (*anchors, far)}
     assert not any(item["obs_is_pad"].any() for item in items.values())
     obs_frames = {t: frame_of_row[t + stride * np.arange(-1, 1)] for t in anchors}  # (To,), oldest first
@@ -105,17 +110,16 @@ def test_env_and_dataset_observations_give_the_same_actions(tmp_path, monkeypatc
 
     # The env side: the live source advanced to each obs row's true times, in time order.
     pairs = pq.read_table(out / "align" / session.name / "demo_00.pairs.parquet").to_pydict()
-    truth = gt.read_ground_truth(session)
-    frames = truth.demos["demo_00"]
-    start_ns = int(frames.host_time_ns[0])
     pair_at = {f: i for i, f in enumerate(pairs["frame_index"])}
     events = []  # (true time s, kind, frame)
     for k in sorted({int(f) for fs in obs_frames.values() for f in fs}):
         assert not frames.qr_in_view[k]
-        events.append(((int(frames.host_time_ns[k]) - start_ns) / 1e9, "image", k))
+        events.append(((int(frames.host_time_ns[k]) - task_start_ns) / 1e9, "image", k))
         for side in ("left", "right"):
             row = pairs[f"{side}_row"][pair_at[k]]
-            events.append(((int(truth.pads[side].sample_ns_by_csv_row()[row]) - start_ns) / 1e9, side, k))
+            events.append(
+                ((int(truth.pads[side].sample_ns_by_csv_row()[row]) - task_start_ns) / 1e9, side, k)
+            )
     calibrations = tuple(
         PadCalibration.from_dict(json.loads((out / "dataset" / "calibration" / f"{sid}.json").read_text()))
         for sid in SPEC.sensor_ids
@@ -149,6 +153,14 @@ def test_env_and_dataset_observations_give_the_same_actions(tmp_path, monkeypatc
         assert d["image_mean"] < IMAGE_TOL, d
         assert d["tactile_max"] < TACTILE_MAX_TOL and d["tactile_mean"] < TACTILE_MEAN_TOL, d
         assert d["pose_max"] < PROPRIO_TOL and d["width_max"] < PROPRIO_TOL, d
+    # The episode opens as the env's episodes of the demo's seed do: at the task's start state (the
+    # recorder holds it through the QR lead-in; the dataset's first rows are the still ones after).
+    env = make(SPEC.task, seed=SPEC.seed, environment=SPEC.environment, sensor_ids=SPEC.sensor_ids)
+    start = env.reset()
+    env.close()
+    first = windows.episodes[0]
+    assert np.abs(first.pose[0] - start["pose"]).max() < PROPRIO_TOL
+    assert abs(float(first.gripper_width[0, 0]) - start["gripper_width"]) < PROPRIO_TOL
     d = _differences(items[far]["obs"], env_obs[anchors[0]])
     assert d["image_mean"] > 2 * IMAGE_TOL and d["pose_max"] > 1000 * PROPRIO_TOL, d
 

@@ -10,7 +10,8 @@ T0 = 1_780_000_000_123_456_789
 
 
 def _screen(seed=0):
-    return QrScreen(LeadInConfig(), (640, 480), np.random.default_rng(seed))
+    rng = np.random.default_rng(seed)
+    return QrScreen(LeadInConfig(), float(rng.uniform(1.0, 1.8)), (640, 480), rng)
 
 
 def test_code_image_reads_back():
