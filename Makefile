@@ -2,6 +2,7 @@
 PYTHON ?= python3.11
 VENV   ?= .venv
 BIN    := $(VENV)/bin
+LEROBOT := lerobot==0.4.4
 # the stages run `touchwild ...` and `dvc ...`: the venv's commands come first on PATH
 export PATH := $(abspath $(BIN)):$(PATH)
 APT_PACKAGES := libzbar0 libegl1 libosmesa6 libgl1 ffmpeg \
@@ -23,7 +24,9 @@ $(BIN)/touchwild: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q torch==2.14.1 torchvision==0.29.1
-	$(BIN)/pip install -q -e .
+	$(BIN)/pip install -q -e '.[interop]'
+	@# lerobot's code without its pins (torch<2.11): its dataset code runs on this torch (docs/interop.md)
+	$(BIN)/pip install -q --no-deps $(LEROBOT)
 	touch $@
 
 # The main job on the embedded default: simulated sessions through the whole DVC graph, on CPU.

@@ -46,6 +46,17 @@ def mat_to_quat_xyzw(m: np.ndarray) -> np.ndarray:
     return q if q[3] >= 0 else -q
 
 
+def axis_angle_to_quat_xyzw(rotvec: np.ndarray) -> np.ndarray:
+    """(..., 3) axis-angle (unit axis times angle in radians, UMI's `eef_rot_axis_angle`) ->
+    (..., 4) x, y, z, w with w >= 0, as :func:`mat_to_quat_xyzw` gives."""
+    rotvec = np.asarray(rotvec, dtype=np.float64)
+    angle = np.linalg.norm(rotvec, axis=-1, keepdims=True)  # (..., 1)
+    # sin(angle / 2) / angle, its limit 1/2 (within float64) below 1e-8 rad
+    scale = np.where(angle > 1e-8, np.sin(angle / 2) / np.maximum(angle, 1e-300), 0.5)
+    quat = np.concatenate([rotvec * scale, np.cos(angle / 2)], axis=-1)  # (..., 4)
+    return np.where(quat[..., 3:] < 0, -quat, quat)
+
+
 def pose_to_mat(pose: np.ndarray) -> np.ndarray:
     """(7,) pose -> (4, 4) homogeneous transform."""
     out = np.eye(4)

@@ -33,7 +33,7 @@ from touchwild.formats.observation import image_obs, policy_observation, tactile
 from touchwild.formats.pads import TACTILE_SHAPE, TACTILE_TAXELS
 from touchwild.formats.preprocess import decode_jpeg
 
-__all__ = ["EpisodeWindowDataset", "PairSamples", "WindowSpec", "window_rows"]
+__all__ = ["EpisodeWindowDataset", "PairSamples", "WindowSpec", "fill_nearest", "window_rows"]
 
 
 def _image_tensor(jpeg: bytes) -> torch.Tensor:
@@ -128,7 +128,7 @@ class _Episode:
     stride: int  # rows per control step
 
 
-def _fill_nearest(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
+def fill_nearest(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
     """Rows where `valid` is False take the nearest earlier valid row (or the first valid one)."""
     index = np.where(valid, np.arange(len(valid)), -1)
     index = np.maximum.accumulate(index)
@@ -187,9 +187,9 @@ class EpisodeWindowDataset(Dataset):
                     key,
                     table.column("image_jpeg") if with_images else None,
                     _tactile_array(table.column("tactile")),
-                    _fill_nearest(pose, valid),
+                    fill_nearest(pose, valid),
                     valid,
-                    _fill_nearest(width, valid),
+                    fill_nearest(width, valid),
                     stride,
                 )
             )

@@ -19,6 +19,8 @@ COMMANDS: dict[str, str] = {
     "ui": "touchwild.pipeline.commands.ui:ui",
     "params": "touchwild.pipeline.commands.params:params",
     "metrics": "touchwild.pipeline.commands.metrics:metrics",
+    "import": "touchwild.pipeline.commands.interop:import_",
+    "export": "touchwild.pipeline.commands.interop:export",
 }
 
 BENCHMARKS: dict[str, str] = {

@@ -13,7 +13,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 FLOOR = {"formats": 0, "capture": 1, "sim": 1, "models": 1, "pipeline": 2}
 # Inside pipeline/: the library folders never import the doors above them.
-PIPELINE_LIBRARY = ("dataset", "sync", "pretrain")
+PIPELINE_LIBRARY = ("dataset", "sync", "pretrain", "interop")
 PIPELINE_DOORS = ("stages", "commands", "defs", "dagster_dvc", "dagster_checks", "definitions", "cli")
 
 

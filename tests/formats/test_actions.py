@@ -6,6 +6,7 @@ import pytest
 from touchwild.formats.actions import (
     ACTION_DIM,
     apply_action,
+    axis_angle_to_quat_xyzw,
     mat_to_pose,
     mat_to_quat_xyzw,
     pose_to_mat,
@@ -67,3 +68,28 @@ def test_rebase_action_keeps_the_target_and_the_width():
     np.testing.assert_allclose(pose_to_mat(got), pose_to_mat(want), atol=1e-12)
     with pytest.raises(ValueError, match="10 finite floats"):
         rebase_action(anchor, np.zeros(9), reference)
+
+
+def _rodrigues(rotvec: np.ndarray) -> np.ndarray:
+    """Rotation matrix of an axis-angle vector by Rodrigues' formula (the closed form to check against)."""
+    angle = np.linalg.norm(rotvec)
+    if angle == 0:
+        return np.eye(3)
+    k = rotvec / angle
+    cross = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + np.sin(angle) * cross + (1 - np.cos(angle)) * cross @ cross
+
+
+def test_axis_angle_to_quaternion_closed_forms_and_rodrigues():
+    s = np.sqrt(0.5)
+    np.testing.assert_allclose(axis_angle_to_quat_xyzw([0, 0, np.pi / 2]), [0, 0, s, s], atol=1e-15)
+    np.testing.assert_array_equal(axis_angle_to_quat_xyzw([0, 0, 0]), [0, 0, 0, 1])
+    np.testing.assert_allclose(axis_angle_to_quat_xyzw([1e-10, 0, 0]), [5e-11, 0, 0, 1], rtol=1e-12)
+    # 1.5 pi about x is -0.5 pi about x: w >= 0 as mat_to_quat_xyzw gives
+    np.testing.assert_allclose(axis_angle_to_quat_xyzw([1.5 * np.pi, 0, 0]), [-s, 0, 0, s], atol=1e-15)
+    rng = np.random.default_rng(4)
+    rotvecs = rng.normal(size=(20, 3)) * 1.5  # (20, 3)
+    quats = axis_angle_to_quat_xyzw(rotvecs)  # (20, 4), batched
+    for rotvec, quat in zip(rotvecs, quats):
+        np.testing.assert_allclose(quat_xyzw_to_mat(quat), _rodrigues(rotvec), atol=1e-12)
+        np.testing.assert_allclose(quat, mat_to_quat_xyzw(_rodrigues(rotvec)), atol=1e-12)
