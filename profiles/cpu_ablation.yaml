@@ -7,6 +7,9 @@
 # `tokens` rows (added below to the default's runs). Not yet run end to end:
 # the estimate is ~12 min recording, ~5 min sync and dataset, ~15 min pretraining, ~60 min policies,
 # ~20 min evaluation.
+# Its test-tube row, run in part (profiles/cpu_ablation_test_tube.yaml): 750 policy steps leave the
+# loss at 0.17 and the policies at 0/20; one demo needs ~3300 steps to be learnt
+# (profiles/overfit_test_tube.yaml), which 20 policies cannot have in 3 hours on 2 cores.
 extends: ../params.yaml
 sim_downstream:
   sessions_per_combination: 2

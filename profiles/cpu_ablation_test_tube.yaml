@@ -5,6 +5,8 @@
 # Only the test tube's downstream demos are recorded (10, in the lab); the rest is the CPU ablation
 # profile. The pretraining corpus then lacks the other tasks' downstream demos, so these cells are
 # close to, not the same as, that profile's full run.
+# Measured (2026-12-17, after the lead-in fix): without_cross_attention 0/20 in every column, loss
+# 0.17 after its 750 steps: undertrained (docs/evaluation.md "What the CPU runs show").
 extends: cpu_ablation.yaml
 sim_downstream:
   tasks: [test_tube_collection]
