@@ -33,7 +33,7 @@ from touchwild.formats.observation import image_obs, policy_observation, tactile
 from touchwild.formats.pads import TACTILE_SHAPE, TACTILE_TAXELS
 from touchwild.formats.preprocess import decode_jpeg
 
-__all__ = ["EpisodeWindowDataset", "PairSamples", "WindowSpec", "fill_nearest", "window_rows"]
+__all__ = ["EpisodeWindowDataset", "PairSamples", "WindowSpec", "filled_pose_and_width", "window_rows"]
 
 
 def _image_tensor(jpeg: bytes) -> torch.Tensor:
@@ -128,12 +128,26 @@ class _Episode:
     stride: int  # rows per control step
 
 
-def fill_nearest(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
+def _fill_nearest(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
     """Rows where `valid` is False take the nearest earlier valid row (or the first valid one)."""
     index = np.where(valid, np.arange(len(valid)), -1)
     index = np.maximum.accumulate(index)
     index[index < 0] = np.flatnonzero(valid)[0]
     return values[index]
+
+
+def filled_pose_and_width(table: pa.Table) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """An episode's `pose` (L, 7) and `gripper_width` (L,) as float64 (the stored float32 values),
+    rows without a pose taking the nearest earlier valid one, and which rows had one (L,) bool;
+    None when no row has a pose."""
+    valid = pc.is_valid(table.column("pose")).to_numpy(zero_copy_only=False)
+    if not valid.any():
+        return None
+    no_pose = pa.scalar([0.0] * POSE_DIM, table.schema.field("pose").type)
+    pose = pc.list_flatten(pc.fill_null(table.column("pose"), no_pose)).to_numpy(zero_copy_only=False)
+    width = pc.fill_null(table.column("gripper_width"), 0.0).to_numpy(zero_copy_only=False)
+    pose = pose.astype(np.float64).reshape(-1, POSE_DIM)
+    return _fill_nearest(pose, valid), _fill_nearest(width.astype(np.float64), valid), valid
 
 
 def _frame_rate_hz(image_time_ns: np.ndarray) -> float:
@@ -169,27 +183,23 @@ class EpisodeWindowDataset(Dataset):
         columns += ["image_jpeg"] if with_images else []
         for key in keys if keys is not None else dataset.keys:
             table = dataset.episode(key, columns)
-            valid = pc.is_valid(table.column("pose")).to_numpy(zero_copy_only=False)
-            if not valid.any():
+            filled = filled_pose_and_width(table)
+            if filled is None:
                 self.skipped.append(key)
                 continue
             stride = spec.stride(_frame_rate_hz(table.column("image_time_ns").to_numpy()))
             if len(table) < spec.steps() * stride:
                 self.too_short.append(key)
                 continue
-            no_pose = pa.scalar([0.0] * POSE_DIM, table.schema.field("pose").type)
-            pose = pc.list_flatten(pc.fill_null(table.column("pose"), no_pose))
-            pose = pose.to_numpy(zero_copy_only=False).astype(np.float32).reshape(-1, POSE_DIM)  # (L, 7)
-            width = pc.fill_null(table.column("gripper_width"), 0.0).to_numpy(zero_copy_only=False)
-            width = width.astype(np.float32)[:, None]  # (L, 1)
+            pose, width, valid = filled  # (L, 7), (L,), (L,)
             self.episodes.append(
                 _Episode(
                     key,
                     table.column("image_jpeg") if with_images else None,
                     _tactile_array(table.column("tactile")),
-                    fill_nearest(pose, valid),
+                    pose.astype(np.float32),
                     valid,
-                    fill_nearest(width, valid),
+                    width.astype(np.float32)[:, None],  # (L, 1)
                     stride,
                 )
             )

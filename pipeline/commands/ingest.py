@@ -14,6 +14,7 @@ from pathlib import Path
 
 import click
 
+from touchwild.pipeline.commands.options import params_option, repo_params
 from touchwild.pipeline.tracking import repo_root
 
 RAW_ROOT = "data/raw"  # the raw root in dvc.yaml's commands
@@ -113,13 +114,7 @@ def exit_code(dataset_dir: Path) -> int:
     required=True,
     help="where qr/, align/, dataset/ ... go",
 )
-@click.option(
-    "--params",
-    "params",
-    type=click.Path(path_type=Path, dir_okay=False, exists=True),
-    default=None,
-    help="params file (default: params.yaml at the repo root, if any)",
-)
+@params_option("params", "params file (default: params.yaml at the repo root, if any)")
 @click.option("--figures/--no-figures", default=True, help="also draw reports/sync/ figures under --out")
 def ingest(raw: Path, out: Path, params: Path | None, figures: bool) -> None:
     """Turn a folder of raw sessions into the dataset, without DVC, and print what happened.
@@ -127,8 +122,7 @@ def ingest(raw: Path, out: Path, params: Path | None, figures: bool) -> None:
     Exit status: 0 complete, 3 complete with quarantine (anything in the quarantine table,
     skipped files included), 1 failed (no current dataset: the old one, if any, is marked stale).
     """
-    if params is None and (repo_root() / "params.yaml").is_file():
-        params = repo_root() / "params.yaml"
+    params = repo_params(params)
     try:
         run_ingest(raw, out, params, figures)
     except (click.ClickException, click.exceptions.Exit, click.Abort):

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from touchwild.pipeline.tracking import repo_root
+from touchwild.pipeline.commands.options import params_option, repo_params
 
 FOLDER = click.Path(path_type=Path, file_okay=False)
 
@@ -35,12 +35,9 @@ def import_() -> None:
 @click.option("--task", default=None, help="task of every episode (default: the file name without .zarr.zip)")
 @click.option("--environment", default="release", show_default=True, help="environment of every episode")
 @click.option("--session", "session_id", default=None, help="session id (default: the file name, as --task)")
-@click.option(
-    "--params",
+@params_option(
     "params_file",
-    type=click.Path(path_type=Path, dir_okay=False, exists=True),
-    default=None,
-    help="params file: its `dataset:` section sizes the images (default: the repo's params.yaml, if any)",
+    "params file: its `dataset:` section sizes the images (default: the repo's params.yaml, if any)",
 )
 def release(
     zarr_path: Path,
@@ -61,8 +58,7 @@ def release(
     from touchwild.pipeline.interop.replay_buffer import ReplayBufferError
     from touchwild.pipeline.stage_record import EXIT_COMPLETE, EXIT_QUARANTINED
 
-    if params_file is None and (repo_root() / "params.yaml").is_file():
-        params_file = repo_root() / "params.yaml"
+    params_file = repo_params(params_file)
     name = default_name(zarr_path)
     labels = ReleaseLabels(session_id or name, task or name, environment, rate_hz)
     try:

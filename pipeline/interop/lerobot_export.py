@@ -18,12 +18,12 @@ import numpy as np
 import pyarrow.compute as pc
 from tqdm import tqdm
 
-from touchwild.formats.actions import POSE_DIM, relative_action
+from touchwild.formats.actions import relative_action
 from touchwild.formats.atomic import atomic_dir
 from touchwild.formats.dataset import DatasetHandle, open_dataset
 from touchwild.formats.pads import TACTILE_SHAPE
 from touchwild.formats.preprocess import decode_jpeg
-from touchwild.models.reader import fill_nearest
+from touchwild.models.reader import filled_pose_and_width
 
 IMAGE_KEY = "observation.images.camera0"
 TACTILE_KEY = "observation.tactile"
@@ -79,13 +79,10 @@ def episode_arrays(data: DatasetHandle, key: str) -> dict | None:
     """One episode as the export's per-frame arrays (None without any pose): frame_index (L,),
     jpeg (L,) bytes, tactile (L, 24, 32), state (L, 8), action (L, 10), pose_valid (L,), task."""
     table = data.episode(key, _COLUMNS)
-    valid = pc.is_valid(table["pose"]).to_numpy(zero_copy_only=False)  # (L,)
-    if not valid.any():
+    filled = filled_pose_and_width(table)
+    if filled is None:
         return None
-    pose = np.zeros((len(table), POSE_DIM), np.float64)
-    pose[valid] = pc.list_flatten(table["pose"].drop_null()).to_numpy().reshape(-1, POSE_DIM)
-    width = pc.fill_null(table["gripper_width"], 0.0).to_numpy().astype(np.float64)  # (L,)
-    pose, width = fill_nearest(pose, valid), fill_nearest(width, valid)
+    pose, width, valid = filled  # (L, 7), (L,), (L,)
     following = np.minimum(np.arange(len(table)) + 1, len(table) - 1)  # the next frame; the last: itself
     action = np.stack([relative_action(pose[i], pose[j], width[j]) for i, j in enumerate(following)])
     tactile = pc.list_flatten(table["tactile"]).to_numpy().astype(np.float32)
