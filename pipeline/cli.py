@@ -31,6 +31,7 @@ BENCHMARKS: dict[str, str] = {
     "probe": "touchwild.pipeline.bench.probe:probe",
     "pretrain": "touchwild.pipeline.bench.pretrain:pretrain",
     "policy": "touchwild.pipeline.bench.policy:policy",
+    "repro": "touchwild.pipeline.bench.repro:repro",
 }
 
 
