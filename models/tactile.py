@@ -14,6 +14,7 @@ from touchwild.models.config import TACTILE_HW
 from touchwild.models.masking import patchify
 
 TACTILE_SHAPE = (1, *TACTILE_HW)
+FEATURE_CELLS = (TACTILE_HW[0] // 8) * (TACTILE_HW[1] // 8)  # the 3x4 map after three stride-2 convolutions
 
 
 def as_tactile_image(tactile: torch.Tensor) -> torch.Tensor:
@@ -43,10 +44,12 @@ class Colormap(nn.Module):
 
 
 class TactileCNN(nn.Module):
-    """Three stride-2 3x3 convolutions (16/32/64 channels, ReLU), global average pool, linear to d.
+    """Three stride-2 3x3 convolutions (16/32/64 channels, ReLU), the 64x3x4 map flattened, linear to d.
 
-    (B, 3, 24, 32) -> (B, d). The official release puts BatchNorm after each convolution; the paper
-    does not, and neither does this (no batch statistics to average in the EMA or sync in DDP).
+    (B, 3, 24, 32) -> (B, d). The official release pools the map to 64 values, which drops where on
+    the pads the contact is; flattening keeps it (docs/models.md "Choices" has the measured gain).
+    The release puts BatchNorm after each convolution; the paper does not, and neither does this
+    (no batch statistics to average in the EMA or sync in DDP).
     """
 
     def __init__(self, embed_dim: int):
@@ -55,11 +58,11 @@ class TactileCNN(nn.Module):
         for c_in, c_out in ((3, 16), (16, 32), (32, 64)):
             layers += [nn.Conv2d(c_in, c_out, kernel_size=3, stride=2, padding=1), nn.ReLU()]
         self.convs = nn.Sequential(*layers)
-        self.head = nn.Linear(64, embed_dim)
+        self.head = nn.Linear(64 * FEATURE_CELLS, embed_dim)
 
     def forward(self, tactile_rgb: torch.Tensor) -> torch.Tensor:
         features = self.convs(tactile_rgb)  # (B, 64, 3, 4)
-        return self.head(features.mean(dim=(2, 3)))  # (B, d)
+        return self.head(features.flatten(1))  # (B, 768) -> (B, d)
 
 
 class TactilePatchTokens(nn.Module):

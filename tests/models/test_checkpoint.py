@@ -56,7 +56,7 @@ def test_another_architecture_lists_missing_unexpected_and_shape_mismatches(tmp_
     message = str(error.value)
     # d = 32 is not the ViT's width, so this model has a projection the file lacks.
     assert "missing keys (2): encoder.vision_proj.bias, encoder.vision_proj.weight" in message
-    assert "encoder.tactile_cnn.head.weight: file (64, 64) vs model (32, 64)" in message
+    assert "encoder.tactile_cnn.head.weight: file (64, 768) vs model (32, 768)" in message
 
 
 def test_foreign_file_and_non_finite_weights_are_refused(tmp_path):
