@@ -2,8 +2,8 @@
 
 Runs `dvc repro` (extra arguments passed through) in the project, echoing its output and writing it
 to a log whose lines start with the epoch second they were read at; or reads such a log
-(`--from-log`). A stage's time runs from its "Running stage" line to the next one (or the end of
-the run), so it includes DVC's own hashing and caching of that stage. Prints one row per stage name
+(`--from-log`). A stage's time runs from its "Running stage" line to the next line naming a stage (or
+the end of the run), so it includes DVC's own hashing and caching of that stage. Prints one row per stage name
 (`evaluate@a`, `evaluate@b` -> `evaluate`), the total, and the total against `--budget-min` (the
 evaluation issue's 40 minutes for the default chain from an empty clone).
 """
@@ -20,7 +20,7 @@ from pathlib import Path
 
 import click
 
-STAGE_START = re.compile(r"Running stage '([^']+)'")
+STAGE_LINE = re.compile(r"(Running stage|Stage) '([^']+)'")  # a run starts; or one is skipped or restored
 
 
 @dataclass(frozen=True)
@@ -34,13 +34,13 @@ class StageTime:
 
 
 def stage_times(log: list[tuple[float, str]]) -> list[StageTime]:
-    """(epoch seconds, line) in order -> each stage that ran, timed to the next stage's start or
-    the last line."""
-    starts = [(t, m.group(1)) for t, line in log if (m := STAGE_START.search(line))]
-    if not starts:
-        return []
-    ends = [t for t, _ in starts[1:]] + [log[-1][0]]
-    return [StageTime(name, end - start) for (start, name), end in zip(starts, ends, strict=True)]
+    """(epoch seconds, line) in order -> each stage that ran, timed to the next line naming a stage
+    (one that runs, is skipped as unchanged or is restored from the run cache) or the last line."""
+    marks = [
+        (t, m.group(1) == "Running stage", m.group(2)) for t, line in log if (m := STAGE_LINE.search(line))
+    ]
+    ends = [t for t, _, _ in marks[1:]] + [log[-1][0]] if marks else []
+    return [StageTime(name, end - start) for (start, ran, name), end in zip(marks, ends, strict=True) if ran]
 
 
 def read_log(path: Path) -> list[tuple[float, str]]:

@@ -63,11 +63,13 @@ def test_a_stage_runs_to_the_next_ones_start_and_the_last_to_the_end_of_the_log(
         "not stamped, left out\n"
         "160.0 Running stage 'policy@a':\n"
         "190.0 Running stage 'policy@b':\n"
-        "250.0 Use `dvc push` to send your updates to remote storage.\n"
+        "250.0 Stage 'policy@c' didn't change, skipping\n"
+        "251.0 Running stage 'evaluate@b':\n"
+        "262.0 Use `dvc push` to send your updates to remote storage.\n"
     )
     times = {t.name: t.seconds for t in stage_times(read_log(log))}
-    assert times == {"sim_record": 58.5, "policy@a": 30.0, "policy@b": 60.0}
+    assert times == {"sim_record": 58.5, "policy@a": 30.0, "policy@b": 60.0, "evaluate@b": 11.0}
     result = CliRunner().invoke(main, ["bench", "repro", "--from-log", str(log), "--budget-min", "2"])
     assert result.exit_code == 0, result.output
-    assert "FAIL  2.5 min against the 2-min budget = 1.24x" in result.output
+    assert "FAIL  2.7 min against the 2-min budget = 1.33x" in result.output
     assert "no epoch-second prefix" in result.output
