@@ -1,15 +1,17 @@
 """`touchwild bench repro`: the wall time of a `dvc repro`, per stage, against the chain's budget.
 
 Runs `dvc repro` (extra arguments passed through) in the project, echoing its output and writing it
-to a log whose lines start with the epoch second they were read at; or reads such a log
-(`--from-log`). A stage's time runs from its "Running stage" line to the next line naming a stage (or
-the end of the run), so it includes DVC's own hashing and caching of that stage. Prints one row per stage name
-(`evaluate@a`, `evaluate@b` -> `evaluate`), the total, and the total against `--budget-min` (the
-evaluation issue's 40 minutes for the default chain from an empty clone).
+to a log whose lines start with the epoch second they were read at (a progress bar's line: its last
+state); or reads such a log (`--from-log`). A stage's time runs from its "Running stage" line to the
+next line naming a stage (or the end of the run), so it includes DVC's own hashing and caching of
+that stage. Prints one row per stage name (`evaluate@a`, `evaluate@b` -> `evaluate`), the total, and
+the total against `--budget-min` (the evaluation issue's 40 minutes for the default chain from an
+empty clone).
 """
 
 from __future__ import annotations
 
+import io
 import re
 import subprocess
 import sys
@@ -63,12 +65,11 @@ def run_logged(args: list[str], cwd: Path, log_path: Path) -> tuple[int, list[tu
     log_path.parent.mkdir(parents=True, exist_ok=True)
     with log_path.open("w") as out:
         out.write(f"{log[0][0]:.3f} {log[0][1]}\n")
-        process = subprocess.Popen(
-            command, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1
-        )
-        for line in process.stdout:
+        process = subprocess.Popen(command, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        for line in io.TextIOWrapper(process.stdout, errors="replace", newline="\n"):  # "\r" stays in
             stamp, line = time.time(), line.rstrip("\n")
             click.echo(line)
+            line = line.rsplit("\r", 1)[-1]  # a progress bar's updates: its last one
             out.write(f"{stamp:.3f} {line}\n")
             out.flush()
             log.append((stamp, line))

@@ -12,17 +12,17 @@ from touchwild.pipeline.bench.repro import read_log, stage_times
 from touchwild.pipeline.cli import main
 
 SLEEP_S = 0.4
+SLEEP = f"{sys.executable} -c 'import time; time.sleep({SLEEP_S})'"
 DVC_YAML = {
     "stages": {
         "first": {
-            "cmd": f"{sys.executable} -c 'import time; time.sleep({SLEEP_S})' && echo a > a.txt",
+            "cmd": f"{SLEEP} && printf 'bar 1\\rbar 2\\n' && echo a > a.txt",  # a progress bar's two states
             "outs": ["a.txt"],
         },
         "evaluate": {
             "foreach": ["x", "y"],
             "do": {
-                "cmd": f"{sys.executable} -c 'import time; time.sleep({SLEEP_S})' && echo ${{item}} > "
-                "${item}.txt",
+                "cmd": f"{SLEEP} && echo ${{item}} > ${{item}}.txt",
                 "deps": ["a.txt"],
                 "outs": ["${item}.txt"],
             },
@@ -44,6 +44,9 @@ def test_it_runs_dvc_and_times_every_stage_that_ran_from_the_log_it_writes(tmp_p
     )
     assert result.exit_code == 0, result.output
     assert (tmp_path / "y.txt").read_text() == "y\n"  # dvc did run the graph
+    logged = [line for _, line in read_log(log)]
+    assert "bar 2" in logged and "bar 1" not in logged  # a progress bar's last state only
+    assert not any("\r" in line for line in logged)
     times = stage_times(read_log(log))
     assert sorted(t.name for t in times) == ["evaluate@x", "evaluate@y", "first"]
     assert all(t.seconds >= SLEEP_S for t in times)  # each includes its command's sleep
