@@ -11,6 +11,7 @@ is interrupted.
 
 from __future__ import annotations
 
+import io
 import os
 import signal
 import subprocess
@@ -88,8 +89,11 @@ def stop_group(proc: subprocess.Popen, grace_s: float = 10.0) -> None:
             continue
 
 
-def _stream(argv: list[str], cwd: Path, log: Callable[[str], None], tail: deque) -> tuple[int, int]:
-    """Run `argv`, passing each output line to `log`; return (exit code, lines)."""
+def stream_lines(
+    argv: list[str], cwd: Path, log: Callable[[str], None], tail: deque | None = None
+) -> tuple[int, int]:
+    """Run `argv`, passing each output line (a progress bar: its last state; DVC's hints left out)
+    to `log`, and to `tail` where given; return (exit code, lines)."""
     proc = subprocess.Popen(
         argv,
         cwd=cwd,
@@ -97,21 +101,20 @@ def _stream(argv: list[str], cwd: Path, log: Callable[[str], None], tail: deque)
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         stdin=subprocess.DEVNULL,
-        text=True,
-        errors="replace",
-        bufsize=1,
         start_new_session=True,
         preexec_fn=reset_signals,
     )
     lines, in_hint = 0, False
     try:
-        for raw in proc.stdout:
+        # split on "\n" only (text mode would split a bar's "\r" redraws into lines of their own)
+        for raw in io.TextIOWrapper(proc.stdout, errors="replace", newline="\n"):
             line = raw.rstrip("\n").rsplit("\r", 1)[-1].rstrip()  # a progress bar: its last state
             if not line:
                 continue
             in_hint = line.startswith(DVC_HINTS) or (in_hint and line.startswith("\t"))
             if not in_hint:
-                tail.append(line)
+                if tail is not None:
+                    tail.append(line)
                 log(line)
                 lines += 1
         return proc.wait(), lines
@@ -136,7 +139,7 @@ def repro_stage(
         tail: deque[str] = deque(maxlen=_TAIL_LINES)
         started = time.time()
         log(f"$ dvc repro --single-item {stage}  (attempt {attempt}, in {root})")
-        code, lines = _stream(argv, Path(root), log, tail)
+        code, lines = stream_lines(argv, Path(root), log, tail)
         if code == 0:
             return StageRun(stage, started, time.time() - started, attempt, lines)
         locked = any(LOCK_MESSAGE in line for line in tail)

@@ -1,19 +1,17 @@
 """`touchwild bench repro`: the wall time of a `dvc repro`, per stage, against the chain's budget.
 
-Runs `dvc repro` (extra arguments passed through) in the project, echoing its output and writing it
-to a log whose lines start with the epoch second they were read at (a progress bar's line: its last
-state); or reads such a log (`--from-log`). A stage's time runs from its "Running stage" line to the
-next line naming a stage (or the end of the run), so it includes DVC's own hashing and caching of
-that stage. Prints one row per stage name (`evaluate@a`, `evaluate@b` -> `evaluate`), the total, and
-the total against `--budget-min` (the evaluation issue's 40 minutes for the default chain from an
-empty clone).
+Runs `dvc repro` (extra arguments passed through) in the project as the Dagster assets do
+(`dvc_run.stream_lines`), echoing its output and writing it to a log whose lines start with the
+epoch second they were read at (a progress bar: its last state); or reads such a log
+(`--from-log`). A stage's time runs from its "Running stage" line to the next line naming a stage
+(or the end of the run), so it includes DVC's own hashing and caching of that stage. Prints one
+row per stage name (`evaluate@a`, `evaluate@b` -> `evaluate`), the total, and the total against
+`--budget-min` (the evaluation issue's 40 minutes for the default chain from an empty clone).
 """
 
 from __future__ import annotations
 
-import io
 import re
-import subprocess
 import sys
 import time
 from collections import defaultdict
@@ -21,6 +19,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import click
+
+from touchwild.pipeline.dvc_run import stream_lines
 
 STAGE_LINE = re.compile(r"(Running stage|Stage) '([^']+)'")  # a run starts; or one is skipped or restored
 
@@ -59,21 +59,22 @@ def read_log(path: Path) -> list[tuple[float, str]]:
 
 
 def run_logged(args: list[str], cwd: Path, log_path: Path) -> tuple[int, list[tuple[float, str]]]:
-    """Run `dvc repro ARGS` in `cwd`, echoing and logging each line with the time it was read."""
+    """Run `dvc repro ARGS` in `cwd` (through `dvc_run.stream_lines`), echoing and logging each line
+    with the time it was read."""
     command = [sys.executable, "-m", "dvc", "repro", *args]
-    log: list[tuple[float, str]] = [(time.time(), f"$ {' '.join(command[2:])}")]
+    log: list[tuple[float, str]] = []
     log_path.parent.mkdir(parents=True, exist_ok=True)
     with log_path.open("w") as out:
-        out.write(f"{log[0][0]:.3f} {log[0][1]}\n")
-        process = subprocess.Popen(command, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-        for line in io.TextIOWrapper(process.stdout, errors="replace", newline="\n"):  # "\r" stays in
-            stamp, line = time.time(), line.rstrip("\n")
+
+        def record(line: str) -> None:
+            stamp = time.time()
             click.echo(line)
-            line = line.rsplit("\r", 1)[-1]  # a progress bar's updates: its last one
             out.write(f"{stamp:.3f} {line}\n")
             out.flush()
             log.append((stamp, line))
-        returncode = process.wait()
+
+        record(f"$ {' '.join(command[2:])}")
+        returncode, _ = stream_lines(command, cwd, record)
     return returncode, log
 
 
