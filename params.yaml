@@ -158,7 +158,8 @@ policy:  # touchwild stage policy, one DVC stage per run (policy@<run>); see doc
   # smoke: a few hundred steps, so higher rates and a faster EMA than the paper's 3e-4 / 3e-5 / 0.9999
   train: {epochs: 3, lr: 1.0e-3, encoder_lr: 3.0e-4, betas: [0.95, 0.999], weight_decay: 1.0e-6, warmup_steps: 20,
           ema_power: 0.75, ema_max: 0.999, grad_clip_norm: 1.0, seed: 42, checkpoint_every_steps: 100,
-          keep_checkpoints: 2, keep_epochs: [1], val_every_steps: 100, log_every_steps: 10}  # epoch 1: the low-epoch ablation
+          keep_checkpoints: 2, keep_epochs: [1], val_every_steps: 100, log_every_steps: 10,
+          freeze_encoder: false}  # epoch 1: the low-epoch ablation; freeze_encoder: docs/policy.md
   batch_size: 32
   loader_workers: 1
   device: auto

@@ -211,6 +211,10 @@ class EpisodeWindowDataset(Dataset):
     def __getitem__(self, item: int) -> dict:
         return self._window(item, self.with_images)
 
+    def low_dim_window(self, item: int) -> dict:
+        """Window `item` without its images (no JPEG decoded): what `FeatureWindows` completes."""
+        return self._window(item, with_images=False)
+
     def content_hash(self) -> str:
         """sha256 of every episode held (key, rows, images), in order: what a training run saw."""
         digest = hashlib.sha256()
@@ -226,12 +230,27 @@ class EpisodeWindowDataset(Dataset):
     def low_dim(self) -> tuple[np.ndarray, np.ndarray]:
         """Every window's actions (N, Ta, 10) and proprioception (N, To, 10): pose (9) + width,
         without decoding an image (the normalisers' statistics)."""
-        windows = [self._window(i, with_images=False) for i in range(len(self))]
+        windows = [self.low_dim_window(i) for i in range(len(self))]
         actions = np.stack([w["action"].numpy() for w in windows])
         proprio = np.stack(
             [np.concatenate([w["obs"]["pose"], w["obs"]["gripper_width"]], -1) for w in windows]
         )
         return actions, proprio
+
+    def obs_frames(self, item: int) -> tuple[int, np.ndarray]:
+        """(episode index, rows (To,)) that window `item`'s observation steps are taken from."""
+        e, anchor = self.index[item]
+        episode = self.episodes[e]
+        return e, window_rows(len(episode.tactile), anchor, self.spec, episode.stride)[0]
+
+    def frames(self, episode: int, rows: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        """Rows (n,) of an episode as the policy sees each step: image (n, 3, S, S) in [0, 1] and
+        tactile (n, 1, 24, 32)."""
+        held = self.episodes[episode]
+        if held.jpeg is None:
+            raise ValueError("this dataset was opened with_images=False; it has no frames to give")
+        images = torch.stack([_image_tensor(held.jpeg[int(r)].as_py()) for r in rows])  # (n, 3, S, S)
+        return images, torch.from_numpy(held.tactile[rows])
 
     def _window(self, item: int, with_images: bool) -> dict:
         e, anchor = self.index[item]

@@ -133,6 +133,9 @@ class PolicyTrainConfig:
     ema_power: float = 0.75  # diffusion_policy's EMA: decay = min(ema_max, 1 - (1 + step) ** -power)
     ema_max: float = 0.9999
     grad_clip_norm: float | None = 1.0  # the paper is silent
+    # the encoder keeps its starting weights and each frame is encoded once (`FeatureWindows`): a
+    # CPU profile's shortcut, for every encoder row alike; the paper trains the encoder end to end
+    freeze_encoder: bool = False
     seed: int = 42
     checkpoint_every_steps: int = 500
     keep_checkpoints: int = 2

@@ -64,14 +64,24 @@ class Policy(nn.Module):
         self.proprio_norm.fit(proprio)
 
     def condition(self, obs: Observation) -> torch.Tensor:
-        """The observation -> the U-Net's condition (B, To * (F + 10))."""
-        image, tactile = obs["image"], obs["tactile"]  # (B, To, 3, H, W), (B, To, 1, 24, 32)
-        b, to = image.shape[:2]
+        """The observation -> the U-Net's condition (B, To * (F + 10)). The observation has "image"
+        and "tactile", or "features" (B, To, F): the encoder's, computed before (`FeatureWindows`)."""
+        pose = obs["pose"]  # (B, To, 9)
+        b, to = pose.shape[:2]
         if to != self.config.obs_horizon:
             raise ValueError(
                 f"the observation has {to} steps; this policy takes obs_horizon {self.config.obs_horizon}"
             )
-        features = self.obs_encoder(image.flatten(0, 1), tactile.flatten(0, 1)).view(b, to, -1)  # (B, To, F)
+        if "features" in obs:
+            features = obs["features"]  # (B, To, F)
+            if features.shape[-1] != self.obs_encoder.feature_dim:
+                raise ValueError(
+                    f"the observation's features have {features.shape[-1]} values a step; this policy's "
+                    f"{self.config.encoder} encoder gives {self.obs_encoder.feature_dim}"
+                )
+        else:
+            image, tactile = obs["image"], obs["tactile"]  # (B, To, 3, H, W), (B, To, 1, 24, 32)
+            features = self.obs_encoder(image.flatten(0, 1), tactile.flatten(0, 1)).view(b, to, -1)
         proprio = self.proprio_norm(torch.cat([obs["pose"], obs["gripper_width"]], dim=-1))  # (B, To, 10)
         return torch.cat([features, proprio], dim=-1).flatten(1)
 

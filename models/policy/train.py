@@ -9,7 +9,9 @@ A fresh run: seeded init, then the stage-1 EMA weights copied into the encoder (
 pretrained encoders; every tensor or an error), then the normalisers fitted on the training
 windows' actions and proprioception (`normalizer_data`), then the EMA copy. Two learning rates:
 "encoder" (`encoder_lr`) for parts that start from weights (the stage-1 encoder, or a CLIP tower),
-"main" (`lr`) for the rest. Writes `<out>/policy.safetensors` (online) and
+"main" (`lr`) for the rest. With `train.freeze_encoder` the encoder is not trained at all (no
+group holds it) and the batches may carry its features in place of images (`FeatureWindows`).
+Writes `<out>/policy.safetensors` (online) and
 `<out>/policy_ema.safetensors` (what evaluation loads), and `<out>/epochs/epoch_<e>.safetensors`
 (EMA) at each of `train.keep_epochs`.
 """
@@ -87,16 +89,19 @@ def ema_decay(train: PolicyTrainConfig, number: int) -> float:
 def param_groups(policy: Policy, train: PolicyTrainConfig) -> list[dict]:
     """[{"name": "encoder", lr: encoder_lr}: encoder parts that start from weights; {"name":
     "main", lr: lr}: the denoiser and parts trained from scratch]. Normaliser buffers are not
-    parameters."""
+    parameters; nor is a frozen encoder (`train.freeze_encoder`)."""
     config = policy.config
-    if config.pretrained:
+    if train.freeze_encoder:
+        started = []
+    elif config.pretrained:
         started = list(policy.obs_encoder.parameters())
     elif config.vision_tactile.vision.pretrained is not None:  # a CLIP tower
         tower = getattr(policy.obs_encoder, "vision", None) or policy.obs_encoder.encoder.vision
         started = list(tower.parameters())
     else:
         started = []
-    ids = {id(p) for p in started}
+    left_out = policy.obs_encoder.parameters() if train.freeze_encoder else started
+    ids = {id(p) for p in left_out}
     rest = [p for p in policy.parameters() if id(p) not in ids]
     decay = train.weight_decay
     return [
@@ -236,6 +241,7 @@ def _start(
     newest checkpoint; its step; what was loaded from stage 1."""
     policy, loaded = initial_policy(config, train.seed, normalizer_data, stage1)
     policy = policy.to(device)
+    policy.obs_encoder.requires_grad_(not train.freeze_encoder)
     ema = EMA(policy, decay=0.0)
     optimizer = build_optimizer(policy, train)
     scheduler = LambdaLR(optimizer, WarmupCosine(total, min(train.warmup_steps, total)))

@@ -6,9 +6,10 @@ every encoder takes the architecture of its `encoder_ema.safetensors`, and the p
 (`with_pretraining`, `tokens`) its weights, every tensor or an error. Recipe: the task's demos,
 split by whole demo (`policy.split`; only the sessions matching `policy.sessions`), the first
 `demos` training demos where the run says so; windows at the env's control rate
-(`models.reader.EpisodeWindowDataset`); `models.policy.train_policy`, resumed from `--out`'s
-newest checkpoint of the same run. Writes `<out>/policy_ema.safetensors` (what evaluation
-loads), `<out>/policy.safetensors`, `<out>/checkpoints/`, `<out>/epochs/` (kept epochs),
+(`models.reader.EpisodeWindowDataset`), their frames encoded once where `train.freeze_encoder`
+holds the encoder (`models.policy.features.FeatureWindows`); `models.policy.train_policy`,
+resumed from `--out`'s newest checkpoint of the same run. Writes `<out>/policy_ema.safetensors`
+(what evaluation loads), `<out>/policy.safetensors`, `<out>/checkpoints/`, `<out>/epochs/` (kept epochs),
 `<out>/data.json` (task, encoder, demos, data hash), and the loss curve to `--plots`.
 """
 
@@ -195,7 +196,14 @@ def main(run: StageRun) -> None:
     windows = _windows(handle, train_keys, window, name, "training")
     val = _windows(handle, val_keys, window, name, "validation")
     _check_image_size(windows, config, name)
-    anchors = Subset(windows, range(0, len(windows), params.anchor_every))
+    low_dim = windows.low_dim()
+    items = range(0, len(windows), params.anchor_every)
+    if train_cfg.freeze_encoder:
+        anchors = _encoded(
+            windows, items, config, train_cfg, low_dim, stage1, device, params.batch_size, name
+        )
+    else:
+        anchors = Subset(windows, items)
     try:
         batches = ShuffledBatches(
             anchors,
@@ -247,7 +255,7 @@ def main(run: StageRun) -> None:
             train_cfg,
             batches,
             out,
-            windows.low_dim(),
+            low_dim,
             val_batches,
             stage1=stage1 if config.pretrained else None,
             logger=curve,
@@ -281,6 +289,21 @@ def main(run: StageRun) -> None:
         },
     )
     click.echo(f"policy@{name}: {result.step} steps, val loss {result.val_loss} -> {result.ema_weights}")
+
+
+def _encoded(
+    windows, items, config, train_cfg, low_dim, stage1: Path, device: str, batch_size: int, name: str
+):
+    """`FeatureWindows` of `items`: each frame through the encoder the run starts from and keeps
+    (`train.freeze_encoder`), the same seeded init and stage-1 weights as `train_policy`'s."""
+    from tqdm import tqdm
+
+    from touchwild.models.policy.features import FeatureWindows
+    from touchwild.models.policy.train import initial_policy
+
+    policy, _ = initial_policy(config, train_cfg.seed, low_dim, stage1 if config.pretrained else None)
+    bar = lambda batches: tqdm(batches, desc=f"policy@{name}: encoding frames", unit="batch")
+    return FeatureWindows(windows, items, policy.obs_encoder.to(device), batch_size, progress=bar)
 
 
 def _check_image_size(windows, config, name: str) -> None:

@@ -17,12 +17,17 @@ from _metrics_checks import assert_headline
 from _params_fixtures import TINY_POLICY, TINY_PRETRAIN
 from click.testing import CliRunner
 from safetensors.torch import load_file
+from torch.utils.data import default_collate
 
 import touchwild.sim as sim
+from touchwild.formats.dataset import open_dataset
 from touchwild.models.checkpoint import save_weights
 from touchwild.models.config import EncoderConfig
 from touchwild.models.encoder import VisuoTactileEncoder
-from touchwild.models.policy import Policy
+from touchwild.models.policy import Policy, PolicyConfig
+from touchwild.models.policy.features import FeatureWindows
+from touchwild.models.policy.train import initial_policy
+from touchwild.models.reader import EpisodeWindowDataset, WindowSpec
 from touchwild.pipeline.cli import main
 from touchwild.pipeline.dataset.config import DatasetParams
 from touchwild.pipeline.stages.dataset import run_dataset
@@ -119,6 +124,61 @@ def test_every_encoder_row_trains(dataset_dir, stage1, tmp_path, monkeypatch):
         assert result.exit_code == 0, result.output
         assert "tensors loaded" not in result.output  # nothing from stage 1 but the architecture
         Policy.load(tmp_path / "out" / name / "policy_ema.safetensors")
+
+
+def test_feature_windows_hold_the_encoder_s_features_of_each_frame_once(dataset_dir, stage1):
+    handle = open_dataset(dataset_dir)
+    windows = EpisodeWindowDataset(handle, handle.keys, WindowSpec(2, 8, 10.0))
+    items = range(0, len(windows), 5)
+    config = PolicyConfig(encoder="with_pretraining", vision_tactile=_encoder_config(), tactile_dim=16)
+    policy, _ = initial_policy(config, 42, windows.low_dim(), stage1 / "cls" / "encoder_ema.safetensors")
+    encoded = []  # frames per encoder call
+    policy.obs_encoder.register_forward_hook(lambda module, args, out: encoded.append(len(args[0])))
+    cached = FeatureWindows(windows, items, policy.obs_encoder, batch_size=16)
+    frames = {(e, int(r)) for e, rows in map(windows.obs_frames, items) for r in rows}
+    assert sum(encoded) == len(cached.features) == len(frames) < 2 * len(items)  # each frame once
+    assert len(cached) == len(items) and policy.obs_encoder.training  # its mode given back
+    policy.eval()
+    for index in (0, len(items) // 2, len(items) - 1):
+        window, item = windows[items[index]], cached[index]
+        assert set(item["obs"]) == {"features", "pose", "gripper_width"}
+        with torch.no_grad():
+            expected = policy.obs_encoder(window["obs"]["image"], window["obs"]["tactile"])  # (To, 2d)
+        torch.testing.assert_close(item["obs"]["features"], expected, atol=1e-5, rtol=1e-5)
+        for key in ("action", "action_is_pad", "obs_is_pad"):
+            assert torch.equal(item[key], window[key]), key
+    through_images = default_collate([windows[i] for i in items[:4]])
+    through_features = default_collate([cached[i] for i in range(4)])
+    losses = [
+        policy.loss(batch["obs"], batch["action"], torch.Generator().manual_seed(1)).item()
+        for batch in (through_images, through_features)
+    ]
+    assert losses[0] == pytest.approx(losses[1], rel=1e-5)
+    bad = {**through_features["obs"], "features": through_features["obs"]["features"][..., :5]}
+    with pytest.raises(ValueError, match="features have 5 values a step; this policy's with_pretraining"):
+        policy.condition(bad)
+
+
+def test_a_frozen_encoder_keeps_its_stage1_weights(dataset_dir, stage1, tmp_path, monkeypatch):
+    monkeypatch.setenv("TOUCHWILD_MLFLOW", "0")
+    run = {"task": TASK, "encoder": "with_pretraining", "pretrain": "cls"}
+    train = {**TINY_POLICY["train"], "epochs": 2, "freeze_encoder": True}
+    result = _policy(
+        dataset_dir, stage1 / "cls", tmp_path, "frozen", _params(tmp_path, {"frozen": run}, train=train)
+    )
+    assert result.exit_code == 0, result.output
+    start = load_file(str(stage1 / "cls" / "encoder_ema.safetensors"))
+    for name in ("policy.safetensors", "policy_ema.safetensors"):
+        weights = load_file(str(tmp_path / "out" / "frozen" / name))
+        changed = [k for k, v in start.items() if not torch.equal(weights[f"obs_encoder.encoder.{k}"], v)]
+        assert not changed, (name, changed[:3])
+    fresh, _ = initial_policy(
+        Policy.load(tmp_path / "out" / "frozen" / "policy.safetensors").config,
+        42,
+        (np.zeros((1, 8, 10), np.float32), np.zeros((1, 2, 10), np.float32)),
+    )
+    trained = load_file(str(tmp_path / "out" / "frozen" / "policy.safetensors"))
+    assert not torch.equal(trained["unet.head.1.weight"], fresh.state_dict()["unet.head.1.weight"])
 
 
 BAD_INPUT = {
