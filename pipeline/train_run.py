@@ -46,3 +46,27 @@ def resume_only_the_same_run(out: Path, identity: dict, code: tuple[str, ...]) -
         shutil.rmtree(out)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(record, json.dumps(identity, indent=1) + "\n")
+
+
+class StepProgress:
+    """A training loop's metrics logger (`models.training.MetricsLogger`) that forwards every call to
+    `logger` and draws the run's steps as a progress bar, the last loss beside it, until the `with`
+    block ends. Only rank 0 logs, so only its bar draws."""
+
+    def __init__(self, logger, total_steps: int, desc: str, enabled: bool = True):
+        from tqdm import tqdm
+
+        self.logger = logger
+        self.bar = tqdm(total=total_steps, desc=desc, unit="step", disable=not enabled)
+
+    def log_metrics(self, metrics: dict[str, float], step: int) -> None:
+        self.logger.log_metrics(metrics, step)
+        if "loss" in metrics:
+            self.bar.set_postfix(loss=f"{metrics['loss']:.4f}", refresh=False)
+        self.bar.update(step - self.bar.n)
+
+    def __enter__(self) -> StepProgress:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.bar.close()

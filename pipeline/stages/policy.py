@@ -164,7 +164,12 @@ def main(run: StageRun) -> None:
     from touchwild.models.reader import WindowSpec
     from touchwild.pipeline.commands.metrics_file import write_metrics
     from touchwild.pipeline.tracking import stage_run
-    from touchwild.pipeline.train_run import join_distributed, resolve_device, resume_only_the_same_run
+    from touchwild.pipeline.train_run import (
+        StepProgress,
+        join_distributed,
+        resolve_device,
+        resume_only_the_same_run,
+    )
 
     params: PolicyParams = run.params
     name, spec = run.variant, params.run(run.variant)
@@ -250,17 +255,19 @@ def main(run: StageRun) -> None:
             if len(val)
             else None
         )
-        result = train_policy(
-            config,
-            train_cfg,
-            batches,
-            out,
-            low_dim,
-            val_batches,
-            stage1=stage1 if config.pretrained else None,
-            logger=curve,
-            device=device,
-        )
+        steps = train_cfg.epochs * len(batches)
+        with StepProgress(curve, steps, f"policy@{name}", rank == 0) as progress:
+            result = train_policy(
+                config,
+                train_cfg,
+                batches,
+                out,
+                low_dim,
+                val_batches,
+                stage1=stage1 if config.pretrained else None,
+                logger=progress,
+                device=device,
+            )
         if rank != 0:
             return
         if result.loaded is not None:

@@ -82,7 +82,12 @@ def main(run: StageRun) -> None:
     from touchwild.pipeline.commands.metrics_file import write_metrics
     from touchwild.pipeline.pretrain.corpus import select_corpus
     from touchwild.pipeline.tracking import stage_run
-    from touchwild.pipeline.train_run import join_distributed, resolve_device, resume_only_the_same_run
+    from touchwild.pipeline.train_run import (
+        StepProgress,
+        join_distributed,
+        resolve_device,
+        resume_only_the_same_run,
+    )
 
     params: PretrainParams = run.params
     name, variant = run.variant, params.variant(run.variant)
@@ -141,7 +146,9 @@ def main(run: StageRun) -> None:
     with stage_run(f"pretrain@{name}", params=logged) as tracked:
         tracked.tag_input("train_data", data_hash)
         val = _in_order(pairs["val"], params) if len(pairs["val"]) else None
-        result = train_mae(config, params.train, batches, out, val, logger=tracked, device=device)
+        steps = params.train.epochs * len(batches)
+        with StepProgress(tracked, steps, f"pretrain@{name}", rank == 0) as progress:
+            result = train_mae(config, params.train, batches, out, val, logger=progress, device=device)
         if rank != 0:
             return
         ema = load_mae(result.mae_weights, encoder=result.ema_weights)  # scores and figures: the EMA encoder
