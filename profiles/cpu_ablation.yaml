@@ -9,7 +9,9 @@
 # ~20 min evaluation.
 # Its test-tube row, run in part (profiles/cpu_ablation_test_tube.yaml): 750 policy steps leave the
 # loss at 0.17 and the policies at 0/20; one demo needs ~3300 steps to be learnt
-# (profiles/overfit_test_tube.yaml), which 20 policies cannot have in 3 hours on 2 cores.
+# (profiles/overfit_test_tube.yaml), which 20 policies cannot have in 3 hours on 2 cores. Frozen
+# encoders (profiles/cpu_ablation_test_tube_frozen.yaml: 4x the demos, 3030 steps) reach Grasp 2/20
+# with pretraining and 0/20 elsewhere: no ordering the intervals separate.
 extends: ../params.yaml
 sim_downstream:
   sessions_per_combination: 2
