@@ -82,7 +82,7 @@ class Policy(nn.Module):
         else:
             image, tactile = obs["image"], obs["tactile"]  # (B, To, 3, H, W), (B, To, 1, 24, 32)
             features = self.obs_encoder(image.flatten(0, 1), tactile.flatten(0, 1)).view(b, to, -1)
-        proprio = self.proprio_norm(torch.cat([obs["pose"], obs["gripper_width"]], dim=-1))  # (B, To, 10)
+        proprio = self.proprio_norm(torch.cat([pose, obs["gripper_width"]], dim=-1))  # (B, To, 10)
         return torch.cat([features, proprio], dim=-1).flatten(1)
 
     def loss(

@@ -89,20 +89,19 @@ def ema_decay(train: PolicyTrainConfig, number: int) -> float:
 def param_groups(policy: Policy, train: PolicyTrainConfig) -> list[dict]:
     """[{"name": "encoder", lr: encoder_lr}: encoder parts that start from weights; {"name":
     "main", lr: lr}: the denoiser and parts trained from scratch]. Normaliser buffers are not
-    parameters; nor is a frozen encoder (`train.freeze_encoder`)."""
+    parameters; nor is what requires no grad (the encoder `_start` freezes for
+    `train.freeze_encoder`)."""
     config = policy.config
-    if train.freeze_encoder:
-        started = []
-    elif config.pretrained:
+    if config.pretrained:
         started = list(policy.obs_encoder.parameters())
     elif config.vision_tactile.vision.pretrained is not None:  # a CLIP tower
         tower = getattr(policy.obs_encoder, "vision", None) or policy.obs_encoder.encoder.vision
         started = list(tower.parameters())
     else:
         started = []
-    left_out = policy.obs_encoder.parameters() if train.freeze_encoder else started
-    ids = {id(p) for p in left_out}
-    rest = [p for p in policy.parameters() if id(p) not in ids]
+    started = [p for p in started if p.requires_grad]
+    ids = {id(p) for p in started}
+    rest = [p for p in policy.parameters() if id(p) not in ids and p.requires_grad]
     decay = train.weight_decay
     return [
         {"name": "encoder", "params": started, "lr": train.encoder_lr, "weight_decay": decay},
