@@ -5,7 +5,7 @@ sim: &sim  # simulated raw sessions (touchwild stage sim-record): the pretrainin
           test_tube_collection, pencil_insertion, fluid_transfer, whiteboard_erasing]  # touchwild.sim.world.TASKS
   environments: [kitchen, office, lab, workshop, garden, market, street_night]  # street_night: pretrain OOD
   sessions: 18  # every task and environment at least once (docs/sim_sessions.md)
-  demos_per_session: 2
+  demos_per_session: 4  # 72 demos: enough that the stage-1 test split is not one or two demos (docs/models.md)
   demo_duration_s: 4.5  # the task, after the QR lead-in and settle (~2.5 s more video)
   display_refresh_hz: [60.0, 144.0]  # cycled over sessions
   pad_reset_every: 4  # every 4th session has one pad reset
@@ -126,14 +126,15 @@ pretrain:  # touchwild stage pretrain, one DVC stage per variant (pretrain@<vari
     decoder_hidden: 192
     mask_ratio_range: [0.6, 0.8]  # per sample
     unmasked_share: 0.05
+    hidden_share: 0.1  # not the paper's: a tenth of the samples show no tactile patch (docs/models.md "Choices")
   # smoke: a few hundred steps, so a higher lr (the tower is random, not CLIP) and a faster EMA than the
   # paper's 1e-4 / 3e-5 / 0.9995 (after 300 steps an EMA at 0.9995 is still 86 % the random init)
-  train: {epochs: 4, lr: 1.0e-3, clip_lr: 1.0e-3, weight_decay: 2.0e-3, warmup_ratio: 0.05, ema_decay: 0.99,
+  train: {epochs: 6, lr: 1.0e-3, clip_lr: 1.0e-3, weight_decay: 2.0e-3, warmup_ratio: 0.05, ema_decay: 0.99,
           grad_clip_norm: 1.0, seed: 42, checkpoint_every_steps: 50, keep_checkpoints: 2, val_every_steps: 100,
-          log_every_steps: 10}
+          log_every_steps: 10, tactile_shift_taxels: 6}  # the shift is not the paper's (docs/models.md "Choices")
   batch_size: 64
   loader_workers: 1
-  frame_stride: 2  # every 2nd pair of each demo (60 fps frames are near duplicates)
+  frame_stride: 4  # every 4th pair of each demo (60 fps frames are near duplicates; more demos instead)
   device: auto
   tasks: []  # only these tasks; empty: every task of the dataset
   ood_environments: [street_night]  # never trained on; scored and drawn apart

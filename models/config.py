@@ -130,6 +130,7 @@ class MAEConfig:
     decoder_dropout: float = 0.1
     mask_ratio_range: tuple[float, float] = (0.6, 0.8)
     unmasked_share: float = 0.05  # probability that a sample is shown in full
+    hidden_share: float = 0.0  # probability that every patch is masked (not the paper's; docs/models.md)
 
     def __post_init__(self) -> None:
         low, high = self.mask_ratio_range
@@ -139,6 +140,10 @@ class MAEConfig:
             )
         if not 0.0 <= self.unmasked_share <= 1.0:
             raise ValueError(f"MAEConfig: unmasked_share {self.unmasked_share} is not a probability")
+        if not 0.0 <= self.hidden_share <= 1.0 - self.unmasked_share:
+            raise ValueError(
+                f"MAEConfig: hidden_share {self.hidden_share} must lie in [0, 1 - unmasked_share]"
+            )
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> MAEConfig:
@@ -166,11 +171,17 @@ class TrainConfig:
     keep_checkpoints: int = 2
     val_every_steps: int = 500
     log_every_steps: int = 50
+    tactile_shift_taxels: int = 0  # augmentation, not the paper's: `models.augment.shift_columns`
 
     def __post_init__(self) -> None:
         require_counts(self)
         if not 0.0 <= self.warmup_ratio < 1.0:
             raise ValueError(f"TrainConfig: warmup_ratio {self.warmup_ratio} must be in [0, 1)")
+        if not 0 <= self.tactile_shift_taxels < TACTILE_HW[1]:
+            raise ValueError(
+                f"TrainConfig: tactile_shift_taxels {self.tactile_shift_taxels} must be in "
+                f"[0, {TACTILE_HW[1]})"
+            )
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TrainConfig:

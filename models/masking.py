@@ -2,8 +2,10 @@
 
 The colormapped tactile image (B, 3, 24, 32) is cut into 4x4 patches: a 6x8 grid of 48 patches,
 numbered row by row. `random_masking` draws a masking ratio for each sample on its own from
-U(low, high), and shows a sample in full with probability `unmasked_share` (the paper: 60-80 % of
-the patches in 95 % of the samples; the official release draws one ratio per batch). Which
+U(low, high), shows a sample in full with probability `unmasked_share` (the paper: 60-80 % of
+the patches in 95 % of the samples; the official release draws one ratio per batch), and masks
+every patch with probability `hidden_share` (not in the paper, whose masking never hides a whole
+pad: 0 by default; docs/models.md "Choices"). Which
 patches are masked comes from sorting uniform noise, as facebookresearch/mae does.
 `apply_mask_token` then puts the learnable token patch in place of each masked patch, in pixel
 space, before the tactile CNN sees the image.
@@ -36,17 +38,23 @@ def random_masking(
     num_patches: int = 48,
     ratio_range: tuple[float, float] = (0.6, 0.8),
     unmasked_share: float = 0.05,
+    hidden_share: float = 0.0,
 ) -> torch.Tensor:
     """Which patches to mask, drawn per sample: (B, L) bool, True = masked, on `generator`'s device.
 
-    Sample i masks round(r_i * L) patches, r_i ~ U(ratio_range), or none with probability
-    `unmasked_share`. The same generator state always gives the same mask.
+    Sample i masks round(r_i * L) patches, r_i ~ U(ratio_range); none with probability
+    `unmasked_share`, all with probability `hidden_share` (one uniform draw decides both, so the
+    two never overlap). The same generator state always gives the same mask.
     """
     low, high = ratio_range
     device = generator.device
     ratio = low + (high - low) * torch.rand(batch_size, generator=generator, device=device)  # (B,)
-    shown_in_full = torch.rand(batch_size, generator=generator, device=device) < unmasked_share  # (B,)
-    n_masked = torch.where(shown_in_full, 0, torch.round(ratio * num_patches).long())  # (B,)
+    if unmasked_share + hidden_share > 1.0:
+        raise ValueError(f"unmasked_share {unmasked_share} + hidden_share {hidden_share} exceed 1")
+    draw = torch.rand(batch_size, generator=generator, device=device)  # (B,)
+    n_masked = torch.round(ratio * num_patches).long()  # (B,)
+    n_masked = torch.where(draw < unmasked_share, 0, n_masked)  # (B,)
+    n_masked = torch.where(draw >= 1.0 - hidden_share, num_patches, n_masked)  # (B,)
     noise = torch.rand(batch_size, num_patches, generator=generator, device=device)  # (B, L)
     rank = noise.argsort(dim=1).argsort(dim=1)  # (B, L) place of each patch in its sample's noise order
     return rank < n_masked[:, None]  # (B, L)

@@ -11,7 +11,9 @@
 # loss at 0.17 and the policies at 0/20; one demo needs ~3300 steps to be learnt
 # (profiles/overfit_test_tube.yaml), which 20 policies cannot have in 3 hours on 2 cores. Frozen
 # encoders (profiles/cpu_ablation_test_tube_frozen.yaml: 4x the demos, 3030 steps) reach Grasp 2/20
-# with pretraining and 0/20 elsewhere: no ordering the intervals separate.
+# with pretraining and 0/20 elsewhere: no ordering the intervals separate. Those runs used the stage-1
+# defaults of before 2026-12-17's change (2 demos a session, 4 epochs on every 2nd pair, no tactile
+# shift or hidden pads); this profile now inherits the new ones (docs/models.md "Choices").
 extends: ../params.yaml
 sim_downstream:
   sessions_per_combination: 2

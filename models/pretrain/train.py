@@ -1,9 +1,9 @@
 """The stage-1 training loop: plain PyTorch, CPU or CUDA (bf16 autocast), DDP under torchrun.
 
 Determinism (`models.training`): every step seeds its own randomness from (seed, rank, step), the
-masks from a `torch.Generator` and dropout from the global RNG, and each epoch's data comes from
-`batches.epoch(epoch, start)`; so a run resumed from any checkpoint ends with the same weights,
-bit for bit on CPU, as a run never interrupted.
+masks and tactile shifts from `torch.Generator`s and dropout from the global RNG, and each epoch's
+data comes from `batches.epoch(epoch, start)`; so a run resumed from any checkpoint ends with the
+same weights, bit for bit on CPU, as a run never interrupted.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from torch import nn
 from torch.nn.parallel import DistributedDataParallel
 
 from touchwild.models import training_state as state
+from touchwild.models.augment import shift_columns
 from touchwild.models.batches import Batch, BatchSource
 from touchwild.models.checkpoint import save_weights
 from touchwild.models.config import MAEConfig, TrainConfig
@@ -82,6 +83,7 @@ def _masks(config: MAEConfig, batch_size: int, seed: int, device: torch.device) 
         config.encoder.num_tactile_patches,
         config.mask_ratio_range,
         config.unmasked_share,
+        config.hidden_share,
     )  # (B, 48)
     return mask.to(device)
 
@@ -145,6 +147,8 @@ def train_mae(
         mask_seed, dropout_seed = step_seeds(train.seed, rank, number)
         torch.manual_seed(dropout_seed)
         mask = _masks(config, len(image), mask_seed, device)  # (B, 48)
+        shifts = torch.Generator().manual_seed(step_seeds(train.seed, rank, number, 1)[0])
+        tactile = shift_columns(tactile, train.tactile_shift_taxels, shifts)  # (B, 1, 24, 32)
         loss = _step(run, train, image, tactile, mask, number + 1, world)
         window.add(loss, len(image) * world, run.optimizer)
         run.scheduler.step()

@@ -138,7 +138,7 @@ def _loop_rates(dataset: Path, params, steps: int) -> tuple[float, float]:
         with tempfile.TemporaryDirectory() as out:
             train = dataclasses.replace(
                 params.train,
-                epochs=1,
+                epochs=-(-steps // len(real)),  # enough epochs for `steps`
                 checkpoint_every_steps=10**9,
                 log_every_steps=10**9,
                 val_every_steps=10**9,
@@ -195,7 +195,13 @@ def _step_rate(config, batch: int, steps: int) -> float:
     help="the pretrain stages' outputs (one folder per variant)",
 )
 @click.option("--variant", "variants", multiple=True, default=("full", "tokens"), show_default=True)
-@click.option("--steps", default=20, show_default=True, help="training steps per throughput measurement")
+@click.option("--steps", default=20, show_default=True, help="training steps per model-step measurement")
+@click.option(
+    "--loop-steps",
+    default=150,
+    show_default=True,
+    help="training steps of each loop compared (enough that the loader's start-up is not the figure)",
+)
 @click.option(
     "--paper-steps", default=2, show_default=True, help="steps of the paper-size model (slow on CPU)"
 )
@@ -205,6 +211,7 @@ def pretrain(
     pretrain_dir: Path,
     variants: tuple[str, ...],
     steps: int,
+    loop_steps: int,
     paper_steps: int,
 ) -> None:
     """Stage-1 quality, input pipeline and model throughput, each beside its baseline."""
@@ -226,7 +233,7 @@ def pretrain(
         f"  {verdict}  decoded pairs/s, one DataLoader worker: {worker:.0f} (in-process {main:.0f}); "
         f"target >= {TARGET_PAIRS_PER_WORKER:.0f}"
     )
-    loop, synthetic = _loop_rates(dataset, params, steps)
+    loop, synthetic = _loop_rates(dataset, params, loop_steps)
     ratio = loop / synthetic
     click.echo(
         f"  {'PASS' if ratio >= TARGET_LOOP_RATIO else 'FAIL'}  training loop {loop:.0f} samples/s on the "

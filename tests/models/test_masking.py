@@ -75,3 +75,21 @@ def test_unmasked_share_extremes(share):
     counts = random_masking(256, torch.Generator().manual_seed(0), unmasked_share=share).sum(1)
     assert bool((counts == 0).all()) == (share == 1.0)
     assert bool((counts > 0).all()) == (share == 0.0)
+
+
+def test_hidden_share_masks_whole_pads_apart_from_the_samples_shown_in_full():
+    generator = torch.Generator().manual_seed(4)
+    counts = torch.cat([random_masking(100, generator, hidden_share=0.1).sum(1) for _ in range(200)])
+    hidden, shown = (counts == 48).float().mean().item(), (counts == 0).float().mean().item()
+    assert abs(hidden - 0.10) < 0.011 and abs(shown - 0.05) < 0.0075  # about 5 standard errors
+    partial = counts[(counts > 0) & (counts < 48)]
+    assert partial.min() == 29 and partial.max() == 38  # the others keep the paper's 60-80 %
+
+
+def test_by_default_no_sample_hides_the_whole_pad():
+    assert not (random_masking(4096, torch.Generator().manual_seed(5)).sum(1) == 48).any()
+
+
+def test_shares_that_overlap_are_refused():
+    with pytest.raises(ValueError, match="exceed 1"):
+        random_masking(4, torch.Generator().manual_seed(0), unmasked_share=0.5, hidden_share=0.6)

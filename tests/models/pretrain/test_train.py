@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -103,6 +104,17 @@ def test_stop_then_resume_is_bit_identical(uninterrupted, tmp_path):
     second = train_mae(tiny_model(), tiny_training(), _batches(), tmp_path)
     assert second.step == 12
     _assert_identical(_everything(uninterrupted), _everything(tmp_path))
+
+
+def test_augmented_runs_resume_bit_identically_and_differ_from_plain_ones(uninterrupted, tmp_path):
+    model, training = replace(tiny_model(), hidden_share=0.1), tiny_training(tactile_shift_taxels=4)
+    whole, resumed = tmp_path / "whole", tmp_path / "resumed"
+    train_mae(model, training, _batches(), whole)
+    train_mae(model, training, _batches(), resumed, stop_at_step=7)
+    train_mae(model, training, _batches(), resumed)
+    _assert_identical(_everything(whole), _everything(resumed))
+    plain, augmented = _everything(uninterrupted), _everything(whole)
+    assert any(not torch.equal(plain[name], augmented[name]) for name in plain)
 
 
 def test_resume_after_kill_9_is_bit_identical(uninterrupted, tmp_path):
