@@ -4,9 +4,9 @@ The colormapped tactile image (B, 3, 24, 32) is cut into 4x4 patches: a 6x8 grid
 numbered row by row. `random_masking` draws a masking ratio for each sample on its own from
 U(low, high), shows a sample in full with probability `unmasked_share` (the paper: 60-80 % of
 the patches in 95 % of the samples; the official release draws one ratio per batch), and masks
-every patch with probability `hidden_share` (not in the paper, whose masking never hides a whole
-pad: 0 by default; docs/models.md "Choices"). Which
-patches are masked comes from sorting uniform noise, as facebookresearch/mae does.
+every patch with probability `hidden_share` (not in the paper, whose masking always leaves some
+patches visible: 0 by default; docs/models.md "Choices"). Which patches are masked comes from
+sorting uniform noise, as facebookresearch/mae does.
 `apply_mask_token` then puts the learnable token patch in place of each masked patch, in pixel
 space, before the tactile CNN sees the image.
 """

@@ -13,7 +13,7 @@ pretrain:
       heads: 8
       dropout: 0.2
     decoder_hidden: 768
-    hidden_share: 0.0  # the paper's masking: no sample hides the whole pad
+    hidden_share: 0.0  # the paper's masking: every sample shows some patches
   train: {epochs: 5, lr: 1.0e-4, clip_lr: 3.0e-5, weight_decay: 2.0e-3, warmup_ratio: 0.1, ema_decay: 0.9995,
           grad_clip_norm: 1.0, seed: 42, checkpoint_every_steps: 500, keep_checkpoints: 2, val_every_steps: 500,
           log_every_steps: 50, tactile_shift_taxels: 0}

@@ -77,7 +77,7 @@ def test_unmasked_share_extremes(share):
     assert bool((counts > 0).all()) == (share == 0.0)
 
 
-def test_hidden_share_masks_whole_pads_apart_from_the_samples_shown_in_full():
+def test_hidden_share_masks_every_patch_of_its_samples_apart_from_those_shown_in_full():
     generator = torch.Generator().manual_seed(4)
     counts = torch.cat([random_masking(100, generator, hidden_share=0.1).sum(1) for _ in range(200)])
     hidden, shown = (counts == 48).float().mean().item(), (counts == 0).float().mean().item()
@@ -86,7 +86,7 @@ def test_hidden_share_masks_whole_pads_apart_from_the_samples_shown_in_full():
     assert partial.min() == 29 and partial.max() == 38  # the others keep the paper's 60-80 %
 
 
-def test_by_default_no_sample_hides_the_whole_pad():
+def test_by_default_every_sample_shows_some_patches():
     assert not (random_masking(4096, torch.Generator().manual_seed(5)).sum(1) == 48).any()
 
 
