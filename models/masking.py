@@ -46,11 +46,11 @@ def random_masking(
     `unmasked_share`, all with probability `hidden_share` (one uniform draw decides both, so the
     two never overlap). The same generator state always gives the same mask.
     """
+    if unmasked_share + hidden_share > 1.0:
+        raise ValueError(f"unmasked_share {unmasked_share} + hidden_share {hidden_share} exceed 1")
     low, high = ratio_range
     device = generator.device
     ratio = low + (high - low) * torch.rand(batch_size, generator=generator, device=device)  # (B,)
-    if unmasked_share + hidden_share > 1.0:
-        raise ValueError(f"unmasked_share {unmasked_share} + hidden_share {hidden_share} exceed 1")
     draw = torch.rand(batch_size, generator=generator, device=device)  # (B,)
     n_masked = torch.round(ratio * num_patches).long()  # (B,)
     n_masked = torch.where(draw < unmasked_share, 0, n_masked)  # (B,)
