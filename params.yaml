@@ -133,7 +133,9 @@ pretrain:  # touchwild stage pretrain, one DVC stage per variant (pretrain@<vari
           grad_clip_norm: 1.0, seed: 42, checkpoint_every_steps: 50, keep_checkpoints: 2, val_every_steps: 100,
           log_every_steps: 10, tactile_shift_taxels: 6}  # the shift is not the paper's (docs/models.md "Choices")
   batch_size: 64
-  loader_workers: 1
+  # 0: decode in the training process. On 2 cores a worker's decoding stalls the model's two threads
+  # (loop 0.82-0.85x of synthetic tensors with one worker, 0.93-0.98x with none); profiles/paper.yaml: 8
+  loader_workers: 0
   frame_stride: 4  # every 4th pair of each demo (60 fps frames are near duplicates; more demos instead)
   device: auto
   tasks: []  # only these tasks; empty: every task of the dataset
@@ -162,7 +164,7 @@ policy:  # touchwild stage policy, one DVC stage per run (policy@<run>); see doc
           keep_checkpoints: 2, keep_epochs: [1], val_every_steps: 100, log_every_steps: 10,
           freeze_encoder: false}  # epoch 1: the low-epoch ablation; freeze_encoder: docs/policy.md
   batch_size: 32
-  loader_workers: 1
+  loader_workers: 0  # as pretrain's: test_tube_collection-with_pretraining 20-21 s with none, 22-23 s with one
   device: auto
   control_rate_hz: 10.0  # one observation / action step; = env.control_rate_hz of the closed-loop env
   anchor_every: 6  # every 6th row (60 fps) anchors a window: one per control step (1: every row, as diffusion_policy)

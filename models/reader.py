@@ -48,13 +48,15 @@ def _tactile_array(column: pa.FixedSizeListArray | pa.ChunkedArray) -> np.ndarra
 
 
 class PairSamples(Dataset):
-    """(image (3, S, S) float32 in [0, 1], tactile (1, 24, 32) float32) pairs for stage 1, by index.
+    """(image (3, S, S) uint8 RGB, tactile (1, 24, 32) float32) pairs for stage 1, by index.
 
     Holds the episodes' `image_jpeg` and `tactile` columns as read (JPEG still encoded, ~15 KB a
     sample at 224 px) and decodes an item when asked, so DataLoader workers do the decoding and
     any order (`models.batches.ShuffledBatches`: a seeded permutation across every row of every
-    row group) costs the same. `keys` selects episodes; `None` takes them all. `row_stride` keeps
-    every n-th row of each episode (consecutive frames at 60 fps are near duplicates).
+    row group) costs the same. Images stay uint8 (a quarter of float32's bytes between processes;
+    the vision tower scales them to [0, 1]). `keys` selects episodes; `None` takes them all.
+    `row_stride` keeps every n-th row of each episode (consecutive frames at 60 fps are near
+    duplicates).
     """
 
     def __init__(self, dataset: DatasetHandle, keys: Sequence[str] | None = None, row_stride: int = 1):
@@ -79,7 +81,7 @@ class PairSamples(Dataset):
 
     def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
         return {
-            "image": _image_tensor(self.jpegs[index].as_py()),
+            "image": torch.from_numpy(decode_jpeg(self.jpegs[index].as_py())).permute(2, 0, 1),  # (3, S, S)
             "tactile": torch.from_numpy(self.tactile[index]),
         }
 

@@ -70,7 +70,8 @@ class VisionTower(nn.Module):
 
     def normalize(self, images: torch.Tensor) -> torch.Tensor:
         """(B, 3, H, W) uint8 or [0, 1] float -> (B, 3, S, S) CLIP-normalised float."""
-        images = images.float() / 255.0 if images.dtype == torch.uint8 else images.float()
+        # uint8 scaled as `formats.observation.image_obs` scales it, to the bit (x * (1/255), not x / 255)
+        images = images.float().mul_(1 / 255) if images.dtype == torch.uint8 else images.float()
         if images.shape[-2:] != (self.image_size_px, self.image_size_px):
             images = F.interpolate(
                 images, size=(self.image_size_px,) * 2, mode="bilinear", antialias=True, align_corners=False

@@ -8,8 +8,9 @@
    visible-kept baseline: the two differ only where the model predicts. Each ratio carries a 95 %
    bootstrap interval over the test demos (whole demos resampled).
 2. Input pipeline: decoded pairs/s of one DataLoader worker (target >= 800), and the training
-   loop's samples/s on the dataset against the same loop fed synthetic tensors of the same shapes
-   (target >= 0.9x).
+   loop's samples/s on the dataset (the params' `loader_workers`) against the same loop fed
+   synthetic tensors of the same shapes (target >= 0.9x): the two loops take turns, round after
+   round, and each gives its median round.
 3. Model step throughput (forward, backward, AdamW) on this machine for the params' model and the
    paper's (ViT-B/16 at 224 px, random init: no weights can be downloaded here).
 """
@@ -22,7 +23,7 @@ from pathlib import Path
 
 import click
 
-from touchwild.pipeline.bench.timing import step_rates
+from touchwild.pipeline.bench.timing import interleaved_medians, step_rates
 
 TARGET_GAIN = 0.2  # the MAE must be this far below each baseline
 TARGET_PAIRS_PER_WORKER = 800.0
@@ -110,8 +111,9 @@ def _pairs_per_worker(dataset: Path, samples: int) -> tuple[float, float]:
     return rates[0], rates[1]
 
 
-def _loop_rates(dataset: Path, params, steps: int) -> tuple[float, float]:
-    """samples/s of the training loop on the dataset, and of the same loop on synthetic tensors."""
+def _loop_rates(dataset: Path, params, steps: int, rounds: int) -> tuple[float, float]:
+    """samples/s of the training loop on the dataset, and of the same loop on synthetic tensors:
+    medians over `rounds` turns of `steps` steps each (after one warm-up run on the dataset)."""
     import dataclasses
     import tempfile
 
@@ -133,20 +135,22 @@ def _loop_rates(dataset: Path, params, steps: int) -> tuple[float, float]:
             tactile = torch.rand(params.batch_size, 1, 24, 32)  # (B, 1, 24, 32)
             return ({"image": image, "tactile": tactile} for _ in range(start, len(real)))
 
-    rates = []
-    for source in (real, Synthetic()):
+    train = dataclasses.replace(
+        params.train,
+        epochs=-(-steps // len(real)),  # enough epochs for `steps`
+        checkpoint_every_steps=10**9,
+        log_every_steps=10**9,
+        val_every_steps=10**9,
+    )
+
+    def loop(source) -> None:
         with tempfile.TemporaryDirectory() as out:
-            train = dataclasses.replace(
-                params.train,
-                epochs=-(-steps // len(real)),  # enough epochs for `steps`
-                checkpoint_every_steps=10**9,
-                log_every_steps=10**9,
-                val_every_steps=10**9,
-            )
-            start = time.perf_counter()
             train_mae(params.model, train, source, Path(out), stop_at_step=steps, device="cpu")
-            rates.append(steps * params.batch_size / (time.perf_counter() - start))
-    return rates[0], rates[1]
+
+    loops = {"dataset": lambda: loop(real), "synthetic": lambda: loop(Synthetic())}
+    seconds = interleaved_medians(loops, rounds)  # the first: its warm-up run pays the page cache
+    samples = steps * params.batch_size
+    return samples / seconds["dataset"], samples / seconds["synthetic"]
 
 
 def _step_rate(config, batch: int, steps: int) -> float:
@@ -202,6 +206,7 @@ def _step_rate(config, batch: int, steps: int) -> float:
     show_default=True,
     help="training steps of each loop compared (enough that the loader's start-up is not the figure)",
 )
+@click.option("--loop-rounds", default=3, show_default=True, help="turns of each loop; the median is shown")
 @click.option(
     "--paper-steps", default=2, show_default=True, help="steps of the paper-size model (slow on CPU)"
 )
@@ -212,6 +217,7 @@ def pretrain(
     variants: tuple[str, ...],
     steps: int,
     loop_steps: int,
+    loop_rounds: int,
     paper_steps: int,
 ) -> None:
     """Stage-1 quality, input pipeline and model throughput, each beside its baseline."""
@@ -233,7 +239,7 @@ def pretrain(
         f"  {verdict}  decoded pairs/s, one DataLoader worker: {worker:.0f} (in-process {main:.0f}); "
         f"target >= {TARGET_PAIRS_PER_WORKER:.0f}"
     )
-    loop, synthetic = _loop_rates(dataset, params, loop_steps)
+    loop, synthetic = _loop_rates(dataset, params, loop_steps, loop_rounds)
     ratio = loop / synthetic
     click.echo(
         f"  {'PASS' if ratio >= TARGET_LOOP_RATIO else 'FAIL'}  training loop {loop:.0f} samples/s on the "

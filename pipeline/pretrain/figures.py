@@ -34,7 +34,8 @@ def _save(fig: Figure, path: Path) -> Path:
 
 
 def _rgb(image: torch.Tensor) -> np.ndarray:
-    """(3, H, W) in [0, 1] -> (H, W, 3)."""
+    """(3, H, W) uint8 or in [0, 1] -> (H, W, 3) in [0, 1]."""
+    image = image.float() / 255 if image.dtype == torch.uint8 else image
     return image.permute(1, 2, 0).clamp(0, 1).cpu().numpy()
 
 

@@ -112,3 +112,9 @@ def test_i420_jpeg_keeps_black_and_white_at_full_range():
 def test_prepare_i420_refuses_an_odd_size():
     with pytest.raises(ValueError, match="odd"):
         prepare_i420(np.zeros((72, 64), np.uint8), ImagePrep(size_px=33))
+
+
+def test_a_broken_jpeg_is_refused_by_name():
+    good = encode_jpeg(np.zeros((16, 16, 3), np.uint8))
+    with pytest.raises(ValueError, match="not a decodable JPEG"):
+        decode_jpeg(good[:40])

@@ -13,6 +13,7 @@ from _dataset_fixtures import HANDMADE_FRAMES, oracle_sync, write_handmade_sessi
 from touchwild.formats.dataset import open_dataset, split_demos
 from touchwild.formats.observation import observation_spec
 from touchwild.formats.pads import TACTILE_SHAPE
+from touchwild.formats.preprocess import decode_jpeg
 from touchwild.formats.schema import SchemaError
 from touchwild.models.reader import EpisodeWindowDataset, PairSamples, WindowSpec, window_rows
 from touchwild.pipeline.dataset.config import DatasetParams
@@ -52,9 +53,10 @@ def test_pairs_are_every_row_of_the_dataset_decoded(dataset_dir):
     rows = _dataset_rows(handle)
     assert len(pairs) == len(rows) == sum(handle.episodes["samples"].to_pylist())
     item = pairs[0]
-    assert item["image"].shape == (3, 224, 224) and item["image"].dtype == torch.float32
+    assert item["image"].shape == (3, 224, 224) and item["image"].dtype == torch.uint8
     assert item["tactile"].shape == (1, *TACTILE_SHAPE)
-    assert 0.0 <= float(item["image"].min()) <= float(item["image"].max()) <= 1.0
+    first = pq.read_table(handle.files()[0], columns=["image_jpeg"]).column("image_jpeg")[0].as_py()
+    assert np.array_equal(item["image"].permute(1, 2, 0).numpy(), decode_jpeg(first))  # RGB, as stored
     assert sorted(p["tactile"].numpy().tobytes() for p in pairs) == sorted(t for _, t in rows)
     assert len(PairSamples(handle, handle.keys[:1])) == handle.episodes["samples"].to_pylist()[0]
 

@@ -6,6 +6,7 @@ import pytest
 import torch
 from torch import nn
 
+from touchwild.formats.observation import image_obs
 from touchwild.models.config import VisionConfig, ViTDims
 from touchwild.models.vision import VisionTower
 
@@ -31,9 +32,9 @@ def test_cls_and_patch_tokens(tower):
 
 def test_uint8_and_other_sizes_are_accepted(tower):
     images = torch.randint(0, 256, (2, 3, 32, 32), dtype=torch.uint8)
-    cls_u8, _ = tower(images)
-    cls_float, _ = tower(images.float() / 255)
-    torch.testing.assert_close(cls_u8, cls_float)
+    scaled = torch.from_numpy(image_obs(images.permute(0, 2, 3, 1).numpy()))  # what a policy acts on
+    assert torch.equal(tower.normalize(images), tower.normalize(scaled))  # the same bits either way
+    torch.testing.assert_close(tower(images)[0], tower(images.float() / 255)[0])
     assert tower(torch.rand(2, 3, 224, 224))[0].shape == (2, 64)
 
 
