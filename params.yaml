@@ -130,7 +130,7 @@ pretrain:  # touchwild stage pretrain, one DVC stage per variant (pretrain@<vari
   # smoke: a few hundred steps, so a higher lr (the tower is random, not CLIP) and a faster EMA than the
   # paper's 1e-4 / 3e-5 / 0.9995 (after 300 steps an EMA at 0.9995 is still 86 % the random init)
   train: {epochs: 6, lr: 1.0e-3, clip_lr: 1.0e-3, weight_decay: 2.0e-3, warmup_ratio: 0.05, ema_decay: 0.99,
-          grad_clip_norm: 1.0, seed: 42, checkpoint_every_steps: 50, keep_checkpoints: 2, val_every_steps: 100,
+          grad_clip_norm: 1.0, seed: 42, checkpoint_every_steps: 50, keep_checkpoints: 2, val_every_steps: 200,
           log_every_steps: 10, tactile_shift_taxels: 6}  # the shift is not the paper's (docs/models.md "Choices")
   batch_size: 64
   # 0: decode in the training process. On 2 cores a worker's decoding stalls the model's two threads
