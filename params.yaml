@@ -123,7 +123,7 @@ pretrain:  # touchwild stage pretrain, one DVC stage per variant (pretrain@<vari
       fusion: cls  # the paper's form; `tokens` is this project's variant (variants below)
       heads: 8
       dropout: 0.2
-    decoder_hidden: 192
+    decoder_hidden: 768  # the paper's, as in profiles/paper.yaml (192 left the decoder short: docs/models.md "Choices")
     mask_ratio_range: [0.6, 0.8]  # per sample
     unmasked_share: 0.05
     hidden_share: 0.1  # not the paper's: a tenth of the samples show no tactile patch (docs/models.md "Choices")
@@ -134,7 +134,7 @@ pretrain:  # touchwild stage pretrain, one DVC stage per variant (pretrain@<vari
           log_every_steps: 10, tactile_shift_taxels: 6}  # the shift is not the paper's (docs/models.md "Choices")
   batch_size: 64
   # 0: decode in the training process. On 2 cores a worker's decoding stalls the model's two threads
-  # (loop 0.82-0.85x of synthetic tensors with one worker, 0.93-0.98x with none); profiles/paper.yaml: 8
+  # (the bench's loop comparison: 0.86-0.88x of synthetic tensors with one worker, 0.91-0.93x with none); paper: 8
   loader_workers: 0
   frame_stride: 4  # every 4th pair of each demo (60 fps frames are near duplicates; more demos instead)
   device: auto
