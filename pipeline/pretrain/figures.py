@@ -34,9 +34,9 @@ def _save(fig: Figure, path: Path) -> Path:
 
 
 def _rgb(image: torch.Tensor) -> np.ndarray:
-    """(3, H, W) uint8 or in [0, 1] -> (H, W, 3) in [0, 1]."""
-    image = image.float() / 255 if image.dtype == torch.uint8 else image
-    return image.permute(1, 2, 0).clamp(0, 1).cpu().numpy()
+    """(3, H, W) uint8, or float in [0, 1] -> (H, W, 3) as imshow takes either."""
+    picture = image.permute(1, 2, 0).cpu()  # (H, W, 3)
+    return (picture if image.dtype == torch.uint8 else picture.clamp(0, 1)).numpy()
 
 
 def _tactile_rgb(tactile: np.ndarray, masked: np.ndarray | None = None) -> np.ndarray:
