@@ -30,7 +30,23 @@ _LISTED = 20  # keys named per category in a mismatch error
 def save_tensors(path: Path, tensors: dict[str, torch.Tensor], metadata: dict[str, str]) -> None:
     """Atomically write `tensors` (moved to CPU, made contiguous) as one safetensors file."""
     cpu = {name: t.detach().to("cpu").contiguous() for name, t in tensors.items()}
-    atomic_write_bytes(Path(path), save(cpu, metadata=metadata))
+    atomic_write_bytes(Path(path), _sorted_metadata(save(cpu, metadata=metadata)))
+
+
+def _sorted_metadata(data: bytes) -> bytes:
+    """Safetensors bytes `data` with the header's metadata keys in sorted order.
+
+    The writer orders them by a hash seeded per map, so equal tensors and metadata would give
+    files of different bytes, and DVC would see new weights. The header is re-padded with spaces to
+    8 bytes, as the writer pads it; the tensors' offsets count from the header's end, so they hold.
+    """
+    size = int.from_bytes(data[:8], "little")
+    header = json.loads(data[8 : 8 + size])
+    if "__metadata__" in header:
+        header["__metadata__"] = dict(sorted(header["__metadata__"].items()))
+    text = json.dumps(header, separators=(",", ":"), ensure_ascii=False).encode()
+    text += b" " * (-len(text) % 8)
+    return len(text).to_bytes(8, "little") + text + data[8 + size :]
 
 
 def save_finite(path: Path, state: dict[str, torch.Tensor], metadata: dict[str, str]) -> None:

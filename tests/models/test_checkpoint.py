@@ -4,9 +4,17 @@ from __future__ import annotations
 
 import pytest
 import torch
-from safetensors.torch import save_file
+from safetensors import safe_open
+from safetensors.torch import load_file, save_file
 
-from touchwild.models.checkpoint import check_state_dict, load_encoder, load_mae, read_weights, save_weights
+from touchwild.models.checkpoint import (
+    check_state_dict,
+    load_encoder,
+    load_mae,
+    read_weights,
+    save_tensors,
+    save_weights,
+)
 from touchwild.models.config import preset
 from touchwild.models.encoder import VisuoTactileEncoder
 from touchwild.models.mae import MAE
@@ -27,6 +35,22 @@ def test_mae_round_trip_gives_the_same_tensors_and_outputs(tmp_path, fusion):
         assert torch.equal(tensor, loaded.state_dict()[name]), name
     image, tactile = torch.rand(2, 3, 32, 32), torch.rand(2, 1, 24, 32)
     assert torch.equal(mae(image, tactile, None).reconstruction, loaded(image, tactile, None).reconstruction)
+
+
+def test_equal_tensors_and_metadata_give_equal_bytes(tmp_path):
+    tensors = {"b": torch.arange(5, dtype=torch.int64), "a": torch.rand(3, 2)}
+    metadata = {"format": "f", "kind": "k", "config": '{"x": "\u00e9"}', "note": "taxel \u00b0C"}
+    files = []
+    for i in range(12):  # the writer's own order varies from one map to the next
+        order = list(metadata.items())[i % 4 :] + list(metadata.items())[: i % 4]
+        save_tensors(tmp_path / f"{i}.safetensors", tensors, dict(order))
+        files.append((tmp_path / f"{i}.safetensors").read_bytes())
+    assert len(set(files)) == 1
+    assert int.from_bytes(files[0][:8], "little") % 8 == 0
+    loaded = load_file(str(tmp_path / "0.safetensors"))
+    assert all(torch.equal(loaded[name], tensor) for name, tensor in tensors.items())
+    with safe_open(str(tmp_path / "0.safetensors"), framework="pt") as handle:
+        assert handle.metadata() == metadata
 
 
 def test_encoder_loads_from_an_encoder_file_and_from_an_mae_file(tmp_path):
