@@ -204,6 +204,9 @@ evaluate:  # touchwild stage evaluate, one DVC stage per evaluation (evaluate@<n
     environment: lab
     control_rate_hz: 10.0  # = policy.control_rate_hz
     action_reference: observed
+    # each chunk row commanded this far ahead: the hand trails its setpoint by ~2x its 0.03 s weld. The
+    # demos' own chunks replayed (pencil): Whole Task 6 of 6 with it, 0 of 6 without (docs/sim_tasks.md)
+    action_lead_s: 0.06
   runs:  # <name>: {policy: <policy run>, weights: ema | epoch_<e>, sensor_ids: [left, right]}
     test_tube_collection-vision_only: {policy: test_tube_collection-vision_only}
     test_tube_collection-without_cross_attention: {policy: test_tube_collection-without_cross_attention}

@@ -113,3 +113,16 @@ def rebase_action(anchor_pose: np.ndarray, action: np.ndarray, reference_pose: n
     """
     target, width = apply_action(anchor_pose, action)
     return relative_action(reference_pose, target, width)
+
+
+def lead_chunk(chunk: np.ndarray, rows: float) -> np.ndarray:
+    """(Ta, 10) chunk -> row j replaced by the chunk at row j + ``rows`` (linear between rows, the
+    last row held): commands that lead a lagging hand. Linear in the rotation 6D too, which
+    ``apply_action`` decodes by Gram-Schmidt. ``rows`` 0 returns the chunk."""
+    if rows < 0:
+        raise ValueError(f"a chunk is led by rows >= 0, got {rows}")
+    at = np.minimum(np.arange(len(chunk)) + rows, len(chunk) - 1)  # (Ta,)
+    low = np.floor(at).astype(int)
+    high = np.minimum(low + 1, len(chunk) - 1)
+    share = (at - low)[:, None]  # (Ta, 1)
+    return (1 - share) * chunk[low] + share * chunk[high]

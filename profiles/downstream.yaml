@@ -23,3 +23,4 @@ env:  # closed-loop evaluation, touchwild.sim.make(task, seed, config=EnvConfig.
   scale_counts: 600.0  # = dataset.calibration.scale_counts
   deadband_counts: 15.0
   action_reference: commanded
+  action_lead_s: 0.06  # step_chunk leads each row by the hand's lag (as params.yaml evaluate.env)

@@ -22,6 +22,11 @@
   observation the chunk was predicted from (``last_obs["pose"]`` at the call, the frame of
   ``policy_observation()``), each rebased onto the env's own reference before its step
   (``touchwild.formats.actions.rebase_action``); it stops early when the episode ends.
+- The hand: the wrist follows each setpoint through a soft weld (the recording hand's compliance,
+  ``GripperConfig.weld_timeconst_s``, 0.03 s) and trails a moving one by about twice that time
+  constant. A policy learns the poses the demos' wrist went through, so ``action_lead_s`` makes
+  ``step_chunk`` command each row that much ahead of its time (``lead_chunk``, the latency matching
+  of UMI's deployment); evaluate's env leads by 0.06 s (docs/sim_tasks.md has the replays).
 - Latency: the image (``image_latency_ms``) and the pads (``tactile_latency_ms``) are sampled that
   long before the step ends, at the 2 ms physics resolution.
 - ``info``: ``stages`` (each paper column: bool), ``done``, ``end_reason`` (``done``, ``dropped``,
@@ -40,6 +45,7 @@ from pydantic import Field
 from touchwild.formats.actions import (
     ACTION_DIM,
     apply_action,
+    lead_chunk,
     mat_to_pose,
     pose_to_mat,
     rebase_action,
@@ -91,6 +97,7 @@ class EnvConfig(Params):
     baseline_frames: int = Field(20, ge=1)  # unloaded readings at reset, for the per-taxel baseline
     sensor_ids: tuple[str, str] = ("pad-L0", "pad-R0")
     action_reference: Literal["commanded", "observed"] = "commanded"
+    action_lead_s: float = Field(0.0, ge=0, le=1.0)  # step_chunk commands each row this far ahead
     obs_horizon: int = Field(2, ge=1)  # steps in ``policy_observation()``: the policy's obs horizon
     max_duration_s: float | None = Field(None, gt=0)  # default: the task's own limit
     camera: FisheyeConfig = FisheyeConfig()
@@ -208,7 +215,8 @@ class DownstreamEnv:
         Every action in the chunk is relative to the chunk's anchor, the pose in the observation
         at the time of this call (``last_obs["pose"]``, the current step of
         ``policy_observation()``), as a diffusion policy predicts them; each is rebased onto the
-        env's own reference (``action_reference``) just before its step. ``on_step(obs, info)``
+        env's own reference (``action_reference``) just before its step, led by ``action_lead_s``
+        (``lead_chunk``). ``on_step(obs, info)``
         is called after each step (e.g. to record a rollout video).
         """
         chunk = np.asarray(chunk, dtype=float)
@@ -223,7 +231,8 @@ class DownstreamEnv:
         if not 0 <= n <= len(chunk):
             raise ValueError(f"steps must be in [0, {len(chunk)}] for this chunk, got {steps}")
         anchor = self.last_obs["pose"].astype(float)
-        for action in chunk[:n]:
+        led = lead_chunk(chunk, self.cfg.action_lead_s * self.cfg.control_rate_hz)  # (Ta, 10)
+        for action in led[:n]:
             if self.done:
                 break
             obs, info = self.step(rebase_action(anchor, action, self.reference_pose()))

@@ -7,6 +7,7 @@ from touchwild.formats.actions import (
     ACTION_DIM,
     apply_action,
     axis_angle_to_quat_xyzw,
+    lead_chunk,
     mat_to_pose,
     mat_to_quat_xyzw,
     pose_to_mat,
@@ -93,3 +94,13 @@ def test_axis_angle_to_quaternion_closed_forms_and_rodrigues():
     for rotvec, quat in zip(rotvecs, quats):
         np.testing.assert_allclose(quat_xyzw_to_mat(quat), _rodrigues(rotvec), atol=1e-12)
         np.testing.assert_allclose(quat, mat_to_quat_xyzw(_rodrigues(rotvec)), atol=1e-12)
+
+
+def test_lead_chunk_reads_each_row_that_far_ahead_and_holds_the_last():
+    chunk = np.arange(4 * ACTION_DIM, dtype=float).reshape(4, ACTION_DIM)  # row j = 10 j + column
+    np.testing.assert_array_equal(lead_chunk(chunk, 0.0), chunk)
+    np.testing.assert_array_equal(lead_chunk(chunk, 1.0), chunk[[1, 2, 3, 3]])
+    np.testing.assert_allclose(lead_chunk(chunk, 0.25)[:, 0], [2.5, 12.5, 22.5, 30.0])
+    np.testing.assert_allclose(lead_chunk(chunk, 2.5)[:, 0], [25.0, 30.0, 30.0, 30.0])
+    with pytest.raises(ValueError, match="rows >= 0"):
+        lead_chunk(chunk, -0.5)

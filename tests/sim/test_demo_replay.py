@@ -6,16 +6,20 @@ the env's current control step (row k * stride), i.e. the chunk a perfectly trai
 predict there. It checks the data path end to end (lead-in, clock fit, alignment, the reader's
 relative actions, the env's chunk execution): before the recorder held the task still through the
 QR lead-in, the dataset began up to 1.4 s into each demo and this replay grasped in 1 of 4 demos (3
-of 3 since). The replay is open-loop in content: each chunk is re-anchored on the observed pose,
-which trails the commanded one by the hand's tracking lag, so it drifts from the demo (measured: it
-grasps, then drops the tube before Reorient); a policy closes that loop through its camera.
+of 3 since). The chunks name the poses the wrist went through, and the wrist trails its setpoint by
+its weld's lag: commanded on time, a pencil demo's chunks arrive late and never insert; led by that
+lag (params.yaml `evaluate.env.action_lead_s`), they complete the task. A test-tube replay still
+drops the tube: its expert turned the tube on the rack by feel, which an open-loop replay cannot.
 """
+
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from touchwild.formats.actions import relative_action
 from touchwild.formats.dataset import open_dataset
+from touchwild.formats.params import load_section
 from touchwild.formats.session import Sensors, SessionMeta
 
 # Imported before any MuJoCo EGL render (see test_policy_observation_equivalence.py).
@@ -27,40 +31,65 @@ from touchwild.sim.rollout import run_episode
 from touchwild.sim.source import DemoSpec
 from touchwild.sim.world.source import make_source
 
-TASK, SEED = "test_tube_collection", 1000
+SEED = 1000
+ROOT = Path(__file__).resolve().parents[2]
 
 
-@pytest.mark.slow
-def test_the_datasets_actions_replayed_on_the_demos_seed_grasp(tmp_path, monkeypatch):
+def _replay(tmp_path, monkeypatch, task: str):
+    """(env factory, oracle, the recorded episode) for one demo of `task` on SEED, ingested."""
     from touchwild.pipeline.commands.ingest import run_ingest
 
     monkeypatch.setenv("TOUCHWILD_MLFLOW", "0")
     raw, out = tmp_path / "raw", tmp_path / "out"
     meta = SessionMeta(
         session_id="replay",
-        task=TASK,
+        task=task,
         environment="lab",
         gripper="tw-sim",
         sensors=Sensors(left="pad-L0", right="pad-R0"),
     )
-    record_session(raw, meta, [DemoSpec(TASK, "lab", SEED, 17.5)], make_source, RecorderConfig(), seed=3)
+    record_session(raw, meta, [DemoSpec(task, "lab", SEED, 17.5)], make_source, RecorderConfig(), seed=3)
     run_ingest(raw, out, None, figures=False)
     handle = open_dataset(out / "dataset")
     windows = EpisodeWindowDataset(
         handle, list(handle.keys), WindowSpec(2, 16, control_rate_hz=10.0), with_images=False
     )
     (episode,) = windows.episodes
-    env = make(TASK, image_size_px=64)
+    envs = []
+
+    def new_env(**config):
+        envs.append(make(task, image_size_px=64, **config))
+        return envs[-1]
 
     def oracle(_observation) -> np.ndarray:
-        row = min(env.k * episode.stride, len(episode.tactile) - 1)
+        row = min(envs[-1].k * episode.stride, len(episode.tactile) - 1)
         return windows[row]["action"].numpy()  # (Ta, 10), relative to that row's pose
 
-    start = env.reset(SEED)
+    return new_env, oracle, episode
+
+
+@pytest.mark.slow
+def test_the_datasets_actions_replayed_on_the_demos_seed_grasp(tmp_path, monkeypatch):
+    task = "test_tube_collection"
+    new_env, oracle, episode = _replay(tmp_path, monkeypatch, task)
+    start = new_env().reset(SEED)
     assert np.abs(start["pose"] - episode.pose[0]).max() < 1e-6  # the episode opens at the env's start
-    result = run_episode(env, oracle, SEED, execute_steps=8)
+    result = run_episode(new_env(), oracle, SEED, execute_steps=8)
     assert result.stages["Grasp"], result
     pose = start["pose"].astype(float)
     stay = np.tile(relative_action(pose, pose, start["gripper_width"]), (16, 1))  # (Ta, 10)
-    still = run_episode(make(TASK, image_size_px=64, max_duration_s=5.0), lambda _obs: stay, SEED, 8)
+    still = run_episode(make(task, image_size_px=64, max_duration_s=5.0), lambda _obs: stay, SEED, 8)
     assert not still.stages["Grasp"]  # the check can fail
+
+
+@pytest.mark.slow
+def test_a_pencil_demos_actions_led_by_the_hands_lag_complete_the_task(tmp_path, monkeypatch):
+    from touchwild.pipeline.stages.evaluate import EvaluateParams
+
+    new_env, oracle, _ = _replay(tmp_path, monkeypatch, "pencil_insertion")
+    evaluation = load_section(EvaluateParams, ROOT / "params.yaml", "evaluate", required=True).env
+    assert evaluation.action_lead_s > 0
+    led = run_episode(new_env(**evaluation.model_dump(exclude={"image_size_px"})), oracle, SEED, 8)
+    assert led.stages["Whole Task"], led
+    on_time = run_episode(new_env(), oracle, SEED, execute_steps=8)
+    assert not on_time.stages["Whole Task"], on_time

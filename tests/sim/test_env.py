@@ -200,6 +200,26 @@ def test_step_chunk_reaches_the_targets_the_chunk_names_relative_to_its_anchor(r
         assert width == pytest.approx(want, abs=1e-9)
 
 
+def test_a_chunk_led_by_the_hands_lag_trails_its_poses_less():
+    expert = sim.make("pencil_insertion", seed=1, **SMALL)
+    anchor = expert.reset()["pose"].astype(float)
+    chunk = []
+    for _ in range(12):  # the expert's approach, as one chunk relative to the start
+        expert.step(expert.expert_action())
+        chunk.append(relative_action(anchor, expert.commanded_pose(), expert.world.width_command_m))
+    targets = [apply_action(anchor, row)[0][:3] for row in chunk]  # (3,) each
+
+    def trail_mm(lead_s: float) -> float:
+        env = sim.make("pencil_insertion", seed=1, action_lead_s=lead_s, **SMALL)
+        env.reset()
+        reached = []
+        env.step_chunk(np.stack(chunk), on_step=lambda obs, _info: reached.append(obs["pose"][:3]))
+        return 1000 * float(np.mean([np.linalg.norm(r - t) for r, t in zip(reached, targets)]))
+
+    unled, led = trail_mm(0.0), trail_mm(0.06)
+    assert led < 0.5 * unled, (unled, led)
+
+
 def test_step_chunk_stops_when_the_episode_ends_and_checks_the_chunk():
     env = sim.make("pencil_insertion", seed=1, max_duration_s=0.3, **SMALL)
     pose = env.reset()["pose"].astype(float)
@@ -215,5 +235,7 @@ def test_step_chunk_stops_when_the_episode_ends_and_checks_the_chunk():
 def test_config_is_checked():
     with pytest.raises(ValueError, match="control_rate_hz"):
         EnvConfig(control_rate_hz=0)
+    with pytest.raises(ValueError, match="action_lead_s"):
+        EnvConfig(action_lead_s=-0.01)
     with pytest.raises(ValueError, match="closed-loop tasks"):
         sim.make("lift_box")
