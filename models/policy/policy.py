@@ -60,7 +60,7 @@ class Policy(nn.Module):
     @torch.no_grad()
     def fit_normalizers(self, actions: torch.Tensor, proprio: torch.Tensor) -> None:
         """Set the statistics from the training set: actions (N, Ta, 10), proprio (N, To, 10)."""
-        self.action_norm.fit(actions)
+        self.action_norm.fit(actions, output=True)
         self.proprio_norm.fit(proprio)
 
     def condition(self, obs: Observation) -> torch.Tensor:

@@ -91,6 +91,20 @@ def test_the_normaliser_maps_the_training_range_to_plus_minus_one():
         RangeNormalizer(3).fit(torch.tensor([[0.0, float("nan"), 1.0]]))
 
 
+def test_a_constant_action_dimension_is_pinned_and_a_constant_input_only_centred():
+    actions = torch.rand(6, 8, 10)  # (N, Ta, 10)
+    actions[..., 9] = 0.0  # a width the demos never changed (the pencil's)
+    proprio = torch.rand(6, 2, 10)  # (N, To, 10)
+    proprio[..., 9] = 0.02
+    policy = Policy(tiny_policy("vision_only"))
+    policy.fit_normalizers(actions, proprio)
+    noise = torch.tensor([[-1.0] * 10, [1.0] * 10])  # (2, 10) the ends of the normalised range
+    width = policy.action_norm.inverse(noise)[:, 9]
+    assert width.abs().max() <= 5e-5  # metres: within min_range / 2 of the constant, not +-1 m
+    assert float(policy.proprio_norm.scale[9]) == 1.0  # an input off the constant is not amplified
+    np.testing.assert_allclose(policy.proprio_norm(torch.full((10,), 0.03))[9], 0.01, rtol=1e-5)
+
+
 def test_a_saved_policy_acts_alone_exactly_as_before(tmp_path):
     torch.manual_seed(0)
     policy = Policy(tiny_policy("without_cross_attention"))
