@@ -4,11 +4,12 @@
 # bench sim): the same small encoder as the default (96 px, ViT width 96, 2 layers; every encoder
 # row the same), ~10 downstream demos per task, 15 policy epochs on every 6th window, 20 episodes per
 # evaluation (a Wilson half-width of ~0.2, enough to separate 0.25 from 0.85), and this project's
-# `tokens` rows (added below to the default's runs). Not yet run end to end: the estimate was
+# `tokens` rows (added below to the default's runs). The estimate was
 # ~12 min recording, ~5 min sync and dataset, ~15 min pretraining, ~60 min policies, ~20 min
 # evaluation; its fluid row, run on 2026-12-22 (docs/evaluation.md), took 23 min recording, 1 min
 # sync and dataset, 4.5 min pretrain@full and 8.5-9.4 min per policy + evaluation, ~3.5 hours for
-# the 24 pairs on that machine.
+# the 24 pairs on that machine. Its main table (16 cells, at a42d127, docs/evaluation.md) took 73.7
+# min with its inputs on a machine ~2x as fast (5.6 policy steps/s): every Whole Task 0/20.
 # Its test-tube row, run in part (profiles/cpu_ablation_test_tube.yaml): 750 policy steps leave the
 # loss at 0.17 and the policies at 0/20; one demo needs ~3300 steps to be learnt
 # (profiles/overfit_test_tube.yaml), which 20 policies cannot have in 3 hours on 2 cores. Frozen
