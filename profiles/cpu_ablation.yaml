@@ -8,8 +8,8 @@
 # ~12 min recording, ~5 min sync and dataset, ~15 min pretraining, ~60 min policies, ~20 min
 # evaluation; its fluid row, run on 2026-12-22 (docs/evaluation.md), took 23 min recording, 1 min
 # sync and dataset, 4.5 min pretrain@full and 8.5-9.4 min per policy + evaluation, ~3.5 hours for
-# the 24 pairs on that machine. Its main table (16 cells, at a42d127, docs/evaluation.md) took 73.7
-# min with its inputs on a machine ~2x as fast (5.6 policy steps/s): every Whole Task 0/20.
+# the 24 pairs on that machine. Run whole at a42d127 (docs/evaluation.md) on a machine ~2x as fast
+# (5.6 policy steps/s): 119 min from an empty clone, every Whole Task 0/20.
 # Its test-tube row, run in part (profiles/cpu_ablation_test_tube.yaml): 750 policy steps leave the
 # loss at 0.17 and the policies at 0/20; one demo needs ~3300 steps to be learnt
 # (profiles/overfit_test_tube.yaml), which 20 policies cannot have in 3 hours on 2 cores. Frozen
