@@ -126,13 +126,13 @@ pretrain:  # touchwild stage pretrain, one DVC stage per variant (pretrain@<vari
     decoder_hidden: 768  # the paper's, as in profiles/paper.yaml (192 left the decoder short: docs/models.md "Choices")
     mask_ratio_range: [0.6, 0.8]  # per sample
     unmasked_share: 0.05
-    hidden_share: 0.1  # not the paper's: a tenth of the samples show no tactile patch (docs/models.md "Choices")
-  # smoke: a few hundred steps, so a higher lr (the tower is random, not CLIP) and a faster EMA than the
+    hidden_share: 0.15  # not the paper's: 15 % of the samples show no tactile patch (docs/models.md "Choices")
+  # smoke: about a thousand steps, so a higher lr (the tower is random, not CLIP) and a faster EMA than the
   # paper's 1e-4 / 3e-5 / 0.9995 (after 300 steps an EMA at 0.9995 is still 86 % the random init)
   train: {epochs: 6, lr: 1.0e-3, clip_lr: 1.0e-3, weight_decay: 2.0e-3, warmup_ratio: 0.05, ema_decay: 0.99,
-          grad_clip_norm: 1.0, seed: 42, checkpoint_every_steps: 50, keep_checkpoints: 2, val_every_steps: 200,
+          grad_clip_norm: 1.0, seed: 42, checkpoint_every_steps: 100, keep_checkpoints: 2, val_every_steps: 400,
           log_every_steps: 10, tactile_shift_taxels: 6}  # the shift is not the paper's (docs/models.md "Choices")
-  batch_size: 64
+  batch_size: 32  # steps, not samples, bound the smoke run: 64 reached 0.96x the visible-kept baseline, 32 0.63x (docs/models.md)
   # 0: decode in the training process. On 2 cores a worker's decoding stalls the model's two threads
   # (the bench's loop comparison: 0.86-0.88x of synthetic tensors with one worker, 0.91-0.93x with none); paper: 8
   loader_workers: 0

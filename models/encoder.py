@@ -4,9 +4,10 @@
   token, then the CLS token to the updated tactile one; features = [tac''; img''].
 - `fusion: tokens` (this project's variant): the tactile sequence is the CNN embedding followed
   by the 48 patch tokens of `TactilePatchTokens`, the image sequence the CLS token followed by
-  the ViT's patch tokens; each attends to the other as above, then each is mean-pooled:
-  features = [mean(tac''); mean(img'')]. Keeping the CNN and CLS tokens first makes the `cls`
-  form's inputs a part of this one's.
+  the ViT's patch tokens; each attends to the other as above, and each side is read out at its
+  first token, as a ViT reads its CLS: features = [tac''[0]; img''[0]]. Keeping the CNN and CLS
+  tokens first makes the `cls` form's inputs a part of this one's. (A mean over each sequence
+  instead diluted the CNN token 49-fold; docs/models.md "Choices" has the measured difference.)
 """
 
 from __future__ import annotations
@@ -65,7 +66,7 @@ class VisuoTactileEncoder(nn.Module):
             tac = torch.cat([z_tac[:, None], self.tactile_tokens(tactile_rgb)], dim=1)  # (B, 1+48, d)
             img = torch.cat([z_img[:, None], self.vision_proj(patches)], dim=1)  # (B, 1+N, d)
             tac, img = self.fusion(tac, img)  # (B, 1+48, d), (B, 1+N, d)
-        features = torch.cat([tac.mean(dim=1), img.mean(dim=1)], dim=1)  # (B, 2d)
+        features = torch.cat([tac[:, 0], img[:, 0]], dim=1)  # (B, 2d): the CNN and CLS tokens, fused
         return EncoderOutput(features, z_tac, z_img)
 
     def forward(self, image: torch.Tensor, tactile: torch.Tensor) -> EncoderOutput:
