@@ -17,6 +17,8 @@
 # with pretraining and 0/20 elsewhere: no ordering the intervals separate. Those runs used the stage-1
 # defaults of before 2026-12-17's change (2 demos a session, 4 epochs on every 2nd pair, no tactile
 # shift or hidden pads); this profile now inherits the new ones (docs/models.md "Choices").
+# Its measured figures above predate 70d8129 (stage-1 batch 32 not 64, 15 % of the samples hidden,
+# `tokens` read out at its first tokens), which it inherits too: a rerun retrains every stage.
 extends: ../params.yaml
 sim_downstream:
   sessions_per_combination: 2
