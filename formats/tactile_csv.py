@@ -3,8 +3,9 @@
 Reading is tolerant and counted: a torn last line (a power cut mid-write), garbage rows (not 387
 integers, an integer beyond int64, a host time far from its neighbours' such as 9e18), values
 out of ADC range, duplicated and out-of-order rows are removed and reported in a
-:class:`TactileReadReport`, never silently dropped. A file that cannot be read at all (missing,
-wrong header) raises :class:`TactileFormatError` naming the file and the fix.
+:class:`TactileReadReport`, never silently dropped. A UTF-8 byte-order mark and CRLF line ends
+(spreadsheet exports) are read. A file that cannot be read at all (missing, wrong header, UTF-16)
+raises :class:`TactileFormatError` naming the file and the fix.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ VALUE_COLUMNS = [f"v{i:03d}" for i in range(PAD_TAXELS)]
 TACTILE_HEADER = ["host_time_ns", "device_time_us", "seq", *VALUE_COLUMNS]
 _INTEGER = r"[ \t]*-?[0-9]+[ \t]*"  # what pyarrow's int64 conversion reads (it trims blanks)
 _COMPLETE_ROW = re.compile(rf"{_INTEGER}(?:,{_INTEGER}){{{len(TACTILE_HEADER) - 1}}}\r?")
+UTF16_BOMS = (b"\xff\xfe", b"\xfe\xff")
 _LONG_INTEGER = re.compile(r"[0-9]{19,}")  # may not fit int64 (host times have 19 digits)
 HOST_TIME_OUTLIER_NS = 10 * 10**9  # a row this far from the median of its 10 neighbours is garbage
 _NEIGHBOURS = 5  # on each side: a burst of up to 5 bad host times is found
@@ -87,14 +89,20 @@ def read_tactile_csv(path: Path) -> TactileLog:
         raise TactileFormatError(
             f"{path}: tactile CSV missing; record both pads (tactile_left.csv, tactile_right.csv)"
         )
-    text = path.read_bytes().decode("utf-8", errors="replace")
+    data = path.read_bytes()
+    if data.startswith(UTF16_BOMS):
+        raise TactileFormatError(
+            f"{path}: UTF-16 text (it opens with a UTF-16 byte-order mark); save it as UTF-8 CSV"
+        )
+    text = data.decode("utf-8-sig", errors="replace")  # a spreadsheet's UTF-8 byte-order mark is dropped
     report = TactileReadReport(path=str(path))
     header, _, body = text.partition("\n")
-    if header.strip().split(",") != TACTILE_HEADER:
+    if [name.strip() for name in header.split(",")] != TACTILE_HEADER:
         raise TactileFormatError(
-            f"{path}: header is not `host_time_ns,device_time_us,seq,v000..v383`; "
-            "re-export the pad log with `touchwild capture record` or fix the first line"
+            f"{path}: header is not `host_time_ns,device_time_us,seq,v000..v383` (it begins "
+            f"{header[:40]!r}); re-export the pad log with `touchwild capture record` or fix the first line"
         )
+    body = body.replace("\r\n", "\n")  # CRLF line ends, as spreadsheets write them
     lines = body.split("\n")
     if lines and lines[-1] == "":
         lines.pop()

@@ -121,3 +121,23 @@ def test_a_host_clock_step_is_kept_not_taken_for_garbage(tmp_path):
     assert read_tactile_csv(tmp_path / "step.csv").report.rows_removed == 0
     report = read_tactile_csv(tmp_path / "back.csv").report
     assert report.garbage_rows == 0 and report.out_of_order_rows == 20  # as before: arrivals going back
+
+
+def test_a_spreadsheet_export_with_bom_and_crlf_reads_as_the_original(pad_csv):
+    clean = read_tactile_csv(pad_csv)
+    text = pad_csv.read_text()
+    pad_csv.write_bytes(b"\xef\xbb\xbf" + text.replace("\n", "\r\n").encode())
+    log = read_tactile_csv(pad_csv)
+    assert log.report.rows_removed == 0 and not log.report.torn_last_line
+    np.testing.assert_array_equal(log.values, clean.values)
+    np.testing.assert_array_equal(log.host_time_ns, clean.host_time_ns)
+
+
+def test_a_utf16_export_and_a_foreign_header_are_named_in_the_reason(pad_csv):
+    text = pad_csv.read_text()
+    pad_csv.write_bytes(text.encode("utf-16"))
+    with pytest.raises(TactileFormatError, match="UTF-16"):
+        read_tactile_csv(pad_csv)
+    pad_csv.write_text(text.replace(",", ";"))
+    with pytest.raises(TactileFormatError, match="it begins 'host_time_ns;device_time_us;seq"):
+        read_tactile_csv(pad_csv)
