@@ -214,6 +214,16 @@ class Damage:
         path.write_text(yaml.safe_dump(data, sort_keys=False))
 
     @staticmethod
+    def rename(session: Path, name: str) -> Path:
+        """Make the session another one: its folder and session.yaml's `session_id` become `name`
+        (a renamed folder alone is a copy of the same session, which the raw root rejects)."""
+        path = Path(session) / SESSION_FILE
+        path.write_text(
+            yaml.safe_dump(yaml.safe_load(path.read_text()) | {"session_id": name}, sort_keys=False)
+        )
+        return Path(session).rename(Path(session).with_name(name))
+
+    @staticmethod
     def delete_pad_file(session: Path, side: str) -> None:
         (Path(session) / PAD_FILES[side]).unlink()
 

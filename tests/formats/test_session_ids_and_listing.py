@@ -144,3 +144,61 @@ def test_a_session_folder_whose_name_is_no_id_is_rejected(tmp_path):
     root = scan_raw_root(tmp_path)
     assert root.sessions == {} and [r.path for r in root.rejected] == [bad]
     assert "not a valid id" in root.rejected[0].reason
+
+
+@pytest.mark.parametrize(
+    "over, key, problem",
+    [
+        ({"task": ""}, "task", "is empty"),
+        ({"task": "  "}, "task", "is empty"),
+        ({"environment": ""}, "environment", "is empty"),
+        ({"demo_tasks": {"demo_00": ""}}, "demo_tasks.demo_00", "is empty"),
+        ({"sensors": {"left": "pad-7", "right": "pad-7"}}, "sensors", "both 'pad-7'"),
+        ({"sensors": {"left": "pad-7", "right": "PAD-7"}}, "sensors", "both 'pad-7'"),  # one file on macOS
+    ],
+)
+def test_an_empty_label_or_one_id_for_both_pads_is_refused_naming_the_key(tmp_path, over, key, problem):
+    _session(tmp_path, **over)
+    with pytest.raises(SessionFormatError) as error:
+        read_session_meta(tmp_path)
+    assert f"{key}: " in str(error.value) and problem in str(error.value)
+
+
+def test_a_key_given_twice_is_refused_naming_it_and_both_lines(tmp_path):
+    text = yaml.safe_dump(GOOD, sort_keys=False)
+    (tmp_path / SESSION_FILE).write_text(text + "task: pour\n")
+    with pytest.raises(SessionFormatError, match=r"key 'task' is given twice \(lines 2 and 8\)"):
+        read_session_meta(tmp_path)
+    (tmp_path / SESSION_FILE).write_text(text.replace("left: L", "left: L\n  left: X"))
+    with pytest.raises(SessionFormatError, match="key 'left' is given twice"):
+        read_session_meta(tmp_path)
+
+
+def test_folders_declaring_one_session_id_are_both_rejected_naming_both(tmp_path):
+    original, copy = _session(tmp_path / "s1"), _session(tmp_path / "backup" / "s1_copy")
+    other = _session(tmp_path / "s2", session_id="s2")
+    root = scan_raw_root(tmp_path)
+    assert root.sessions == {"s2": other}
+    for folder in (original, copy):
+        (rejection,) = [r for r in root.rejected if r.path == folder]
+        assert rejection.kind == "session" and "session_id 's1'" in rejection.reason
+        assert str(original) in rejection.reason and str(copy) in rejection.reason
+
+
+def test_a_session_behind_a_symbolic_link_is_read_and_links_not_followed_are_reported(tmp_path):
+    raw, elsewhere = tmp_path / "raw", tmp_path / "elsewhere"
+    inside = _session(raw / "s1")
+    linked = _session(elsewhere / "s2", session_id="s2")
+    (raw / "field").mkdir()
+    (raw / "field" / "s2").symlink_to(linked)  # a session kept on another disk
+    (raw / "mirror").symlink_to(elsewhere)  # a second way to the same folder: read once, first by name
+    (linked / "up").symlink_to(elsewhere)  # a loop, inside the linked tree
+    (raw / "same").symlink_to(inside)  # a folder under the root: read as itself
+    (raw / "gone").symlink_to(tmp_path / "unplugged")
+    root = scan_raw_root(raw)
+    assert root.sessions == {"s1": inside, "s2": raw / "field" / "s2"}
+    skipped = {r.path.relative_to(raw).as_posix(): r.reason for r in root.rejected if r.kind == "skipped"}
+    assert set(skipped) == {"mirror/s2", "field/s2/up", "same", "gone"}, skipped
+    assert "a loop" in skipped["field/s2/up"] and "does not exist" in skipped["gone"]
+    assert "read as itself" in skipped["same"] and str(raw / "field" / "s2") in skipped["mirror/s2"]
+    assert [r for r in root.rejected if r.kind != "skipped"] == []

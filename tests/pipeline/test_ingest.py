@@ -32,10 +32,10 @@ def test_ingest_quarantines_damaged_demos_and_accounts_for_every_row(
     damage.tear_last_line(good / "tactile_left.csv")
     (broken,) = make_sessions(n_sessions=1, demos=1, duration_s=2.0, seed=8)
     broken = damage.copy(broken, raw / "field")  # a nested folder: sessions anywhere under the raw root
-    broken = broken.rename(broken.with_name("sim-broken"))
+    broken = damage.rename(broken, "sim-broken")
     damage.delete_pad_file(broken, "right")
     (nameless,) = make_sessions(n_sessions=1, demos=2, duration_s=2.0, seed=9)
-    nameless = damage.copy(nameless, raw / "other").rename(raw / "other" / "sim-no-task")
+    nameless = damage.rename(damage.copy(nameless, raw / "other"), "sim-no-task")
     damage.remove_yaml_field(nameless, "task")
     damage.insert_garbage_rows(good / "tactile_right.csv", n=3)
 

@@ -124,8 +124,7 @@ def test_damaged_demos_are_quarantined_and_the_rest_goes_on(make_sessions, damag
 def test_broken_session_is_quarantined_whole(make_sessions, damage, tmp_path, breakage):
     (shared,) = make_sessions(n_sessions=1, demos=1, duration_s=2.0, display_hz=144.0, seed=8)
     good = damage.copy(shared, tmp_path / "raw")
-    broken = damage.copy(shared, tmp_path / "raw2")
-    broken = broken.rename(tmp_path / "raw" / "broken")
+    broken = damage.rename(damage.copy(shared, tmp_path / "raw" / "field"), "broken")
     if breakage == "missing_pad":
         damage.delete_pad_file(broken, "right")
     else:
