@@ -77,6 +77,10 @@ qr_decode:  # touchwild stage qr-decode; see docs/sync.md
     max_blend_rms_ms: 0.5
     min_margin_ms: 1.0  # the best candidate must beat every other offset by this total violation
     distinct_offset_ms: 1.0
+  limits:  # a clock fit beyond any of these is quarantined, with the reason (docs/sync.md)
+    max_uncertainty_ms: 20.0  # a consistent fit spans at most ~one code period (±15.5 ms at 29.97 fps)
+    max_crossing_ms: 17.0  # the codes' bounds may cross by up to one 60 Hz refresh (its lit-time quantisation)
+    max_rate_error_ppm: 10000.0  # codes vs the container's times; a camera clock is within 100 ppm, a lead-in measures ±2000
   use_lattice: true
   frame_time_tolerance_ms: 2.0  # container times must equal frame_index / fps within this
   workers: 0  # processes, one per demo; 0 = every core

@@ -228,6 +228,18 @@ class Damage:
         (Path(session) / PAD_FILES[side]).unlink()
 
     @staticmethod
+    def keep_every(video: Path, step: int = 2) -> None:
+        """Keep every `step`-th frame at the container's stated rate: a video whose frames were
+        recorded at 1/step of the frame rate its container claims (a wrong re-mux)."""
+        info = probe_video(video)
+        partial = Path(video).with_name(f"retimed_{Path(video).name}")
+        with VideoWriter(partial, info.fps, (info.width, info.height)) as writer:
+            for frame in VideoStream(video):
+                if frame.index % step == 0:
+                    writer.write(frame.image)
+        partial.replace(video)
+
+    @staticmethod
     def cut_lead_in(video: Path, seconds: float = 2.5) -> int:
         """Re-encode the video without its first `seconds` (recording started after the QR was shown).
 

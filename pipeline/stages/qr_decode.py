@@ -53,11 +53,20 @@ from touchwild.pipeline.sync.video_clock import (
 )
 
 
+class FitLimits(Params):
+    """What a clock fit must meet to be used; beyond them the demo is quarantined (docs/sync.md)."""
+
+    max_uncertainty_ms: float = Field(20.0, gt=0)  # a consistent interval is at most ~a code period wide
+    max_crossing_ms: float = Field(17.0, ge=0)  # bounds may cross by a 60 Hz refresh (lit-time quantisation)
+    max_rate_error_ppm: float = Field(10_000.0, gt=0)  # codes vs container times; camera clocks: < 100 ppm
+
+
 class QrDecodeParams(Params):
     """The `qr_decode:` section of params.yaml (docs/sync.md)."""
 
     scan: QrScanParams = QrScanParams()
     clock: VideoClockParams = VideoClockParams()
+    limits: FitLimits = FitLimits()
     lattice: LatticeParams = LatticeParams()
     use_lattice: bool = True  # refine with the display's refresh lattice where blends identify it
     frame_time_tolerance_ms: float = Field(
@@ -101,7 +110,40 @@ def decode_demo(video: Path, display_latency_ms: float, params: QrDecodeParams) 
         "residual_p99_ms": fit.violation_ms_p99,
         "codes": codes,
     }
-    return _with_lattice(record, scan, fit, display_latency_ms, params) if params.use_lattice else record
+    problem = fit_problem(record, params.limits)
+    if problem is None and params.use_lattice:
+        record = _with_lattice(record, scan, fit, display_latency_ms, params)
+        problem = fit_problem(record, params.limits)
+    return record if problem is None else {**record, "status": "quarantined", "reason": problem}
+
+
+def fit_problem(record: dict, limits: FitLimits) -> str | None:
+    """Why a demo's clock fit (its clock.json record) cannot be trusted, or None: the codes run at
+    another rate than the container's times, its bounds contradict each other by more than a
+    display's refresh explains, or its uncertainty (the interval's or the method's) is too wide."""
+    rate_ppm, crossing_ms = record["code_rate_ppm"], -record["feasible_width_ms"]
+    if rate_ppm is not None and abs(rate_ppm) > limits.max_rate_error_ppm:
+        ratio = 1.0 + rate_ppm / 1e6
+        return (
+            f"the QR codes advance {ratio:.3f}x as fast as the video's frame times at its stated "
+            f"{record['fps']:.3f} fps (limits.max_rate_error_ppm {limits.max_rate_error_ppm:.0f} ppm): the "
+            f"frames were recorded at about {record['fps'] / ratio:.2f} fps; re-mux the video with its "
+            "true frame rate"
+        )
+    if crossing_ms > limits.max_crossing_ms:
+        return (
+            f"clock fit inconsistent: the codes' bounds on the offset cross by {crossing_ms:.1f} ms "
+            f"(limits.max_crossing_ms {limits.max_crossing_ms}), more than a display refresh explains; "
+            "the video was re-timed or edited, or the QR page skipped codes: use the camera's file"
+        )
+    uncertainty_ms = max(record["uncertainty_ms"], abs(record["feasible_width_ms"]) / 2)
+    if uncertainty_ms > limits.max_uncertainty_ms:
+        return (
+            f"clock uncertainty ±{uncertainty_ms:.1f} ms exceeds limits.max_uncertainty_ms "
+            f"{limits.max_uncertainty_ms}; record the lead-in again with the QR clock page held steady "
+            "before the lens"
+        )
+    return None
 
 
 def _with_lattice(record: dict, scan: QrScan, fit, display_latency_ms: float, params: QrDecodeParams) -> dict:

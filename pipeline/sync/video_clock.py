@@ -15,7 +15,8 @@ true lit time differs from e_c + L by up to half a refresh (and, where the code 
 refresh do not beat, e.g. 30 Hz codes on 60 Hz, by a constant that no lead-in can reveal).
 The drift comes from a ridge fit of code midpoints (prior `drift_prior_ppm`: a lead-in of a
 second or two cannot measure tens of ppm); the offset is the centre of the trimmed feasible
-interval, and the uncertainty half its width.
+interval, and the uncertainty half its width. `code_rate_ppm` is the same slope without the
+prior: how much faster than the container's times the codes advance (a wrong frame rate).
 
 `fit_switch_times` fits the same clock to the code switches seen in blended frames instead,
 where every code waits the same for its refresh (30 Hz codes on 60 Hz; docs/sync.md).
@@ -73,6 +74,7 @@ class VideoClockFit:
     violation_ms_median: float
     violation_ms_p99: float
     violations_over_1ms: int
+    code_rate_ppm: float | None = None  # codes' rate / container time's - 1, no prior (None: too few codes)
     codes: dict[str, list] = field(default_factory=dict)  # per code, for figures
 
     def host_time_ns(self, time_s: np.ndarray) -> np.ndarray:
@@ -105,16 +107,33 @@ def fit_video_clock(
     scale = 1.0 + drift
     lit = b.e + latency_ns  # (C,)
     lo, hi = _interval(b, lit, scale, params)
-    return _report(b, e0, (lo + hi) / 2.0, scale, drift, drift_sd, lit, hi - lo, params)
+    fit = _report(b, e0, (lo + hi) / 2.0, scale, drift, drift_sd, lit, hi - lo, params)
+    fit.code_rate_ppm = _free_rate_ppm(b, latency_ns)
+    return fit
+
+
+def _midpoints(b: _Bounds, latency_ns: float) -> tuple[np.ndarray, np.ndarray]:
+    """(K,) lit-interval centres (host ns) and (K,) sighting centres (camera ns) of the codes whose
+    successor was read."""
+    has = b.next_index >= 0
+    y = (b.e[has] + b.e[b.next_index[has]]) / 2.0 + latency_ns
+    u = (b.t_first[has] + b.t_last[has]) / 2.0 * 1e9
+    return y, u
+
+
+def _free_rate_ppm(b: _Bounds, latency_ns: float) -> float | None:
+    """Least-squares slope of lit centres on sighting centres, minus 1, in ppm (no drift prior)."""
+    y, u = _midpoints(b, latency_ns)
+    if len(u) < 2 or np.ptp(u) == 0:
+        return None
+    return float((np.polyfit(u, y, 1)[0] - 1.0) * 1e6)
 
 
 def _ridge_drift(b: _Bounds, latency_ns: float, params: VideoClockParams) -> tuple[float, float]:
     """Drift from code midpoints vs frame midpoints, with a zero-mean prior; (drift, sd)."""
-    has = b.next_index >= 0
-    if has.sum() < 2:
+    y, u = _midpoints(b, latency_ns)
+    if len(u) < 2:
         return 0.0, params.drift_prior_ppm * 1e-6
-    y = (b.e[has] + b.e[b.next_index[has]]) / 2.0 + latency_ns  # (K,) lit-interval centres, ns
-    u = (b.t_first[has] + b.t_last[has]) / 2.0 * 1e9  # (K,) ns on the camera clock
     z = y - u
     noise_ns = params.code_period_ms * 1e6 / np.sqrt(12.0)
     prior = (noise_ns / (params.drift_prior_ppm * 1e-6)) ** 2 if params.drift_prior_ppm > 0 else np.inf
@@ -223,6 +242,8 @@ def fit_switch_times(
     r = r - np.median(r[keep])
     huber_ns, theta, normal = params.switch_huber_ms * 1e6, prior_mean, prior
     for _ in range(20):
+        if keep.sum() < params.switch_min_events:  # too few left to solve for (offset, drift, x)
+            break
         w = np.where(keep, np.minimum(1.0, huber_ns / np.maximum(np.abs(r), 1e-9)), 0.0)  # (B,)
         normal = design.T @ (design * w[:, None]) + prior  # (3, 3)
         theta_new = np.linalg.solve(normal, design.T @ (w * y) + prior @ prior_mean)

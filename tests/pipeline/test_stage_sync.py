@@ -11,7 +11,13 @@ from touchwild.formats.ground_truth import read_ground_truth
 from touchwild.formats.params import ParamsError, load_section
 from touchwild.formats.stage_files import PAIRS_SCHEMA
 from touchwild.pipeline.stages.align import AlignParams, run_align
-from touchwild.pipeline.stages.qr_decode import QrDecodeParams, run_qr_decode
+from touchwild.pipeline.stages.qr_decode import (
+    FitLimits,
+    QrDecodeParams,
+    decode_demo,
+    fit_problem,
+    run_qr_decode,
+)
 from touchwild.pipeline.sync.pad_clock import PadClockParams
 
 ALIGN = AlignParams(pad_clock=PadClockParams(min_latency_ms=2.0))  # the generator's fixed USB latency
@@ -136,6 +142,38 @@ def test_broken_session_is_quarantined_whole(make_sessions, damage, tmp_path, br
     entry = _quarantine(stage_dir / "broken")["demo_00"]
     assert ("tactile_right.csv" if breakage == "missing_pad" else "task") in entry["reason"]
     assert not (out / "broken" / "demo_00.pairs.parquet").exists()
+
+
+FIT = {"code_rate_ppm": 300.0, "feasible_width_ms": 14.0, "uncertainty_ms": 0.2, "fps": 59.94}
+
+
+@pytest.mark.parametrize(
+    "over, words",
+    [
+        ({}, None),
+        ({"feasible_width_ms": -1.5}, None),  # crossed by less than a refresh: flagged, kept (docs/sync.md)
+        ({"code_rate_ppm": -20_000.0}, "recorded at about 61.16 fps"),
+        ({"feasible_width_ms": -40.0}, "inconsistent: the codes' bounds on the offset cross by 40.0 ms"),
+        ({"uncertainty_ms": 25.0}, "uncertainty ±25.0 ms exceeds"),
+        ({"feasible_width_ms": 50.0}, "uncertainty ±25.0 ms exceeds"),  # the interval's, under the method's
+    ],
+)
+def test_a_clock_fit_beyond_its_limits_is_refused_with_the_reason(over, words):
+    problem = fit_problem(FIT | over, FitLimits())
+    assert problem is None if words is None else words in problem
+
+
+def test_a_video_whose_container_rate_is_twice_its_frames_is_refused_not_crashed(
+    make_sessions, damage, tmp_path
+):
+    (shared,) = make_sessions(n_sessions=1, demos=1, duration_s=2.0, display_hz=144.0, seed=8)
+    video = damage.copy(shared, tmp_path) / "demo_00.MP4"
+    damage.keep_every(video, 2)
+    record = decode_demo(video, 0.0, QrDecodeParams())
+    assert record["status"] == "quarantined" and "advance 1.99" in record["reason"], record["reason"]
+    assert abs(record["code_rate_ppm"] - 1e6) < 5000 and record["uncertainty_ms"] > 100  # kept for the figure
+    wide = FitLimits(max_rate_error_ppm=1e7, max_crossing_ms=1e6, max_uncertainty_ms=1e6)
+    assert decode_demo(video, 0.0, QrDecodeParams(limits=wide))["status"] == "ok"  # the limits refuse it
 
 
 def test_params_yaml_sections_load(tmp_path):
