@@ -35,19 +35,31 @@ class StaleDatasetError(RuntimeError):
     """A dataset folder that a run began to replace and did not finish (it no longer matches its inputs)."""
 
 
+class StaleMarkError(RuntimeError):
+    """A dataset folder that could not be marked stale (read-only): no run may replace it."""
+
+
 def mark_stale(root: Path, reason: str) -> bool:
     """Mark the dataset folder `root` stale (a `STALE.txt` and a banner atop its card) before a run
-    that will replace it; the run's new folder carries neither. False when there is no dataset."""
+    that will replace it; the run's new folder carries neither. False when there is no dataset;
+    StaleMarkError when it cannot be marked (it would still open as current)."""
     from touchwild.formats.atomic import atomic_write_text
 
     root = Path(root)
     if not (root / EPISODES_TABLE).is_file():
         return False
-    atomic_write_text(root / STALE_FILE, reason.rstrip() + "\n")
     card = root / CARD_FILE
-    text = card.read_text() if card.is_file() else ""
-    if not text.startswith("> **STALE**"):
-        atomic_write_text(card, f"> **STALE**: {reason.strip()}\n\n{text}")
+    try:
+        atomic_write_text(root / STALE_FILE, reason.rstrip() + "\n")
+        text = card.read_text() if card.is_file() else ""
+        if not text.startswith("> **STALE**"):
+            atomic_write_text(card, f"> **STALE**: {reason.strip()}\n\n{text}")
+    except OSError as error:
+        raise StaleMarkError(
+            f"{root}: the existing dataset could not be marked stale ({type(error).__name__}: "
+            f"{error.strerror or error}), so it would still open as current while a run replaced it; "
+            "make the folder writable, or give another output folder"
+        ) from error
     return True
 
 

@@ -4,7 +4,8 @@ It runs the very stage commands `dvc.yaml` runs for the stages whose record says
 (qr_decode, align, dataset) and, for the figures, `ingest="figures"` (sync_report), with every
 project path moved under `--out`: `qr/`, `align/`, `dataset/`, `dataset_cache/`, `reports/sync/`
 and `metrics/`. Per-session caching works the same, so a second ingest of a grown folder only
-processes the new sessions. It needs the project's `dvc.yaml` (run it inside the checkout).
+processes the new sessions. The commands come from the `dvc.yaml` the installed package carries
+(`packaged_dvc_file`), not from the working folder: ingest runs from any folder, DVC project or not.
 """
 
 from __future__ import annotations
@@ -15,9 +16,31 @@ from pathlib import Path
 import click
 
 from touchwild.pipeline.commands.options import params_option, repo_params
-from touchwild.pipeline.tracking import repo_root
 
 RAW_ROOT = "data/raw"  # the raw root in dvc.yaml's commands
+DVC_FILE = "dvc.yaml"  # setup.py's build_py puts the checkout's copy inside touchwild.pipeline
+
+
+def packaged_dvc_file() -> Path:
+    """The project's dvc.yaml as installed: inside `touchwild.pipeline` (a wheel), else at the root
+    of the checkout that an editable install runs from (beside the `pipeline/` folder)."""
+    package = Path(__file__).resolve().parents[1]
+    for candidate in (package / DVC_FILE, package.parent / DVC_FILE):
+        if candidate.is_file():
+            return candidate
+    raise click.ClickException(
+        f"this install of touchwild carries no {DVC_FILE} (looked in {package} and {package.parent}); "
+        "reinstall it from the checkout (`pip install -e .` or a wheel built there)"
+    )
+
+
+def packaged_commands() -> dict[str, str]:
+    """Stage name -> its `cmd` in the packaged dvc.yaml (templated stages, foreach ones, left out)."""
+    import yaml
+
+    stages = yaml.safe_load(packaged_dvc_file().read_text())["stages"]
+    plain = {name: s.get("cmd") for name, s in stages.items()}
+    return {name: cmd for name, cmd in plain.items() if isinstance(cmd, str) and "${" not in cmd}
 
 
 def _rebase(arg: str, raw: Path, out: Path, params: Path | None) -> str:
@@ -38,17 +61,17 @@ def stage_commands(raw: Path, out: Path, params: Path | None, figures: bool) -> 
     stage whose record joins the ingest, with its paths moved below `out`."""
     import shlex
 
-    from touchwild.pipeline.dvc_graph import read_graph
     from touchwild.pipeline.stage_record import stage_records
 
-    records = stage_records()
     wanted = {"data", "figures"} if figures else {"data"}
+    joining = [name for name, record in stage_records().items() if record.ingest in wanted]
+    cmds = packaged_commands()
+    missing = [name for name in joining if name not in cmds]
+    if missing:
+        raise click.ClickException(f"{packaged_dvc_file()}: no plain `cmd` for stage(s) {', '.join(missing)}")
     commands = []
-    for stage in read_graph(repo_root()).stages.values():
-        record = records.get(stage.name.split("@")[0])
-        if record is None or record.ingest not in wanted:
-            continue
-        args = shlex.split(stage.cmd)[2:]  # after `touchwild stage`
+    for name in (n for n in cmds if n in joining):
+        args = shlex.split(cmds[name])[2:]  # after `touchwild stage`
         if params is None and "--params" in args:  # the stage's defaults
             del args[args.index("--params") : args.index("--params") + 2]
         commands.append([_rebase(a, Path(raw), Path(out), params) for a in args])
@@ -57,16 +80,38 @@ def stage_commands(raw: Path, out: Path, params: Path | None, figures: bool) -> 
 
 def run_ingest(raw: Path, out: Path, params: Path | None, figures: bool = True) -> None:
     """Run the stages into `out`; the dataset there is marked stale first, so a run that does not
-    finish (killed, failed) never leaves one that looks current (`formats.dataset.mark_stale`)."""
-    from touchwild.formats.dataset import mark_stale
+    finish (killed, failed) never leaves one that looks current (`formats.dataset.mark_stale`).
+    A dataset that cannot be marked is not run over; a stage that crashes ends in one line."""
+    from touchwild.formats.dataset import StaleMarkError, mark_stale
     from touchwild.pipeline.commands.stage import stage
 
-    mark_stale(
-        Path(out) / "dataset", f"`touchwild ingest --raw {raw} --out {out}` began and has not finished"
-    )
-    for args in stage_commands(Path(raw), Path(out), params, figures):
-        click.echo(f"== touchwild stage {args[0]}")
-        stage.main(args, prog_name="touchwild stage", standalone_mode=False)
+    dataset_dir = Path(out) / "dataset"
+    try:
+        mark_stale(dataset_dir, f"`touchwild ingest --raw {raw} --out {out}` began and has not finished")
+    except StaleMarkError as error:
+        raise click.ClickException(f"ingest did not start: {error}") from error
+    try:
+        for args in stage_commands(Path(raw), Path(out), params, figures):
+            click.echo(f"== touchwild stage {args[0]}")
+            stage.main(args, prog_name="touchwild stage", standalone_mode=False)
+    except (click.ClickException, click.exceptions.Exit, click.Abort):
+        raise
+    except Exception as error:  # a stage crashed: one line naming it, not a traceback
+        raise click.ClickException(
+            f"ingest failed: {type(error).__name__}: {error}; {_left_behind(dataset_dir)} "
+            "(run the failing `touchwild stage ...` alone to see its traceback)"
+        ) from error
+
+
+def _left_behind(dataset_dir: Path) -> str:
+    """What a failed ingest left in `dataset_dir`, in words."""
+    from touchwild.formats.dataset import EPISODES_TABLE, STALE_FILE
+
+    if (dataset_dir / STALE_FILE).is_file():
+        return f"the old dataset in {dataset_dir} is marked stale"
+    if (dataset_dir / EPISODES_TABLE).is_file():
+        return f"the dataset in {dataset_dir} was written before the failure"
+    return f"no dataset was written to {dataset_dir}"
 
 
 def summary_lines(dataset_dir: Path) -> list[str]:
@@ -120,18 +165,11 @@ def ingest(raw: Path, out: Path, params: Path | None, figures: bool) -> None:
     """Turn a folder of raw sessions into the dataset, without DVC, and print what happened.
 
     Exit status: 0 complete, 3 complete with quarantine (anything in the quarantine table,
-    skipped files included), 1 failed (no current dataset: the old one, if any, is marked stale).
+    skipped files included), 1 failed (the old dataset, if any, is marked stale; one that cannot be
+    marked is left alone and nothing runs).
     """
     params = repo_params(params)
-    try:
-        run_ingest(raw, out, params, figures)
-    except (click.ClickException, click.exceptions.Exit, click.Abort):
-        raise
-    except Exception as error:  # a stage crashed: one line naming it, not a traceback
-        raise click.ClickException(
-            f"ingest failed: {type(error).__name__}: {error}; the dataset in {out} is marked stale "
-            "(run the failing `touchwild stage ...` alone to see its traceback)"
-        ) from error
+    run_ingest(raw, out, params, figures)
     for line in summary_lines(Path(out) / "dataset"):
         click.echo(line)
     click.get_current_context().exit(exit_code(Path(out) / "dataset"))

@@ -3,6 +3,11 @@
 from __future__ import annotations
 
 import csv
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
 
 import pyarrow.parquet as pq
 from _metrics_checks import assert_headline
@@ -10,7 +15,7 @@ from click.testing import CliRunner
 
 from touchwild.formats.dataset import open_dataset
 from touchwild.pipeline.cli import main
-from touchwild.pipeline.stage_record import EXIT_QUARANTINED
+from touchwild.pipeline.stage_record import EXIT_COMPLETE, EXIT_FAILED, EXIT_QUARANTINED
 
 REPORTING_STAGES = ("qr_decode", "align", "dataset", "sync_report")
 
@@ -87,3 +92,52 @@ def test_ingest_quarantines_damaged_demos_and_accounts_for_every_row(
         main, ["ingest", "--raw", str(raw), "--out", str(out), "--no-figures"], catch_exceptions=False
     )
     assert "0 sessions computed, 3 cached" in again.output
+
+
+def test_ingest_runs_from_a_folder_that_is_no_dvc_project(tmp_path, make_sessions, damage, monkeypatch):
+    monkeypatch.setenv("TOUCHWILD_MLFLOW", "0")
+    monkeypatch.chdir(tmp_path)  # no dvc.yaml, .dvc/, .git or params.yaml here or above: the defaults
+    (session,) = make_sessions(n_sessions=1, demos=2, duration_s=2.0, seed=7)
+    damage.copy(session, tmp_path / "sessions")
+    result = CliRunner().invoke(main, ["ingest", "--raw", "sessions", "--out", "out", "--no-figures"])
+    assert result.exit_code == EXIT_COMPLETE, result.output
+    assert open_dataset(tmp_path / "out" / "dataset").keys == [
+        f"{session.name}/demo_00",
+        f"{session.name}/demo_01",
+    ]
+    assert {p.name for p in tmp_path.iterdir()} == {"sessions", "out"}
+
+
+def test_a_first_ingest_that_fails_speaks_of_no_stale_dataset(tmp_path, make_sessions, damage, monkeypatch):
+    import touchwild.pipeline.stages.dataset as dataset_stage
+
+    monkeypatch.setenv("TOUCHWILD_MLFLOW", "0")
+    (session,) = make_sessions(n_sessions=1, demos=2, duration_s=2.0, seed=7)
+    damage.copy(session, tmp_path / "raw")
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(dataset_stage, "assemble", broken)
+    out = tmp_path / "out"
+    result = CliRunner().invoke(
+        main, ["ingest", "--raw", str(tmp_path / "raw"), "--out", str(out), "--no-figures"]
+    )
+    assert result.exit_code == EXIT_FAILED
+    assert f"no dataset was written to {out / 'dataset'}" in result.output and "stale" not in result.output
+
+
+def test_a_wheel_carries_the_checkouts_dvc_yaml(tmp_path):
+    """`touchwild ingest` reads the stage commands from the package; a built wheel holds dvc.yaml."""
+    repo = Path(__file__).resolve().parents[2]
+    source = tmp_path / "src"
+    for floor in ("formats", "capture", "sim", "models", "pipeline"):
+        shutil.copytree(repo / floor, source / floor, ignore=shutil.ignore_patterns("__pycache__"))
+    for name in ("setup.py", "pyproject.toml", "README.md", "dvc.yaml"):
+        shutil.copy(repo / name, source / name)
+    pip = [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", "--no-index"]
+    subprocess.run([*pip, "-w", str(tmp_path / "dist"), str(source)], check=True, capture_output=True)
+    (wheel,) = (tmp_path / "dist").glob("touchwild-*.whl")
+    with zipfile.ZipFile(wheel) as archive:
+        assert archive.read("touchwild/pipeline/dvc.yaml") == (repo / "dvc.yaml").read_bytes()
+    assert not (repo / "pipeline" / "dvc.yaml").exists()  # the editable install reads the root's in place
