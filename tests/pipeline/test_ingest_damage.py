@@ -5,6 +5,7 @@ is written outside --out, and the exit status says which of complete / quarantin
 from __future__ import annotations
 
 import contextlib
+import re
 import shutil
 import uuid
 from pathlib import Path
@@ -210,3 +211,129 @@ def test_a_killed_ingest_leaves_no_worker_no_temp_and_nothing_that_looks_current
         != open_dataset(clean_out / "dataset").input_fingerprint
     )
     assert [p for p in out.rglob(".*")] == []  # no temp file or folder left by the kill
+
+
+def _set_yaml(session: Path, **fields) -> None:
+    path = session / "session.yaml"
+    path.write_text(yaml.safe_dump(yaml.safe_load(path.read_text()) | fields, sort_keys=False))
+
+
+@pytest.fixture(scope="module")
+def sweep(clean_run, damage, tmp_path_factory):
+    """What the damaged-input sweep found getting through, in one raw root, ingested from a folder
+    that is no DVC project: (out, result, quarantine entries by session)."""
+    session, _, _, _ = clean_run
+    root = tmp_path_factory.mktemp("sweep")
+    raw, elsewhere = root / "raw", root / "elsewhere"
+
+    def another(name: str, under: Path) -> Path:
+        return damage.rename(damage.copy(session, under / "tmp"), name)
+
+    exported = another("exported", raw)  # pad logs saved by a spreadsheet: BOM and CRLF
+    for side in ("left", "right"):
+        csv = exported / f"tactile_{side}.csv"
+        csv.write_bytes(b"\xef\xbb\xbf" + csv.read_bytes().replace(b"\n", b"\r\n"))
+    linked = another("linked", elsewhere)  # on another disk, linked into the raw root
+    (raw / "field").mkdir()
+    (raw / "field" / "linked").symlink_to(linked)
+    damage.keep_every(linked / "demo_01.MP4", 2)  # 29.97 fps of frames in a 59.94 fps container
+    twice = another("twice", raw)
+    shutil.copytree(twice, raw / "backup" / "twice_copy")  # the same session under another name
+    _set_yaml(another("one-pad-id", raw), sensors={"left": "pad-L0", "right": "pad-L0"})
+    _set_yaml(another("no-task", raw), task="")
+    doubled = another("doubled-key", raw)
+    with (doubled / "session.yaml").open("a") as handle:
+        handle.write("task: pour\n")
+    with contextlib.chdir(root):  # no dvc.yaml, no .dvc/, no .git above it
+        result = _ingest(Path("raw"), Path("out"))
+    rows = open_dataset(root / "out" / "dataset").quarantine.to_pylist()
+    by = {}
+    for q in rows:
+        by.setdefault(q["session_id"], []).append(q)
+    return root / "out", result, by
+
+
+def test_the_sweep_runs_outside_any_dvc_project_and_reads_the_good_demos(sweep):
+    out, result, _ = sweep
+    assert result.exit_code == EXIT_QUARANTINED, result.output
+    assert "Traceback" not in result.output and "dvc init" not in result.output
+    keys = open_dataset(out / "dataset").keys
+    assert keys == ["exported/demo_00", "exported/demo_01", "linked/demo_00"]
+    got, want = _samples(out, "exported", "demo_00"), _samples(out, "linked", "demo_00")  # same recording
+    for name in ("frame_index", "image_time_ns", "tactile_time_ns", "tactile"):  # BOM + CRLF read as written
+        assert got.column(name).equals(want.column(name)), name
+
+
+def test_a_video_with_a_wrong_container_frame_rate_is_quarantined(sweep):
+    _, _, by = sweep
+    (entry,) = [q for q in by["linked"] if q["demo_id"] == "demo_01"]
+    assert entry["stage"] == "qr_decode" and entry["kind"] == "demo"
+    assert "59.940 fps" in entry["reason"] and re.search(
+        r"recorded at about (29\.9|30\.0)\d fps", entry["reason"]
+    )
+
+
+def test_a_session_reached_through_a_symbolic_link_is_read(sweep):
+    out, result, by = sweep
+    assert "linked/demo_00" in open_dataset(out / "dataset").keys
+    assert [q["demo_id"] for q in by["linked"]] == ["demo_01"]  # only the retimed video
+    assert "skipped (not read): 0" in result.output
+
+
+def test_two_folders_of_one_session_id_are_both_rejected(sweep):
+    out, _, by = sweep
+    for folder in ("twice", "twice_copy"):
+        (entry,) = by[folder]
+        assert entry["kind"] == "session" and "session_id 'twice'" in entry["reason"]
+        assert all(f"raw/{f}" in entry["reason"] for f in ("tmp/twice ", "backup/twice_copy)"))
+    assert not [k for k in open_dataset(out / "dataset").keys if k.startswith("twice")]
+
+
+@pytest.mark.parametrize(
+    "session, words",
+    [
+        ("one-pad-id", ["sensors", "both 'pad-L0'"]),
+        ("no-task", ["task: ", "is empty"]),
+        ("doubled-key", ["key 'task' is given twice"]),
+    ],
+)
+def test_a_session_yaml_the_sweep_broke_quarantines_its_demos_naming_the_key(sweep, session, words):
+    out, _, by = sweep
+    demos = [q for q in by[session] if q["kind"] == "demo"]
+    assert sorted(q["demo_id"] for q in demos) == ["demo_00", "demo_01"]
+    assert {q["stage"] for q in demos} == {"qr_decode"}
+    for q in by[session]:  # the dataset stage's entry for the session too
+        assert all(w in q["reason"] for w in words), q["reason"]
+    assert [p.name for p in (out / "dataset" / "samples").iterdir()] == ["task=cube_pick"]
+
+
+@contextlib.contextmanager
+def _read_only(folder: Path):
+    """`folder` read-only for this process: by its mode, and for root by the immutable flag (or skip)."""
+    import os
+    import subprocess
+
+    folder.chmod(0o555)
+    chattr = shutil.which("chattr") if os.access(folder, os.W_OK) else None
+    flagged = chattr is not None and subprocess.run([chattr, "+i", str(folder)]).returncode == 0
+    try:
+        if os.access(folder, os.W_OK):
+            pytest.skip("this user writes to read-only folders and cannot set the immutable flag")
+        yield
+    finally:
+        if flagged:
+            subprocess.run([chattr, "-i", str(folder)], check=True)
+        folder.chmod(0o755)
+
+
+def test_a_dataset_that_cannot_be_marked_stale_is_not_run_over(clean_run, tmp_path):
+    _, raw, clean_out, _ = clean_run
+    out = tmp_path / "out"
+    shutil.copytree(clean_out, out)
+    fingerprint = open_dataset(out / "dataset").input_fingerprint
+    with _read_only(out / "dataset"):
+        result = _ingest(raw, out)
+    assert result.exit_code == EXIT_FAILED, result.output
+    assert "could not be marked stale" in result.output and "is marked stale" not in result.output
+    assert "== touchwild stage" not in result.output  # refused before any stage ran
+    assert open_dataset(out / "dataset").input_fingerprint == fingerprint  # untouched, still current
