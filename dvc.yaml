@@ -196,14 +196,16 @@ stages:
     foreach: ${policy.runs}
     do:
       cmd: >-
-        touchwild stage policy --dataset out/dataset --stage1 out/pretrain/${item.pretrain}
+        touchwild stage policy --dataset out/dataset --stage1 out/pretrain/${item.pretrain} --raw data/raw
         --out out/policy/${key} --variant ${key} --params params.yaml
         --metrics out/metrics/policy/${key}.json --plots out/metrics/policy/${key}_loss.csv
       deps:
         - out/dataset
         - out/pretrain/${item.pretrain}
+        - data/raw
         - pipeline/stages/policy.py
         - pipeline/train_run.py
+        - pipeline/oracle_state.py
         - models
         - formats
       params:

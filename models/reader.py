@@ -17,7 +17,7 @@ schema-checked open, episode selection by task or key, a seeded split by episode
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -128,6 +128,7 @@ class _Episode:
     pose_valid: np.ndarray  # (L,) bool
     gripper_width: np.ndarray  # (L, 1) float32
     stride: int  # rows per control step
+    state: np.ndarray | None  # (L, S) float32 privileged state (the `state` oracle's), None without
 
 
 def _fill_nearest(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
@@ -168,6 +169,9 @@ class EpisodeWindowDataset(Dataset):
     the anchor's pose (`formats.actions.relative_action`, what the env takes), "obs_is_pad" (To,),
     "action_is_pad" (Ta,), "pose_valid" (Ta,)}. Left out, with their keys listed: episodes without
     any pose (`skipped`) and episodes with fewer rows than one window spans (`too_short`).
+
+    `state` gives the `state` oracle its privileged observation: episode key -> (L, S) float32, one
+    row per dataset row (the ground truth's `oracle_*` columns); then obs has "state" (To, S) too.
     """
 
     def __init__(
@@ -176,8 +180,9 @@ class EpisodeWindowDataset(Dataset):
         keys: Sequence[str] | None = None,
         spec: WindowSpec = WindowSpec(),
         with_images: bool = True,
+        state: Mapping[str, np.ndarray] | None = None,
     ):
-        self.spec, self.with_images = spec, with_images
+        self.spec, self.with_images, self.with_state = spec, with_images, state is not None
         self.episodes: list[_Episode] = []
         self.skipped: list[str] = []
         self.too_short: list[str] = []
@@ -194,6 +199,11 @@ class EpisodeWindowDataset(Dataset):
                 self.too_short.append(key)
                 continue
             pose, width, valid = filled  # (L, 7), (L,), (L,)
+            rows = None if state is None else np.asarray(state[key], np.float32)  # (L, S)
+            if rows is not None and len(rows) != len(table):
+                raise ValueError(
+                    f"{key}: the privileged state has {len(rows)} rows, the episode {len(table)}"
+                )
             self.episodes.append(
                 _Episode(
                     key,
@@ -203,6 +213,7 @@ class EpisodeWindowDataset(Dataset):
                     valid,
                     width.astype(np.float32)[:, None],  # (L, 1)
                     stride,
+                    rows,
                 )
             )
         self.index = [(e, t) for e, episode in enumerate(self.episodes) for t in range(len(episode.tactile))]
@@ -222,22 +233,26 @@ class EpisodeWindowDataset(Dataset):
         digest = hashlib.sha256()
         for episode in self.episodes:
             digest.update(f"{episode.key}/{episode.stride}".encode())
-            for array in (episode.tactile, episode.pose, episode.pose_valid, episode.gripper_width):
+            arrays = (episode.tactile, episode.pose, episode.pose_valid, episode.gripper_width, episode.state)
+            for array in (a for a in arrays if a is not None):
                 digest.update(array.tobytes())
             for buffer in episode.jpeg.combine_chunks().buffers() if episode.jpeg is not None else ():
                 if buffer is not None:
                     digest.update(buffer)
         return digest.hexdigest()
 
-    def low_dim(self) -> tuple[np.ndarray, np.ndarray]:
-        """Every window's actions (N, Ta, 10) and proprioception (N, To, 10): pose (9) + width,
-        without decoding an image (the normalisers' statistics)."""
+    def low_dim(self) -> tuple[np.ndarray, ...]:
+        """Every window's actions (N, Ta, 10) and proprioception (N, To, 10): pose (9) + width, and
+        with `state` its privileged state (N, To, S), without decoding an image (the normalisers'
+        statistics: `Policy.fit_normalizers`)."""
         windows = [self.low_dim_window(i) for i in range(len(self))]
         actions = np.stack([w["action"].numpy() for w in windows])
         proprio = np.stack(
             [np.concatenate([w["obs"]["pose"], w["obs"]["gripper_width"]], -1) for w in windows]
         )
-        return actions, proprio
+        if not self.with_state:
+            return actions, proprio
+        return actions, proprio, np.stack([w["obs"]["state"].numpy() for w in windows])
 
     def obs_frames(self, item: int) -> tuple[int, np.ndarray]:
         """(episode index, rows (To,)) that window `item`'s observation steps are taken from."""
@@ -266,6 +281,8 @@ class EpisodeWindowDataset(Dataset):
         obs = policy_observation(
             episode.tactile[obs_rows], episode.pose[obs_rows], episode.gripper_width[obs_rows, 0], images
         )
+        if episode.state is not None:
+            obs["state"] = episode.state[obs_rows]  # (To, S)
         reference = episode.pose[anchor].astype(np.float64)
         action = np.stack(
             [relative_action(reference, episode.pose[r], episode.gripper_width[r, 0]) for r in act_rows]

@@ -65,6 +65,7 @@ class Stage:
     help: str  # one line, shown by `touchwild stage --help`
     main: Callable[[StageRun], None]  # runs the stage and prints what it did
     inputs: tuple[str, ...] = ()  # folders it reads, each a `--<name>` option (e.g. "raw", "qr")
+    optional_inputs: tuple[str, ...] = ()  # those of `inputs` a run may go without (then None)
     params: type[Params] | None = None  # the model of its params section
     section: str | None = None  # that section's key in params.yaml (default: the stage name)
     code: tuple[str, ...] = ()  # modules whose source makes its outputs (dvc.yaml deps list them)

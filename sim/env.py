@@ -31,12 +31,15 @@
   long before the step ends, at the 2 ms physics resolution.
 - ``info``: ``stages`` (each paper column: bool), ``done``, ``end_reason`` (``done``, ``dropped``,
   ``safety_stop``, ``time_limit``), ``time_s``.
+- Privileged: ``privileged_observation(keys)`` gives the `state` oracle row its observation (the
+  task's ``oracle_state``: the objects' poses in the camera frame and the decision variable, as the
+  recorded ground truth's ``oracle_*`` columns); ``policy_observation()`` never carries it.
 """
 
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Literal
 
 import numpy as np
@@ -181,6 +184,8 @@ class DownstreamEnv:
         self._capture_due()
         self.last_obs = self._observation(0)
         self._window = deque([self.last_obs] * self.cfg.obs_horizon, maxlen=self.cfg.obs_horizon)
+        oracle = self.task.oracle_state(self.world, self.scene)
+        self._oracle = deque([oracle] * self.cfg.obs_horizon, maxlen=self.cfg.obs_horizon)
         self.done, self.end_reason = False, None
         return self.last_obs
 
@@ -201,6 +206,7 @@ class DownstreamEnv:
         self.k += 1
         self.last_obs = self._observation(self.k)
         self._window.append(self.last_obs)
+        self._oracle.append(self.task.oracle_state(self.world, self.scene))
         reason = self.task.end_reason(self.scene)
         if reason is None and self.time_s >= self.max_duration_s - 1e-9:
             reason = TIME_LIMIT
@@ -248,6 +254,16 @@ class DownstreamEnv:
             key: np.stack([s[key] for s in steps]) for key in ("image", "tactile", "pose", "gripper_width")
         }
         return policy_observation(stack["tactile"], stack["pose"], stack["gripper_width"], stack["image"])
+
+    def privileged_observation(self, keys: Sequence[str]) -> dict[str, np.ndarray]:
+        """{"state": (To, len(keys)) float32}: the `state` oracle's privileged observation (the
+        objects' poses in the camera frame and the task's decision variable, the ground truth's
+        `oracle_*` columns) at the steps of ``policy_observation()``. No other policy may read it."""
+        missing = [key for key in keys if key not in self._oracle[-1]]
+        if missing:
+            known = ", ".join(self._oracle[-1])
+            raise ValueError(f"{self.task_name} has no privileged {', '.join(missing)}; it gives {known}")
+        return {"state": np.array([[step[key] for key in keys] for step in self._oracle], np.float32)}
 
     @property
     def time_s(self) -> float:

@@ -2,9 +2,10 @@
 
 `PolicyConfig()` and `PolicyTrainConfig()` are the paper's values (ViT-B/16 at 224 px, obs horizon
 2, action horizon 16, DDPM 50 / DDIM 16 steps, AdamW (0.95, 0.999), 3e-4 / 3e-5, batch 64 is the
-caller's, 60 epochs). The observation encoder is one of `ENCODERS`, the paper's four rows and
-this project's `tokens`; its architecture is an `EncoderConfig` of stage 1, so a pretrained
-encoder and its policy cannot disagree on shapes.
+caller's, 60 epochs). The observation encoder is one of `ROWS`: `ENCODERS` (the paper's four rows
+and this project's `tokens`) and the `state` oracle (privileged state, `state_keys`); its
+architecture is an `EncoderConfig` of stage 1, so a pretrained encoder and its policy cannot
+disagree on shapes.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from touchwild.models.weights_metadata import read_metadata
 FORMAT = "touchwild.policy/1"  # a policy file's metadata format (`Policy.save`)
 
 EncoderName = Literal[
-    "vision_only", "without_cross_attention", "without_pretraining", "with_pretraining", "tokens"
+    "vision_only", "without_cross_attention", "without_pretraining", "with_pretraining", "tokens", "state"
 ]
 ENCODERS: tuple[str, ...] = (
     "vision_only",  # the ViT's CLS token (+ proprioception)
@@ -30,6 +31,8 @@ ENCODERS: tuple[str, ...] = (
     "with_pretraining",  # the stage-1 encoder with its EMA weights loaded
     "tokens",  # this project's token-level fusion, pretrained
 )
+ORACLE = "state"  # the diagnostic row: the privileged state the task's expert reads, no image or pads
+ROWS: tuple[str, ...] = (*ENCODERS, ORACLE)  # every encoder a policy may have
 PRETRAINED = ("with_pretraining", "tokens")  # the encoders that load stage-1 weights
 FUSION_OF = {"without_pretraining": "cls", "with_pretraining": "cls", "tokens": "tokens"}
 
@@ -79,12 +82,18 @@ class PolicyConfig:
     action_horizon: int = 16
     unet: UNetConfig = field(default_factory=UNetConfig)
     diffusion: DiffusionConfig = field(default_factory=DiffusionConfig)
+    state_keys: tuple[str, ...] = ()  # the `state` oracle's privileged values (ground truth `oracle_*`)
 
     def __post_init__(self) -> None:
-        if self.encoder not in ENCODERS:
-            close = difflib.get_close_matches(str(self.encoder), ENCODERS, n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else f"; known: {', '.join(ENCODERS)}"
+        if self.encoder not in ROWS:
+            close = difflib.get_close_matches(str(self.encoder), ROWS, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else f"; known: {', '.join(ROWS)}"
             raise ValueError(f"PolicyConfig: unknown encoder {self.encoder!r}{hint}")
+        if (self.encoder == ORACLE) != bool(self.state_keys):
+            raise ValueError(
+                "PolicyConfig: the `state` encoder needs state_keys (the privileged values it reads) and "
+                f"no other encoder takes them; got encoder {self.encoder!r} with {len(self.state_keys)} keys"
+            )
         fusion = FUSION_OF.get(self.encoder)
         if fusion is not None and self.vision_tactile.fusion != fusion:
             raise ValueError(
@@ -117,6 +126,8 @@ class PolicyConfig:
             )
         if "diffusion" in data:
             data["diffusion"] = DiffusionConfig(**checked_keys(DiffusionConfig, data["diffusion"]))
+        if "state_keys" in data:
+            data["state_keys"] = tuple(data["state_keys"])
         return cls(**data)
 
 

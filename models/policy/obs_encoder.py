@@ -1,6 +1,9 @@
-"""The policy's observation encoders: one per row of the paper's comparison table (+ `tokens`).
+"""The policy's observation encoders: one per row of the paper's comparison table (+ `tokens`),
+and the `state` oracle.
 
-Each maps one step's image (N, 3, H, W) in [0, 1] and tactile (N, 1, 24, 32) to features (N, F):
+Each reads the observation keys of its `reads` and maps one step of them to features (N, F): the
+image rows take image (N, 3, H, W) in [0, 1] and tactile (N, 1, 24, 32); the oracle takes the
+privileged state (N, S) alone.
 
 | encoder | modules | F |
 | --- | --- | --- |
@@ -8,6 +11,7 @@ Each maps one step's image (N, 3, H, W) in [0, 1] and tactile (N, 1, 24, 32) to 
 | `without_cross_attention` | the ViT (CLS) and a tactile CNN (colormap, 3 convs) to 512 | W + 512 |
 | `without_pretraining` | the stage-1 `VisuoTactileEncoder`, fresh (CLIP init where weights exist) | 2d |
 | `with_pretraining`, `tokens` | the same, its stage-1 EMA weights loaded (`load_stage1`) | 2d |
+| `state` (oracle) | the privileged state, range-normalised (fitted with the actions) | S |
 
 The vision tower is `EncoderConfig.vision` of stage 1 in every row, so the rows differ in what
 the paper varies and nothing else.
@@ -24,12 +28,18 @@ from torch import nn
 from touchwild.models.checkpoint import check_state_dict, offline, read_weights
 from touchwild.models.config import EncoderConfig
 from touchwild.models.encoder import VisuoTactileEncoder
-from touchwild.models.policy.config import PolicyConfig
+from touchwild.models.policy.config import ORACLE, PolicyConfig
+from touchwild.models.policy.normalizer import RangeNormalizer
 from touchwild.models.tactile import Colormap, TactileCNN, as_tactile_image
 from touchwild.models.vision import VisionTower
 
+IMAGE_KEYS = ("image", "tactile")  # what the image rows read
+STATE_KEY = "state"  # the oracle's privileged observation: (To, S), `PolicyConfig.state_keys` in order
+
 
 class VisionOnly(nn.Module):
+    reads = IMAGE_KEYS
+
     def __init__(self, config: EncoderConfig):
         super().__init__()
         self.vision = VisionTower(config.vision)
@@ -41,6 +51,8 @@ class VisionOnly(nn.Module):
 
 
 class ConcatTactile(nn.Module):
+    reads = IMAGE_KEYS
+
     def __init__(self, config: EncoderConfig, tactile_dim: int):
         super().__init__()
         self.vision = VisionTower(config.vision)
@@ -55,6 +67,8 @@ class ConcatTactile(nn.Module):
 
 
 class FusedVisuoTactile(nn.Module):
+    reads = IMAGE_KEYS
+
     def __init__(self, config: EncoderConfig):
         super().__init__()
         self.encoder = VisuoTactileEncoder(config)
@@ -64,9 +78,25 @@ class FusedVisuoTactile(nn.Module):
         return self.encoder(image, tactile).features  # (N, 2d)
 
 
+class PrivilegedState(nn.Module):
+    """The oracle: the state the expert reads, each value scaled to [-1, 1] by its training range."""
+
+    reads = (STATE_KEY,)
+
+    def __init__(self, keys: tuple[str, ...]):
+        super().__init__()
+        self.norm = RangeNormalizer(len(keys))
+        self.feature_dim = len(keys)
+
+    def forward(self, state: torch.Tensor) -> torch.Tensor:
+        return self.norm(state)  # (N, S)
+
+
 def build_obs_encoder(config: PolicyConfig) -> nn.Module:
     """The encoder named by `config.encoder`, freshly initialised (CLIP weights fetched where its
     vision config names them, except for the encoders whose weights come from stage 1)."""
+    if config.encoder == ORACLE:
+        return PrivilegedState(config.state_keys)
     vision_tactile = offline(config.vision_tactile) if config.pretrained else config.vision_tactile
     if config.encoder == "vision_only":
         return VisionOnly(vision_tactile)

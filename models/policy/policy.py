@@ -30,7 +30,7 @@ from touchwild.formats.observation import observation_spec
 from touchwild.models.checkpoint import load_into, offline, save_finite
 from touchwild.models.policy.config import FORMAT, PolicyConfig, read_policy_config
 from touchwild.models.policy.normalizer import RangeNormalizer
-from touchwild.models.policy.obs_encoder import build_obs_encoder
+from touchwild.models.policy.obs_encoder import STATE_KEY, PrivilegedState, build_obs_encoder
 from touchwild.models.policy.unet import ConditionalUnet1D
 
 PROPRIO_DIM = RELATIVE_POSE_DIM + 1  # pose in the current frame (9) + gripper width
@@ -58,10 +58,29 @@ class Policy(nn.Module):
         self.sampler.set_timesteps(d.inference_steps)
 
     @torch.no_grad()
-    def fit_normalizers(self, actions: torch.Tensor, proprio: torch.Tensor) -> None:
-        """Set the statistics from the training set: actions (N, Ta, 10), proprio (N, To, 10)."""
+    def fit_normalizers(
+        self, actions: torch.Tensor, proprio: torch.Tensor, state: torch.Tensor | None = None
+    ) -> None:
+        """Set the statistics from the training set: actions (N, Ta, 10), proprio (N, To, 10) and,
+        for the `state` oracle, its privileged state (N, To, S)."""
         self.action_norm.fit(actions, output=True)
         self.proprio_norm.fit(proprio)
+        if isinstance(self.obs_encoder, PrivilegedState) != (state is not None):
+            given = "given" if state is not None else "not given"
+            raise ValueError(
+                f"the privileged state's statistics ({given}) are fitted for the `state` oracle and no other "
+                f"encoder; this policy's is {self.config.encoder}"
+            )
+        if state is not None:
+            self.obs_encoder.norm.fit(state)
+
+    def _refuse_privileged(self, obs: Mapping) -> None:
+        """A ValueError when `obs` carries the oracle's privileged state and this encoder is not it."""
+        if STATE_KEY in obs and STATE_KEY not in self.obs_encoder.reads:
+            raise ValueError(
+                f"the observation carries the privileged {STATE_KEY!r}, which only the `state` oracle may "
+                f"read; this policy's encoder is {self.config.encoder}"
+            )
 
     def condition(self, obs: Observation) -> torch.Tensor:
         """The observation -> the U-Net's condition (B, To * (F + 10)). The observation has "image"
@@ -72,7 +91,10 @@ class Policy(nn.Module):
             raise ValueError(
                 f"the observation has {to} steps; this policy takes obs_horizon {self.config.obs_horizon}"
             )
-        if "features" in obs:
+        self._refuse_privileged(obs)
+        if self.obs_encoder.reads == (STATE_KEY,):
+            features = self.obs_encoder(obs[STATE_KEY].flatten(0, 1)).view(b, to, -1)  # (B, To, S)
+        elif "features" in obs:
             features = obs["features"]  # (B, To, F)
             if features.shape[-1] != self.obs_encoder.feature_dim:
                 raise ValueError(
@@ -119,7 +141,9 @@ class Policy(nn.Module):
         """One observation as the env gives it (`env.policy_observation()`: each key (To, ...)) ->
         the action chunk (Ta, 10) float32, relative to the last observed pose."""
         device = next(self.parameters()).device
-        batch = {key: torch.from_numpy(_checked(observation, key, self)).to(device)[None] for key in _KEYS}
+        self._refuse_privileged(observation)
+        keys = (*_PROPRIO_KEYS, *self.obs_encoder.reads)
+        batch = {key: torch.from_numpy(_checked(observation, key, self)).to(device)[None] for key in keys}
         was_training = self.training
         self.eval()
         chunk = self.predict(batch, generator)[0]
@@ -141,19 +165,24 @@ class Policy(nn.Module):
         return policy.to(device).eval()
 
 
-_KEYS = ("image", "tactile", "pose", "gripper_width")
+_PROPRIO_KEYS = ("pose", "gripper_width")
 
 
 def _checked(observation: Mapping[str, np.ndarray], key: str, policy: Policy) -> np.ndarray:
     """`observation[key]` as float32 (To, ...) in the spec's step shape, or a ValueError saying how not."""
     config = policy.config
-    spec = observation_spec(config.vision_tactile.vision.image_size_px)[key]
+    if key == STATE_KEY:
+        shape, meaning = (len(config.state_keys),), f"privileged {', '.join(config.state_keys)}"
+    else:
+        spec = observation_spec(config.vision_tactile.vision.image_size_px)[key]
+        shape, meaning = spec.shape, spec.meaning
     if key not in observation:
-        raise ValueError(f"the observation lacks {key!r}; it needs {', '.join(_KEYS)} (formats.observation)")
+        needs = ", ".join((*_PROPRIO_KEYS, *policy.obs_encoder.reads))
+        raise ValueError(f"the observation lacks {key!r}; it needs {needs} (formats.observation)")
     value = np.asarray(observation[key], dtype=np.float32)
-    expected = (config.obs_horizon, *spec.shape)
+    expected = (config.obs_horizon, *shape)
     if value.shape != expected:
         raise ValueError(
-            f"observation {key!r} has shape {value.shape}, this policy takes {expected} ({spec.meaning})"
+            f"observation {key!r} has shape {value.shape}, this policy takes {expected} ({meaning})"
         )
     return value

@@ -32,7 +32,7 @@ from torch.optim.lr_scheduler import LambdaLR
 from touchwild.models import training_state as state
 from touchwild.models.batches import BatchSource
 from touchwild.models.ema import EMA
-from touchwild.models.policy.config import PolicyConfig, PolicyTrainConfig
+from touchwild.models.policy.config import ORACLE, PolicyConfig, PolicyTrainConfig
 from touchwild.models.policy.obs_encoder import LoadReport, load_stage1
 from touchwild.models.policy.policy import Policy
 from touchwild.models.training import (
@@ -94,7 +94,7 @@ def param_groups(policy: Policy, train: PolicyTrainConfig) -> list[dict]:
     config = policy.config
     if config.pretrained:
         started = list(policy.obs_encoder.parameters())
-    elif config.vision_tactile.vision.pretrained is not None:  # a CLIP tower
+    elif config.encoder != ORACLE and config.vision_tactile.vision.pretrained is not None:  # a CLIP tower
         tower = getattr(policy.obs_encoder, "vision", None) or policy.obs_encoder.encoder.vision
         started = list(tower.parameters())
     else:
@@ -142,7 +142,7 @@ def train_policy(
     train: PolicyTrainConfig,
     batches: BatchSource,
     out_dir: Path,
-    normalizer_data: tuple[np.ndarray, np.ndarray],
+    normalizer_data: tuple[np.ndarray, ...],
     val_batches: Iterable[WindowBatch] | None = None,
     *,
     stage1: Path | None = None,
@@ -213,7 +213,7 @@ def train_policy(
 def initial_policy(
     config: PolicyConfig,
     seed: int,
-    normalizer_data: tuple[np.ndarray, np.ndarray],
+    normalizer_data: tuple[np.ndarray, ...],
     stage1: Path | None = None,
 ) -> tuple[Policy, LoadReport | None]:
     """The policy a fresh run starts from: seeded init, stage-1 weights copied in (when given),
@@ -221,8 +221,7 @@ def initial_policy(
     torch.manual_seed(seed)
     policy = Policy(config)
     loaded = load_stage1(policy.obs_encoder, stage1) if stage1 is not None else None
-    actions, proprio = normalizer_data
-    policy.fit_normalizers(torch.from_numpy(actions), torch.from_numpy(proprio))
+    policy.fit_normalizers(*(torch.from_numpy(values) for values in normalizer_data))
     return policy, loaded
 
 
@@ -232,7 +231,7 @@ def _start(
     total: int,
     device: torch.device,
     out_dir: Path,
-    normalizer_data: tuple[np.ndarray, np.ndarray],
+    normalizer_data: tuple[np.ndarray, ...],
     stage1: Path | None,
     world: int,
 ) -> tuple[_Run, int, LoadReport | None]:

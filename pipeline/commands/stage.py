@@ -42,7 +42,12 @@ def stage_command(record) -> click.Command:
             click.get_current_context().exit(EXIT_QUARANTINED)
 
     options = [
-        click.Option([f"--{name}"], type=FOLDER, required=True, help=f"the {name} folder")
+        click.Option(
+            [f"--{name}"],
+            type=FOLDER,
+            required=name not in record.optional_inputs,
+            help=f"the {name} folder" + (" (optional)" if name in record.optional_inputs else ""),
+        )
         for name in record.inputs
     ]
     options += [

@@ -2,7 +2,8 @@
 
 Each worker loads the policy from its file at its first episode (one torch thread: the workers
 are the parallelism; an error loading it reaches the caller as that episode's exception) and builds
-its own env; episodes are independent (seeded), so their results do not
+its own env (the `state` oracle also reads the env's privileged observation, which no other
+policy is given); episodes are independent (seeded), so their results do not
 depend on how many workers ran them. `record` names the seeds whose frames come back for videos.
 """
 
@@ -12,6 +13,8 @@ import os
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+
+import numpy as np
 
 from touchwild.pipeline.pools import fresh_process_pool
 from touchwild.sim.env import EnvConfig
@@ -40,12 +43,14 @@ def _start_worker(job: RolloutJob) -> None:
     torch.set_num_threads(1)
     policy = Policy.load(job.policy_file)
     generator = torch.Generator()
-    _worker.update(
-        job=job,
-        env=sim.make(job.task, config=job.env),
-        act=lambda observation: policy.act(observation, generator),
-        generator=generator,
-    )
+    env = sim.make(job.task, config=job.env)
+    keys = policy.config.state_keys  # the `state` oracle's: the env's privileged observation
+
+    def act(observation: dict) -> np.ndarray:
+        privileged = env.privileged_observation(keys) if keys else {}
+        return policy.act({**observation, **privileged}, generator)
+
+    _worker.update(job=job, env=env, act=act, generator=generator)
 
 
 def _episode(job: RolloutJob, seed: int, record: bool) -> EpisodeResult:

@@ -11,6 +11,8 @@ holds the encoder (`models.policy.features.FeatureWindows`); `models.policy.trai
 resumed from `--out`'s newest checkpoint of the same run. Writes `<out>/policy_ema.safetensors`
 (what evaluation loads), `<out>/policy.safetensors`, `<out>/checkpoints/`, `<out>/epochs/` (kept epochs),
 `<out>/data.json` (task, encoder, demos, data hash), and the loss curve to `--plots`.
+The `state` oracle reads no images: its privileged state comes from the sessions' ground truth
+under `--raw` (`pipeline.oracle_state`), lined up with the dataset's rows.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ import click
 from pydantic import Field
 
 from touchwild.formats.params import Params
-from touchwild.models.policy.config import ENCODERS, DiffusionConfig, PolicyTrainConfig, UNetConfig
+from touchwild.models.policy.config import ORACLE, ROWS, DiffusionConfig, PolicyTrainConfig, UNetConfig
 from touchwild.pipeline.stage_record import Stage, StageRun, variant_entry
 
 STAGE1_FILE = "encoder_ema.safetensors"
@@ -52,7 +54,7 @@ class PolicyRunParams(Params):
     """One `policy@<run>`: what it trains on and with which encoder."""
 
     task: str
-    encoder: str = Field(pattern="^(" + "|".join(ENCODERS) + ")$")
+    encoder: str = Field(pattern="^(" + "|".join(ROWS) + ")$")
     pretrain: str = (
         "full"  # the pretrain variant (dvc.yaml: --stage1 out/pretrain/<it>); required by dvc.yaml
     )
@@ -135,11 +137,12 @@ def _wanted(key: str, patterns: tuple[str, ...]) -> bool:
     return not patterns or any(fnmatch.fnmatchcase(session, p) for p in patterns)
 
 
-def _windows(handle, keys, spec, name: str, side: str):
-    """The windows of `keys`, saying which demos were left out and why; an error if none is left."""
+def _windows(handle, keys, spec, name: str, side: str, state=None):
+    """The windows of `keys` (with the oracle's `state`, and then no images), saying which demos were
+    left out and why; an error if none is left."""
     from touchwild.models.reader import EpisodeWindowDataset
 
-    windows = EpisodeWindowDataset(handle, keys, spec)
+    windows = EpisodeWindowDataset(handle, keys, spec, with_images=state is None, state=state)
     for why, left in (("without any pose", windows.skipped), ("shorter than one window", windows.too_short)):
         if left:
             click.echo(f"policy@{name}: {len(left)} {side} demo(s) left out, {why}: {', '.join(left)}")
@@ -178,6 +181,13 @@ def main(run: StageRun) -> None:
     stage1 = Path(run.inputs["stage1"]) / STAGE1_FILE
     try:
         handle = open_dataset(run.inputs["dataset"])
+    except (FileNotFoundError, ValueError) as error:
+        raise click.ClickException(f"policy@{name}: {error}") from error
+    train_keys, val_keys = _demos(handle, params, name, spec)
+    state_keys, state = (), None
+    if spec.encoder == ORACLE:
+        state_keys, state = _oracle(run.inputs["raw"], handle, [*train_keys, *val_keys], name)
+    try:
         encoder = stage1_config(stage1)
         model = params.model
         config = PolicyConfig(
@@ -188,6 +198,7 @@ def main(run: StageRun) -> None:
             action_horizon=model.action_horizon,
             unet=model.unet,
             diffusion=model.diffusion,
+            state_keys=state_keys,
         )
     except FileNotFoundError as error:
         raise click.ClickException(
@@ -196,14 +207,14 @@ def main(run: StageRun) -> None:
     except ValueError as error:
         raise click.ClickException(f"policy@{name}: {error}") from error
     train_cfg = params.train if spec.epochs is None else dataclasses.replace(params.train, epochs=spec.epochs)
-    train_keys, val_keys = _demos(handle, params, name, spec)
     window = WindowSpec(config.obs_horizon, config.action_horizon, params.control_rate_hz)
-    windows = _windows(handle, train_keys, window, name, "training")
-    val = _windows(handle, val_keys, window, name, "validation")
-    _check_image_size(windows, config, name)
+    windows = _windows(handle, train_keys, window, name, "training", state)
+    val = _windows(handle, val_keys, window, name, "validation", state)
+    if state is None:
+        _check_image_size(windows, config, name)
     low_dim = windows.low_dim()
     items = range(0, len(windows), params.anchor_every)
-    if train_cfg.freeze_encoder:
+    if train_cfg.freeze_encoder and state is None:  # the oracle has no encoder weights to freeze
         anchors = _encoded(
             windows, items, config, train_cfg, low_dim, stage1, device, params.batch_size, name
         )
@@ -313,6 +324,20 @@ def _encoded(
     return FeatureWindows(windows, items, policy.obs_encoder.to(device), batch_size, progress=bar)
 
 
+def _oracle(raw: Path | None, handle, keys: list[str], name: str):
+    """The `state` oracle's state keys and privileged state per episode (`pipeline.oracle_state`)."""
+    from touchwild.pipeline.oracle_state import OracleStateError, oracle_states
+
+    if raw is None:
+        raise click.ClickException(
+            f"policy@{name}: the `state` oracle reads the sessions' ground truth: pass --raw (e.g. data/raw)"
+        )
+    try:
+        return oracle_states(raw, handle, keys)
+    except OracleStateError as error:
+        raise click.ClickException(f"policy@{name}: {error}") from error
+
+
 def _check_image_size(windows, config, name: str) -> None:
     """The dataset's images must be the size the vision tower was built for."""
     size = config.vision_tactile.vision.image_size_px
@@ -328,11 +353,13 @@ STAGE = Stage(
     name="policy",
     help="Stage-2 diffusion policy training of one run (params.yaml policy.runs).",
     main=main,
-    inputs=("dataset", "stage1"),
+    inputs=("dataset", "stage1", "raw"),
+    optional_inputs=("raw",),  # the `state` oracle's ground truth; the other rows read none
     params=PolicyParams,
     code=(
         "touchwild.pipeline.stages.policy",
         "touchwild.pipeline.train_run",
+        "touchwild.pipeline.oracle_state",
         "touchwild.models",
         "touchwild.formats",
     ),

@@ -12,9 +12,13 @@ All per-episode progress lives in ``scene.extras`` (tasks stay stateless, as the
 
 from __future__ import annotations
 
+import numpy as np
+
+from touchwild.formats.actions import pose_to_mat
 from touchwild.sim.world.tasks.base import Scene, Task
 
 WHOLE_TASK = "Whole Task"
+ORACLE_PREFIX = "oracle_"  # the `state` oracle's ground-truth columns (and privileged observation keys)
 
 
 class DownstreamTask(Task):
@@ -25,6 +29,7 @@ class DownstreamTask(Task):
     probe_min: float | None = None  # bench probe keeps frames where the variable exceeds this
     demo_duration_s: float = 16.0  # recording length that fits the expert with its lead-in
     max_duration_s: float = 30.0  # closed-loop episode limit
+    oracle_values: tuple[str, ...] = ()  # `task_state` keys the `state` oracle reads besides poses
 
     def track(self, world, scene: Scene, t_s: float) -> None:
         """Advance the task's own physics (locks, pivots, liquid, ink) and decide stages."""
@@ -44,11 +49,37 @@ class DownstreamTask(Task):
         }
         out["ended"] = float(scene.extras.get("end_reason") is not None)
         out.update(self.task_state(world, scene))
+        out.update(self.oracle_state(world, scene))
         return out
 
     def task_state(self, world, scene: Scene) -> dict[str, float]:
         """The hidden variable and other privileged values (floats)."""
         return {}
+
+    # -- the `state` oracle's privileged observation ----------------------------------------
+    def oracle_points(self, world, scene: Scene) -> dict[str, np.ndarray]:
+        """World positions (3,) the oracle reads: the object in hand and where it must go."""
+        return {}
+
+    def oracle_axes(self, world, scene: Scene) -> dict[str, np.ndarray]:
+        """World directions (3,) the oracle reads: the object's axis, the fixture's face normal."""
+        return {}
+
+    def oracle_state(self, world, scene: Scene) -> dict[str, float]:
+        """`oracle_<point>_{x,y,z}` and `oracle_<axis>_axis_{x,y,z}` in the camera frame (OpenCV
+        axes, the frame the policy's actions are in), then `oracle_<value>` of `oracle_values`."""
+        camera = pose_to_mat(world.camera_pose())  # (4, 4) camera -> world
+        to_camera, origin = camera[:3, :3].T, camera[:3, 3]
+        out: dict[str, float] = {}
+        for name, point in self.oracle_points(world, scene).items():
+            local = to_camera @ (np.asarray(point, float) - origin)
+            out.update({f"{ORACLE_PREFIX}{name}_{a}": float(v) for a, v in zip("xyz", local)})
+        for name, axis in self.oracle_axes(world, scene).items():
+            local = to_camera @ np.asarray(axis, float)
+            out.update({f"{ORACLE_PREFIX}{name}_axis_{a}": float(v) for a, v in zip("xyz", local)})
+        values = self.task_state(world, scene)
+        out.update({f"{ORACLE_PREFIX}{key}": float(values[key]) for key in self.oracle_values})
+        return out
 
     # -- stages ----------------------------------------------------------------------------
     @staticmethod

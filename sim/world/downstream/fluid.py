@@ -49,6 +49,7 @@ class FluidTask(DownstreamTask):
     demo_duration_s = 17.0
     max_duration_s = 28.0
     lock = GraspLock("pipette", on_n=0.6, off_n=0.25)
+    oracle_values = ("bulb_compression_mm", "volume_ml", "held")
 
     def build(self, rng: np.random.Generator) -> Scene:
         r1, h1 = rng.uniform(0.03, 0.038), rng.uniform(0.05, 0.062)
@@ -274,6 +275,14 @@ class FluidTask(DownstreamTask):
             )
             self.decide(scene, "Expel", ok)
             self.fail_rest(scene, "done")
+
+    def oracle_points(self, world, scene: Scene) -> dict[str, np.ndarray]:
+        beakers = scene.extras["beakers"]  # each: its water's surface at the centre
+        water = {name: np.append(b["xy"], 0.004 + b["level"]) for name, b in beakers.items()}
+        return {"tip": world.body_pos("pipette"), **water}
+
+    def oracle_axes(self, world, scene: Scene) -> dict[str, np.ndarray]:
+        return {"pipette": rotate(world.body_quat("pipette"), (0.0, 0.0, 1.0))}
 
     def task_state(self, world, scene: Scene) -> dict[str, float]:
         ex = scene.extras

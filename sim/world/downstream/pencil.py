@@ -44,6 +44,7 @@ class PencilTask(DownstreamTask):
     demo_duration_s = 13.0
     max_duration_s = 24.0
     lock = GraspLock("pencil", on_n=1.0, off_n=0.4)
+    oracle_values = ("in_hand_angle_deg", "held", "presses")
 
     def build(self, rng: np.random.Generator) -> Scene:
         length, radius = rng.uniform(0.12, 0.15), rng.uniform(0.0035, 0.0042)
@@ -184,6 +185,17 @@ class PencilTask(DownstreamTask):
             and np.linalg.norm(tip[:2] - hole["xy"]) < hole["clearance"] + 0.002
             and tip[2] < hole["top_z"] - INSERT_DEPTH_M
         )
+
+    def oracle_points(self, world, scene: Scene) -> dict[str, np.ndarray]:
+        hole = scene.extras["hole"]
+        return {
+            "pencil": world.body_pos("pencil"),
+            "face": scene.extras["face_point"],
+            "hole": np.append(hole["xy"], hole["top_z"]),
+        }
+
+    def oracle_axes(self, world, scene: Scene) -> dict[str, np.ndarray]:
+        return {"pencil": rotate(world.body_quat("pencil"), (0.0, 0.0, 1.0)), "face": scene.extras["normal"]}
 
     def task_state(self, world, scene: Scene) -> dict[str, float]:
         held = self.lock.engaged(world)

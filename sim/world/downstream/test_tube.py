@@ -50,6 +50,7 @@ class TestTubeTask(DownstreamTask):
     demo_duration_s = 19.0
     max_duration_s = 30.0
     lock = GraspLock("tube", on_n=1.0, off_n=0.4)
+    oracle_values = ("in_hand_angle_deg", "held", "presses")
 
     def build(self, rng: np.random.Generator) -> Scene:
         length, radius = rng.uniform(0.1, 0.12), rng.uniform(0.0075, 0.009)
@@ -283,6 +284,19 @@ class TestTubeTask(DownstreamTask):
             and np.linalg.norm(at_top[:2] - slot["xy"]) < 0.004
             and bottom[2] < slot["top_z"] - slot["depth"] + 0.008
         )
+
+    def oracle_points(self, world, scene: Scene) -> dict[str, np.ndarray]:
+        slot, s = scene.extras["slot"], scene.sizes
+        bottom, axis = world.body_pos("tube"), rotate(world.body_quat("tube"), (0.0, 0.0, 1.0))
+        return {
+            "tube": bottom,
+            "grasp": bottom + axis * (s["arm"] + s["radius"]),  # where the expert takes it
+            "face": scene.extras["face_point"],
+            "slot": np.append(slot["xy"], slot["top_z"]),
+        }
+
+    def oracle_axes(self, world, scene: Scene) -> dict[str, np.ndarray]:
+        return {"tube": rotate(world.body_quat("tube"), (0.0, 0.0, 1.0)), "face": scene.extras["normal"]}
 
     def task_state(self, world, scene: Scene) -> dict[str, float]:
         held = self.lock.engaged(world)

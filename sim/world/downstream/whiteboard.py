@@ -69,6 +69,7 @@ class WhiteboardTask(DownstreamTask):
     demo_duration_s = 16.0
     max_duration_s = 26.0
     lock = GraspLock("eraser", on_n=1.0, off_n=0.4)
+    oracle_values = ("board_force_n", "held", "ink_left_0", "ink_left_1")
 
     def build(self, rng: np.random.Generator) -> Scene:
         board_z, board_yaw = rng.uniform(0.02, 0.06), rng.uniform(-0.25, 0.25)
@@ -271,6 +272,18 @@ class WhiteboardTask(DownstreamTask):
                 if abs(local[0]) <= half[0] and abs(local[1]) <= half[1]:
                     scene.extras["erased"][k].add(i)
                     model.geom_rgba[g, 3] = 0.0
+
+    def oracle_points(self, world, scene: Scene) -> dict[str, np.ndarray]:
+        ex, board_q = scene.extras, yaw(scene.sizes["board_yaw"])
+        board = np.append(ex["board_xy"], 0.0)
+        strokes = {
+            f"stroke_{k}": board + rotate(board_q, (*stroke["centre"], scene.sizes["board_z"]))
+            for k, stroke in enumerate(ex["strokes"])
+        }
+        return {"eraser": world.body_pos("eraser"), **strokes}
+
+    def oracle_axes(self, world, scene: Scene) -> dict[str, np.ndarray]:
+        return {"board": rotate(yaw(scene.sizes["board_yaw"]), (1.0, 0.0, 0.0))}
 
     def task_state(self, world, scene: Scene) -> dict[str, float]:
         ex = scene.extras
