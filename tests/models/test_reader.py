@@ -61,6 +61,20 @@ def test_pairs_are_every_row_of_the_dataset_decoded(dataset_dir):
     assert len(PairSamples(handle, handle.keys[:1])) == handle.episodes["samples"].to_pylist()[0]
 
 
+def test_each_pair_is_its_own_dataset_row_image_and_touch_together(dataset_dir):
+    """Index by index (a pair whose tactile came from the next row would keep every set above)."""
+    handle = open_dataset(dataset_dir)
+    for stride in (1, 3):
+        pairs = PairSamples(handle, row_stride=stride)
+        tables = [pq.read_table(p, columns=["image_jpeg", "tactile"]) for p in handle.files()]
+        rows = [row for table in tables for row in table.to_pylist()[::stride]]
+        assert len(pairs) == len(rows)
+        for index in range(0, len(rows), 7):
+            item, row = pairs[index], rows[index]
+            assert np.array_equal(item["image"].permute(1, 2, 0).numpy(), decode_jpeg(row["image_jpeg"]))
+            assert np.array_equal(item["tactile"].numpy().ravel(), np.asarray(row["tactile"], np.float32))
+
+
 def test_shuffled_batches_draw_every_pair_once_per_epoch_in_a_new_order(dataset_dir):
     from touchwild.models.pretrain import ShuffledBatches
 
