@@ -13,6 +13,8 @@ from typing import Any, Literal
 
 Fusion = Literal["cls", "tokens"]
 FUSIONS = ("cls", "tokens")
+TowerKind = Literal["vit", "cnn"]
+TOWER_KINDS = ("vit", "cnn")  # `models.towers.TOWERS` builds each
 TACTILE_HW = (24, 32)  # the stacked tactile image: left pad rows 0-11, right pad rows 12-23
 
 
@@ -53,17 +55,75 @@ class ViTDims:
 
 
 @dataclass(frozen=True)
+class CNNDims:
+    """The `cnn` tower (`models.cnn_tower`): a ResNet-style CNN from scratch, GroupNorm, spatial softmax.
+
+    A stride-2 stem to `channels[0]`, then one stage per entry of `channels` (`blocks` residual
+    blocks each; every stage after the first halves the map), then `keypoints` spatial-softmax
+    keypoints projected to `width`, the tower's W."""
+
+    channels: tuple[int, ...] = (16, 32, 64, 128)  # 96 px: a 6x6 map; as fast as the cpu ViT on a CPU
+    blocks: int = 1  # residual blocks per stage (ResNet-18 has 2)
+    channels_per_group: int = 16  # GroupNorm groups = channels // 16, Diffusion Policy's choice
+    keypoints: int = 32  # robomimic's and Diffusion Policy's
+    width: int = 128
+
+    def __post_init__(self) -> None:
+        if not self.channels or min(self.channels) < 1:
+            raise ValueError(f"CNNDims: channels {self.channels} must be one or more positive counts")
+        if any(c % self.channels_per_group for c in self.channels):
+            raise ValueError(
+                f"CNNDims: every entry of channels {self.channels} must be divisible by "
+                f"channels_per_group {self.channels_per_group} (GroupNorm)"
+            )
+        for name in ("blocks", "keypoints", "width"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"CNNDims: {name} must be >= 1, got {getattr(self, name)}")
+
+    @property
+    def downsamplings(self) -> int:
+        """How often the map is halved: the stem and each stage after the first."""
+        return len(self.channels)
+
+    def feature_side(self, image_px: int) -> int:
+        """The last feature map's side for images of `image_px` (stride-2 3x3 convs, padding 1)."""
+        side = image_px
+        for _ in range(self.downsamplings):
+            side = (side + 1) // 2
+        return side
+
+
+@dataclass(frozen=True)
 class VisionConfig:
-    """The vision tower: an open_clip model by name (`pretrained`: a tag such as "openai", a local
-    weights file, or None for random init), or a small random ViT given by `dims`; exactly one."""
+    """The vision tower, by `kind`:
+
+    - `vit` (default, the paper's): an open_clip model by name (`pretrained`: a tag such as
+      "openai", a local weights file, or None for random init), or a small random ViT given by
+      `dims`; exactly one.
+    - `cnn`: a small CNN from scratch (`cnn`: its `CNNDims`, the defaults when omitted);
+      model_name, pretrained and dims must be None.
+
+    `image_size_px` is the tower's input side (either kind resizes other sizes to it);
+    `quick_gelu` is the ViT's activation."""
 
     model_name: str | None = "ViT-B-16"
     pretrained: str | None = "openai"
     dims: ViTDims | None = None
     image_size_px: int = 224
     quick_gelu: bool = True  # OpenAI's CLIP weights were trained with QuickGELU
+    kind: TowerKind = "vit"
+    cnn: CNNDims | None = None
 
     def __post_init__(self) -> None:
+        if self.kind not in TOWER_KINDS:
+            close = difflib.get_close_matches(str(self.kind), TOWER_KINDS, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise ValueError(f"VisionConfig: kind {self.kind!r} is not one of {TOWER_KINDS}{hint}")
+        if self.kind == "cnn":
+            self._check_cnn()
+            return
+        if self.cnn is not None:
+            raise ValueError("VisionConfig: cnn settings are for kind 'cnn'; this tower's kind is 'vit'")
         if (self.model_name is None) == (self.dims is None):
             raise ValueError(
                 "VisionConfig: set exactly one of model_name (an open_clip model) and dims "
@@ -75,11 +135,31 @@ class VisionConfig:
                 "a ViT given by dims is randomly initialised (set pretrained to None)"
             )
 
+    def _check_cnn(self) -> None:
+        given = [name for name in ("model_name", "pretrained", "dims") if getattr(self, name) is not None]
+        if given:
+            raise ValueError(
+                f"VisionConfig: kind 'cnn' is a CNN from scratch; set {' and '.join(given)} to null "
+                "(they are the open_clip ViT's settings)"
+            )
+        if self.cnn is None:
+            object.__setattr__(self, "cnn", CNNDims())  # frozen: the defaults, written out in full
+        side = self.cnn.feature_side(self.image_size_px)
+        if side < 2:
+            raise ValueError(
+                f"VisionConfig: image_size_px {self.image_size_px} leaves the cnn tower a {side}x{side} "
+                f"feature map after {self.cnn.downsamplings} halvings; give larger images or fewer "
+                "channels entries (the spatial softmax needs at least 2x2)"
+            )
+
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> VisionConfig:
         data = checked_keys(cls, data)
         if data.get("dims") is not None:
             data["dims"] = ViTDims(**checked_keys(ViTDims, data["dims"]))
+        if data.get("cnn") is not None:
+            cnn = checked_keys(CNNDims, data["cnn"])
+            data["cnn"] = CNNDims(**{**cnn, "channels": tuple(cnn.get("channels", CNNDims.channels))})
         return cls(**data)
 
 
@@ -188,7 +268,9 @@ class TrainConfig:
         return cls(**checked_keys(cls, data))
 
 
-def to_dict(config: ViTDims | VisionConfig | EncoderConfig | MAEConfig | TrainConfig) -> dict[str, Any]:
+def to_dict(
+    config: ViTDims | CNNDims | VisionConfig | EncoderConfig | MAEConfig | TrainConfig,
+) -> dict[str, Any]:
     """A config as plain JSON-able data (tuples become lists)."""
     return asdict(config)
 

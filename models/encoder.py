@@ -8,6 +8,9 @@
   first token, as a ViT reads its CLS: features = [tac''[0]; img''[0]]. Keeping the CNN and CLS
   tokens first makes the `cls` form's inputs a part of this one's. (A mean over each sequence
   instead diluted the CNN token 49-fold; docs/models.md "Choices" has the measured difference.)
+
+"CLS" and "patch tokens" are the tower's summary and spatial tokens: for `vision.kind: cnn` its
+keypoint summary and feature-map cells (`models.cnn_tower`).
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from torch import nn
 from touchwild.models.config import EncoderConfig
 from touchwild.models.fusion import CrossModalFusion
 from touchwild.models.tactile import Colormap, TactileCNN, TactilePatchTokens, as_tactile_image
-from touchwild.models.vision import VisionTower
+from touchwild.models.towers import build_tower
 
 
 @dataclass
@@ -33,7 +36,7 @@ class EncoderOutput:
 
 
 class VisuoTactileEncoder(nn.Module):
-    """Tactile CNN + open_clip ViT + cross-attention fusion, built from an `EncoderConfig`.
+    """Tactile CNN + vision tower (`vision.kind`) + cross-attention fusion, built from an `EncoderConfig`.
 
     `forward(image, tactile)`: image (B, 3, H, W) uint8 or float in [0, 1]; tactile (B, 1, 24, 32)
     (or (B, 768), (B, 24, 32)) in [0, 1]. `encode(image, tactile_rgb)` takes the colormapped (and
@@ -48,7 +51,7 @@ class VisuoTactileEncoder(nn.Module):
         self.tactile_cnn = TactileCNN(d)
         tokens = config.fusion == "tokens"
         self.tactile_tokens = TactilePatchTokens(d, config.tactile_patch_px) if tokens else None
-        self.vision = VisionTower(config.vision)
+        self.vision = build_tower(config.vision)
         self.vision_proj = nn.Identity() if self.vision.width == d else nn.Linear(self.vision.width, d)
         self.fusion = CrossModalFusion(d, config.heads, config.dropout)
 

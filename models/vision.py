@@ -1,9 +1,10 @@
-"""The vision tower: an open_clip VisionTransformer giving its CLS and patch tokens.
+"""The `vit` vision tower: an open_clip VisionTransformer giving its CLS and patch tokens.
 
 The paper's tower is `open_clip.create_model("ViT-B-16", pretrained="openai").visual` (or a local
 weights file as `pretrained`); CPU profiles and tests build a small `VisionTransformer` of the
 same class with random weights. Tokens are taken after `ln_post` and before CLIP's projection to
 the joint text-image space (dropped here): the CLS token is `width`-dimensional (768 for B/16).
+It implements `models.tower.Tower`; CLIP's mean/std normalisation is its own.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from open_clip.transformer import ResidualAttentionBlock, VisionTransformer
 from torch import nn
 
 from touchwild.models.config import VisionConfig
+from touchwild.models.tower import TowerInput
 
 
 def build_visual(config: VisionConfig) -> VisionTransformer:
@@ -57,7 +59,7 @@ class VisionTower(nn.Module):
     """Images -> (CLS (B, W), patch tokens (B, N, W)), N = (image_size / patch_size)^2.
 
     Takes (B, 3, H, W) uint8 or float in [0, 1]; resizes (bilinear, antialiased) to the tower's
-    size when H, W differ, then applies CLIP's mean/std normalisation.
+    size when H, W differ, then applies CLIP's mean/std normalisation (`input`).
     """
 
     def __init__(self, config: VisionConfig):
@@ -65,25 +67,19 @@ class VisionTower(nn.Module):
         self.visual = build_visual(config)
         self.image_size_px = config.image_size_px
         self.width = self.visual.transformer.width
-        self.register_buffer("mean", torch.tensor(OPENAI_DATASET_MEAN).reshape(1, 3, 1, 1), persistent=False)
-        self.register_buffer("std", torch.tensor(OPENAI_DATASET_STD).reshape(1, 3, 1, 1), persistent=False)
-
-    def normalize(self, images: torch.Tensor) -> torch.Tensor:
-        """(B, 3, H, W) uint8 or [0, 1] float -> (B, 3, S, S) CLIP-normalised float."""
-        # uint8 scaled as `formats.observation.image_obs` scales it, to the bit (x * (1/255), not x / 255)
-        images = images.float().mul_(1 / 255) if images.dtype == torch.uint8 else images.float()
-        if images.shape[-2:] != (self.image_size_px, self.image_size_px):
-            images = F.interpolate(
-                images, size=(self.image_size_px,) * 2, mode="bilinear", antialias=True, align_corners=False
-            )  # (B, 3, S, S)
-        return (images - self.mean) / self.std
+        self.from_weights = config.pretrained is not None
+        self.input = TowerInput(config.image_size_px, OPENAI_DATASET_MEAN, OPENAI_DATASET_STD)
 
     def forward(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        cls, tokens = self.visual(self.normalize(images))  # (B, W), (B, N, W)
+        cls, tokens = self.visual(self.input(images))  # (B, W), (B, N, W)
         return cls, tokens
 
+    def pretrained_parameters(self) -> list[nn.Parameter]:
+        """The whole ViT where it was built from CLIP weights (`pretrained`), else none."""
+        return list(self.visual.parameters()) if self.from_weights else []
+
     @torch.no_grad()
-    def cls_attention(self, images: torch.Tensor) -> torch.Tensor:
+    def attention_map(self, images: torch.Tensor) -> torch.Tensor:
         """Attention of the CLS token on each patch in the last block: (B, heads, N).
 
         The last block's input is caught by a forward pre-hook, then its query/key projections are
@@ -94,7 +90,7 @@ class VisionTower(nn.Module):
         block = self.visual.transformer.resblocks[-1]
         if not isinstance(block, ResidualAttentionBlock) or block.attn.in_proj_weight is None:
             raise TypeError(
-                f"cls_attention reads a default open_clip block; this tower has {type(block).__name__}"
+                f"attention_map reads a default open_clip block; this tower has {type(block).__name__}"
             )
         caught: list[torch.Tensor] = []
         hook = block.register_forward_pre_hook(lambda _, args: caught.append(args[0]))

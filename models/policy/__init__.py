@@ -7,13 +7,22 @@ triton), which must not be loaded after a MuJoCo EGL context has rendered in the
 
 from touchwild.models.policy.config import (
     ENCODERS,
+    AugmentConfig,
     DiffusionConfig,
     PolicyConfig,
     PolicyTrainConfig,
     UNetConfig,
 )
 
-__all__ = ["ENCODERS", "DiffusionConfig", "Policy", "PolicyConfig", "PolicyTrainConfig", "UNetConfig"]
+__all__ = [
+    "ENCODERS",
+    "AugmentConfig",
+    "DiffusionConfig",
+    "Policy",
+    "PolicyConfig",
+    "PolicyTrainConfig",
+    "UNetConfig",
+]
 
 
 def __getattr__(name: str):

@@ -72,6 +72,21 @@ class DiffusionConfig:
 
 
 @dataclass(frozen=True)
+class AugmentConfig:
+    """Image augmentation inside the observation encoder (`models.policy.augment`), in every image row
+    alike; off by default and in the paper profile. `crop_fraction` < 1: a random crop of that
+    share of each side in training, the centre crop in evaluation (Diffusion Policy's
+    CropRandomizer); `color_jitter`: UMI's ColorJitter(0.3, 0.4, 0.5, 0.08), in training only."""
+
+    crop_fraction: float = 1.0  # 1: no crop; 0.9 crops 86 px of 96
+    color_jitter: bool = False
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.crop_fraction <= 1.0:
+            raise ValueError(f"AugmentConfig: crop_fraction {self.crop_fraction} must be in (0, 1]")
+
+
+@dataclass(frozen=True)
 class PolicyConfig:
     """Observation encoder, denoiser, schedules and horizons of one policy."""
 
@@ -83,6 +98,7 @@ class PolicyConfig:
     unet: UNetConfig = field(default_factory=UNetConfig)
     diffusion: DiffusionConfig = field(default_factory=DiffusionConfig)
     state_keys: tuple[str, ...] = ()  # the `state` oracle's privileged values (ground truth `oracle_*`)
+    augment: AugmentConfig = field(default_factory=AugmentConfig)  # the image rows' training augmentation
 
     def __post_init__(self) -> None:
         if self.encoder not in ROWS:
@@ -128,6 +144,8 @@ class PolicyConfig:
             data["diffusion"] = DiffusionConfig(**checked_keys(DiffusionConfig, data["diffusion"]))
         if "state_keys" in data:
             data["state_keys"] = tuple(data["state_keys"])
+        if "augment" in data:
+            data["augment"] = AugmentConfig(**checked_keys(AugmentConfig, data["augment"]))
         return cls(**data)
 
 

@@ -7,14 +7,16 @@ privileged state (N, S) alone.
 
 | encoder | modules | F |
 | --- | --- | --- |
-| `vision_only` | the ViT (CLS) | W |
-| `without_cross_attention` | the ViT (CLS) and a tactile CNN (colormap, 3 convs) to 512 | W + 512 |
+| `vision_only` | the tower's summary token (a ViT's CLS) | W |
+| `without_cross_attention` | the summary token and a tactile CNN (colormap, 3 convs) to 512 | W + 512 |
 | `without_pretraining` | the stage-1 `VisuoTactileEncoder`, fresh (CLIP init where weights exist) | 2d |
 | `with_pretraining`, `tokens` | the same, its stage-1 EMA weights loaded (`load_stage1`) | 2d |
 | `state` (oracle) | the privileged state, range-normalised (fitted with the actions) | S |
 
-The vision tower is `EncoderConfig.vision` of stage 1 in every row, so the rows differ in what
-the paper varies and nothing else.
+The vision tower (`vit` or `cnn`: `models.towers`) is `EncoderConfig.vision` of stage 1 in every
+row, and every image row augments its images alike (`ImageRow`, `PolicyConfig.augment`), so the
+rows differ in what the paper varies and nothing else. `pretrained_parameters()` gives the
+parameters that start from CLIP weights (none for the oracle and the `cnn` tower).
 """
 
 from __future__ import annotations
@@ -28,54 +30,73 @@ from torch import nn
 from touchwild.models.checkpoint import check_state_dict, offline, read_weights
 from touchwild.models.config import EncoderConfig
 from touchwild.models.encoder import VisuoTactileEncoder
-from touchwild.models.policy.config import ORACLE, PolicyConfig
+from touchwild.models.policy.augment import ImageAugment
+from touchwild.models.policy.config import ORACLE, AugmentConfig, PolicyConfig
 from touchwild.models.policy.normalizer import RangeNormalizer
 from touchwild.models.tactile import Colormap, TactileCNN, as_tactile_image
-from touchwild.models.vision import VisionTower
+from touchwild.models.tower import Tower
+from touchwild.models.towers import build_tower
 
 IMAGE_KEYS = ("image", "tactile")  # what the image rows read
 STATE_KEY = "state"  # the oracle's privileged observation: (To, S), `PolicyConfig.state_keys` in order
 
 
-class VisionOnly(nn.Module):
-    reads = IMAGE_KEYS
+class ImageRow(nn.Module):
+    """What the image rows share: they read image and tactile, augment the image first
+    (`ImageAugment`, a no-op unless `PolicyConfig.augment` turns it on), and have a `tower`."""
 
-    def __init__(self, config: EncoderConfig):
+    reads = IMAGE_KEYS
+    tower: Tower
+
+    def __init__(self, augment: AugmentConfig):
         super().__init__()
-        self.vision = VisionTower(config.vision)
+        self.augment = ImageAugment(augment)
+
+    def pretrained_parameters(self) -> list[nn.Parameter]:
+        """The tower's parameters that start from weights (CLIP's), if any."""
+        return self.tower.pretrained_parameters()
+
+
+class VisionOnly(ImageRow):
+    def __init__(self, config: EncoderConfig, augment: AugmentConfig):
+        super().__init__(augment)
+        self.vision = build_tower(config.vision)
         self.feature_dim = self.vision.width
 
+    @property
+    def tower(self) -> Tower:
+        return self.vision
+
     def forward(self, image: torch.Tensor, tactile: torch.Tensor) -> torch.Tensor:
-        cls, _ = self.vision(image)  # (N, W)
+        cls, _ = self.vision(self.augment(image))  # (N, W)
         return cls
 
 
-class ConcatTactile(nn.Module):
-    reads = IMAGE_KEYS
-
-    def __init__(self, config: EncoderConfig, tactile_dim: int):
-        super().__init__()
-        self.vision = VisionTower(config.vision)
+class ConcatTactile(VisionOnly):
+    def __init__(self, config: EncoderConfig, augment: AugmentConfig, tactile_dim: int):
+        super().__init__(config, augment)
         self.colormap = Colormap()
         self.tactile_cnn = TactileCNN(tactile_dim)
         self.feature_dim = self.vision.width + tactile_dim
 
     def forward(self, image: torch.Tensor, tactile: torch.Tensor) -> torch.Tensor:
-        cls, _ = self.vision(image)  # (N, W)
+        cls = super().forward(image, tactile)  # (N, W)
         touch = self.tactile_cnn(self.colormap(as_tactile_image(tactile)))  # (N, 512)
         return torch.cat([cls, touch], dim=-1)  # (N, W + 512)
 
 
-class FusedVisuoTactile(nn.Module):
-    reads = IMAGE_KEYS
-
-    def __init__(self, config: EncoderConfig):
-        super().__init__()
+class FusedVisuoTactile(ImageRow):
+    def __init__(self, config: EncoderConfig, augment: AugmentConfig):
+        super().__init__(augment)
         self.encoder = VisuoTactileEncoder(config)
         self.feature_dim = 2 * config.embed_dim
 
+    @property
+    def tower(self) -> Tower:
+        return self.encoder.vision
+
     def forward(self, image: torch.Tensor, tactile: torch.Tensor) -> torch.Tensor:
-        return self.encoder(image, tactile).features  # (N, 2d)
+        return self.encoder(self.augment(image), tactile).features  # (N, 2d)
 
 
 class PrivilegedState(nn.Module):
@@ -91,6 +112,10 @@ class PrivilegedState(nn.Module):
     def forward(self, state: torch.Tensor) -> torch.Tensor:
         return self.norm(state)  # (N, S)
 
+    def pretrained_parameters(self) -> list[nn.Parameter]:
+        """None: no tower; the normaliser holds buffers alone."""
+        return []
+
 
 def build_obs_encoder(config: PolicyConfig) -> nn.Module:
     """The encoder named by `config.encoder`, freshly initialised (CLIP weights fetched where its
@@ -99,10 +124,10 @@ def build_obs_encoder(config: PolicyConfig) -> nn.Module:
         return PrivilegedState(config.state_keys)
     vision_tactile = offline(config.vision_tactile) if config.pretrained else config.vision_tactile
     if config.encoder == "vision_only":
-        return VisionOnly(vision_tactile)
+        return VisionOnly(vision_tactile, config.augment)
     if config.encoder == "without_cross_attention":
-        return ConcatTactile(vision_tactile, config.tactile_dim)
-    return FusedVisuoTactile(vision_tactile)
+        return ConcatTactile(vision_tactile, config.augment, config.tactile_dim)
+    return FusedVisuoTactile(vision_tactile, config.augment)
 
 
 def stage1_config(path: Path) -> EncoderConfig:

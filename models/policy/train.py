@@ -32,7 +32,7 @@ from torch.optim.lr_scheduler import LambdaLR
 from touchwild.models import training_state as state
 from touchwild.models.batches import BatchSource
 from touchwild.models.ema import EMA
-from touchwild.models.policy.config import ORACLE, PolicyConfig, PolicyTrainConfig
+from touchwild.models.policy.config import PolicyConfig, PolicyTrainConfig
 from touchwild.models.policy.obs_encoder import LoadReport, load_stage1
 from touchwild.models.policy.policy import Policy
 from touchwild.models.training import (
@@ -94,11 +94,8 @@ def param_groups(policy: Policy, train: PolicyTrainConfig) -> list[dict]:
     config = policy.config
     if config.pretrained:
         started = list(policy.obs_encoder.parameters())
-    elif config.encoder != ORACLE and config.vision_tactile.vision.pretrained is not None:  # a CLIP tower
-        tower = getattr(policy.obs_encoder, "vision", None) or policy.obs_encoder.encoder.vision
-        started = list(tower.parameters())
-    else:
-        started = []
+    else:  # a CLIP tower's (none for the oracle, a cnn tower or a random ViT)
+        started = policy.obs_encoder.pretrained_parameters()
     started = [p for p in started if p.requires_grad]
     ids = {id(p) for p in started}
     rest = [p for p in policy.parameters() if id(p) not in ids and p.requires_grad]

@@ -11,9 +11,11 @@ from touchwild.models.training import WarmupCosine
 
 
 def param_groups(mae: MAE, config: TrainConfig) -> list[dict]:
-    """[{"name": "clip", lr: clip_lr}: the open_clip vision tower; {"name": "main", lr: lr}: the rest
-    (tactile CNN and tokens, projection, fusion, mask token, decoder)]. Weight decay on all."""
-    clip = list(mae.encoder.vision.visual.parameters())
+    """[{"name": "clip", lr: clip_lr}: the vision tower's parameters that start from weights (the
+    open_clip ViT built with `pretrained`; none for a random ViT or the cnn tower); {"name": "main",
+    lr: lr}: the rest (tower from scratch, tactile CNN and tokens, projection, fusion, mask token,
+    decoder)]. Weight decay on all."""
+    clip = mae.encoder.vision.pretrained_parameters()
     clip_ids = {id(p) for p in clip}
     main = [p for p in mae.parameters() if id(p) not in clip_ids]
     return [

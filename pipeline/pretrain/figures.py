@@ -21,7 +21,7 @@ from touchwild.formats.preprocess import colormap
 from touchwild.models.mae import MAE
 from touchwild.models.masking import random_masking
 from touchwild.models.pretrain.quality import pixel_mask
-from touchwild.models.vision import VisionTower
+from touchwild.models.tower import Tower
 
 GREY = np.float32(0.5)
 
@@ -83,29 +83,34 @@ def reconstruction_grid(mae: MAE, batch: dict, path: Path, title: str, seed: int
 
 
 @torch.no_grad()
-@torch.no_grad()
-def attention_grid(towers: dict[str, VisionTower], images: torch.Tensor, path: Path, title: str,
-                   columns: int = 6) -> Path:  # fmt: skip
+def attention_grid(towers: dict[str, Tower], images: torch.Tensor, path: Path, title: str,
+                   columns: int = 6) -> Path | None:  # fmt: skip
     """The last ViT block's CLS attention on each patch (mean over heads) over each of `images`
     (B, 3, H, W): one row per named vision tower (e.g. one model, or policies with and without
-    pretraining on the same frames)."""
+    pretraining on the same frames). A tower without an attention map (`Tower.attention_map`
+    None: the cnn kind) gets no row; with none left, no figure is drawn and None returned."""
     images = images[:columns]
-    fig = Figure(figsize=(2.2 * len(images), 2.4 * len(towers) + 0.3))
+    attention = {
+        label: a for label, tower in towers.items() if (a := tower.attention_map(images)) is not None
+    }
+    if not attention:
+        return None
+    fig = Figure(figsize=(2.2 * len(images), 2.4 * len(attention) + 0.3))
     FigureCanvasAgg(fig)
-    for row, (label, vision) in enumerate(towers.items()):
-        weights = vision.cls_attention(images).mean(dim=1)  # (B, N)
+    for row, (label, heads) in enumerate(attention.items()):
+        weights = heads.mean(dim=1)  # (B, N)
         side = int(round(weights.shape[1] ** 0.5))
         maps = weights.reshape(-1, 1, side, side)  # (B, 1, gh, gw)
         maps = torch.nn.functional.interpolate(
             maps, size=images.shape[-2:], mode="bilinear", align_corners=False
         )
         for i in range(len(images)):
-            ax = fig.add_subplot(len(towers), len(images), row * len(images) + i + 1)
+            ax = fig.add_subplot(len(attention), len(images), row * len(images) + i + 1)
             ax.imshow(_rgb(images[i]))
             heat = maps[i, 0].numpy()
             ax.imshow((heat - heat.min()) / max(float(np.ptp(heat)), 1e-12), cmap="inferno", alpha=0.5)
             ax.set_xticks([]), ax.set_yticks([])
-            if i == 0 and len(towers) > 1:
+            if i == 0 and len(attention) > 1:
                 ax.set_ylabel(label, fontsize=8)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()

@@ -28,7 +28,14 @@ import click
 from pydantic import Field
 
 from touchwild.formats.params import Params
-from touchwild.models.policy.config import ORACLE, ROWS, DiffusionConfig, PolicyTrainConfig, UNetConfig
+from touchwild.models.policy.config import (
+    ORACLE,
+    ROWS,
+    AugmentConfig,
+    DiffusionConfig,
+    PolicyTrainConfig,
+    UNetConfig,
+)
 from touchwild.pipeline.stage_record import Stage, StageRun, variant_entry
 
 STAGE1_FILE = "encoder_ema.safetensors"
@@ -43,6 +50,7 @@ class PolicyModelParams(Params):
     action_horizon: int = Field(16, ge=1)
     unet: UNetConfig = UNetConfig()
     diffusion: DiffusionConfig = DiffusionConfig()
+    augment: AugmentConfig = AugmentConfig()  # image crop and colour jitter in training (off by default)
 
 
 class PolicySplitParams(Params):
@@ -199,6 +207,7 @@ def main(run: StageRun) -> None:
             unet=model.unet,
             diffusion=model.diffusion,
             state_keys=state_keys,
+            augment=model.augment,
         )
     except FileNotFoundError as error:
         raise click.ClickException(

@@ -208,14 +208,13 @@ def _figures(mae, pairs: dict, params: PretrainParams, folder: Path, name: str) 
         title = f"pretrain@{name}: {label} (EMA encoder)"
         drawn.append(reconstruction_grid(mae, batch, folder / f"reconstruction_{side}.png", title))
         if side == "val":
-            drawn.append(
-                attention_grid(
-                    {name: mae.encoder.vision},
-                    batch["image"],
-                    folder / "attention.png",
-                    f"pretrain@{name}: last-layer CLS attention (EMA encoder)",
-                )
+            attention = attention_grid(
+                {name: mae.encoder.vision},
+                batch["image"],
+                folder / "attention.png",
+                f"pretrain@{name}: last-layer CLS attention (EMA encoder)",
             )
+            drawn += [attention] if attention is not None else []  # none for a cnn tower
     return drawn
 
 

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import pytest
 import torch
+from _tower_fixtures import smoke_encoder
 from safetensors import safe_open
 from safetensors.torch import load_file, save_file
 
@@ -20,17 +23,18 @@ from touchwild.models.encoder import VisuoTactileEncoder
 from touchwild.models.mae import MAE
 
 
-def _mae(fusion: str = "cls", seed: int = 0) -> MAE:
+def _mae(fusion: str = "cls", seed: int = 0, kind: str = "vit") -> MAE:
     torch.manual_seed(seed)
-    return MAE(preset("smoke", fusion=fusion)).eval()
+    return MAE(replace(preset("smoke"), encoder=smoke_encoder(fusion, kind))).eval()
 
 
+@pytest.mark.parametrize("kind", ["vit", "cnn"])
 @pytest.mark.parametrize("fusion", ["cls", "tokens"])
-def test_mae_round_trip_gives_the_same_tensors_and_outputs(tmp_path, fusion):
-    mae = _mae(fusion)
+def test_mae_round_trip_gives_the_same_tensors_and_outputs(tmp_path, fusion, kind):
+    mae = _mae(fusion, kind=kind)
     save_weights(tmp_path / "mae.safetensors", mae)
     loaded = load_mae(tmp_path / "mae.safetensors").eval()
-    assert loaded.config.encoder.fusion == fusion
+    assert loaded.config.encoder.fusion == fusion and loaded.config.encoder.vision.kind == kind
     for name, tensor in mae.state_dict().items():
         assert torch.equal(tensor, loaded.state_dict()[name]), name
     image, tactile = torch.rand(2, 3, 32, 32), torch.rand(2, 1, 24, 32)
@@ -53,8 +57,9 @@ def test_equal_tensors_and_metadata_give_equal_bytes(tmp_path):
         assert handle.metadata() == metadata
 
 
-def test_encoder_loads_from_an_encoder_file_and_from_an_mae_file(tmp_path):
-    mae = _mae()
+@pytest.mark.parametrize("kind", ["vit", "cnn"])
+def test_encoder_loads_from_an_encoder_file_and_from_an_mae_file(tmp_path, kind):
+    mae = _mae(kind=kind)
     save_weights(tmp_path / "mae.safetensors", mae)
     save_weights(tmp_path / "encoder.safetensors", mae.encoder)
     _, kind, config = read_weights(tmp_path / "encoder.safetensors")

@@ -1,13 +1,17 @@
-"""The open_clip vision tower: token shapes, input handling, the last block's CLS attention."""
+"""The open_clip vision tower (`vit`): token shapes, input handling, the last block's CLS attention,
+the parameters that start from CLIP weights."""
 
 from __future__ import annotations
 
 import pytest
 import torch
+from _tower_fixtures import tiny_clip
+from safetensors.torch import load_file
 from torch import nn
 
 from touchwild.formats.observation import image_obs
 from touchwild.models.config import VisionConfig, ViTDims
+from touchwild.models.towers import build_tower
 from touchwild.models.vision import VisionTower
 
 SMALL = VisionConfig(
@@ -33,18 +37,18 @@ def test_cls_and_patch_tokens(tower):
 def test_uint8_and_other_sizes_are_accepted(tower):
     images = torch.randint(0, 256, (2, 3, 32, 32), dtype=torch.uint8)
     scaled = torch.from_numpy(image_obs(images.permute(0, 2, 3, 1).numpy()))  # what a policy acts on
-    assert torch.equal(tower.normalize(images), tower.normalize(scaled))  # the same bits either way
+    assert torch.equal(tower.input(images), tower.input(scaled))  # the same bits either way
     torch.testing.assert_close(tower(images)[0], tower(images.float() / 255)[0])
     assert tower(torch.rand(2, 3, 224, 224))[0].shape == (2, 64)
 
 
-def test_cls_attention_matches_multihead_attention_weights(tower):
+def test_attention_map_is_the_cls_rows_multihead_attention_weights(tower):
     images = torch.rand(2, 3, 32, 32)
-    attention = tower.cls_attention(images)  # (2, 4, 4)
+    attention = tower.attention_map(images)  # (2, 4, 4)
     assert attention.shape == (2, 4, 4)
     # Independent route: the input of the last block is the output of the one before it.
     visual = tower.visual
-    x = visual.transformer.resblocks[0](visual._embeds(tower.normalize(images)))  # (2, 5, 64)
+    x = visual.transformer.resblocks[0](visual._embeds(tower.input(images)))  # (2, 5, 64)
     block = visual.transformer.resblocks[-1]
     reference = nn.MultiheadAttention(64, 4, batch_first=True)
     reference.in_proj_weight.data.copy_(block.attn.in_proj_weight)
@@ -53,6 +57,15 @@ def test_cls_attention_matches_multihead_attention_weights(tower):
     _, weights = reference(y, y, y, need_weights=True, average_attn_weights=False)  # (2, 4, 5, 5)
     torch.testing.assert_close(attention, weights[:, :, 0, 1:])
     assert bool((attention.sum(-1) < 1).all())
+
+
+def test_a_random_vit_starts_from_no_weights_and_a_clip_file_from_its_own(tower, tmp_path):
+    assert tower.pretrained_parameters() == []
+    config = tiny_clip(tmp_path)
+    clip, weights = build_tower(config), load_file(config.pretrained)
+    assert [id(p) for p in clip.pretrained_parameters()] == [id(p) for p in clip.visual.parameters()]
+    for name, tensor in clip.visual.state_dict().items():  # CLIP's projection is dropped: not listed
+        assert torch.equal(tensor, weights[f"visual.{name}"]), name
 
 
 def test_config_needs_exactly_one_tower():
@@ -71,4 +84,4 @@ def test_the_papers_vit_b_16_without_weights():
     with torch.no_grad():
         cls, tokens = tower(torch.rand(1, 3, 224, 224))
         assert cls.shape == (1, 768) and tokens.shape == (1, 196, 768)
-    assert tower.cls_attention(torch.rand(1, 3, 224, 224)).shape == (1, 12, 196)
+    assert tower.attention_map(torch.rand(1, 3, 224, 224)).shape == (1, 12, 196)

@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
+sys.path.insert(0, str(Path(__file__).parents[2]))  # the tests folder: _tower_fixtures
 
 from _policy_fixtures import SyntheticWindows, tiny_policy, tiny_training
 

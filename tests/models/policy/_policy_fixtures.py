@@ -6,10 +6,10 @@ from dataclasses import replace
 
 import numpy as np
 import torch
+from _tower_fixtures import smoke_encoder
 from torch.utils.data import Dataset
 
-from touchwild.models.config import preset
-from touchwild.models.policy import PolicyConfig, PolicyTrainConfig, UNetConfig
+from touchwild.models.policy import AugmentConfig, PolicyConfig, PolicyTrainConfig, UNetConfig
 
 IDENTITY_6D = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0]
 
@@ -60,15 +60,21 @@ class SyntheticWindows(Dataset):
         return actions, proprio
 
 
-def tiny_policy(encoder: str = "without_pretraining", action_horizon: int = 8) -> PolicyConfig:
-    """The smoke stage-1 preset (ViT width 64, 2 layers, 32 px, d = 64), a 3-level U-Net of 16-64 channels."""
-    fusion = "tokens" if encoder == "tokens" else "cls"
+def tiny_policy(
+    encoder: str = "without_pretraining",
+    action_horizon: int = 8,
+    kind: str = "vit",
+    augment: AugmentConfig = AugmentConfig(),
+) -> PolicyConfig:
+    """The smoke stage-1 preset (ViT width 64, 2 layers, 32 px, d = 64; `kind` "cnn": TINY_CNN in
+    its place), a 3-level U-Net of 16-64 channels."""
     return PolicyConfig(
         encoder=encoder,
-        vision_tactile=preset("smoke", fusion=fusion).encoder,
+        vision_tactile=smoke_encoder("tokens" if encoder == "tokens" else "cls", kind),
         tactile_dim=32,
         action_horizon=action_horizon,
         unet=UNetConfig(down_dims=(16, 32, 64), groups=8, step_embed_dim=16),
+        augment=augment,
     )
 
 

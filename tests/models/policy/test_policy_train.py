@@ -43,15 +43,11 @@ def _val() -> list:
     return list(ShuffledBatches(SyntheticWindows(16, seed=9), batch_size=8).epoch(0))
 
 
-def _stage1(tmp_path: Path, fusion: str = "cls", seed: int = 7) -> Path:
+def _stage1(tmp_path: Path, fusion: str = "cls", seed: int = 7, kind: str = "vit") -> Path:
     torch.manual_seed(seed)
-    path = tmp_path / f"encoder_ema_{fusion}.safetensors"
-    save_weights(
-        path,
-        VisuoTactileEncoder(
-            tiny_policy("tokens" if fusion == "tokens" else "with_pretraining").vision_tactile
-        ),
-    )
+    path = tmp_path / f"encoder_ema_{fusion}_{kind}.safetensors"
+    encoder = "tokens" if fusion == "tokens" else "with_pretraining"
+    save_weights(path, VisuoTactileEncoder(tiny_policy(encoder, kind=kind).vision_tactile))
     return path
 
 
@@ -123,17 +119,18 @@ def test_resume_after_kill_9_is_bit_identical(uninterrupted, tmp_path):
     assert not list((tmp_path / "checkpoints").glob(".*"))
 
 
+@pytest.mark.parametrize("kind", ["vit", "cnn"])
 @pytest.mark.parametrize(("encoder", "fusion"), [("with_pretraining", "cls"), ("tokens", "tokens")])
-def test_the_stage1_ema_weights_are_loaded_and_kept_exactly(tmp_path, encoder, fusion):
-    stage1 = _stage1(tmp_path, fusion)
-    policy, report = initial_policy(tiny_policy(encoder), 42, WINDOWS.low_dim(), stage1)
+def test_the_stage1_ema_weights_are_loaded_and_kept_exactly(tmp_path, encoder, fusion, kind):
+    stage1 = _stage1(tmp_path, fusion, kind=kind)
+    policy, report = initial_policy(tiny_policy(encoder, kind=kind), 42, WINDOWS.low_dim(), stage1)
     expected = load_file(str(stage1))
     own = policy.state_dict()
     assert report.loaded == len(expected) and report.missing == 0 and "0 missing" in str(report)
     for name, tensor in expected.items():  # every encoder tensor of the policy at step 0
         assert torch.equal(own[f"obs_encoder.encoder.{name}"], tensor), name
     fresh, _ = initial_policy(
-        tiny_policy("without_pretraining" if fusion == "cls" else encoder),
+        tiny_policy("without_pretraining" if fusion == "cls" else encoder, kind=kind),
         42,
         WINDOWS.low_dim(),
         None if fusion == "cls" else stage1,

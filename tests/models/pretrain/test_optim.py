@@ -1,12 +1,14 @@
-"""Parameter groups (CLIP tower at 3e-5, the rest at 1e-4) and the warmup-cosine schedule."""
+"""Parameter groups (a tower from CLIP weights at 3e-5, the rest at 1e-4) and the warmup-cosine schedule."""
 
 from __future__ import annotations
 
 import math
 import warnings
+from dataclasses import replace
 
 import pytest
 import torch
+from _tower_fixtures import smoke_encoder, tiny_clip
 
 from touchwild.models.config import TrainConfig, preset
 from touchwild.models.mae import MAE
@@ -20,7 +22,10 @@ def mae() -> MAE:
     return MAE(preset("smoke"))
 
 
-def test_clip_tower_at_3e_5_everything_else_at_1e_4(mae):
+def test_clip_tower_at_3e_5_everything_else_at_1e_4(tmp_path):
+    torch.manual_seed(0)
+    config = preset("smoke")
+    mae = MAE(replace(config, encoder=replace(config.encoder, vision=tiny_clip(tmp_path))))
     optimizer = build_optimizer(mae, TrainConfig())
     groups = {g["name"]: g for g in optimizer.param_groups}
     assert groups["clip"]["lr"] == 3e-5 and groups["main"]["lr"] == 1e-4
@@ -32,6 +37,14 @@ def test_clip_tower_at_3e_5_everything_else_at_1e_4(mae):
     for module in (mae.encoder.tactile_cnn, mae.encoder.fusion, mae.decoder):
         assert {id(p) for p in module.parameters()} <= main
     assert id(mae.mask_token) in main
+
+
+@pytest.mark.parametrize("kind", ["vit", "cnn"])
+def test_a_tower_from_scratch_trains_at_the_main_rate(kind):
+    torch.manual_seed(0)
+    mae = MAE(replace(preset("smoke"), encoder=smoke_encoder(kind=kind)))  # a random ViT, or the CNN
+    groups = {g["name"]: g["params"] for g in build_optimizer(mae, TrainConfig()).param_groups}
+    assert groups["clip"] == [] and len(groups["main"]) == len(list(mae.parameters()))
 
 
 def test_ten_percent_linear_warmup_then_cosine(mae):
