@@ -208,9 +208,14 @@ evaluate:  # touchwild stage evaluate, one DVC stage per evaluation (evaluate@<n
     environment: lab
     control_rate_hz: 10.0  # = policy.control_rate_hz
     action_reference: observed
-    # each chunk row commanded this far ahead: the hand trails its setpoint by ~2x its 0.03 s weld. The
-    # demos' own chunks replayed (pencil): Whole Task 6 of 6 with it, 0 of 6 without (docs/sim_tasks.md)
-    action_lead_s: 0.06
+    # the arm is stiffer than the recording hand (weld 0.03 s): the demos' poses name where the hand
+    # went, not how far past a surface it pushed, so only a stiff arm presses as the hand did. The
+    # demos' own chunks replayed, 6 a task (docs/sim_tasks.md): test tube 0 -> 6 of 6, whiteboard First
+    # Erase 0 -> 5, pencil 5 and fluid 6 of 6 either way
+    weld_timeconst_s: 0.01
+    # each chunk row commanded this far ahead: the wrist trails its setpoint by ~2x its weld's time
+    # constant (pencil replays: 0 of 6 on time with the hand's weld, 5-6 of 6 led)
+    action_lead_s: 0.02
   runs:  # <name>: {policy: <policy run>, weights: ema | epoch_<e>, sensor_ids: [left, right]}
     test_tube_collection-vision_only: {policy: test_tube_collection-vision_only}
     test_tube_collection-without_cross_attention: {policy: test_tube_collection-without_cross_attention}

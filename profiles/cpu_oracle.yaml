@@ -11,19 +11,21 @@ extends: ../params.yaml
 sim_downstream:
   sessions_per_combination: 6
   demos_per_session: 5  # 30 demos per task in the lab
+pretrain:
+  variants:  # added to params.yaml's: the oracle loads no stage-1 weights, but dvc.yaml hands every
+    # policy run a stage-1 folder; this one pretrains on 2 % of the demos (a few minutes), not all
+    architecture_only: {demo_fraction: 0.02}
 policy:
-  model:
-    unet: {down_dims: [64, 128, 256], kernel_size: 5, groups: 8, step_embed_dim: 64}
-  train: {epochs: 60, lr: 1.0e-3, encoder_lr: 3.0e-4, betas: [0.95, 0.999], weight_decay: 1.0e-6, warmup_steps: 200,
+  train: {epochs: 25, lr: 1.0e-3, encoder_lr: 3.0e-4, betas: [0.95, 0.999], weight_decay: 1.0e-6, warmup_steps: 100,
           ema_power: 0.75, ema_max: 0.999, grad_clip_norm: 1.0, seed: 42, checkpoint_every_steps: 500,
           keep_checkpoints: 2, keep_epochs: [], val_every_steps: 500, log_every_steps: 50}
   batch_size: 64
   split: {val_fraction: 0.1, seed: 42}
   runs:  # added to params.yaml's runs
-    test_tube_collection-state: {task: test_tube_collection, encoder: state, pretrain: full}
-    pencil_insertion-state: {task: pencil_insertion, encoder: state, pretrain: full}
-    fluid_transfer-state: {task: fluid_transfer, encoder: state, pretrain: full}
-    whiteboard_erasing-state: {task: whiteboard_erasing, encoder: state, pretrain: full}
+    test_tube_collection-state: {task: test_tube_collection, encoder: state, pretrain: architecture_only}
+    pencil_insertion-state: {task: pencil_insertion, encoder: state, pretrain: architecture_only}
+    fluid_transfer-state: {task: fluid_transfer, encoder: state, pretrain: architecture_only}
+    whiteboard_erasing-state: {task: whiteboard_erasing, encoder: state, pretrain: architecture_only}
 evaluate:
   episodes: 50
   seed_start: 3000000

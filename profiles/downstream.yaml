@@ -23,4 +23,5 @@ env:  # closed-loop evaluation, touchwild.sim.make(task, seed, config=EnvConfig.
   scale_counts: 600.0  # = dataset.calibration.scale_counts
   deadband_counts: 15.0
   action_reference: commanded
-  action_lead_s: 0.06  # step_chunk leads each row by the hand's lag (as params.yaml evaluate.env)
+  weld_timeconst_s: 0.01  # a stiff arm, as params.yaml evaluate.env (the recording hand's is 0.03)
+  action_lead_s: 0.02  # step_chunk leads each row by the arm's lag (as params.yaml evaluate.env)

@@ -73,7 +73,7 @@ from touchwild.formats.preprocess import (
 from touchwild.sim.source import DemoSpec
 from touchwild.sim.world.camera import FisheyeCamera, FisheyeConfig
 from touchwild.sim.world.experts import Command, fit_to_duration
-from touchwild.sim.world.gripper import CAMERA_NAME, WRIST_BODY
+from touchwild.sim.world.gripper import CAMERA_NAME, WRIST_BODY, GripperConfig
 from touchwild.sim.world.poses import slerp, to_xyzw
 from touchwild.sim.world.sim import World
 from touchwild.sim.world.source import demo_rngs
@@ -101,6 +101,9 @@ class EnvConfig(Params):
     sensor_ids: tuple[str, str] = ("pad-L0", "pad-R0")
     action_reference: Literal["commanded", "observed"] = "commanded"
     action_lead_s: float = Field(0.0, ge=0, le=1.0)  # step_chunk commands each row this far ahead
+    # the arm's compliance: the wrist follows its setpoint through a weld of this time constant
+    # (the recording hand's, GripperConfig's 0.03 s, by default; smaller is stiffer, as a robot arm)
+    weld_timeconst_s: float = Field(GripperConfig().weld_timeconst_s, gt=0, le=0.2)
     obs_horizon: int = Field(2, ge=1)  # steps in ``policy_observation()``: the policy's obs horizon
     max_duration_s: float | None = Field(None, gt=0)  # default: the task's own limit
     camera: FisheyeConfig = FisheyeConfig()
@@ -159,7 +162,12 @@ class DownstreamEnv:
         layout_rng, env_rng, expert_rng, *noise = demo_rngs(spec, 5)  # the recorder source's streams
         self.scene = self.task.build(layout_rng)
         self.world = World(
-            [self.scene.part], spec.environment, self.scene.start, self.scene.start_width_m, env_rng
+            [self.scene.part],
+            spec.environment,
+            self.scene.start,
+            self.scene.start_width_m,
+            env_rng,
+            gripper_cfg=GripperConfig(weld_timeconst_s=self.cfg.weld_timeconst_s),
         )
         self.world.lift_m(self.scene.target)
         self.plan = fit_to_duration(

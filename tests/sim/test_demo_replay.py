@@ -8,8 +8,10 @@ relative actions, the env's chunk execution): before the recorder held the task 
 QR lead-in, the dataset began up to 1.4 s into each demo and this replay grasped in 1 of 4 demos (3
 of 3 since). The chunks name the poses the wrist went through, and the wrist trails its setpoint by
 its weld's lag: commanded on time, a pencil demo's chunks arrive late and never insert; led by that
-lag (params.yaml `evaluate.env.action_lead_s`), they complete the task. A test-tube replay still
-drops the tube: its expert turned the tube on the rack by feel, which an open-loop replay cannot.
+lag (params.yaml `evaluate.env.action_lead_s`), they complete the task. The demos' poses name
+where the hand went, not how far past the rack face it pushed: with the recording hand's soft weld
+a test-tube replay presses too lightly to turn the tube (Reorient fails); with the evaluation's
+stiffer arm (`evaluate.env.weld_timeconst_s`) it completes the task.
 """
 
 from pathlib import Path
@@ -93,3 +95,21 @@ def test_a_pencil_demos_actions_led_by_the_hands_lag_complete_the_task(tmp_path,
     assert led.stages["Whole Task"], led
     on_time = run_episode(new_env(), oracle, SEED, execute_steps=8)
     assert not on_time.stages["Whole Task"], on_time
+
+
+@pytest.mark.slow
+def test_a_test_tube_demo_replayed_by_the_stiff_arm_completes_what_the_soft_hand_cannot(
+    tmp_path, monkeypatch
+):
+    from touchwild.pipeline.stages.evaluate import EvaluateParams
+
+    new_env, oracle, _ = _replay(tmp_path, monkeypatch, "test_tube_collection")
+    evaluation = load_section(EvaluateParams, ROOT / "params.yaml", "evaluate", required=True).env
+    stiff = run_episode(new_env(**evaluation.model_dump(exclude={"image_size_px"})), oracle, SEED, 8)
+    assert stiff.stages["Whole Task"], stiff
+    hand = evaluation.model_dump(exclude={"image_size_px"}) | {
+        "weld_timeconst_s": 0.03,
+        "action_lead_s": 0.06,
+    }
+    soft = run_episode(new_env(**hand), oracle, SEED, 8)
+    assert not soft.stages["Reorient"], soft
