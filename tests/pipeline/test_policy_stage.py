@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import shutil
+from dataclasses import asdict
 
 import click
 import numpy as np
@@ -49,18 +50,29 @@ def dataset_dir(tmp_path_factory, make_sessions):
     ).dataset_dir
 
 
-def _encoder_config(fusion: str = "cls") -> EncoderConfig:
-    return EncoderConfig.from_dict({**TINY_PRETRAIN["model"]["encoder"], "fusion": fusion})
+CNN_VISION = {"kind": "cnn", "model_name": None, "pretrained": None, "image_size_px": 32,
+              "cnn": {"channels": [16, 32], "width": 32, "keypoints": 8}}  # fmt: skip
+
+
+def _encoder_config(fusion: str = "cls", vision: dict | None = None) -> EncoderConfig:
+    encoder = TINY_PRETRAIN["model"]["encoder"]
+    return EncoderConfig.from_dict({**encoder, "fusion": fusion, "vision": vision or encoder["vision"]})
 
 
 @pytest.fixture(scope="module")
 def stage1(tmp_path_factory):
-    """Folders like out/pretrain/<variant>: an EMA encoder file of each fusion."""
+    """Folders like out/pretrain/<variant>: an EMA encoder file of each fusion, and one of the cnn tower."""
     root = tmp_path_factory.mktemp("stage1")
-    for fusion in ("cls", "tokens"):
+    for name, fusion, vision in (
+        ("cls", "cls", None),
+        ("tokens", "tokens", None),
+        ("cnn", "cls", CNN_VISION),
+    ):
         torch.manual_seed(3)
-        (root / fusion).mkdir()
-        save_weights(root / fusion / "encoder_ema.safetensors", VisuoTactileEncoder(_encoder_config(fusion)))
+        (root / name).mkdir()
+        save_weights(
+            root / name / "encoder_ema.safetensors", VisuoTactileEncoder(_encoder_config(fusion, vision))
+        )
     return root
 
 
@@ -118,12 +130,15 @@ def test_every_encoder_row_trains(dataset_dir, stage1, tmp_path, monkeypatch):
         enc: {"task": TASK, "encoder": enc, "pretrain": "cls"}
         for enc in ("vision_only", "without_cross_attention", "without_pretraining")
     }
-    params = _params(tmp_path, runs, train={**TINY_POLICY["train"], "epochs": 1})
+    augment = {"crop_fraction": 0.9, "color_jitter": True}  # every row alike, through the stage's params
+    model = {**TINY_POLICY["model"], "augment": augment}
+    params = _params(tmp_path, runs, model=model, train={**TINY_POLICY["train"], "epochs": 1})
     for name in runs:
         result = _policy(dataset_dir, stage1 / "cls", tmp_path, name, params)
         assert result.exit_code == 0, result.output
         assert "tensors loaded" not in result.output  # nothing from stage 1 but the architecture
-        Policy.load(tmp_path / "out" / name / "policy_ema.safetensors")
+        policy = Policy.load(tmp_path / "out" / name / "policy_ema.safetensors")
+        assert asdict(policy.config.augment) == augment
 
 
 def test_feature_windows_hold_the_encoder_s_features_of_each_frame_once(dataset_dir, stage1):
@@ -159,15 +174,17 @@ def test_feature_windows_hold_the_encoder_s_features_of_each_frame_once(dataset_
         policy.condition(bad)
 
 
-def test_a_frozen_encoder_keeps_its_stage1_weights(dataset_dir, stage1, tmp_path, monkeypatch):
+@pytest.mark.parametrize("variant", ["cls", "cnn"])
+def test_a_frozen_encoder_keeps_its_stage1_weights(dataset_dir, stage1, tmp_path, monkeypatch, variant):
     monkeypatch.setenv("TOUCHWILD_MLFLOW", "0")
-    run = {"task": TASK, "encoder": "with_pretraining", "pretrain": "cls"}
+    run = {"task": TASK, "encoder": "with_pretraining", "pretrain": variant}
     train = {**TINY_POLICY["train"], "epochs": 2, "freeze_encoder": True}
     result = _policy(
-        dataset_dir, stage1 / "cls", tmp_path, "frozen", _params(tmp_path, {"frozen": run}, train=train)
+        dataset_dir, stage1 / variant, tmp_path, "frozen", _params(tmp_path, {"frozen": run}, train=train)
     )
     assert result.exit_code == 0, result.output
-    start = load_file(str(stage1 / "cls" / "encoder_ema.safetensors"))
+    start = load_file(str(stage1 / variant / "encoder_ema.safetensors"))
+    assert f"{len(start)} tensors loaded, 0 missing" in result.output
     for name in ("policy.safetensors", "policy_ema.safetensors"):
         weights = load_file(str(tmp_path / "out" / "frozen" / name))
         changed = [k for k, v in start.items() if not torch.equal(weights[f"obs_encoder.encoder.{k}"], v)]
