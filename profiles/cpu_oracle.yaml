@@ -7,6 +7,10 @@
 #   dvc repro evaluate@pencil_insertion-state evaluate@fluid_transfer-state \
 #     evaluate@test_tube_collection-state evaluate@whiteboard_erasing-state
 # Seeds: demos from sim_downstream.seed 1; evaluation from 3,000,000 (never used to choose anything).
+# Measured 2026-12-23 (docs/evaluation.md "The oracle"), cores shared, OMP_NUM_THREADS=1 (two torch
+# threads beside another job made a step ~10x slower): recording 36 min for the 120 downstream demos,
+# a policy 1800-2025 steps at 1.2-2.8 steps/s, an evaluation of 50 episodes 9-15 min; test tube and
+# pencil Whole Task 0/50 (Grasp 35/50, Reorient 7/50); fluid and whiteboard not finished.
 extends: ../params.yaml
 sim_downstream:
   sessions_per_combination: 6
