@@ -196,6 +196,22 @@ def _read_table(path: Path, schema: pa.Schema | None) -> pa.Table:
     return table
 
 
+def read_state(session_dir: Path) -> pa.Table:
+    """`ground_truth/state.parquet` of a session alone (STATE_KEYS + float columns), without the
+    frames, codes and pad tables `read_ground_truth` also decodes."""
+    return _read_table(ground_truth_dir(session_dir) / "state.parquet", None)
+
+
+def session_truths(raw: Path) -> dict[str, tuple[Path, dict]]:
+    """Session id -> (session folder, its truth.yaml) for every session under `raw` with a ground
+    truth (the simulated ones), in path order."""
+    found = {}
+    for truth in sorted(Path(raw).rglob(f"{GROUND_TRUTH_DIR}/{TRUTH_FILE}")):
+        meta = yaml.safe_load(truth.read_text()) or {}
+        found[str(meta.get("session_id", truth.parent.parent.name))] = (truth.parent.parent, meta)
+    return found
+
+
 def read_ground_truth(session_dir: Path) -> GroundTruth:
     gt_dir = ground_truth_dir(session_dir)
     meta_path = gt_dir / TRUTH_FILE
@@ -220,5 +236,5 @@ def read_ground_truth(session_dir: Path) -> GroundTruth:
         counts = table.column("true_counts").combine_chunks().flatten().to_numpy().reshape(-1, *PAD_SHAPE)
         pads[side] = PadTruth(side, true_counts=counts, **col)
     codes = _read_table(gt_dir / "codes.parquet", CODES_SCHEMA)
-    state = _read_table(gt_dir / "state.parquet", None)
+    state = read_state(session_dir)
     return GroundTruth(str(meta.get("session_id", "")), meta, demos, codes, pads, state)

@@ -12,8 +12,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import pyarrow.compute as pc
 
+from touchwild.formats.ground_truth import session_truths
 from touchwild.sim.world.downstream.base import ORACLE_PREFIX
 
 
@@ -21,25 +23,13 @@ class OracleStateError(ValueError):
     """A demo whose ground truth cannot give the oracle its state."""
 
 
-def session_folders(raw: Path) -> dict[str, Path]:
-    """Session id -> folder, for every session under `raw` with a ground truth."""
-    import yaml
-
-    from touchwild.formats.ground_truth import GROUND_TRUTH_DIR, TRUTH_FILE
-
-    folders = {}
-    for truth in sorted(Path(raw).rglob(f"{GROUND_TRUTH_DIR}/{TRUTH_FILE}")):
-        meta = yaml.safe_load(truth.read_text()) or {}
-        folders[str(meta.get("session_id", truth.parent.parent.name))] = truth.parent.parent
-    return folders
-
-
 def oracle_states(raw: Path, handle, keys: list[str]) -> tuple[tuple[str, ...], dict[str, np.ndarray]]:
     """(the oracle's state keys, episode key -> (L, S) float32 in the episode's row order) for the
     episodes `keys` ("session/demo") of the dataset `handle`, from the ground truth under `raw`."""
-    from touchwild.formats.ground_truth import read_ground_truth
+    from touchwild.formats.ground_truth import read_state
 
-    folders, truths = session_folders(raw), {}
+    folders = {session: folder for session, (folder, _) in session_truths(Path(raw)).items()}
+    tables: dict[str, pa.Table] = {}  # session -> its state.parquet, read once
     names: tuple[str, ...] | None = None
     states = {}
     for key in keys:
@@ -49,10 +39,11 @@ def oracle_states(raw: Path, handle, keys: list[str]) -> tuple[tuple[str, ...], 
                 f"{key}: no ground truth under {raw} for session {session!r}; the `state` oracle trains "
                 "on simulated sessions only (touchwild sim record writes ground_truth/)"
             )
-        truth = truths.setdefault(session, read_ground_truth(folders[session]))
-        table = truth.demo_state(demo)
+        if session not in tables:
+            tables[session] = read_state(folders[session])
+        table = tables[session].filter(pc.equal(tables[session].column("demo_id"), demo))
         columns = tuple(c for c in table.column_names if c.startswith(ORACLE_PREFIX))
-        if not columns or any(pc.all(pc.is_valid(table.column(c))).as_py() is False for c in columns):
+        if not columns or any(table.column(c).null_count for c in columns):
             raise OracleStateError(
                 f"{key}: {folders[session]}/ground_truth/state.parquet has no complete oracle_* columns; "
                 "re-record the session with this version (touchwild sim record)"

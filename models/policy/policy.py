@@ -30,7 +30,7 @@ from touchwild.formats.observation import observation_spec
 from touchwild.models.checkpoint import load_into, offline, save_finite
 from touchwild.models.policy.config import FORMAT, PolicyConfig, read_policy_config
 from touchwild.models.policy.normalizer import RangeNormalizer
-from touchwild.models.policy.obs_encoder import STATE_KEY, PrivilegedState, build_obs_encoder
+from touchwild.models.policy.obs_encoder import STATE_KEY, build_obs_encoder
 from touchwild.models.policy.unet import ConditionalUnet1D
 
 PROPRIO_DIM = RELATIVE_POSE_DIM + 1  # pose in the current frame (9) + gripper width
@@ -65,7 +65,7 @@ class Policy(nn.Module):
         for the `state` oracle, its privileged state (N, To, S)."""
         self.action_norm.fit(actions, output=True)
         self.proprio_norm.fit(proprio)
-        if isinstance(self.obs_encoder, PrivilegedState) != (state is not None):
+        if (STATE_KEY in self.obs_encoder.reads) != (state is not None):
             given = "given" if state is not None else "not given"
             raise ValueError(
                 f"the privileged state's statistics ({given}) are fitted for the `state` oracle and no other "
@@ -92,7 +92,7 @@ class Policy(nn.Module):
                 f"the observation has {to} steps; this policy takes obs_horizon {self.config.obs_horizon}"
             )
         self._refuse_privileged(obs)
-        if self.obs_encoder.reads == (STATE_KEY,):
+        if STATE_KEY in self.obs_encoder.reads:
             features = self.obs_encoder(obs[STATE_KEY].flatten(0, 1)).view(b, to, -1)  # (B, To, S)
         elif "features" in obs:
             features = obs["features"]  # (B, To, F)

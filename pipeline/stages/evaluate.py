@@ -61,18 +61,14 @@ def weights_file(policy_dir: Path, weights: str) -> Path:
 def training_seeds(raw: Path, keys: list[str]) -> dict[int, str]:
     """Demo seed -> episode key, for the simulated demos among `keys` ("session/demo") under `raw`
     (their ground truth says each demo's seed; real sessions have none)."""
-    import yaml
-
-    from touchwild.formats.ground_truth import GROUND_TRUTH_DIR, TRUTH_FILE
+    from touchwild.formats.ground_truth import session_truths
 
     wanted = {}
     for key in keys:
         session, demo = key.split("/", 1)
         wanted.setdefault(session, set()).add(demo)
     seeds = {}
-    for truth in Path(raw).rglob(f"{GROUND_TRUTH_DIR}/{TRUTH_FILE}"):
-        meta = yaml.safe_load(truth.read_text()) or {}
-        session = meta.get("session_id", truth.parent.parent.name)
+    for session, (_, meta) in session_truths(Path(raw)).items():
         for demo in meta.get("demos", []):
             if demo.get("demo_id") in wanted.get(session, ()) and "seed" in demo:
                 seeds[int(demo["seed"])] = f"{session}/{demo['demo_id']}"

@@ -48,8 +48,9 @@ class DownstreamTask(Task):
             for i, name in enumerate(self.stages)
         }
         out["ended"] = float(scene.extras.get("end_reason") is not None)
-        out.update(self.task_state(world, scene))
-        out.update(self.oracle_state(world, scene))
+        values = self.task_state(world, scene)
+        out.update(values)
+        out.update(self._oracle(world, scene, values))
         return out
 
     def task_state(self, world, scene: Scene) -> dict[str, float]:
@@ -68,6 +69,10 @@ class DownstreamTask(Task):
     def oracle_state(self, world, scene: Scene) -> dict[str, float]:
         """`oracle_<point>_{x,y,z}` and `oracle_<axis>_axis_{x,y,z}` in the camera frame (OpenCV
         axes, the frame the policy's actions are in), then `oracle_<value>` of `oracle_values`."""
+        return self._oracle(world, scene, self.task_state(world, scene))
+
+    def _oracle(self, world, scene: Scene, values: dict[str, float]) -> dict[str, float]:
+        """`oracle_state` with the task's state `values` already computed."""
         camera = pose_to_mat(world.camera_pose())  # (4, 4) camera -> world
         to_camera, origin = camera[:3, :3].T, camera[:3, 3]
         out: dict[str, float] = {}
@@ -77,7 +82,6 @@ class DownstreamTask(Task):
         for name, axis in self.oracle_axes(world, scene).items():
             local = to_camera @ np.asarray(axis, float)
             out.update({f"{ORACLE_PREFIX}{name}_axis_{a}": float(v) for a, v in zip("xyz", local)})
-        values = self.task_state(world, scene)
         out.update({f"{ORACLE_PREFIX}{key}": float(values[key]) for key in self.oracle_values})
         return out
 
