@@ -216,7 +216,8 @@ evaluate:  # touchwild stage evaluate, one DVC stage per evaluation (evaluate@<n
     # each chunk row commanded this far ahead: the wrist trails its setpoint by ~2x its weld's time
     # constant (pencil replays: 0 of 6 on time with the hand's weld, 5-6 of 6 led)
     action_lead_s: 0.02
-  runs:  # <name>: {policy: <policy run>, weights: ema | epoch_<e>, sensor_ids: [left, right]}
+  runs:  # <name>: {policy: <policy run>, weights: ema | epoch_<e>, sensor_ids: [left, right]}; its own
+    # episodes, seed_start, execute_steps where they differ from the section's (validation seeds)
     test_tube_collection-vision_only: {policy: test_tube_collection-vision_only}
     test_tube_collection-without_cross_attention: {policy: test_tube_collection-without_cross_attention}
     test_tube_collection-without_pretraining: {policy: test_tube_collection-without_pretraining}

@@ -1,4 +1,7 @@
-"""Training windows on a frozen observation encoder: each frame encoded once, not once per step.
+"""Training windows built once and held, not rebuilt at every step.
+
+`HeldWindows` holds windows without their images (~1.5 ms a window to build from the episode's
+rows): the `state` oracle's training set, whose steps would otherwise wait on the reader.
 
 With `PolicyTrainConfig.freeze_encoder` the encoder keeps its starting weights, so a frame's
 features are the same at every step; `FeatureWindows` computes them for every frame the windows
@@ -16,6 +19,23 @@ from torch import nn
 from torch.utils.data import Dataset
 
 from touchwild.models.reader import EpisodeWindowDataset
+
+
+class HeldWindows(Dataset):
+    """`windows`' items `items` without their images or pads, each {"obs": {"pose" (To, 9),
+    "gripper_width" (To, 1), and "state" (To, S) where the windows have it}, "action" (Ta, 10), ...},
+    built once."""
+
+    def __init__(self, windows: EpisodeWindowDataset, items: Sequence[int]):
+        self.windows = [windows.low_dim_window(i) for i in items]
+        for window in self.windows:
+            del window["obs"]["tactile"]
+
+    def __len__(self) -> int:
+        return len(self.windows)
+
+    def __getitem__(self, index: int) -> dict:
+        return self.windows[index]
 
 
 class FeatureWindows(Dataset):
@@ -37,9 +57,7 @@ class FeatureWindows(Dataset):
         distinct, inverse = np.unique(keys, axis=0, return_inverse=True)  # (M, 2), (N * To,)
         self.step_frames = torch.from_numpy(inverse.reshape(len(items), -1))  # (N, To) into features
         self.features = encode_frames(windows, distinct, encoder, batch_size, progress)  # (M, F)
-        self.low_dim = [windows.low_dim_window(i) for i in items]  # built once: ~1.5 ms a window
-        for window in self.low_dim:
-            del window["obs"]["tactile"]
+        self.low_dim = HeldWindows(windows, items)
 
     def __len__(self) -> int:
         return len(self.low_dim)

@@ -34,6 +34,11 @@ class EvaluationParams(Params):
     policy: str  # a policy.runs name (dvc.yaml: --policy out/policy/<it>); required by dvc.yaml
     weights: str = Field("ema", pattern=WEIGHTS.pattern)  # ema: the final EMA policy; epoch_<e>: a kept epoch
     sensor_ids: tuple[str, str] | None = None  # pads the policy never saw (the new-sensors table)
+    # this evaluation's own, where it differs from the section's (None: the section's): validation
+    # seeds beside the final ones in one profile, or another number of executed steps
+    episodes: int | None = Field(None, ge=1)
+    seed_start: int | None = Field(None, ge=0)
+    execute_steps: int | None = Field(None, ge=1)
 
 
 class EvaluateParams(Params):
@@ -48,7 +53,11 @@ class EvaluateParams(Params):
     runs: dict[str, EvaluationParams] = Field(min_length=1)
 
     def run(self, name: str | None) -> EvaluationParams:
-        return variant_entry(self.runs, name, "evaluation", "evaluate.runs")
+        """The evaluation `name` with the section's episodes, seed_start and execute_steps where it
+        gives none of its own."""
+        spec = variant_entry(self.runs, name, "evaluation", "evaluate.runs")
+        shared = ("episodes", "seed_start", "execute_steps")
+        return spec.model_copy(update={k: getattr(self, k) for k in shared if getattr(spec, k) is None})
 
 
 def weights_file(policy_dir: Path, weights: str) -> Path:
@@ -98,12 +107,13 @@ def main(run: StageRun) -> None:
             f"evaluate@{name}: {error} (run `dvc repro policy@{spec.policy}`)"
         ) from error
     task = data["task"]
-    seeds = [params.seed_start + i for i in range(params.episodes)]
+    seeds = [spec.seed_start + i for i in range(spec.episodes)]
     used = training_seeds(Path(run.inputs["raw"]), data["train"] + data["val"])
     if clash := sorted(set(seeds) & used.keys()):
         raise click.ClickException(
             f"evaluate@{name}: seeds {clash[:5]} are training demos' "
-            f"({', '.join(used[s] for s in clash[:5])}); move evaluate.seed_start"
+            f"({', '.join(used[s] for s in clash[:5])}); move evaluate.seed_start "
+            f"(or evaluate.runs.{name}.seed_start)"
         )
     changes = {
         "image_size_px": config.vision_tactile.vision.image_size_px,
@@ -112,7 +122,7 @@ def main(run: StageRun) -> None:
     if spec.sensor_ids is not None:
         changes["sensor_ids"] = spec.sensor_ids
     env = params.env.model_copy(update=changes)
-    job = RolloutJob(path, task, env, params.execute_steps)
+    job = RolloutJob(path, task, env, spec.execute_steps)
     click.echo(f"evaluate@{name}: {task}, {path}, {len(seeds)} episodes from seed {seeds[0]}")
     logged = {"evaluate": params.model_dump(exclude={"runs"}), "evaluation": spec.model_dump(), "task": task}
     with stage_run(f"evaluate@{name}", params=logged) as tracked:

@@ -170,6 +170,7 @@ def main(run: StageRun) -> None:
     from touchwild.formats.dataset import open_dataset
     from touchwild.models.batches import ShuffledBatches
     from touchwild.models.policy import PolicyConfig
+    from touchwild.models.policy.features import HeldWindows
     from touchwild.models.policy.obs_encoder import stage1_config
     from touchwild.models.policy.train import train_policy
     from touchwild.models.reader import WindowSpec
@@ -223,7 +224,9 @@ def main(run: StageRun) -> None:
         _check_image_size(windows, config, name)
     low_dim = windows.low_dim()
     items = range(0, len(windows), params.anchor_every)
-    if train_cfg.freeze_encoder and state is None:  # the oracle has no encoder weights to freeze
+    if state is not None:  # no image to decode: each window built once (the reader was half a step)
+        anchors = HeldWindows(windows, items)
+    elif train_cfg.freeze_encoder:
         anchors = _encoded(
             windows, items, config, train_cfg, low_dim, stage1, device, params.batch_size, name
         )

@@ -26,7 +26,7 @@ from touchwild.models.checkpoint import save_weights
 from touchwild.models.config import EncoderConfig
 from touchwild.models.encoder import VisuoTactileEncoder
 from touchwild.models.policy import Policy, PolicyConfig
-from touchwild.models.policy.features import FeatureWindows
+from touchwild.models.policy.features import FeatureWindows, HeldWindows
 from touchwild.models.policy.train import initial_policy
 from touchwild.models.reader import EpisodeWindowDataset, WindowSpec
 from touchwild.pipeline.cli import main
@@ -172,6 +172,26 @@ def test_feature_windows_hold_the_encoder_s_features_of_each_frame_once(dataset_
     bad = {**through_features["obs"], "features": through_features["obs"]["features"][..., :5]}
     with pytest.raises(ValueError, match="features have 5 values a step; this policy's with_pretraining"):
         policy.condition(bad)
+
+
+def test_held_windows_are_the_reader_s_windows_built_once(dataset_dir):
+    handle = open_dataset(dataset_dir)
+    rows = {key: len(handle.episode(key, ["frame_index"])) for key in handle.keys}
+    state = {key: np.random.default_rng(n).normal(size=(length, 3)).astype(np.float32)
+             for n, (key, length) in enumerate(rows.items())}  # fmt: skip
+    spec = WindowSpec(2, 8, 10.0)
+    windows = EpisodeWindowDataset(handle, handle.keys, spec, with_images=False, state=state)
+    items = range(1, len(windows), 7)
+    held = HeldWindows(windows, items)
+    assert len(held) == len(items)
+    for index, item in enumerate(items):
+        window, kept = windows[item], held[index]
+        assert set(kept["obs"]) == {"pose", "gripper_width", "state"}  # nothing the oracle does not read
+        for key in ("pose", "gripper_width", "state"):
+            assert torch.equal(kept["obs"][key], window["obs"][key]), key
+        for key in ("action", "action_is_pad", "obs_is_pad", "pose_valid"):
+            assert torch.equal(kept[key], window[key]), key
+    assert held[3] is held[3]  # held, not rebuilt
 
 
 @pytest.mark.parametrize("variant", ["cls", "cnn"])
