@@ -72,8 +72,19 @@ def replay(
 @click.option("--raw", type=click.Path(path_type=Path), default=Path("data/raw"), show_default=True)
 def replay_command(tasks, demos, settings, sessions, dataset, raw) -> None:
     """Replay the demos' own chunks closed-loop on their seeds, per arm stiffness and lead."""
-    parsed = [tuple(float(v) for v in s.split(":")) for s in settings]
+    parsed = [_setting(s) for s in settings]
     click.echo(f"baseline: weld {parsed[0][0]} s, led {parsed[0][1]} s (the first --setting)")
     for task in tasks:
         for line in replay(task, demos, parsed, dataset, raw, sessions):
             click.echo(line)
+
+
+def _setting(text: str) -> tuple[float, float]:
+    """"weld:lead" -> (weld_timeconst_s, action_lead_s), or a usage error that shows the form."""
+    try:
+        weld, lead = (float(v) for v in text.split(":"))
+    except ValueError:
+        raise click.BadParameter(f"{text!r}: give weld_timeconst_s:action_lead_s, e.g. 0.01:0.02") from None
+    if weld <= 0 or lead < 0:
+        raise click.BadParameter(f"{text!r}: the weld's time constant must be > 0 s and the lead >= 0 s")
+    return weld, lead

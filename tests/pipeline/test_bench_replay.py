@@ -1,0 +1,68 @@
+"""`touchwild bench replay`: the demos' own chunks driven closed-loop on their seeds, per setting."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+from _dataset_fixtures import oracle_sync
+from click.testing import CliRunner
+
+from touchwild.formats.session import Sensors, SessionMeta
+from touchwild.models.policy.policy import Policy  # noqa: F401  (diffusers after an EGL render crashes)
+from touchwild.pipeline.cli import main
+from touchwild.pipeline.dataset.config import DatasetParams
+from touchwild.pipeline.stages.dataset import run_dataset
+from touchwild.sim.recorder import RecorderConfig, record_session
+from touchwild.sim.source import DemoSpec
+from touchwild.sim.world.source import make_source
+
+TASK = "pencil_insertion"
+pytestmark = pytest.mark.slow  # records MuJoCo demos and replays them (~40 s)
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    """(raw root, dataset folder) of two 3-s pencil demos in the MuJoCo world."""
+    root = tmp_path_factory.mktemp("replay")
+    raw, qr, align, out = (root / n for n in ("raw", "qr", "align", "out"))
+    for n in range(2):
+        meta = SessionMeta(
+            session_id=f"replay-{n}", task=TASK, environment="lab", gripper="tw-sim",
+            sensors=Sensors(left="pad-L0", right="pad-R0"),
+        )  # fmt: skip
+        config = RecorderConfig(preroll_s=0.2, postroll_s=0.2)
+        record_session(raw, meta, [DemoSpec(TASK, "lab", 70 + n, 3.0)], make_source, config, seed=70 + n)
+    oracle_sync(raw, qr, align)
+    dataset = run_dataset(raw, qr, align, out, DatasetParams(image_size_px=32, row_group_rows=32, workers=2))
+    return raw, dataset.dataset_dir
+
+
+def _bench(recorded, *args):
+    raw, dataset = recorded
+    base = ["bench", "replay", "--task", TASK, "--dataset", str(dataset), "--raw", str(raw)]
+    return CliRunner().invoke(main, [*base, "--sessions", "replay-*", *args])
+
+
+def test_each_setting_replays_every_demo_on_its_seed(recorded):
+    result = _bench(recorded, "--demos", "2", "--setting", "0.03:0.06", "--setting", "0.01:0.02")
+    assert result.exit_code == 0, result.output
+    assert "baseline: weld 0.03 s, led 0.06 s" in result.output
+    lines = [line for line in result.output.splitlines() if line.startswith(f"  {TASK}")]
+    assert [re.search(r"weld (\S+) s, led (\S+) s", line).groups() for line in lines] == [
+        ("0.03", "0.06"),
+        ("0.01", "0.02"),
+    ]
+    for line in lines:
+        cells = re.findall(r"(Reorient|Insert|Whole Task) (\d+)/(\d+)", line)
+        assert [c[0] for c in cells] == ["Reorient", "Insert", "Whole Task"]
+        assert all(int(n) == 2 and 0 <= int(k) <= 2 for _, k, n in cells)
+        ends = re.search(r"\(ends \{(.*)\}\)", line).group(1)
+        assert sum(int(v) for v in re.findall(r": (\d+)", ends)) == 2  # every demo ends once
+
+
+def test_a_malformed_setting_is_a_usage_error(recorded):
+    result = _bench(recorded, "--setting", "0.01")
+    assert result.exit_code == 2 and "give weld_timeconst_s:action_lead_s" in result.output
+    result = _bench(recorded, "--setting", "0:0.02")
+    assert result.exit_code == 2 and "must be > 0 s" in result.output
