@@ -80,7 +80,7 @@ def replay_command(tasks, demos, settings, sessions, dataset, raw) -> None:
 
 
 def _setting(text: str) -> tuple[float, float]:
-    """"weld:lead" -> (weld_timeconst_s, action_lead_s), or a usage error that shows the form."""
+    """ "weld:lead" -> (weld_timeconst_s, action_lead_s), or a usage error that shows the form."""
     try:
         weld, lead = (float(v) for v in text.split(":"))
     except ValueError:
