@@ -5,7 +5,8 @@
 
 Training: `loss(obs, action)` is the MSE between the noise added by DDPM (`diffusion.train_steps`
 steps, squared-cosine betas) at a uniformly drawn step and the U-Net's prediction. Acting:
-DDIM with `diffusion.inference_steps` steps (eta 0) from Gaussian noise. The observation is the
+DDIM with `diffusion.inference_steps` steps (eta 0) from Gaussian noise, or another sampler
+(`use_sampler`: DDPM's ancestral steps). The observation is the
 one `touchwild.formats.observation` specifies (the dataset reader and the env both produce it):
 image (B, To, 3, H, W), tactile (B, To, 1, 24, 32), pose (B, To, 9), gripper_width (B, To, 1).
 Actions (B, Ta, 10) are UMI's relative form (`touchwild.formats.actions`), each relative to the
@@ -54,8 +55,21 @@ class Policy(nn.Module):
             "clip_sample": d.clip_sample,
         }
         self.noise_schedule = DDPMScheduler(**schedule)
-        self.sampler = DDIMScheduler(**schedule, set_alpha_to_one=True, steps_offset=0)
-        self.sampler.set_timesteps(d.inference_steps)
+        self._schedule = schedule
+        self.use_sampler("ddim", d.inference_steps)
+
+    def use_sampler(self, kind: str, steps: int) -> None:
+        """Act with DDIM (eta 0, deterministic given the start noise) or DDPM (ancestral: fresh noise
+        at every step) over `steps` of the training schedule's `diffusion.train_steps`."""
+        if not 1 <= steps <= self.config.diffusion.train_steps:
+            raise ValueError(f"{steps} sampling steps: give 1..{self.config.diffusion.train_steps}")
+        if kind == "ddim":
+            self.sampler = DDIMScheduler(**self._schedule, set_alpha_to_one=True, steps_offset=0)
+        elif kind == "ddpm":
+            self.sampler = DDPMScheduler(**self._schedule)
+        else:
+            raise ValueError(f"unknown sampler {kind!r}: ddim or ddpm")
+        self.sampler.set_timesteps(steps)
 
     @torch.no_grad()
     def fit_normalizers(
@@ -132,7 +146,7 @@ class Policy(nn.Module):
         x = torch.randn(shape, generator=generator).to(cond)
         for t in self.sampler.timesteps:
             eps = self.unet(x, t.to(cond.device).expand(len(cond)), cond)
-            x = self.sampler.step(eps, t, x).prev_sample
+            x = self.sampler.step(eps, t, x, generator=generator).prev_sample  # DDPM's noise from it
         return self.action_norm.inverse(x)
 
     def act(

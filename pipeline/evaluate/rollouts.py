@@ -29,6 +29,7 @@ class RolloutJob:
     task: str
     env: EnvConfig
     execute_steps: int
+    sampler: tuple[str, int] | None = None  # (ddim | ddpm, steps); None: the policy's own DDIM
 
 
 _worker: dict = {}  # the policy and env of this worker process, built by `_start_worker`
@@ -42,6 +43,8 @@ def _start_worker(job: RolloutJob) -> None:
 
     torch.set_num_threads(1)
     policy = Policy.load(job.policy_file)
+    if job.sampler is not None:
+        policy.use_sampler(*job.sampler)
     generator = torch.Generator()
     env = sim.make(job.task, config=job.env)
     keys = policy.config.state_keys  # the `state` oracle's: the env's privileged observation

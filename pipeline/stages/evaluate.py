@@ -17,6 +17,7 @@ import json
 import re
 import time
 from pathlib import Path
+from typing import Literal
 
 import click
 from pydantic import Field
@@ -39,6 +40,10 @@ class EvaluationParams(Params):
     episodes: int | None = Field(None, ge=1)
     seed_start: int | None = Field(None, ge=0)
     execute_steps: int | None = Field(None, ge=1)
+    # how the policy samples its chunks (None: DDIM at its own diffusion.inference_steps): the
+    # inference lever, DDPM's ancestral steps or DDIM over more or fewer steps
+    sampler: Literal["ddim", "ddpm"] | None = None
+    inference_steps: int | None = Field(None, ge=1)
 
 
 class EvaluateParams(Params):
@@ -122,7 +127,10 @@ def main(run: StageRun) -> None:
     if spec.sensor_ids is not None:
         changes["sensor_ids"] = spec.sensor_ids
     env = params.env.model_copy(update=changes)
-    job = RolloutJob(path, task, env, spec.execute_steps)
+    sampler = None
+    if spec.sampler is not None or spec.inference_steps is not None:
+        sampler = (spec.sampler or "ddim", spec.inference_steps or config.diffusion.inference_steps)
+    job = RolloutJob(path, task, env, spec.execute_steps, sampler)
     click.echo(f"evaluate@{name}: {task}, {path}, {len(seeds)} episodes from seed {seeds[0]}")
     logged = {"evaluate": params.model_dump(exclude={"runs"}), "evaluation": spec.model_dump(), "task": task}
     with stage_run(f"evaluate@{name}", params=logged) as tracked:

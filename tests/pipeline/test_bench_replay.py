@@ -9,7 +9,7 @@ from _dataset_fixtures import oracle_sync
 from click.testing import CliRunner
 
 from touchwild.formats.session import Sensors, SessionMeta
-from touchwild.models.policy.policy import Policy  # noqa: F401  (diffusers after an EGL render crashes)
+from touchwild.models.policy.policy import Policy  # first: diffusers imported after an EGL render crashes
 from touchwild.pipeline.cli import main
 from touchwild.pipeline.dataset.config import DatasetParams
 from touchwild.pipeline.stages.dataset import run_dataset
@@ -44,14 +44,41 @@ def _bench(recorded, *args):
     return CliRunner().invoke(main, [*base, "--sessions", "replay-*", *args])
 
 
-def test_each_setting_replays_every_demo_on_its_seed(recorded):
-    result = _bench(recorded, "--demos", "2", "--setting", "0.03:0.06", "--setting", "0.01:0.02")
+@pytest.fixture(scope="module")
+def policy_file(tmp_path_factory):
+    """An untrained tiny policy at 32 px (what drives it is under test, not how well)."""
+    import torch
+    from _params_fixtures import TINY_PRETRAIN
+
+    from touchwild.models.config import EncoderConfig
+    from touchwild.models.policy import PolicyConfig
+    from touchwild.models.policy.config import UNetConfig
+
+    torch.manual_seed(0)
+    encoder = EncoderConfig.from_dict(TINY_PRETRAIN["model"]["encoder"])
+    unet = UNetConfig(down_dims=(16, 32), kernel_size=3)
+    policy = Policy(PolicyConfig("without_pretraining", encoder, tactile_dim=16, unet=unet))
+    actions = torch.zeros(4, 16, 10)
+    actions[..., 3], actions[..., 7], actions[..., 9] = 1.0, 1.0, 0.05  # still, identity rotations
+    policy.fit_normalizers(actions, torch.randn(4, 2, 10))
+    path = tmp_path_factory.mktemp("replay_policy") / "policy_ema.safetensors"
+    policy.save(path)
+    return path
+
+
+def test_each_setting_replays_every_demo_on_its_seed(recorded, policy_file):
+    settings = ["--setting", "0.03:0.06", "--setting", "0.01:0.02"]
+    result = _bench(recorded, "--demos", "2", *settings, "--policy", str(policy_file))
     assert result.exit_code == 0, result.output
     assert "baseline: weld 0.03 s, led 0.06 s" in result.output
     lines = [line for line in result.output.splitlines() if line.startswith(f"  {TASK}")]
-    assert [re.search(r"weld (\S+) s, led (\S+) s", line).groups() for line in lines] == [
-        ("0.03", "0.06"),
-        ("0.01", "0.02"),
+    drivers = [re.search(r"weld (\S+) s, led (\S+) s, (.*?): Reorient", line).groups() for line in lines]
+    chunks = "the demos' chunks"
+    assert drivers == [
+        ("0.03", "0.06", chunks),
+        ("0.03", "0.06", str(policy_file)),
+        ("0.01", "0.02", chunks),
+        ("0.01", "0.02", str(policy_file)),
     ]
     for line in lines:
         cells = re.findall(r"(Reorient|Insert|Whole Task) (\d+)/(\d+)", line)

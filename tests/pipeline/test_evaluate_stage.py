@@ -106,13 +106,13 @@ def test_seeds_of_training_demos_are_refused(policy_dir, tmp_path, monkeypatch):
 
 def test_an_evaluation_s_own_seeds_and_steps_override_the_section_s(policy_dir, tmp_path, monkeypatch):
     monkeypatch.setenv("TOUCHWILD_MLFLOW", "0")
-    own = {"policy": "tube", "episodes": 2, "seed_start": 9000, "execute_steps": 3}
+    own = {"policy": "tube", "episodes": 2, "seed_start": 9000, "execute_steps": 3, "sampler": "ddpm"}
     result, out, _ = _evaluate(policy_dir, tmp_path, "val", workers=1, runs={"val": own})
     assert result.exit_code == 0, result.output
     rows = pq.read_table(out / "episodes.parquet").to_pylist()
     summary = json.loads((out / "summary.json").read_text())
     assert [r["seed"] for r in rows] == [9000, 9001] == summary["seeds"]
-    assert summary["execute_steps"] == 3
+    assert summary["execute_steps"] == 3 and summary["sampler"] == "ddpm"
     assert all(r["chunks"] == -(-r["steps"] // 3) for r in rows)  # 3 steps a chunk
 
 

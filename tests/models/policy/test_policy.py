@@ -80,6 +80,24 @@ def test_schedules_are_the_papers():
     assert len(policy.sampler.timesteps) == 16 and int(policy.sampler.timesteps[0]) < 50
 
 
+def test_a_policy_acts_with_ddpm_or_ddim_over_any_number_of_steps():
+    torch.manual_seed(0)
+    policy = Policy(tiny_policy()).eval()
+    obs = _batch()["obs"]
+    chunk = lambda seed: policy.predict(obs, torch.Generator().manual_seed(seed))  # (3, 8, 10)
+    ddim = chunk(1)
+    policy.use_sampler("ddpm", 50)
+    assert len(policy.sampler.timesteps) == 50
+    ddpm = chunk(1)
+    assert torch.equal(ddpm, chunk(1)) and not torch.allclose(ddpm, ddim)  # seeded, and another path
+    policy.use_sampler("ddim", 16)
+    torch.testing.assert_close(chunk(1), ddim)  # back to the policy's own
+    with pytest.raises(ValueError, match="1..50"):
+        policy.use_sampler("ddim", 51)
+    with pytest.raises(ValueError, match="unknown sampler 'euler'"):
+        policy.use_sampler("euler", 10)
+
+
 def test_the_normaliser_maps_the_training_range_to_plus_minus_one():
     values = torch.tensor([[0.0, 5.0, 2.0], [4.0, 5.0, 3.0], [2.0, 5.0, 2.5]])
     norm = RangeNormalizer(3).fit(values)
