@@ -43,10 +43,23 @@ TARGET_READER_RATIO = 1.0  # the reader must keep the model fed
 
 
 def _tower(vision) -> str:
+    if vision.kind == "cnn":
+        from touchwild.models.config import CNNDims
+
+        d = vision.cnn or CNNDims()
+        channels = "/".join(map(str, d.channels))
+        return f"CNN {channels}, {d.keypoints} keypoints, width {d.width} at {vision.image_size_px} px"
     if vision.dims is None:
         return f"{vision.model_name} at {vision.image_size_px} px"
     d = vision.dims
     return f"ViT width {d.width}, {d.layers} layers, patch {d.patch_size_px} at {vision.image_size_px} px"
+
+
+def _augment(augment) -> str:
+    if augment.crop_fraction == 1.0 and not augment.color_jitter:
+        return "no augmentation"
+    parts = [f"crop {augment.crop_fraction}"] if augment.crop_fraction < 1.0 else []
+    return "augment " + ", ".join(parts + (["colour jitter"] if augment.color_jitter else []))
 
 
 def policy_config(encoder_config, model, encoder: str = "with_pretraining"):
@@ -66,6 +79,7 @@ def policy_config(encoder_config, model, encoder: str = "with_pretraining"):
         action_horizon=model.action_horizon,
         unet=model.unet,
         diffusion=model.diffusion,
+        augment=model.augment,  # the crop and jitter cost a training step pays
     )
 
 
@@ -359,7 +373,7 @@ def _bench(
         f"{default.vision_tactile.embed_dim}; U-Net {list(default.unet.down_dims)}; "
         f"To {default.obs_horizon}, Ta {default.action_horizon}, "
         f"{default.diffusion.inference_steps} DDIM steps; "
-        f"batch {params.batch_size}"
+        f"batch {params.batch_size}; {_augment(default.augment)}"
     )
 
     click.echo(

@@ -116,6 +116,27 @@ def test_bench_policy_prints_every_section_and_skips_what_it_cannot_measure(tmp_
         assert f"  {encoder}: " in result.output
 
 
+def test_bench_policy_times_a_cnn_tower_with_its_augmentation(tmp_path):
+    cnn = {"kind": "cnn", "model_name": None, "pretrained": None, "image_size_px": 32,
+           "cnn": {"channels": [16, 32], "width": 32, "keypoints": 8}}  # fmt: skip
+    encoder = {**TINY_PRETRAIN["model"]["encoder"], "vision": cnn}
+    pretrain = {**TINY_PRETRAIN, "model": {**TINY_PRETRAIN["model"], "encoder": encoder}}
+    model = {**TINY_POLICY["model"], "augment": {"crop_fraction": 0.9, "color_jitter": True}}
+    run = {"task": "test_tube_collection", "encoder": "with_pretraining", "pretrain": "full"}
+    params = tmp_path / "params.yaml"
+    policy = {**TINY_POLICY, "model": model, "runs": {"r": run}}
+    params.write_text(yaml.safe_dump({"pretrain": pretrain, "policy": policy}))
+    args = ["--params", str(params), "--dataset", str(tmp_path / "no_dataset"), "--no-paper"]
+    result = CliRunner().invoke(
+        main,
+        ["bench", "policy", *args, "--steps", "1", "--chunks", "1", "--threads", "1"],
+        catch_exceptions=False,
+    )
+    assert result.exit_code == 0, result.output
+    assert "vision CNN 16/32, 8 keypoints, width 32 at 32 px" in result.output
+    assert "augment crop 0.9, colour jitter" in result.output
+
+
 def test_bench_policy_warns_only_when_other_work_holds_the_cores_its_threads_need():
     from touchwild.pipeline.bench.timing import oversubscribed
 
