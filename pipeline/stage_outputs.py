@@ -196,7 +196,7 @@ def mlflow_run_link(root: Path, stage_name: str) -> str | None:
     outputs: a run DVC skipped as unchanged logs none); None without a tracking store."""
     import mlflow
 
-    from touchwild.pipeline.tracking import EXPERIMENT, tracking_uri
+    from touchwild.pipeline.tracking import EXPERIMENT, tracking_uri, ui_address
 
     uri = tracking_uri(Path(root))
     if uri.startswith("sqlite:///") and not Path(uri.removeprefix("sqlite:///")).is_file():
@@ -213,5 +213,5 @@ def mlflow_run_link(root: Path, stage_name: str) -> str | None:
     )
     if not runs:
         return None
-    ui = os.environ.get(MLFLOW_UI_ENV, DEFAULT_MLFLOW_UI).rstrip("/")
-    return f"{ui}/#/experiments/{experiment.experiment_id}/runs/{runs[0].info.run_id}"
+    ui = os.environ.get(MLFLOW_UI_ENV, DEFAULT_MLFLOW_UI)
+    return ui_address(ui, experiment.experiment_id, runs[0].info.run_id)

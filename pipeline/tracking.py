@@ -31,6 +31,9 @@ EXPERIMENT = "touchwild"
 # MLflow 3 opens an experiment without this tag in its GenAI view (traces, evaluation runs);
 # the stages log training-style runs, so the UI should open on the runs table.
 EXPERIMENT_KIND = {"mlflow.experimentKind": "custom_model_development"}
+# MLflow 3.18's UI picks its view from the address (else the browser's stored choice, else GenAI),
+# on experiment and run pages alike; every address we print or link names the runs view.
+RUNS_VIEW = "workflowType=machine_learning"
 _CHUNK = 1 << 20
 _warned = False
 
@@ -46,6 +49,25 @@ def repo_root(start: Path | None = None) -> Path:
 
 def tracking_uri(root: Path) -> str:
     return os.environ.get("MLFLOW_TRACKING_URI") or f"sqlite:///{root / 'mlflow.db'}"
+
+
+def ui_address(ui: str, experiment_id: str, run_id: str | None = None) -> str:
+    """The MLflow UI page of an experiment's runs table, or of one run, in the runs view."""
+    page = f"#/experiments/{experiment_id}" + (f"/runs/{run_id}" if run_id else "")
+    return f"{ui.rstrip('/')}/{page}?{RUNS_VIEW}"
+
+
+def experiment_id(client, root: Path) -> str:
+    """The id of the touchwild experiment, created (tagged for model development, artifacts in
+    `<root>/mlruns/`) if missing."""
+    experiment = client.get_experiment_by_name(EXPERIMENT)
+    if experiment is None:
+        return client.create_experiment(
+            EXPERIMENT, artifact_location=(root / "mlruns").as_uri(), tags=EXPERIMENT_KIND
+        )
+    if experiment.tags.get("mlflow.experimentKind") is None:
+        client.set_experiment_tag(experiment.experiment_id, *next(iter(EXPERIMENT_KIND.items())))
+    return experiment.experiment_id
 
 
 def git_commit(root: Path) -> str:
@@ -199,20 +221,11 @@ def _start(stage: str, params: dict, inputs: Sequence[Path]) -> StageRun:
         from mlflow.tracking import MlflowClient
 
         client = MlflowClient(tracking_uri(root))
-        experiment = client.get_experiment_by_name(EXPERIMENT)
-        experiment_id = (
-            experiment.experiment_id
-            if experiment
-            else client.create_experiment(
-                EXPERIMENT, artifact_location=(root / "mlruns").as_uri(), tags=EXPERIMENT_KIND
-            )
-        )
-        if experiment is not None and experiment.tags.get("mlflow.experimentKind") is None:
-            client.set_experiment_tag(experiment_id, *next(iter(EXPERIMENT_KIND.items())))
+        experiment = experiment_id(client, root)
         commit = git_commit(root)
         tags = {"stage": stage, "git_commit": commit, "mlflow.source.git.commit": commit}
         tags.update({f"input_hash.{Path(p).name or p}": tree_hash(Path(p)) for p in inputs})
-        created = client.create_run(experiment_id, run_name=stage, tags=tags)
+        created = client.create_run(experiment, run_name=stage, tags=tags)
     except Exception as error:
         _warn(error)
         return StageRun(stage)

@@ -40,6 +40,8 @@ concurrency:
     max_concurrent_runs: 4
 telemetry:
   enabled: false
+nux:
+  enabled: false  # no "Join the Dagster community" sign-up dialog over the first page
 """
 
 
@@ -106,6 +108,16 @@ def mlflow_argv(root: Path, port: int) -> list[str]:
     ]
 
 
+def mlflow_page(root: Path, ui: str) -> str:
+    """The address of the touchwild experiment's runs table (the experiment made if missing, so a
+    fresh clone's first visit lands there too, not on MLflow's GenAI onboarding)."""
+    from mlflow import MlflowClient
+
+    from touchwild.pipeline.tracking import experiment_id, tracking_uri, ui_address
+
+    return ui_address(ui, experiment_id(MlflowClient(tracking_uri(root)), root))
+
+
 def server_env(root: Path, dagster_home: Path, mlflow_port: int) -> dict[str, str]:
     env = child_env()
     env.update(
@@ -170,16 +182,19 @@ def ui(root: Path | None, dagster_port: int, mlflow_port: int, startup_timeout_s
     root = (root or repo_root()).resolve()
     home = ensure_dagster_home(root / ".dagster_home", root)
     env = server_env(root, home, mlflow_port)
+    dagster_url, mlflow_url = f"http://{HOST}:{dagster_port}", f"http://{HOST}:{mlflow_port}"
+    # the experiment is made before the server opens the database
+    pages = {"Dagster": dagster_url, "MLflow": mlflow_page(root, mlflow_url)}
     servers = {
-        "Dagster": (start(dagster_argv(home, dagster_port), root, env), f"http://{HOST}:{dagster_port}"),
-        "MLflow": (start(mlflow_argv(root, mlflow_port), root, env), f"http://{HOST}:{mlflow_port}"),
+        "Dagster": (start(dagster_argv(home, dagster_port), root, env), dagster_url),
+        "MLflow": (start(mlflow_argv(root, mlflow_port), root, env), mlflow_url),
     }
     try:
-        for name, (_proc, url) in servers.items():
-            click.echo(f"{name}: {url}  (starting)")
+        for name in servers:
+            click.echo(f"{name}: {pages[name]}  (starting)")
         for name, (proc, url) in servers.items():
             wait_http(url, proc, startup_timeout_s)
-            click.echo(f"{name} ready: {url}")
+            click.echo(f"{name} ready: {pages[name]}")
         click.echo(f"DAGSTER_HOME={home}; Ctrl-C stops both")
         while all(proc.poll() is None for proc, _ in servers.values()):
             time.sleep(1)
