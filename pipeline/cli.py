@@ -21,6 +21,7 @@ COMMANDS: dict[str, str] = {
     "metrics": "touchwild.pipeline.commands.metrics:metrics",
     "import": "touchwild.pipeline.commands.interop:import_",
     "export": "touchwild.pipeline.commands.interop:export",
+    "view": "touchwild.pipeline.commands.view:view",
 }
 
 BENCHMARKS: dict[str, str] = {

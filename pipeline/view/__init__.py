@@ -1,0 +1,1 @@
+"""Recordings and rollouts as Rerun recordings: what `touchwild view` logs (docs/view.md)."""

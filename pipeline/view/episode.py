@@ -1,0 +1,94 @@
+"""One dataset episode as Rerun streams, all on the host clock's timeline (`host_time`).
+
+| entity | what | time of each row |
+| --- | --- | --- |
+| `camera` | the dataset's JPEG frames | `image_time_ns` |
+| `tactile/{left,right}` | each pad's calibrated 12x32 image, in the fixed colormap | `tactile_time_ns` |
+| `force/{left,right,total}` | sum of the calibrated taxels (absolute scale) | `tactile_time_ns` |
+| `world/trajectory` | the whole pose path, a static 3-D line | — |
+| `world/gripper` | the pose (translation, quaternion) with axes | `image_time_ns` |
+| `gripper_width` | the gripper opening | `image_time_ns` |
+
+A pad sample paired with several frames is logged once. Rows without a pose or width (a session
+without a trajectory) log neither.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute
+
+from touchwild.formats.pads import PAD_COLS, PAD_ROWS, PAD_SIDES, TACTILE_SHAPE
+from touchwild.formats.preprocess import colormap
+
+TIMELINE = "host_time"
+COLUMNS = [
+    "frame_index",
+    "image_time_ns",
+    "tactile_time_ns",
+    "image_jpeg",
+    "tactile",
+    "pose",
+    "gripper_width",
+]
+AXIS_LENGTH_M = 0.05
+
+
+def _times(ns: np.ndarray):
+    import rerun as rr
+
+    return [rr.TimeColumn(TIMELINE, timestamp=ns.astype("datetime64[ns]"))]
+
+
+def log_episode(rows: pa.Table, recording) -> None:
+    """Send one episode's `rows` (the dataset's samples, frame order, `COLUMNS`) to `recording`."""
+    import rerun as rr
+
+    image_ns = rows["image_time_ns"].to_numpy()
+    jpegs = rows["image_jpeg"].to_pylist()
+    rr.send_columns(
+        "camera",
+        _times(image_ns),
+        rr.EncodedImage.columns(blob=jpegs, media_type=["image/jpeg"] * len(jpegs)),
+        recording=recording,
+    )
+    tactile_ns, first = np.unique(rows["tactile_time_ns"].to_numpy(), return_index=True)
+    tactile = np.stack(rows["tactile"].to_numpy(zero_copy_only=False)[first]).reshape(-1, *TACTILE_SHAPE)
+    pad_format = rr.components.ImageFormat(
+        width=PAD_COLS, height=PAD_ROWS, color_model="RGB", channel_datatype="U8"
+    )
+    forces = {}
+    for n, side in enumerate(PAD_SIDES):
+        pad = tactile[:, n * PAD_ROWS : (n + 1) * PAD_ROWS]  # (T, 12, 32)
+        rgb = np.rint(np.moveaxis(colormap(pad), -3, -1) * 255).astype(np.uint8)  # (T, 12, 32, 3)
+        images = rr.Image.columns(buffer=[image.tobytes() for image in rgb], format=[pad_format] * len(rgb))
+        rr.send_columns(f"tactile/{side}", _times(tactile_ns), images, recording=recording)
+        forces[side] = pad.sum(axis=(1, 2))  # (T,)
+    forces["total"] = sum(forces[side] for side in PAD_SIDES)
+    for name, force in forces.items():
+        scalars = rr.Scalars.columns(scalars=force)
+        rr.send_columns(f"force/{name}", _times(tactile_ns), scalars, recording=recording)
+    _log_pose(rows, image_ns, recording)
+
+
+def _log_pose(rows: pa.Table, image_ns: np.ndarray, recording) -> None:
+    import rerun as rr
+
+    has_pose = pa.compute.and_(rows["pose"].is_valid(), rows["gripper_width"].is_valid()).to_numpy(
+        zero_copy_only=False
+    )
+    if not has_pose.any():
+        return
+    pose = np.stack(rows["pose"].filter(has_pose).to_numpy(zero_copy_only=False))  # (T, 7) xyz + xyzw
+    times = _times(image_ns[has_pose])
+    rr.log("world/trajectory", rr.LineStrips3D([pose[:, :3]]), static=True, recording=recording)
+    rr.log("world/gripper", rr.TransformAxes3D(AXIS_LENGTH_M), static=True, recording=recording)
+    rr.send_columns(
+        "world/gripper",
+        times,
+        rr.Transform3D.columns(translation=pose[:, :3], quaternion=pose[:, 3:]),
+        recording=recording,
+    )
+    width = rows["gripper_width"].filter(has_pose).to_numpy(zero_copy_only=False)
+    rr.send_columns("gripper_width", times, rr.Scalars.columns(scalars=width), recording=recording)
