@@ -41,7 +41,9 @@ def serve(recording, web_port: int, grpc_port: int) -> None:
     """Serve `recording` to Rerun's web viewer on 127.0.0.1 until Ctrl-C or SIGTERM."""
     import rerun as rr
 
-    uri = rr.serve_grpc(bind_ip=HOST, grpc_port=grpc_port, recording=recording)
+    from touchwild.pipeline.view.episode import blueprint
+
+    uri = rr.serve_grpc(bind_ip=HOST, grpc_port=grpc_port, default_blueprint=blueprint(), recording=recording)
     rr.serve_web_viewer(bind_ip=HOST, web_port=web_port, open_browser=False, connect_to=uri)
     click.echo(f"Rerun web viewer: http://{HOST}:{web_port}/?url={quote(uri, safe=':/')}  (Ctrl-C stops it)")
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
@@ -73,13 +75,13 @@ def view(dataset: Path, episode: str | None, save: Path | None, web_port: int, g
     on the host clock's one timeline (docs/view.md)."""
     import rerun as rr
 
-    from touchwild.pipeline.view.episode import log_episode
+    from touchwild.pipeline.view.episode import blueprint, log_episode
 
     key, rows, n_episodes = open_episode(dataset, episode)
     recording = rr.RecordingStream(APPLICATION_ID, recording_id=key)
     if save:
         save.parent.mkdir(parents=True, exist_ok=True)
-        recording.save(save)
+        recording.save(save, default_blueprint=blueprint())
     log_episode(rows, recording)
     click.echo(f"episode {key}: {rows.num_rows} frames ({n_episodes} episodes; --episode picks one)")
     if save:

@@ -41,6 +41,26 @@ def _times(ns: np.ndarray):
     return [rr.TimeColumn(TIMELINE, timestamp=ns.astype("datetime64[ns]"))]
 
 
+def blueprint():
+    """The viewer's layout: camera above both pads on the left; pose, forces and width on the right."""
+    import rerun.blueprint as rrb
+
+    pads = rrb.Horizontal(
+        *(rrb.Spatial2DView(origin=f"/tactile/{side}", name=f"{side} pad") for side in PAD_SIDES)
+    )
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(rrb.Spatial2DView(origin="/camera", name="camera"), pads, row_shares=[3, 1]),
+            rrb.Vertical(
+                rrb.Spatial3DView(origin="/world", name="pose"),
+                rrb.TimeSeriesView(origin="/force", name="force (sum of calibrated taxels)"),
+                rrb.TimeSeriesView(origin="/gripper_width", name="gripper width"),
+            ),
+        ),
+        collapse_panels=True,
+    )
+
+
 def log_episode(rows: pa.Table, recording) -> None:
     """Send one episode's `rows` (the dataset's samples, frame order, `COLUMNS`) to `recording`."""
     import rerun as rr

@@ -44,7 +44,7 @@ def read_rrd(path) -> dict[str, list]:
     from rerun.chunk import RrdReader
 
     reader = RrdReader(path)
-    assert len(reader.recordings()) == 1
+    assert len(reader.recordings()) == 1 and len(reader.blueprints()) == 1  # the data, and its layout
     reader.store()  # the file is complete: it has its footer
     streams: dict[str, list] = {}
     for chunk in reader.stream():
