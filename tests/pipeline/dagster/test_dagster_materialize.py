@@ -89,7 +89,8 @@ def test_session_partition_writes_what_dvc_repro_writes(tmp_path, monkeypatch, i
     assert decode["metrics/decode.sessions"].value == 2 and decode["metrics/session.codes"].value > 0
     assert decode["rows/decode"].value == decode["metrics/session.codes"].value  # s02's rows only
     assert "s02_fit.png" in decode["figures"].value and "data:image/jpeg;base64," in decode["figures"].value
-    assert "/#/experiments/" in decode["mlflow_run"].value
+    assert "/#/experiments/" in decode["mlflow_run"].value  # the run page, in the runs view (not GenAI)
+    assert decode["mlflow_run"].value.endswith("?workflowType=machine_learning")
 
 
 def result_metadata(result) -> dict:
