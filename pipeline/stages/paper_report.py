@@ -3,8 +3,8 @@
 Reads the evaluation summaries (`out/evaluate/<name>/summary.json`), the policies (attention maps
 after fine-tuning, on validation frames of the dataset) and the figures of the earlier report
 stages; writes `<out>/paper/` (README.md, a self-contained index.html with the tables and PNG
-figures, one CSV per table, preview.md: the main table for Dagster) and `<out>/index.html`
-linking the sync report, the pretraining figures, the paper tables and the rollout videos.
+figures, one CSV per table, preview.md: the main table for Dagster) and `<out>/index.html`, the
+front page (`pipeline.report.index_page`).
 Each cell is the simulated success rate with its 95 % Wilson interval beside the paper's number;
 missing evaluations are "not run". The text says where the orderings agree with the paper's.
 """
@@ -15,6 +15,7 @@ import base64
 import html
 import json
 import shutil
+from datetime import UTC, datetime
 from pathlib import Path
 
 import click
@@ -144,6 +145,7 @@ def main(run: StageRun) -> None:
     from touchwild.formats.atomic import atomic_write_text
     from touchwild.pipeline.commands.metrics_file import write_metrics
     from touchwild.pipeline.report.figures import ablation_figure
+    from touchwild.pipeline.report.index_page import RunFacts, front_page
     from touchwild.pipeline.report.paper import TABLES
     from touchwild.pipeline.report.tables import (
         csv_text,
@@ -216,7 +218,9 @@ def main(run: StageRun) -> None:
     atomic_write_text(
         paper / "index.html", _page("touchwild: the paper's tables in simulation", caption, body)
     )
-    atomic_write_text(root / "index.html", _index(root, inputs, caption))
+    facts = RunFacts(str(run.params_file), commit, datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"), smoke)
+    headline = html_table(tables["comparison"], "")
+    atomic_write_text(root / "index.html", front_page(root, inputs, summaries, facts, headline))
     with stage_run("paper_report", params={"evaluations": sorted(summaries)}) as tracked:
         for path in (paper / "index.html", paper / "README.md", root / "index.html"):
             tracked.log_artifact(path)
@@ -230,21 +234,6 @@ def _page(title: str, caption: str, body: str) -> str:
         f"<style>{STYLE}</style></head><body><h1>{html.escape(title)}</h1><p>{html.escape(caption)}</p>"
         f"{body}</body></html>\n"
     )
-
-
-def _index(root: Path, inputs: dict[str, Path], caption: str) -> str:
-    """Links (relative to `root`) to every report the chain writes."""
-
-    def link(path: Path, label: str) -> str:
-        rel = path.relative_to(root).as_posix() if path.is_relative_to(root) else path.as_posix()
-        return f'<li><a href="{html.escape(rel)}">{html.escape(label)}</a></li>'
-
-    items = [link(root / "paper" / "index.html", "The paper's tables and figures, in simulation")]
-    items += [link(p, f"Sync report: {p.parent.name}") for p in sorted(inputs["sync"].glob("*/*.png"))[:40]]
-    items += [link(inputs["pretraining"] / "README.md", "Pretraining: variants and data size")]
-    items += [link(inputs["losses"] / "README.md", "Policies: losses and training curves")]
-    items += [link(p, f"Rollout: {p.parent.name} {p.stem}") for p in sorted(inputs["videos"].rglob("*.mp4"))]
-    return _page("touchwild reports", caption, "<ul>" + "".join(items) + "</ul>")
 
 
 STAGE = Stage(
