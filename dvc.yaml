@@ -292,6 +292,7 @@ stages:
       - reports/policy_summary
       - reports/evaluate
       - pipeline/stages/paper_report.py
+      - pipeline/stages/sync_report.py  # the front page's sync thresholds
       - pipeline/report
     params:
       - evaluate.episodes

@@ -243,6 +243,10 @@ STAGE = Stage(
     inputs=("evaluate", "policy", "dataset", "sync", "pretraining", "losses", "videos"),
     params=EvaluateParams,
     section="evaluate",
-    code=("touchwild.pipeline.stages.paper_report", "touchwild.pipeline.report"),
+    code=(
+        "touchwild.pipeline.stages.paper_report",
+        "touchwild.pipeline.stages.sync_report",  # the front page names its figures
+        "touchwild.pipeline.report",
+    ),
     outputs=("paper", "index.html"),
 )
