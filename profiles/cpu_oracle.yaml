@@ -4,13 +4,15 @@
 # variable) in place of the image and the pads. A diagnostic of the actions, the control interface,
 # the lead and the demos, before any perception work. In a clean clone:
 #   touchwild params show --params profiles/cpu_oracle.yaml > params.new && mv params.new params.yaml
-#   dvc repro evaluate@pencil_insertion-state evaluate@fluid_transfer-state \
-#     evaluate@test_tube_collection-state evaluate@whiteboard_erasing-state
-# Seeds: demos from sim_downstream.seed 1; evaluation from 3,000,000 (never used to choose anything).
-# Measured 2026-12-23 (docs/evaluation.md "The oracle"), cores shared, OMP_NUM_THREADS=1 (two torch
-# threads beside another job made a step ~10x slower): recording 36 min for the 120 downstream demos,
-# a policy 1800-2025 steps at 1.2-2.8 steps/s, an evaluation of 50 episodes 9-15 min; test tube and
-# pencil Whole Task 0/50 (Grasp 35/50, Reorient 7/50); fluid and whiteboard not finished.
+#   dvc repro evaluate@test_tube_collection-state-val evaluate@test_tube_collection-state-e25-val  # the lever
+#   dvc repro evaluate@test_tube_collection-state evaluate@pencil_insertion-state \
+#     evaluate@fluid_transfer-state evaluate@whiteboard_erasing-state                             # the cells
+# Seeds: demos from sim_downstream.seed 1; the epochs were chosen on validation seeds 2,000,100-119
+# (the `-val` evaluations: 25 epochs against 100); the cells are seeds 4,000,000 on, used for nothing
+# else. Measured 2026-12-23/24 (docs/evaluation.md "The oracle"), OMP_NUM_THREADS=1 per process, cores
+# shared by 2-4 jobs: recording 36 min for the 120 downstream demos; a 25-epoch policy 1800-2025
+# steps, a 100-epoch one 7200-8100 steps (3.8 steps/s with one thread and one other job: ~32 min);
+# 20 validation episodes 4-10 min.
 extends: ../params.yaml
 sim_downstream:
   sessions_per_combination: 6
@@ -20,7 +22,9 @@ pretrain:
     # policy run a stage-1 folder; this one pretrains on 2 % of the demos (a few minutes), not all
     architecture_only: {demo_fraction: 0.02}
 policy:
-  train: {epochs: 25, lr: 1.0e-3, encoder_lr: 3.0e-4, betas: [0.95, 0.999], weight_decay: 1.0e-6, warmup_steps: 100,
+  model:  # four times the default's U-Net (1.1 M parameters): every cell below was measured with it
+    unet: {down_dims: [64, 128, 256], kernel_size: 5, groups: 8, step_embed_dim: 64}
+  train: {epochs: 100, lr: 1.0e-3, encoder_lr: 3.0e-4, betas: [0.95, 0.999], weight_decay: 1.0e-6, warmup_steps: 100,
           ema_power: 0.75, ema_max: 0.999, grad_clip_norm: 1.0, seed: 42, checkpoint_every_steps: 500,
           keep_checkpoints: 2, keep_epochs: [], val_every_steps: 500, log_every_steps: 50}
   batch_size: 64
@@ -30,11 +34,20 @@ policy:
     pencil_insertion-state: {task: pencil_insertion, encoder: state, pretrain: architecture_only}
     fluid_transfer-state: {task: fluid_transfer, encoder: state, pretrain: architecture_only}
     whiteboard_erasing-state: {task: whiteboard_erasing, encoder: state, pretrain: architecture_only}
+    # the lever's baseline, on the validation seeds only: a quarter of the optimisation
+    test_tube_collection-state-e25: {task: test_tube_collection, encoder: state, pretrain: architecture_only, epochs: 25}
+    pencil_insertion-state-e25: {task: pencil_insertion, encoder: state, pretrain: architecture_only, epochs: 25}
 evaluate:
   episodes: 50
-  seed_start: 3000000
+  seed_start: 4000000  # the cells: seeds no setting was chosen on
+  workers: 1  # one process an evaluation, so two evaluations run side by side on 2 cores
   runs:  # added to params.yaml's runs
     test_tube_collection-state: {policy: test_tube_collection-state}
     pencil_insertion-state: {policy: pencil_insertion-state}
-    fluid_transfer-state: {policy: fluid_transfer-state}
-    whiteboard_erasing-state: {policy: whiteboard_erasing-state}
+    fluid_transfer-state: {policy: fluid_transfer-state, episodes: 30}  # 30: the session's time
+    whiteboard_erasing-state: {policy: whiteboard_erasing-state, episodes: 30}
+    # validation: the seeds the epochs were chosen on
+    test_tube_collection-state-val: {policy: test_tube_collection-state, episodes: 20, seed_start: 2000100}
+    pencil_insertion-state-val: {policy: pencil_insertion-state, episodes: 20, seed_start: 2000100}
+    test_tube_collection-state-e25-val: {policy: test_tube_collection-state-e25, episodes: 20, seed_start: 2000100}
+    pencil_insertion-state-e25-val: {policy: pencil_insertion-state-e25, episodes: 20, seed_start: 2000100}
