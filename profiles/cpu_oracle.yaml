@@ -22,7 +22,7 @@ pretrain:
     # policy run a stage-1 folder; this one pretrains on 2 % of the demos (a few minutes), not all
     architecture_only: {demo_fraction: 0.02}
 policy:
-  model:  # four times the default's U-Net (1.1 M parameters): every cell below was measured with it
+  model:  # twice the default U-Net's widths (32/64/128): every cell of docs/evaluation.md was measured with it
     unet: {down_dims: [64, 128, 256], kernel_size: 5, groups: 8, step_embed_dim: 64}
   train: {epochs: 100, lr: 1.0e-3, encoder_lr: 3.0e-4, betas: [0.95, 0.999], weight_decay: 1.0e-6, warmup_steps: 100,
           ema_power: 0.75, ema_max: 0.999, grad_clip_norm: 1.0, seed: 42, checkpoint_every_steps: 500,
