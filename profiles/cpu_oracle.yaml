@@ -51,3 +51,6 @@ evaluate:
     pencil_insertion-state-val: {policy: pencil_insertion-state, episodes: 20, seed_start: 2000100}
     test_tube_collection-state-e25-val: {policy: test_tube_collection-state-e25, episodes: 20, seed_start: 2000100}
     pencil_insertion-state-e25-val: {policy: pencil_insertion-state-e25, episodes: 20, seed_start: 2000100}
+    # the second lever, evaluation only: 4 of 16 steps executed (no gain: the cells keep 8)
+    test_tube_collection-state-val-x4: {policy: test_tube_collection-state, episodes: 20, seed_start: 2000100, execute_steps: 4}
+    pencil_insertion-state-val-x4: {policy: pencil_insertion-state, episodes: 20, seed_start: 2000100, execute_steps: 4}

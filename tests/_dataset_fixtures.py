@@ -186,3 +186,26 @@ def write_handmade_session(
     for folder in (Path(qr) / session_id, Path(align) / session_id):
         write_quarantine(folder, [])
     return session
+
+
+def record_mujoco_dataset(root: Path, task: str, prefix: str, seeds: list[int], duration_s: float = 3.0):
+    """(raw root, dataset folder) of one `duration_s` demo of `task` a seed, each in its own session
+    `<prefix>-<n>` recorded in the MuJoCo world, synced by the oracle and assembled at 32 px."""
+    from touchwild.formats.session import Sensors, SessionMeta
+    from touchwild.pipeline.dataset.config import DatasetParams
+    from touchwild.pipeline.stages.dataset import run_dataset
+    from touchwild.sim.recorder import RecorderConfig, record_session
+    from touchwild.sim.source import DemoSpec
+    from touchwild.sim.world.source import make_source
+
+    raw, qr, align, out = (root / n for n in ("raw", "qr", "align", "out"))
+    for n, seed in enumerate(seeds):
+        meta = SessionMeta(
+            session_id=f"{prefix}-{n}", task=task, environment="lab", gripper="tw-sim",
+            sensors=Sensors(left="pad-L0", right="pad-R0"),
+        )  # fmt: skip
+        config = RecorderConfig(preroll_s=0.2, postroll_s=0.2)
+        record_session(raw, meta, [DemoSpec(task, "lab", seed, duration_s)], make_source, config, seed=seed)
+    oracle_sync(raw, qr, align)
+    dataset = run_dataset(raw, qr, align, out, DatasetParams(image_size_px=32, row_group_rows=32, workers=2))
+    return raw, dataset.dataset_dir

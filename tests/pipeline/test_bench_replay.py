@@ -5,17 +5,11 @@ from __future__ import annotations
 import re
 
 import pytest
-from _dataset_fixtures import oracle_sync
+from _dataset_fixtures import record_mujoco_dataset
 from click.testing import CliRunner
 
-from touchwild.formats.session import Sensors, SessionMeta
 from touchwild.models.policy.policy import Policy  # first: diffusers imported after an EGL render crashes
 from touchwild.pipeline.cli import main
-from touchwild.pipeline.dataset.config import DatasetParams
-from touchwild.pipeline.stages.dataset import run_dataset
-from touchwild.sim.recorder import RecorderConfig, record_session
-from touchwild.sim.source import DemoSpec
-from touchwild.sim.world.source import make_source
 
 TASK = "pencil_insertion"
 pytestmark = pytest.mark.slow  # records MuJoCo demos and replays them (~40 s)
@@ -24,18 +18,7 @@ pytestmark = pytest.mark.slow  # records MuJoCo demos and replays them (~40 s)
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
     """(raw root, dataset folder) of two 3-s pencil demos in the MuJoCo world."""
-    root = tmp_path_factory.mktemp("replay")
-    raw, qr, align, out = (root / n for n in ("raw", "qr", "align", "out"))
-    for n in range(2):
-        meta = SessionMeta(
-            session_id=f"replay-{n}", task=TASK, environment="lab", gripper="tw-sim",
-            sensors=Sensors(left="pad-L0", right="pad-R0"),
-        )  # fmt: skip
-        config = RecorderConfig(preroll_s=0.2, postroll_s=0.2)
-        record_session(raw, meta, [DemoSpec(TASK, "lab", 70 + n, 3.0)], make_source, config, seed=70 + n)
-    oracle_sync(raw, qr, align)
-    dataset = run_dataset(raw, qr, align, out, DatasetParams(image_size_px=32, row_group_rows=32, workers=2))
-    return raw, dataset.dataset_dir
+    return record_mujoco_dataset(tmp_path_factory.mktemp("replay"), TASK, "replay", [70, 71])
 
 
 def _bench(recorded, *args):

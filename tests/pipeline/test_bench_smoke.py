@@ -80,12 +80,12 @@ def test_bench_ingest_reports_ratio_memory_and_cores(tmp_path, monkeypatch):
     assert long["video"] == "640x480 mpeg4"
 
 
-def test_bench_policy_prints_every_section_and_skips_what_it_cannot_measure(tmp_path):
+def _bench_policy(tmp_path, pretrain: dict, model: dict):
+    """`touchwild bench policy` at one step and one chunk on `pretrain` / `policy.model`, no dataset."""
     run = {"task": "test_tube_collection", "encoder": "with_pretraining", "pretrain": "full"}
     params = tmp_path / "params.yaml"
-    params.write_text(
-        yaml.safe_dump({"pretrain": TINY_PRETRAIN, "policy": {**TINY_POLICY, "runs": {"r": run}}})
-    )
+    policy = {**TINY_POLICY, "model": model, "runs": {"r": run}}
+    params.write_text(yaml.safe_dump({"pretrain": pretrain, "policy": policy}))
     args = ["--params", str(params), "--dataset", str(tmp_path / "no_dataset"), "--no-paper"]
     result = CliRunner().invoke(
         main,
@@ -93,6 +93,11 @@ def test_bench_policy_prints_every_section_and_skips_what_it_cannot_measure(tmp_
         catch_exceptions=False,
     )
     assert result.exit_code == 0, result.output
+    return result
+
+
+def test_bench_policy_prints_every_section_and_skips_what_it_cannot_measure(tmp_path):
+    result = _bench_policy(tmp_path, TINY_PRETRAIN, TINY_POLICY["model"])
     for line in (
         "machine: ",
         "1. inference latency per action chunk",
@@ -122,17 +127,7 @@ def test_bench_policy_times_a_cnn_tower_with_its_augmentation(tmp_path):
     encoder = {**TINY_PRETRAIN["model"]["encoder"], "vision": cnn}
     pretrain = {**TINY_PRETRAIN, "model": {**TINY_PRETRAIN["model"], "encoder": encoder}}
     model = {**TINY_POLICY["model"], "augment": {"crop_fraction": 0.9, "color_jitter": True}}
-    run = {"task": "test_tube_collection", "encoder": "with_pretraining", "pretrain": "full"}
-    params = tmp_path / "params.yaml"
-    policy = {**TINY_POLICY, "model": model, "runs": {"r": run}}
-    params.write_text(yaml.safe_dump({"pretrain": pretrain, "policy": policy}))
-    args = ["--params", str(params), "--dataset", str(tmp_path / "no_dataset"), "--no-paper"]
-    result = CliRunner().invoke(
-        main,
-        ["bench", "policy", *args, "--steps", "1", "--chunks", "1", "--threads", "1"],
-        catch_exceptions=False,
-    )
-    assert result.exit_code == 0, result.output
+    result = _bench_policy(tmp_path, pretrain, model)
     assert "vision CNN 16/32, 8 keypoints, width 32 at 32 px" in result.output
     assert "augment crop 0.9, colour jitter" in result.output
 

@@ -6,20 +6,14 @@ from __future__ import annotations
 
 import pytest
 import yaml
-from _dataset_fixtures import oracle_sync
+from _dataset_fixtures import record_mujoco_dataset
 from _params_fixtures import TINY_POLICY
 from click.testing import CliRunner
 
-from touchwild.formats.session import Sensors, SessionMeta
 from touchwild.models.policy.config import read_policy_config
 from touchwild.pipeline.cli import main
-from touchwild.pipeline.dataset.config import DatasetParams
 from touchwild.pipeline.evaluate.rollouts import RolloutJob, run_episodes
-from touchwild.pipeline.stages.dataset import run_dataset
 from touchwild.sim.env import EnvConfig
-from touchwild.sim.recorder import RecorderConfig, record_session
-from touchwild.sim.source import DemoSpec
-from touchwild.sim.world.source import make_source
 
 TASK = "pencil_insertion"
 pytestmark = pytest.mark.slow  # records MuJoCo demos (~20 s)
@@ -36,22 +30,13 @@ def recorded(tmp_path_factory):
     from touchwild.models.encoder import VisuoTactileEncoder
 
     root = tmp_path_factory.mktemp("oracle")
-    raw, qr, align, out = (root / n for n in ("raw", "qr", "align", "out"))
-    for n in range(3):
-        meta = SessionMeta(
-            session_id=f"oracle-{n}", task=TASK, environment="lab", gripper="tw-sim",
-            sensors=Sensors(left="pad-L0", right="pad-R0"),
-        )  # fmt: skip
-        config = RecorderConfig(preroll_s=0.2, postroll_s=0.2)
-        record_session(raw, meta, [DemoSpec(TASK, "lab", 50 + n, 3.0)], make_source, config, seed=50 + n)
-    oracle_sync(raw, qr, align)
-    dataset = run_dataset(raw, qr, align, out, DatasetParams(image_size_px=32, row_group_rows=32, workers=2))
+    raw, dataset = record_mujoco_dataset(root, TASK, "oracle", [50, 51, 52])
     stage1 = root / "stage1"
     stage1.mkdir()
     torch.manual_seed(3)
     encoder = EncoderConfig.from_dict({**TINY_PRETRAIN["model"]["encoder"], "fusion": "cls"})
     save_weights(stage1 / "encoder_ema.safetensors", VisuoTactileEncoder(encoder))
-    return raw, dataset.dataset_dir, stage1
+    return raw, dataset, stage1
 
 
 def _policy(recorded, tmp_path, raw_given: bool = True):
