@@ -51,6 +51,8 @@ evaluate:
     pencil_insertion-state-val: {policy: pencil_insertion-state, episodes: 20, seed_start: 2000100}
     test_tube_collection-state-e25-val: {policy: test_tube_collection-state-e25, episodes: 20, seed_start: 2000100}
     pencil_insertion-state-e25-val: {policy: pencil_insertion-state-e25, episodes: 20, seed_start: 2000100}
-    # the second lever, evaluation only: 4 of 16 steps executed (no gain: the cells keep 8)
+    # the inference levers, evaluation only: 4 of 16 steps executed, DDPM 50 (no gain: the cells keep 8, DDIM 16)
     test_tube_collection-state-val-x4: {policy: test_tube_collection-state, episodes: 20, seed_start: 2000100, execute_steps: 4}
     pencil_insertion-state-val-x4: {policy: pencil_insertion-state, episodes: 20, seed_start: 2000100, execute_steps: 4}
+    test_tube_collection-state-val-ddpm: {policy: test_tube_collection-state, episodes: 20, seed_start: 2000100, sampler: ddpm, inference_steps: 50}
+    pencil_insertion-state-val-ddpm: {policy: pencil_insertion-state, episodes: 20, seed_start: 2000100, sampler: ddpm, inference_steps: 50}
