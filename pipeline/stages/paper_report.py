@@ -157,7 +157,6 @@ def main(run: StageRun) -> None:
     )
     from touchwild.pipeline.tracking import git_commit, repo_root, stage_run
 
-    params: EvaluateParams = run.params
     root, inputs = Path(run.out), {k: Path(v) for k, v in run.inputs.items()}
     paper = root / "paper"
     paper.mkdir(parents=True, exist_ok=True)
@@ -167,7 +166,7 @@ def main(run: StageRun) -> None:
             f"{inputs['evaluate']}: no evaluation summary; run `dvc repro evaluate` first"
         )
     commit = git_commit(repo_root())
-    smoke = params.episodes < 20
+    smoke = min(s["episodes"] for s in summaries.values()) < 20  # an evaluation may give its own
     caption = _caption(summaries, run.params_file, commit, smoke)
     sections = []
     tables = {}
