@@ -47,26 +47,19 @@ class Policy(nn.Module):
         self.unet = ConditionalUnet1D(ACTION_DIM, cond_dim, config.unet)
         self.action_norm = RangeNormalizer(ACTION_DIM)
         self.proprio_norm = RangeNormalizer(PROPRIO_DIM)
-        d = config.diffusion
-        schedule = {
-            "num_train_timesteps": d.train_steps,
-            "beta_schedule": d.beta_schedule,
-            "prediction_type": d.prediction_type,
-            "clip_sample": d.clip_sample,
-        }
-        self.noise_schedule = DDPMScheduler(**schedule)
-        self._schedule = schedule
-        self.use_sampler("ddim", d.inference_steps)
+        self.noise_schedule = DDPMScheduler(**_schedule(config.diffusion))
+        self.use_sampler("ddim", config.diffusion.inference_steps)
 
     def use_sampler(self, kind: str, steps: int) -> None:
         """Act with DDIM (eta 0, deterministic given the start noise) or DDPM (ancestral: fresh noise
         at every step) over `steps` of the training schedule's `diffusion.train_steps`."""
         if not 1 <= steps <= self.config.diffusion.train_steps:
             raise ValueError(f"{steps} sampling steps: give 1..{self.config.diffusion.train_steps}")
+        schedule = _schedule(self.config.diffusion)
         if kind == "ddim":
-            self.sampler = DDIMScheduler(**self._schedule, set_alpha_to_one=True, steps_offset=0)
+            self.sampler = DDIMScheduler(**schedule, set_alpha_to_one=True, steps_offset=0)
         elif kind == "ddpm":
-            self.sampler = DDPMScheduler(**self._schedule)
+            self.sampler = DDPMScheduler(**schedule)
         else:
             raise ValueError(f"unknown sampler {kind!r}: ddim or ddpm")
         self.sampler.set_timesteps(steps)
@@ -180,6 +173,17 @@ class Policy(nn.Module):
 
 
 _PROPRIO_KEYS = ("pose", "gripper_width")
+
+
+def _schedule(d) -> dict:
+    """The diffusers arguments of the training schedule `d` (a `DiffusionConfig`), which every
+    sampler shares."""
+    return {
+        "num_train_timesteps": d.train_steps,
+        "beta_schedule": d.beta_schedule,
+        "prediction_type": d.prediction_type,
+        "clip_sample": d.clip_sample,
+    }
 
 
 def _checked(observation: Mapping[str, np.ndarray], key: str, policy: Policy) -> np.ndarray:
