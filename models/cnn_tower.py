@@ -3,8 +3,9 @@
 Diffusion Policy's vision encoder in small (its Table 5: a ResNet-18 with GroupNorm and spatial
 softmax, trained from scratch, 0.94 on Square-ph against 0.22 for a ViT-B/16 from scratch):
 
-    image (N, 3, S, S) -> stem conv 3x3 stride 2 -> stages of residual blocks (each stage after the
-    first halves the map) -> feature map (N, C, h, w), h = w = `CNNDims.feature_side(S)`
+    image (N, 3, S, S) -> stem conv 3x3 stride 2 (then ResNet's 3x3 stride-2 max pool with
+    `stem_pool`) -> stages of residual blocks (each stage after the first halves the map)
+    -> feature map (N, C, h, w), h = w = `CNNDims.feature_side(S)`
     tokens (N, h w, W): each cell of the map, linearly projected to W, plus a learned position
     summary (N, W): K spatial-softmax keypoints read from the tokens (the expected x, y in [-1, 1]
         of a softmax over the cells of each of K linear maps) -> Linear(2K, W)
@@ -87,6 +88,8 @@ class CNNTower(nn.Module):
             _norm(first, per_group),
             nn.ReLU(),
         ]
+        if dims.stem_pool:
+            layers.append(nn.MaxPool2d(3, 2, 1))
         c_in = first
         for stage, c_out in enumerate(dims.channels):
             for block in range(dims.blocks):

@@ -67,6 +67,7 @@ class CNNDims:
     channels_per_group: int = 16  # GroupNorm groups = channels // 16, Diffusion Policy's choice
     keypoints: int = 32  # robomimic's and Diffusion Policy's
     width: int = 128
+    stem_pool: bool = False  # ResNet's 3x3 stride-2 max pool after the stem: a quarter the cells, ~2x faster
 
     def __post_init__(self) -> None:
         if not self.channels or min(self.channels) < 1:
@@ -82,11 +83,11 @@ class CNNDims:
 
     @property
     def downsamplings(self) -> int:
-        """How often the map is halved: the stem and each stage after the first."""
-        return len(self.channels)
+        """How often the map is halved: the stem, its pool where kept, each stage after the first."""
+        return len(self.channels) + self.stem_pool
 
     def feature_side(self, image_px: int) -> int:
-        """The last feature map's side for images of `image_px` (stride-2 3x3 convs, padding 1)."""
+        """The last feature map's side for images of `image_px` (stride-2 3x3 convs and pool, padding 1)."""
         side = image_px
         for _ in range(self.downsamplings):
             side = (side + 1) // 2

@@ -48,7 +48,8 @@ def _tower(vision) -> str:
 
         d = vision.cnn or CNNDims()
         channels = "/".join(map(str, d.channels))
-        return f"CNN {channels}, {d.keypoints} keypoints, width {d.width} at {vision.image_size_px} px"
+        pool = ", pooled stem" if d.stem_pool else ""
+        return f"CNN {channels}{pool}, {d.keypoints} keypoints, width {d.width} at {vision.image_size_px} px"
     if vision.dims is None:
         return f"{vision.model_name} at {vision.image_size_px} px"
     d = vision.dims

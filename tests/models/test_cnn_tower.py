@@ -19,10 +19,13 @@ def cnn_config(image_px: int, **dims) -> VisionConfig:
     )
 
 
-@pytest.mark.parametrize(("image_px", "side"), [(64, 4), (96, 6)])
-def test_summary_and_spatial_tokens_sized_by_the_image(image_px, side):
+@pytest.mark.parametrize(
+    ("image_px", "dims", "side"),
+    [(64, {}, 4), (96, {}, 6), (96, {"channels": (16, 32, 64), "stem_pool": True}, 6)],
+)
+def test_summary_and_spatial_tokens_sized_by_the_image(image_px, dims, side):
     torch.manual_seed(0)
-    tower = build_tower(cnn_config(image_px))
+    tower = build_tower(cnn_config(image_px, **dims))
     assert isinstance(tower, CNNTower) and tower.width == 128
     summary, tokens = tower(torch.rand(3, 3, image_px, image_px))
     assert summary.shape == (3, 128) and tokens.shape == (3, side * side, 128)
