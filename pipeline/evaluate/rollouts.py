@@ -4,7 +4,8 @@ Each worker loads the policy from its file at its first episode (one torch threa
 are the parallelism; an error loading it reaches the caller as that episode's exception) and builds
 its own env (the `state` oracle also reads the env's privileged observation, which no other
 policy is given); episodes are independent (seeded), so their results do not
-depend on how many workers ran them. `record` names the seeds whose frames come back for videos.
+depend on how many workers ran them. `record` names the seeds whose frames come back for videos;
+`replay` runs one seed's episode again, recorded, in this process (`touchwild view --evaluation`).
 """
 
 from __future__ import annotations
@@ -30,6 +31,27 @@ class RolloutJob:
     env: EnvConfig
     execute_steps: int
     sampler: tuple[str, int] | None = None  # (ddim | ddpm, steps); None: the policy's own DDIM
+
+    def to_dict(self) -> dict:
+        """JSON-ready: an evaluation's summary.json keeps its job, so any of its episodes replays."""
+        return {
+            "policy_file": str(self.policy_file),
+            "task": self.task,
+            "env": self.env.model_dump(mode="json"),
+            "execute_steps": self.execute_steps,
+            "sampler": list(self.sampler) if self.sampler else None,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> RolloutJob:
+        sampler = data["sampler"]
+        return cls(
+            Path(data["policy_file"]),
+            data["task"],
+            EnvConfig.model_validate(data["env"]),
+            data["execute_steps"],
+            (sampler[0], int(sampler[1])) if sampler else None,
+        )
 
 
 _worker: dict = {}  # the policy and env of this worker process, built by `_start_worker`
@@ -63,6 +85,12 @@ def _episode(job: RolloutJob, seed: int, record: bool) -> EpisodeResult:
         _start_worker(job)
     _worker["generator"].manual_seed(seed)  # the DDIM noise of an episode follows from its seed alone
     return run_episode(_worker["env"], _worker["act"], seed, job.execute_steps, record)
+
+
+def replay(job: RolloutJob, seed: int) -> EpisodeResult:
+    """`seed`'s episode of `job` in this process, every frame and chunk recorded: the episode its
+    evaluation ran (seeded), while the policy file and the code are the same."""
+    return _episode(job, seed, record=True)
 
 
 def run_episodes(

@@ -149,7 +149,7 @@ def main(run: StageRun) -> None:
         rows = [_row(r, columns) for r in results]
         with atomic_path(out / "episodes.parquet") as tmp:
             pq.write_table(pa.Table.from_pylist(rows), tmp)
-        summary = _summary(results, columns, wall, task, name, spec)
+        summary = _summary(results, columns, wall, name, spec, job)
         atomic_write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
         tracked.log_metrics(
             {f"success/{c}": summary["columns"][c]["rate"] for c in columns}
@@ -188,7 +188,7 @@ def _row(result, columns: list[str]) -> dict:
     }
 
 
-def _summary(results, columns: list[str], wall: float, task: str, name: str, spec: EvaluationParams) -> dict:
+def _summary(results, columns: list[str], wall: float, name: str, spec: EvaluationParams, job) -> dict:
     from collections import Counter
 
     from touchwild.pipeline.evaluate.stats import wilson
@@ -197,7 +197,7 @@ def _summary(results, columns: list[str], wall: float, task: str, name: str, spe
     policy_s, sim_s = sum(r.policy_s for r in results), sum(r.sim_s for r in results)
     return {
         "evaluation": name,
-        "task": task,
+        "task": job.task,
         **spec.model_dump(),
         "episodes": n,
         "seeds": [r.seed for r in results],
@@ -206,6 +206,7 @@ def _summary(results, columns: list[str], wall: float, task: str, name: str, spe
         "mean_duration_s": sum(r.duration_s for r in results) / n,
         "episodes_per_min": 60 * n / wall,
         "policy_share": policy_s / max(policy_s + sim_s, 1e-9),
+        "rollout": job.to_dict(),  # what `touchwild view --evaluation` replays an episode with
     }
 
 

@@ -10,7 +10,8 @@
 | `gripper_width` | the gripper opening | `image_time_ns` |
 
 A pad sample paired with several frames is logged once. Rows without a pose or width (a session
-without a trajectory) log neither.
+without a trajectory) log neither. `log_pads` and `log_pose` serve a replayed rollout too
+(`pipeline.view.rollout`).
 """
 
 from __future__ import annotations
@@ -35,14 +36,16 @@ COLUMNS = [
 AXIS_LENGTH_M = 0.05
 
 
-def _times(ns: np.ndarray):
+def host_times(ns: np.ndarray):
+    """Rows' times on the dataset's timeline, from nanoseconds on the host clock."""
     import rerun as rr
 
     return [rr.TimeColumn(TIMELINE, timestamp=ns.astype("datetime64[ns]"))]
 
 
-def blueprint():
-    """The viewer's layout: camera above both pads on the left; pose, forces and width on the right."""
+def blueprint(*extra):
+    """The viewer's layout: camera above both pads on the left; pose, forces and width on the right,
+    then the `extra` views (a rollout's stages and events)."""
     import rerun.blueprint as rrb
 
     pads = rrb.Horizontal(
@@ -55,6 +58,7 @@ def blueprint():
                 rrb.Spatial3DView(origin="/world", name="pose"),
                 rrb.TimeSeriesView(origin="/force", name="force (sum of calibrated taxels)"),
                 rrb.TimeSeriesView(origin="/gripper_width", name="gripper width"),
+                *extra,
             ),
         ),
         collapse_panels=True,
@@ -69,12 +73,26 @@ def log_episode(rows: pa.Table, recording) -> None:
     jpegs = rows["image_jpeg"].to_pylist()
     rr.send_columns(
         "camera",
-        _times(image_ns),
+        host_times(image_ns),
         rr.EncodedImage.columns(blob=jpegs, media_type=["image/jpeg"] * len(jpegs)),
         recording=recording,
     )
     tactile_ns, first = np.unique(rows["tactile_time_ns"].to_numpy(), return_index=True)
     tactile = np.stack(rows["tactile"].to_numpy(zero_copy_only=False)[first]).reshape(-1, *TACTILE_SHAPE)
+    log_pads(host_times(tactile_ns), tactile, recording)
+    has_pose = pa.compute.and_(rows["pose"].is_valid(), rows["gripper_width"].is_valid()).to_numpy(
+        zero_copy_only=False
+    )
+    if has_pose.any():
+        pose = np.stack(rows["pose"].filter(has_pose).to_numpy(zero_copy_only=False))  # (T, 7) xyz + xyzw
+        width = rows["gripper_width"].filter(has_pose).to_numpy(zero_copy_only=False)  # (T,)
+        log_pose(host_times(image_ns[has_pose]), pose, width, recording)
+
+
+def log_pads(times: list, tactile: np.ndarray, recording) -> None:
+    """Both pads of `tactile` (T, 24, 32), left on top, as colormapped images and force sums."""
+    import rerun as rr
+
     pad_format = rr.components.ImageFormat(
         width=PAD_COLS, height=PAD_ROWS, color_model="RGB", channel_datatype="U8"
     )
@@ -83,25 +101,18 @@ def log_episode(rows: pa.Table, recording) -> None:
         pad = tactile[:, n * PAD_ROWS : (n + 1) * PAD_ROWS]  # (T, 12, 32)
         rgb = np.rint(np.moveaxis(colormap(pad), -3, -1) * 255).astype(np.uint8)  # (T, 12, 32, 3)
         images = rr.Image.columns(buffer=[image.tobytes() for image in rgb], format=[pad_format] * len(rgb))
-        rr.send_columns(f"tactile/{side}", _times(tactile_ns), images, recording=recording)
+        rr.send_columns(f"tactile/{side}", times, images, recording=recording)
         forces[side] = pad.sum(axis=(1, 2))  # (T,)
     forces["total"] = sum(forces[side] for side in PAD_SIDES)
     for name, force in forces.items():
-        scalars = rr.Scalars.columns(scalars=force)
-        rr.send_columns(f"force/{name}", _times(tactile_ns), scalars, recording=recording)
-    _log_pose(rows, image_ns, recording)
+        rr.send_columns(f"force/{name}", times, rr.Scalars.columns(scalars=force), recording=recording)
 
 
-def _log_pose(rows: pa.Table, image_ns: np.ndarray, recording) -> None:
+def log_pose(times: list, pose: np.ndarray, width: np.ndarray, recording) -> None:
+    """The pose path `pose` (T, 7: x y z qx qy qz qw) as a static line and a moving frame, and the
+    gripper `width` (T,)."""
     import rerun as rr
 
-    has_pose = pa.compute.and_(rows["pose"].is_valid(), rows["gripper_width"].is_valid()).to_numpy(
-        zero_copy_only=False
-    )
-    if not has_pose.any():
-        return
-    pose = np.stack(rows["pose"].filter(has_pose).to_numpy(zero_copy_only=False))  # (T, 7) xyz + xyzw
-    times = _times(image_ns[has_pose])
     rr.log("world/trajectory", rr.LineStrips3D([pose[:, :3]]), static=True, recording=recording)
     rr.log("world/gripper", rr.TransformAxes3D(AXIS_LENGTH_M), static=True, recording=recording)
     rr.send_columns(
@@ -110,5 +121,4 @@ def _log_pose(rows: pa.Table, image_ns: np.ndarray, recording) -> None:
         rr.Transform3D.columns(translation=pose[:, :3], quaternion=pose[:, 3:]),
         recording=recording,
     )
-    width = rows["gripper_width"].filter(has_pose).to_numpy(zero_copy_only=False)
     rr.send_columns("gripper_width", times, rr.Scalars.columns(scalars=width), recording=recording)

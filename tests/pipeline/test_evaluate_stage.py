@@ -8,67 +8,21 @@ import json
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-import torch
 import yaml
+from _evaluation_fixtures import evaluate_stage, tiny_policy_dir
 from _metrics_checks import assert_headline
-from _params_fixtures import TINY_PRETRAIN
-from click.testing import CliRunner
 
-from touchwild.models.config import EncoderConfig
-from touchwild.models.policy import Policy, PolicyConfig, UNetConfig
-from touchwild.pipeline.cli import main
 from touchwild.pipeline.evaluate.stats import wilson
-
-TASK = "test_tube_collection"
 
 
 @pytest.fixture(scope="module")
 def policy_dir(tmp_path_factory):
-    """A random tiny policy (normalisers from small actions) laid out as the policy stage writes it."""
-    folder = tmp_path_factory.mktemp("policy") / "tube"
-    folder.mkdir()
-    torch.manual_seed(0)
-    encoder = EncoderConfig.from_dict(TINY_PRETRAIN["model"]["encoder"])
-    unet = UNetConfig(down_dims=(16, 32), kernel_size=3)
-    config = PolicyConfig("without_pretraining", encoder, tactile_dim=16, action_horizon=8, unet=unet)
-    policy = Policy(config)
-    actions = torch.zeros(4, 8, 10)
-    actions[..., 3], actions[..., 7] = 1.0, 1.0  # identity rotations
-    actions[..., 9] = torch.linspace(0.02, 0.08, 4)[:, None]  # widths
-    actions[..., :3] = 0.01 * torch.randn(4, 8, 3)  # small moves
-    policy.fit_normalizers(actions, torch.randn(4, 2, 10))
-    policy.save(folder / "policy_ema.safetensors")
-    data = {
-        "task": TASK,
-        "encoder": "without_pretraining",
-        "train": ["sim-a/demo_00"],
-        "val": [],
-        "data_hash": "x",
-    }
-    (folder / "data.json").write_text(json.dumps(data))
-    return folder
-
-
-def _evaluate(policy_dir, tmp_path, name: str, workers: int, raw=None, **changes):
-    section = {
-        "episodes": 3, "seed_start": 500, "workers": workers, "videos": True,
-        "env": {"max_duration_s": 1.5, "environment": "lab"},
-        "runs": {name: {"policy": "tube"}}, **changes,
-    }  # fmt: skip
-    params = tmp_path / "params.yaml"
-    params.write_text(yaml.safe_dump({"evaluate": section}))
-    raw = raw or tmp_path / "raw"
-    raw.mkdir(exist_ok=True)
-    out, figures = tmp_path / "out" / name, tmp_path / "figures" / name
-    args = ["stage", "evaluate", "--policy", str(policy_dir), "--raw", str(raw), "--out", str(out)]
-    args += ["--variant", name, "--figures", str(figures), "--params", str(params)]
-    args += ["--metrics", str(tmp_path / "metrics" / f"{name}.json")]
-    return CliRunner().invoke(main, args, catch_exceptions=False), out, figures
+    return tiny_policy_dir(tmp_path_factory.mktemp("policy") / "tube")
 
 
 def test_episodes_scores_and_videos(policy_dir, tmp_path, monkeypatch):
     monkeypatch.setenv("TOUCHWILD_MLFLOW", "0")
-    result, out, figures = _evaluate(policy_dir, tmp_path, "two", workers=2)
+    result, out, figures = evaluate_stage(policy_dir, tmp_path, "two", workers=2)
     assert result.exit_code == 0, result.output
     rows = pq.read_table(out / "episodes.parquet").to_pylist()
     summary = json.loads((out / "summary.json").read_text())
@@ -84,7 +38,7 @@ def test_episodes_scores_and_videos(policy_dir, tmp_path, monkeypatch):
     videos = sorted(figures.glob("*.mp4"))
     assert videos and all(v.stat().st_size > 1000 for v in videos)
 
-    one, out_one, _ = _evaluate(policy_dir, tmp_path, "one", workers=1)  # the worker count changes nothing
+    one, out_one, _ = evaluate_stage(policy_dir, tmp_path, "one", workers=1)  # the worker count: no change
     assert one.exit_code == 0, one.output
     again = pq.read_table(out_one / "episodes.parquet").to_pylist()
     timing = {"policy_s", "sim_s"}
@@ -100,14 +54,14 @@ def test_seeds_of_training_demos_are_refused(policy_dir, tmp_path, monkeypatch):
     truth.write_text(
         yaml.safe_dump({"version": 1, "session_id": "sim-a", "demos": [{"demo_id": "demo_00", "seed": 501}]})
     )
-    result, _, _ = _evaluate(policy_dir, tmp_path, "clash", workers=1, raw=tmp_path / "raw")
+    result, _, _ = evaluate_stage(policy_dir, tmp_path, "clash", workers=1, raw=tmp_path / "raw")
     assert result.exit_code == 1 and "seeds [501] are training demos' (sim-a/demo_00)" in result.output
 
 
 def test_an_evaluation_s_own_seeds_and_steps_override_the_section_s(policy_dir, tmp_path, monkeypatch):
     monkeypatch.setenv("TOUCHWILD_MLFLOW", "0")
     own = {"policy": "tube", "episodes": 2, "seed_start": 9000, "execute_steps": 3, "sampler": "ddpm"}
-    result, out, _ = _evaluate(policy_dir, tmp_path, "val", workers=1, runs={"val": own})
+    result, out, _ = evaluate_stage(policy_dir, tmp_path, "val", workers=1, runs={"val": own})
     assert result.exit_code == 0, result.output
     rows = pq.read_table(out / "episodes.parquet").to_pylist()
     summary = json.loads((out / "summary.json").read_text())
@@ -118,7 +72,7 @@ def test_an_evaluation_s_own_seeds_and_steps_override_the_section_s(policy_dir, 
 
 def test_a_missing_policy_names_its_stage(tmp_path, monkeypatch):
     monkeypatch.setenv("TOUCHWILD_MLFLOW", "0")
-    result, _, _ = _evaluate(tmp_path / "nothing", tmp_path, "gone", workers=1)
+    result, _, _ = evaluate_stage(tmp_path / "nothing", tmp_path, "gone", workers=1)
     assert result.exit_code == 1 and "run `dvc repro policy@tube`" in result.output
 
 

@@ -97,7 +97,7 @@ def page(tmp_path) -> Path:
     (inputs["losses"] / "runs.csv").write_text("run\n")
     stages = [{"Grasp": i > 1, "Reorient": False, "Whole Task": False} for i in range(4)]
     frames = [
-        Frame(np.zeros((32, 32, 3), np.uint8), np.zeros((24, 32), np.float32), s, i / 10)
+        Frame(np.zeros((32, 32, 3), np.uint8), np.zeros((24, 32), np.float32), s, i / 10, np.zeros(7), 0.05)
         for i, s in enumerate(stages)
     ]
     write_video(frames, inputs["videos"] / EVALUATION / "failure_seed7.mp4", 10, "fake seed 7")

@@ -14,12 +14,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 from _dataset_fixtures import oracle_sync
-from click.testing import CliRunner
+from _rerun_fixtures import instances, read_rrd, times_ns, view
 
 from touchwild.formats.dataset import open_dataset
 from touchwild.formats.pads import PAD_COLS, PAD_ROWS, PAD_SIDES, TACTILE_SHAPE
 from touchwild.formats.preprocess import colormap
-from touchwild.pipeline.cli import main
 from touchwild.pipeline.dataset.config import DatasetParams
 from touchwild.pipeline.dvc_run import child_env, reset_signals
 from touchwild.pipeline.stages.dataset import run_dataset
@@ -37,35 +36,6 @@ def dataset_dir(tmp_path_factory, make_sessions):
     oracle_sync(raw, qr, align)
     params = DatasetParams(image_size_px=32, row_group_rows=32, workers=1)
     return run_dataset(raw, qr, align, out, params).dataset_dir
-
-
-def read_rrd(path) -> dict[str, list]:
-    """{entity path: [record batch, ...]} of the file's one recording, through Rerun's RrdReader."""
-    from rerun.chunk import RrdReader
-
-    reader = RrdReader(path)
-    assert len(reader.recordings()) == 1 and len(reader.blueprints()) == 1  # the data, and its layout
-    reader.store()  # the file is complete: it has its footer
-    streams: dict[str, list] = {}
-    for chunk in reader.stream():
-        streams.setdefault(chunk.entity_path, []).append(chunk.to_record_batch())
-    return streams
-
-
-def instances(batches: list, name: str) -> list:
-    """Every instance of component `name`, over the rows that have it (each row is a list)."""
-    columns = [batch.column(name) for batch in batches if name in batch.schema.names]
-    return [value for column in columns for row in column.to_pylist() for value in row]
-
-
-def times_ns(batches: list) -> list[int]:
-    """The rows' times on the `host_time` timeline (static rows have none)."""
-    timed = [batch.column("host_time") for batch in batches if "host_time" in batch.schema.names]
-    return [t for times in timed for t in times.cast("int64").to_pylist()]
-
-
-def view(*args: str):
-    return CliRunner().invoke(main, ["view", *args])
 
 
 def test_a_saved_episode_holds_every_stream_at_the_dataset_s_times(dataset_dir, tmp_path):
