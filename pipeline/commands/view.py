@@ -19,8 +19,9 @@ SHOWN_KEYS = 10  # episode keys listed in the error for an unknown one
 
 
 def open_episode(dataset: Path, episode: str | None):
-    """The dataset's rows of `episode` (default: its first) and the episode's key; a ClickException
-    naming the folder or the episode when either is not there."""
+    """The episode's key, the dataset's rows of `episode` (default: its first), the number of
+    episodes and the dataset's folder; a ClickException naming the folder or the episode when
+    either is not there."""
     from touchwild.formats.dataset import StaleDatasetError, open_dataset
     from touchwild.formats.schema import SchemaError
     from touchwild.pipeline.view.episode import COLUMNS
@@ -37,7 +38,7 @@ def open_episode(dataset: Path, episode: str | None):
         shown = keys[:SHOWN_KEYS] + ([f"... ({len(keys)} in all)"] if len(keys) > SHOWN_KEYS else [])
         listed = ", ".join(shown)
         raise click.ClickException(f"--episode {key}: not in {handle.root}; its SESSION/DEMO keys: {listed}")
-    return key, handle.episode(key, COLUMNS), len(keys)
+    return key, handle.episode(key, COLUMNS), len(keys), handle.root
 
 
 def open_evaluation(folder: Path, seed: int | None):
@@ -76,12 +77,29 @@ def open_evaluation(folder: Path, seed: int | None):
     return name, job, seed, next(row for row in rows if row["seed"] == seed)
 
 
-def _dataset_view(dataset: Path, episode: str | None):
-    from touchwild.pipeline.view.episode import blueprint, log_episode
+def _dataset_view(dataset: Path, episode: str | None, qr: Path | None):
+    from touchwild.pipeline.view.episode import blueprint, log_episode, log_qr_fit, qr_views
 
-    key, rows, n_episodes = open_episode(dataset, episode)
+    key, rows, n_episodes, root = open_episode(dataset, episode)
     click.echo(f"episode {key}: {rows.num_rows} frames ({n_episodes} episodes; --episode picks one)")
-    return key, partial(log_episode, rows), blueprint()
+    clock_file = (qr or root.parent / "qr") / f"{key}.clock.json"
+    clock = json.loads(clock_file.read_text()) if clock_file.is_file() else None
+    if clock is None or clock.get("status") != "ok" or "codes" not in clock:
+        why = (
+            "not there"
+            if clock is None
+            else f"status {clock.get('status')}: {clock.get('reason')}"
+            if clock.get("status") != "ok"
+            else "holds no codes"
+        )
+        click.echo(f"no QR clock fit shown: {clock_file} {why} (--qr DIR names qr_decode's folder)")
+        return key, partial(log_episode, rows), blueprint()
+
+    def log(recording) -> None:
+        log_episode(rows, recording)
+        log_qr_fit(clock, recording)
+
+    return key, log, blueprint(*qr_views())
 
 
 def _evaluation_view(folder: Path, seed: int | None):
@@ -136,6 +154,12 @@ def serve(recording, layout, web_port: int, grpc_port: int) -> None:
 )
 @click.option("--episode", default=None, help="SESSION/DEMO key (default: the dataset's first episode)")
 @click.option(
+    "--qr",
+    type=click.Path(path_type=Path, file_okay=False),
+    default=None,
+    help="qr_decode's folder, for the QR clock fit (default: qr/ beside the dataset folder)",
+)
+@click.option(
     "--evaluation",
     type=click.Path(path_type=Path, file_okay=False),
     default=None,
@@ -153,24 +177,26 @@ def serve(recording, layout, web_port: int, grpc_port: int) -> None:
 def view(
     dataset: Path | None,
     episode: str | None,
+    qr: Path | None,
     evaluation: Path | None,
     seed: int | None,
     save: Path | None,
     web_port: int,
     grpc_port: int,
 ) -> None:
-    """Show a dataset episode (camera, both pads and their force, pose and gripper width on the host
-    clock) or an evaluation's episode, replayed from its seed (the same streams on the simulation's
-    clock, with each chunk as predicted and as run, the stages met and the end) in Rerun
-    (docs/view.md)."""
+    """Show a dataset episode (camera, both pads and their force, pose and gripper width, its QR
+    clock fit, on the host clock) or an evaluation's episode, replayed from its seed (the same
+    streams on the simulation's clock, each chunk as predicted and as run, the stages met and the
+    end) in Rerun (docs/view.md)."""
     import rerun as rr
 
     if (dataset is None) == (evaluation is None):
         raise click.UsageError("give one of --dataset DIR and --evaluation DIR")
-    if (episode is not None and dataset is None) or (seed is not None and evaluation is None):
-        raise click.UsageError("--episode goes with --dataset, --seed with --evaluation")
+    dataset_only = episode is not None or qr is not None
+    if (dataset_only and dataset is None) or (seed is not None and evaluation is None):
+        raise click.UsageError("--episode and --qr go with --dataset, --seed with --evaluation")
     if dataset is not None:
-        recording_id, log, layout = _dataset_view(dataset, episode)
+        recording_id, log, layout = _dataset_view(dataset, episode, qr)
     else:
         recording_id, log, layout = _evaluation_view(evaluation, seed)
     recording = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)

@@ -8,6 +8,7 @@
 | `world/trajectory` | the whole pose path, a static 3-D line | — |
 | `world/gripper` | the pose (translation, quaternion) with axes | `image_time_ns` |
 | `gripper_width` | the gripper opening | `image_time_ns` |
+| `qr/{first,last}_sighting_ms`, `qr/lit_ms` | the lead-in's QR clock fit, per code | its `encoded_ns` |
 
 A pad sample paired with several frames is logged once. Rows without a pose or width (a session
 without a trajectory) log neither. `log_pads` and `log_pose` serve a replayed rollout too
@@ -122,3 +123,34 @@ def log_pose(times: list, pose: np.ndarray, width: np.ndarray, recording) -> Non
         recording=recording,
     )
     rr.send_columns("gripper_width", times, rr.Scalars.columns(scalars=width), recording=recording)
+
+
+def qr_views() -> tuple:
+    """The view the QR clock fit adds to `blueprint`'s."""
+    import rerun.blueprint as rrb
+
+    return (rrb.TimeSeriesView(origin="/qr", name="QR clock fit: fitted frame time - code lit (ms)"),)
+
+
+def log_qr_fit(clock: dict, recording) -> None:
+    """A demo's QR clock fit (qr_decode's `<demo>.clock.json`), at each code's encoded host time: the
+    fitted times of its first and last sightings and the end of its lit interval, each relative to
+    the code's lit start (a good fit keeps both sightings within 0..lit, as the sync figure draws)."""
+    import rerun as rr
+
+    codes = clock["codes"]
+    lit = np.array(codes["lit_ms"], float)  # (C,)
+    streams = {
+        "first_sighting_ms": np.array(codes["first_ms"], float) - lit,
+        "last_sighting_ms": np.array(codes["last_ms"], float) - lit,
+        "lit_ms": np.array([np.nan if end is None else end for end in codes["lit_end_ms"]], float) - lit,
+    }
+    encoded_ns = np.array(codes["encoded_ns"], np.int64)
+    for name, values in streams.items():
+        kept = np.isfinite(values)  # a code still lit at the lead-in's end has no lit end
+        rr.send_columns(
+            f"qr/{name}",
+            host_times(encoded_ns[kept]),
+            rr.Scalars.columns(scalars=values[kept]),
+            recording=recording,
+        )

@@ -3,6 +3,7 @@ reader: every stream on the host-clock timeline at the dataset's times; clear er
 
 from __future__ import annotations
 
+import json
 import signal
 import socket
 import subprocess
@@ -22,20 +23,26 @@ from touchwild.formats.preprocess import colormap
 from touchwild.pipeline.dataset.config import DatasetParams
 from touchwild.pipeline.dvc_run import child_env, reset_signals
 from touchwild.pipeline.stages.dataset import run_dataset
+from touchwild.pipeline.stages.qr_decode import QrDecodeParams, run_qr_decode
 
 pytest.importorskip("rerun")
 
 
 @pytest.fixture(scope="module")
-def dataset_dir(tmp_path_factory, make_sessions):
-    root = tmp_path_factory.mktemp("view")
-    raw, qr, align, out = (root / n for n in ("raw", "qr", "align", "out"))
+def raw_dir(tmp_path_factory, make_sessions):
+    raw = tmp_path_factory.mktemp("view") / "raw"
     (session,) = make_sessions(n_sessions=1, demos=2, duration_s=2.0, seed=5)
     raw.mkdir()
     (raw / session.name).symlink_to(session, target_is_directory=True)
-    oracle_sync(raw, qr, align)
+    return raw
+
+
+@pytest.fixture(scope="module")
+def dataset_dir(raw_dir):
+    qr, align, out = (raw_dir.parent / n for n in ("qr", "align", "out"))
+    oracle_sync(raw_dir, qr, align)
     params = DatasetParams(image_size_px=32, row_group_rows=32, workers=1)
-    return run_dataset(raw, qr, align, out, params).dataset_dir
+    return run_dataset(raw_dir, qr, align, out, params).dataset_dir
 
 
 def test_a_saved_episode_holds_every_stream_at_the_dataset_s_times(dataset_dir, tmp_path):
@@ -86,6 +93,35 @@ def test_a_saved_episode_holds_every_stream_at_the_dataset_s_times(dataset_dir, 
     assert times_ns(streams["/gripper_width"]) == tracked_ns
     width = instances(streams["/gripper_width"], "Scalars:scalars")
     np.testing.assert_allclose(width, rows["gripper_width"].filter(tracked).to_numpy(), rtol=1e-6)
+
+
+def test_the_qr_clock_fit_is_shown_at_each_code_s_time(raw_dir, dataset_dir, tmp_path):
+    qr = tmp_path / "qr"
+    assert not run_qr_decode(raw_dir, qr, QrDecodeParams(workers=1)).failed  # the real decode and fit
+    key = open_dataset(dataset_dir).keys[1]
+    clock = json.loads((qr / f"{key}.clock.json").read_text())
+    codes = clock["codes"]
+    result = view(
+        "--dataset", str(dataset_dir), "--episode", key, "--qr", str(qr), "--save", str(tmp_path / "q.rrd")
+    )
+    assert result.exit_code == 0 and "no QR clock fit" not in result.output, result.output
+    streams = read_rrd(tmp_path / "q.rrd")
+    assert len(codes["encoded_ns"]) >= 20
+    assert times_ns(streams["/qr/first_sighting_ms"]) == codes["encoded_ns"]
+    sighting = np.array(codes["first_ms"]) - np.array(codes["lit_ms"])
+    np.testing.assert_allclose(instances(streams["/qr/first_sighting_ms"], "Scalars:scalars"), sighting)
+    lit = [
+        (t, end - start)
+        for t, start, end in zip(codes["encoded_ns"], codes["lit_ms"], codes["lit_end_ms"])
+        if end
+    ]
+    assert times_ns(streams["/qr/lit_ms"]) == [t for t, _ in lit]
+    np.testing.assert_allclose(instances(streams["/qr/lit_ms"], "Scalars:scalars"), [v for _, v in lit])
+    assert "/qr/last_sighting_ms" in streams
+
+    without = view("--dataset", str(dataset_dir), "--episode", key, "--save", str(tmp_path / "n.rrd"))
+    assert without.exit_code == 0 and "no QR clock fit shown:" in without.output  # the fixture's has no codes
+    assert not any(entity.startswith("/qr") for entity in read_rrd(tmp_path / "n.rrd"))
 
 
 def test_without_episode_the_first_is_shown(dataset_dir, tmp_path):
