@@ -204,6 +204,7 @@ stages:
         - out/pretrain/${item.pretrain}
         - data/raw
         - pipeline/stages/policy.py
+        - pipeline/policy
         - pipeline/train_run.py
         - pipeline/oracle_state.py
         - models

@@ -358,7 +358,7 @@ def _bench(
 
     from touchwild.formats.params import load_section
     from touchwild.models.policy.config import ENCODERS
-    from touchwild.pipeline.stages.policy import PolicyParams
+    from touchwild.pipeline.policy.params import PolicyParams
     from touchwild.pipeline.stages.pretrain import PretrainParams
 
     encoder = load_section(PretrainParams, params_file, "pretrain").model.encoder

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import click
 
+from touchwild.pipeline.policy.params import PolicyParams
 from touchwild.pipeline.stage_record import Stage, StageRun
-from touchwild.pipeline.stages.policy import PolicyParams
 
 COLUMNS = ("run", "task", "encoder", "pretrain", "train_demos", "steps", "loss", "val_loss")
 EMPHASIS = ("with_pretraining", "without_pretraining")  # the paper's figure compares these two

@@ -8,7 +8,6 @@ import json
 import shutil
 from dataclasses import asdict
 
-import click
 import numpy as np
 import pytest
 import torch
@@ -265,7 +264,8 @@ def test_a_missing_stage1_file_names_the_stage_to_run(dataset_dir, tmp_path, mon
 
 def test_a_task_with_one_demo_cannot_be_split(dataset_dir):
     from touchwild.formats.dataset import open_dataset
-    from touchwild.pipeline.stages.policy import PolicyParams, _demos
+    from touchwild.pipeline.policy.params import PolicyParams
+    from touchwild.pipeline.policy.recipe import RunError, run_demos
 
     handle = open_dataset(dataset_dir)
     one = handle.keys[:1]
@@ -277,5 +277,5 @@ def test_a_task_with_one_demo_cannot_be_split(dataset_dir):
         def select(self, tasks):
             return one
 
-    with pytest.raises(click.ClickException, match=r"has 1 demo\(s\); the split needs at least 2"):
-        _demos(OneDemo(), params, "x", params.runs["x"])
+    with pytest.raises(RunError, match=r"has 1 demo\(s\); the split needs at least 2"):
+        run_demos(OneDemo(), params, "x", params.runs["x"])

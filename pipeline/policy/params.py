@@ -1,0 +1,56 @@
+"""The `policy:` section of params.yaml (docs/policy.md): the model beyond the stage-1 encoder, the
+training, the split and one entry per run."""
+
+from __future__ import annotations
+
+from pydantic import Field
+
+from touchwild.formats.params import Params
+from touchwild.models.policy.config import ROWS, AugmentConfig, DiffusionConfig, PolicyTrainConfig, UNetConfig
+from touchwild.pipeline.stage_record import variant_entry
+
+
+class PolicyModelParams(Params):
+    """What `models.policy.PolicyConfig` takes beyond the encoder (which comes from stage 1)."""
+
+    tactile_dim: int = Field(512, ge=1)  # `without_cross_attention`'s tactile CNN feature
+    obs_horizon: int = Field(2, ge=1)
+    action_horizon: int = Field(16, ge=1)
+    unet: UNetConfig = UNetConfig()
+    diffusion: DiffusionConfig = DiffusionConfig()
+    augment: AugmentConfig = AugmentConfig()  # image crop and colour jitter in training (off by default)
+
+
+class PolicySplitParams(Params):
+    val_fraction: float = Field(0.1, ge=0, lt=1)  # whole demos, seeded
+    seed: int = 42
+
+
+class PolicyRunParams(Params):
+    """One `policy@<run>`: what it trains on and with which encoder."""
+
+    task: str
+    encoder: str = Field(pattern="^(" + "|".join(ROWS) + ")$")
+    pretrain: str = (
+        "full"  # the pretrain variant (dvc.yaml: --stage1 out/pretrain/<it>); required by dvc.yaml
+    )
+    demos: int | None = Field(None, ge=1)  # only this many training demos (the low-data ablation)
+    epochs: int | None = Field(None, ge=1)  # overrides train.epochs
+
+
+class PolicyParams(Params):
+    """The `policy:` section of params.yaml (docs/policy.md)."""
+
+    model: PolicyModelParams = PolicyModelParams()
+    train: PolicyTrainConfig = PolicyTrainConfig()
+    batch_size: int = Field(64, ge=1)
+    loader_workers: int = Field(1, ge=0)
+    device: str = Field("auto", pattern="^(auto|cpu|cuda(:[0-9]+)?)$")
+    control_rate_hz: float = Field(10.0, gt=0)  # one obs/action step; the env's control_rate_hz
+    anchor_every: int = Field(1, ge=1)  # every n-th row anchors a window (1: every row, as diffusion_policy)
+    sessions: tuple[str, ...] = ()  # only sessions matching these patterns (fnmatch; empty: every session)
+    split: PolicySplitParams = PolicySplitParams()
+    runs: dict[str, PolicyRunParams] = Field(min_length=1)
+
+    def run(self, name: str | None) -> PolicyRunParams:
+        return variant_entry(self.runs, name, "policy run", "policy.runs")
