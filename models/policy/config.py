@@ -2,10 +2,10 @@
 
 `PolicyConfig()` and `PolicyTrainConfig()` are the paper's values (ViT-B/16 at 224 px, obs horizon
 2, action horizon 16, DDPM 50 / DDIM 16 steps, AdamW (0.95, 0.999), 3e-4 / 3e-5, batch 64 is the
-caller's, 60 epochs). The observation encoder is one of `ROWS`: `ENCODERS` (the paper's four rows
-and this project's `tokens`) and the `state` oracle (privileged state, `state_keys`); its
-architecture is an `EncoderConfig` of stage 1, so a pretrained encoder and its policy cannot
-disagree on shapes.
+caller's, 60 epochs). The observation encoder is one of `ENCODER_ROWS` (its class, fusion and
+stage-1 weights): `ENCODERS` (the paper's four rows and this project's `tokens`) and the `state`
+oracle (privileged state, `state_keys`); its architecture is an `EncoderConfig` of stage 1, so a
+pretrained encoder and its policy cannot disagree on shapes.
 """
 
 from __future__ import annotations
@@ -21,20 +21,34 @@ from touchwild.models.weights_metadata import read_metadata
 
 FORMAT = "touchwild.policy/1"  # a policy file's metadata format (`Policy.save`)
 
-EncoderName = Literal[
-    "vision_only", "without_cross_attention", "without_pretraining", "with_pretraining", "tokens", "state"
-]
-ENCODERS: tuple[str, ...] = (
-    "vision_only",  # the ViT's CLS token (+ proprioception)
-    "without_cross_attention",  # CLS concatenated with a 512-d tactile CNN feature
-    "without_pretraining",  # the stage-1 encoder, not pretrained (CLIP init where weights exist)
-    "with_pretraining",  # the stage-1 encoder with its EMA weights loaded
-    "tokens",  # this project's token-level fusion, pretrained
-)
-ORACLE = "state"  # the diagnostic row: the privileged state the task's expert reads, no image or pads
-ROWS: tuple[str, ...] = (*ENCODERS, ORACLE)  # every encoder a policy may have
-PRETRAINED = ("with_pretraining", "tokens")  # the encoders that load stage-1 weights
-FUSION_OF = {"without_pretraining": "cls", "with_pretraining": "cls", "tokens": "tokens"}
+
+@dataclass(frozen=True)
+class EncoderRow:
+    """One observation encoder a policy may have: the class that builds it (`module:Class`, whose
+    `from_config(PolicyConfig)` makes it, imported when built), the stage-1 fusion it needs (None:
+    any), whether it starts from the stage-1 file's weights, and whether it reads the env's
+    privileged state in place of the image and pads. A new row is its class plus one entry here."""
+
+    builder: str
+    fusion: str | None = None
+    loads_stage1: bool = False
+    privileged: bool = False
+
+
+_BUILT_IN = "touchwild.models.policy.obs_encoder"
+ENCODER_ROWS: dict[str, EncoderRow] = {
+    "vision_only": EncoderRow(f"{_BUILT_IN}:VisionOnly"),  # the tower's summary token (+ proprioception)
+    "without_cross_attention": EncoderRow(f"{_BUILT_IN}:ConcatTactile"),  # ... and a 512-d tactile CNN
+    "without_pretraining": EncoderRow(f"{_BUILT_IN}:FusedVisuoTactile", fusion="cls"),  # stage 1's, fresh
+    "with_pretraining": EncoderRow(f"{_BUILT_IN}:FusedVisuoTactile", fusion="cls", loads_stage1=True),
+    # this project's token-level fusion, pretrained
+    "tokens": EncoderRow(f"{_BUILT_IN}:FusedVisuoTactile", fusion="tokens", loads_stage1=True),
+    "state": EncoderRow(f"{_BUILT_IN}:PrivilegedState", privileged=True),  # the diagnostic oracle
+}
+ROWS: tuple[str, ...] = tuple(ENCODER_ROWS)  # every encoder a policy may have
+# the paper's four and `tokens`: the rows that see the image and pads
+ENCODERS: tuple[str, ...] = tuple(n for n, row in ENCODER_ROWS.items() if not row.privileged)
+(ORACLE,) = (n for n, row in ENCODER_ROWS.items() if row.privileged)  # "state"
 
 
 @dataclass(frozen=True)
@@ -90,7 +104,7 @@ class AugmentConfig:
 class PolicyConfig:
     """Observation encoder, denoiser, schedules and horizons of one policy."""
 
-    encoder: EncoderName = "with_pretraining"
+    encoder: str = "with_pretraining"  # a key of ENCODER_ROWS
     vision_tactile: EncoderConfig = field(default_factory=EncoderConfig)  # the stage-1 architecture
     tactile_dim: int = 512  # `without_cross_attention`'s tactile CNN feature
     obs_horizon: int = 2  # image, tactile and proprioception steps
@@ -101,16 +115,16 @@ class PolicyConfig:
     augment: AugmentConfig = field(default_factory=AugmentConfig)  # the image rows' training augmentation
 
     def __post_init__(self) -> None:
-        if self.encoder not in ROWS:
-            close = difflib.get_close_matches(str(self.encoder), ROWS, n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else f"; known: {', '.join(ROWS)}"
+        if self.encoder not in ENCODER_ROWS:
+            close = difflib.get_close_matches(str(self.encoder), ENCODER_ROWS, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else f"; known: {', '.join(ENCODER_ROWS)}"
             raise ValueError(f"PolicyConfig: unknown encoder {self.encoder!r}{hint}")
-        if (self.encoder == ORACLE) != bool(self.state_keys):
+        if self.row.privileged != bool(self.state_keys):
             raise ValueError(
-                "PolicyConfig: the `state` encoder needs state_keys (the privileged values it reads) and "
+                f"PolicyConfig: the `{ORACLE}` encoder needs state_keys (the privileged values it reads) and "
                 f"no other encoder takes them; got encoder {self.encoder!r} with {len(self.state_keys)} keys"
             )
-        fusion = FUSION_OF.get(self.encoder)
+        fusion = self.row.fusion
         if fusion is not None and self.vision_tactile.fusion != fusion:
             raise ValueError(
                 f"PolicyConfig: encoder {self.encoder!r} needs vision_tactile.fusion {fusion!r}, "
@@ -126,9 +140,13 @@ class PolicyConfig:
             )
 
     @property
+    def row(self) -> EncoderRow:
+        return ENCODER_ROWS[self.encoder]
+
+    @property
     def pretrained(self) -> bool:
         """Whether this encoder starts from stage-1 weights."""
-        return self.encoder in PRETRAINED
+        return self.row.loads_stage1
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> PolicyConfig:

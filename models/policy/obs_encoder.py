@@ -1,7 +1,9 @@
 """The policy's observation encoders: one per row of the paper's comparison table (+ `tokens`),
 and the `state` oracle.
 
-Each reads the observation keys of its `reads` and maps one step of them to features (N, F): the
+Each is built by `from_config(PolicyConfig)` through its row of `ENCODER_ROWS`
+(`build_obs_encoder`), reads the observation keys of its `reads` and maps one step of them to
+features (N, F): the
 image rows take image (N, 3, H, W) in [0, 1] and tactile (N, 1, 24, 32); the oracle takes the
 privileged state (N, S) alone.
 
@@ -21,6 +23,8 @@ parameters that start from CLIP weights (none for the oracle and the `cnn` tower
 
 from __future__ import annotations
 
+import dataclasses
+import importlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -31,7 +35,7 @@ from touchwild.models.checkpoint import check_state_dict, offline, read_weights
 from touchwild.models.config import EncoderConfig
 from touchwild.models.encoder import VisuoTactileEncoder
 from touchwild.models.policy.augment import ImageAugment
-from touchwild.models.policy.config import ORACLE, AugmentConfig, PolicyConfig
+from touchwild.models.policy.config import AugmentConfig, PolicyConfig
 from touchwild.models.policy.normalizer import RangeNormalizer
 from touchwild.models.tactile import Colormap, TactileCNN, as_tactile_image
 from touchwild.models.tower import Tower
@@ -63,6 +67,10 @@ class VisionOnly(ImageRow):
         self.vision = build_tower(config.vision)
         self.feature_dim = self.vision.width
 
+    @classmethod
+    def from_config(cls, config: PolicyConfig) -> VisionOnly:
+        return cls(config.vision_tactile, config.augment)
+
     @property
     def tower(self) -> Tower:
         return self.vision
@@ -79,6 +87,10 @@ class ConcatTactile(VisionOnly):
         self.tactile_cnn = TactileCNN(tactile_dim)
         self.feature_dim = self.vision.width + tactile_dim
 
+    @classmethod
+    def from_config(cls, config: PolicyConfig) -> ConcatTactile:
+        return cls(config.vision_tactile, config.augment, config.tactile_dim)
+
     def forward(self, image: torch.Tensor, tactile: torch.Tensor) -> torch.Tensor:
         cls = super().forward(image, tactile)  # (N, W)
         touch = self.tactile_cnn(self.colormap(as_tactile_image(tactile)))  # (N, 512)
@@ -90,6 +102,10 @@ class FusedVisuoTactile(ImageRow):
         super().__init__(augment)
         self.encoder = VisuoTactileEncoder(config)
         self.feature_dim = 2 * config.embed_dim
+
+    @classmethod
+    def from_config(cls, config: PolicyConfig) -> FusedVisuoTactile:
+        return cls(config.vision_tactile, config.augment)
 
     @property
     def tower(self) -> Tower:
@@ -109,6 +125,10 @@ class PrivilegedState(nn.Module):
         self.norm = RangeNormalizer(len(keys))
         self.feature_dim = len(keys)
 
+    @classmethod
+    def from_config(cls, config: PolicyConfig) -> PrivilegedState:
+        return cls(config.state_keys)
+
     def forward(self, state: torch.Tensor) -> torch.Tensor:
         return self.norm(state)  # (N, S)
 
@@ -118,16 +138,12 @@ class PrivilegedState(nn.Module):
 
 
 def build_obs_encoder(config: PolicyConfig) -> nn.Module:
-    """The encoder named by `config.encoder`, freshly initialised (CLIP weights fetched where its
-    vision config names them, except for the encoders whose weights come from stage 1)."""
-    if config.encoder == ORACLE:
-        return PrivilegedState(config.state_keys)
-    vision_tactile = offline(config.vision_tactile) if config.pretrained else config.vision_tactile
-    if config.encoder == "vision_only":
-        return VisionOnly(vision_tactile, config.augment)
-    if config.encoder == "without_cross_attention":
-        return ConcatTactile(vision_tactile, config.augment, config.tactile_dim)
-    return FusedVisuoTactile(vision_tactile, config.augment)
+    """The encoder of `config.encoder`'s row (`ENCODER_ROWS`), freshly initialised: CLIP weights
+    fetched where its vision config names them, except for the rows whose weights come from stage 1."""
+    if config.pretrained:
+        config = dataclasses.replace(config, vision_tactile=offline(config.vision_tactile))
+    module, _, name = config.row.builder.partition(":")
+    return getattr(importlib.import_module(module), name).from_config(config)
 
 
 def stage1_config(path: Path) -> EncoderConfig:

@@ -67,11 +67,12 @@ def policy_config(encoder_config, model, encoder: str = "with_pretraining"):
     """The `PolicyConfig` of `encoder` on the stage-1 architecture `encoder_config` (built offline:
     random init) and `model` (params.yaml `policy.model`), the fusion set to what the encoder needs."""
     from touchwild.models.checkpoint import offline
-    from touchwild.models.policy.config import FUSION_OF, PolicyConfig
+    from touchwild.models.policy.config import ENCODER_ROWS, PolicyConfig
 
     vision_tactile = offline(encoder_config)
-    if encoder in FUSION_OF:
-        vision_tactile = dataclasses.replace(vision_tactile, fusion=FUSION_OF[encoder])
+    fusion = ENCODER_ROWS[encoder].fusion
+    if fusion is not None:
+        vision_tactile = dataclasses.replace(vision_tactile, fusion=fusion)
     return PolicyConfig(
         encoder=encoder,
         vision_tactile=vision_tactile,

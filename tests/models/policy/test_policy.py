@@ -8,10 +8,12 @@ import numpy as np
 import pytest
 import torch
 from _policy_fixtures import SyntheticWindows, tiny_policy
+from torch import nn
 
 from touchwild.models.checkpoint import save_weights
 from touchwild.models.encoder import VisuoTactileEncoder
 from touchwild.models.policy import ENCODERS, Policy, PolicyConfig, UNetConfig
+from touchwild.models.policy.config import ENCODER_ROWS, EncoderRow
 from touchwild.models.policy.normalizer import RangeNormalizer
 from touchwild.models.policy.unet import ConditionalUnet1D
 
@@ -35,6 +37,37 @@ def test_every_encoder_trains_and_samples_chunks_of_the_action_horizon(encoder):
     cond = policy.condition(batch["obs"])
     assert cond.shape == (3, 2 * (policy.obs_encoder.feature_dim + 10))
     assert policy.predict(batch["obs"]).shape == (3, 8, 10)
+
+
+class MeanColour(nn.Module):
+    """A row from outside the package: each image's mean colour, the pads unread."""
+
+    reads = ("image", "tactile")
+    feature_dim = 3
+
+    @classmethod
+    def from_config(cls, config: PolicyConfig) -> MeanColour:
+        return cls()
+
+    def forward(self, image: torch.Tensor, tactile: torch.Tensor) -> torch.Tensor:
+        return image.float().mean(dim=(-2, -1))  # (N, 3)
+
+    def pretrained_parameters(self) -> list[nn.Parameter]:
+        return []
+
+
+def test_a_new_row_is_its_class_and_one_registry_entry(monkeypatch):
+    monkeypatch.setitem(ENCODER_ROWS, "mean_colour", EncoderRow(f"{__name__}:MeanColour"))
+    torch.manual_seed(0)
+    policy = Policy(tiny_policy("mean_colour"))
+    assert isinstance(policy.obs_encoder, MeanColour) and not policy.config.pretrained
+    batch = _batch()
+    cond = policy.condition(batch["obs"])
+    assert cond.shape == (3, 2 * (3 + 10))
+    torch.testing.assert_close(cond.view(3, 2, 13)[:, :, :3], batch["obs"]["image"].mean(dim=(-2, -1)))
+    assert policy.predict(batch["obs"]).shape == (3, 8, 10)
+    with pytest.raises(ValueError, match="unknown encoder 'mean_color'; did you mean 'mean_colour'"):
+        PolicyConfig(encoder="mean_color")
 
 
 def test_the_feature_widths_are_the_papers_rows():
