@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from touchwild.capture import protocol as p
-from touchwild.capture.patterns import PATTERNS
+from touchwild.capture.patterns import PATTERNS, Pattern
 
 QUIET_BEFORE_DISCONNECT_S = 0.3  # let the reader drain what is in flight before the pty goes
 DRAIN_TIMEOUT_S = 30.0  # the longest an unplug waits for `drained` (a host that stopped reading)
@@ -85,9 +85,15 @@ class EmulatorCounts:
 
 class PadEmulator:
     def __init__(
-        self, config: EmulatorConfig, link: Path, drained: Callable[[int], bool] | None = None
+        self,
+        config: EmulatorConfig,
+        link: Path,
+        drained: Callable[[int], bool] | None = None,
+        pattern: Pattern | None = None,
     ) -> None:
         self.config, self.link = config, Path(link)
+        # what the pad reads: `config.pattern`'s, or a caller's (a simulated world's pad, for deployment)
+        self.pattern = pattern or PATTERNS[config.pattern]
         self.drained = drained  # (bytes sent so far) -> has the host read them all? (see module doc)
         self.bytes_sent = 0  # over every connection
         self.counts = EmulatorCounts()
@@ -135,7 +141,7 @@ class PadEmulator:
                 frame_seq, seq = seq, seq + 1
                 c.made += 1
                 device_us = start_us + round((now - clock0) * 1e6 * (1 + cfg.drift_ppm * 1e-6))
-                values = PATTERNS[cfg.pattern](frame_seq, now - clock0, rng)  # (12, 32)
+                values = self.pattern(frame_seq, now - clock0, rng)  # (12, 32)
                 if cfg.baud > 0:  # the wire idles only when the transmit queue ran dry
                     wire_s = (
                         p.FRAME_LEN * p.WIRE_BITS_PER_BYTE / cfg.baud

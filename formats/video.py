@@ -238,9 +238,14 @@ class VideoWriter:
     def __enter__(self) -> VideoWriter:
         return self
 
-    def __exit__(self, exc_type, exc, tb) -> None:
+    def close(self) -> None:
+        """Finish the file: it appears at `path` with every frame written so far."""
         self._writer.release()
+        os.replace(self._partial, self.path)
+
+    def __exit__(self, exc_type, exc, tb) -> None:
         if exc_type is None:
-            os.replace(self._partial, self.path)
+            self.close()
         else:
+            self._writer.release()
             self._partial.unlink(missing_ok=True)

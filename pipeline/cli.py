@@ -22,6 +22,7 @@ COMMANDS: dict[str, str] = {
     "import": "touchwild.pipeline.commands.interop:import_",
     "export": "touchwild.pipeline.commands.interop:export",
     "view": "touchwild.pipeline.commands.view:view",
+    "deploy": "touchwild.pipeline.commands.deploy:deploy",
 }
 
 BENCHMARKS: dict[str, str] = {

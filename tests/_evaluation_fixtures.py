@@ -16,8 +16,9 @@ from touchwild.pipeline.cli import main
 TASK = "test_tube_collection"
 
 
-def tiny_policy_dir(folder):
-    """`folder` holding a random tiny policy (normalisers from small actions) and its data.json."""
+def tiny_policy_dir(folder, proprio=None):
+    """`folder` holding a random tiny policy (normalisers from small actions and `proprio` (N, 2, 10),
+    random by default) and its data.json."""
     folder.mkdir(parents=True)
     torch.manual_seed(0)
     encoder = EncoderConfig.from_dict(TINY_PRETRAIN["model"]["encoder"])
@@ -28,7 +29,7 @@ def tiny_policy_dir(folder):
     actions[..., 3], actions[..., 7] = 1.0, 1.0  # identity rotations
     actions[..., 9] = torch.linspace(0.02, 0.08, 4)[:, None]  # widths
     actions[..., :3] = 0.01 * torch.randn(4, 8, 3)  # small moves
-    policy.fit_normalizers(actions, torch.randn(4, 2, 10))
+    policy.fit_normalizers(actions, torch.randn(4, 2, 10) if proprio is None else proprio)
     policy.save(folder / "policy_ema.safetensors")
     data = {"task": TASK, "encoder": "without_pretraining", "train": ["sim-a/demo_00"], "val": []}
     data["data_hash"] = "x"

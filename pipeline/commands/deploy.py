@@ -1,0 +1,158 @@
+"""`touchwild deploy`: a trained policy driving a robot at its control rate (docs/deploy.md)."""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+from pathlib import Path
+
+import click
+
+
+def _stop_on_sigterm() -> None:
+    """SIGTERM stops like Ctrl-C: the robot is held and the log closed."""
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, handler)
+
+
+def _evaluation(folder: Path) -> dict:
+    try:
+        summary = json.loads((folder / "summary.json").read_text())
+    except FileNotFoundError as error:
+        raise click.ClickException(
+            f"--evaluation {folder}: no summary.json (run `dvc repro evaluate@{folder.name}`)"
+        ) from error
+    if "rollout" not in summary:
+        raise click.ClickException(f"--evaluation {folder}: its summary.json keeps no rollout job; re-run it")
+    return summary
+
+
+def _config(config_file: Path | None, policy_file: Path, env: dict | None, overrides: dict):
+    """The DeployConfig of --config (or the defaults), the env of an evaluation where given, its
+    image size and obs horizon the policy's (as evaluate sets them)."""
+    import yaml
+
+    from touchwild.formats.params import ParamsError
+    from touchwild.models.policy.config import read_policy_config
+    from touchwild.pipeline.deploy.config import DeployConfig
+
+    data = yaml.safe_load(config_file.read_text()) if config_file else {}
+    if not isinstance(data, dict):
+        raise click.ClickException(f"--config {config_file}: expected a mapping of DeployConfig fields")
+    try:
+        policy = read_policy_config(policy_file)
+    except (ValueError, FileNotFoundError) as error:
+        raise click.ClickException(f"--policy: {error}") from error
+    env = {**data.get("env", {}), **(env or {})}
+    env.update(image_size_px=policy.vision_tactile.vision.image_size_px, obs_horizon=policy.obs_horizon)
+    try:
+        return DeployConfig.model_validate({**data, **overrides, "env": env})
+    except ValueError as error:
+        raise click.ClickException(
+            f"--config {config_file or '(defaults)'}: {ParamsError(None, [str(error)])}"
+        ) from error
+
+
+@click.command()
+@click.option(
+    "--policy", "policy_file", type=click.Path(path_type=Path, dir_okay=False), help="policy_ema.safetensors"
+)
+@click.option(
+    "--evaluation",
+    type=click.Path(path_type=Path, file_okay=False, exists=True),
+    help="out/evaluate/NAME: its policy, task, env, execute_steps and seeds (--robot sim), to compare with",
+)
+@click.option("--robot", required=True, type=click.Choice(["sim", "franky", "ur"]))
+@click.option("--host", default="", help="the arm's address (franky, ur)")
+@click.option(
+    "--camera", required=True, help="sim (the simulated world's), /dev/videoN, an index, or a video file"
+)
+@click.option("--left", "left", required=True, help="the left pad's serial port, or sim")
+@click.option("--right", "right", required=True, help="the right pad's serial port, or sim")
+@click.option("--session", "session_dir", required=True, type=click.Path(path_type=Path, file_okay=False))
+@click.option("--task", default="", help="the task (--robot sim: the simulated world's)")
+@click.option(
+    "--seed", type=int, help="--robot sim: the first episode's seed (default 0, or the evaluation's)"
+)
+@click.option("--episodes", type=int, help="--robot sim: episodes, seeds seed, seed + 1, ... (default 1)")
+@click.option("--config", "config_file", type=click.Path(path_type=Path, dir_okay=False, exists=True),
+              help="YAML of DeployConfig fields: latency, safety, env, ... (docs/deploy.md)")  # fmt: skip
+@click.option("--execute-steps", type=int, help="control steps between observations (default 8)")
+@click.option("--max-duration-s", type=float, help="end an episode after this long")
+@click.option("--camera-in-flange", default="0,0,0,0,0,0,1", show_default=True,
+              help="a real arm's camera pose in its flange frame: x,y,z,qx,qy,qz,qw (m)")  # fmt: skip
+@click.option("--no-realtime", is_flag=True, help="franky: allow a kernel without realtime (a simulator)")
+@click.option("--stall-camera-after-s", type=float, help="fault test: the camera stops delivering then")
+@click.option(
+    "--no-stop-key", is_flag=True, help="do not watch the terminal for the stop key (q, Esc, space)"
+)
+def deploy(policy_file, evaluation, robot, host, camera, left, right, session_dir, task, seed, episodes,
+           config_file, execute_steps, max_duration_s, camera_in_flange, no_realtime, stall_camera_after_s,
+           no_stop_key) -> None:  # fmt: skip
+    """Run a policy on a robot: observations live, latency matched, safety limits, every step logged
+    to --session in the raw format."""
+    import numpy as np
+
+    import touchwild.models.policy  # noqa: F401  before any MuJoCo EGL context (diffusers may crash after)
+    from touchwild.formats.actions import pose_to_mat
+    from touchwild.pipeline.deploy.budget import format_budget
+    from touchwild.pipeline.deploy.session import SessionSpec, run_session
+
+    compared, env, sampler = None, None, None
+    if evaluation is not None:
+        compared = _evaluation(evaluation)
+        job = compared["rollout"]
+        policy_file = policy_file or Path(job["policy_file"])
+        task, env = task or job["task"], job["env"]
+        execute_steps = execute_steps or job["execute_steps"]
+        sampler = tuple(job["sampler"]) if job["sampler"] else None
+        if seed is None and episodes is None:
+            seeds = tuple(compared["seeds"])
+        else:
+            seeds = tuple(
+                range(seed or compared["seeds"][0], (seed or compared["seeds"][0]) + (episodes or 1))
+            )
+    else:
+        seeds = tuple(range(seed or 0, (seed or 0) + (episodes or 1)))
+    if policy_file is None:
+        raise click.UsageError("give --policy FILE or --evaluation DIR")
+    if robot == "sim" and not task:
+        raise click.UsageError("--robot sim needs --task (the simulated world's) or --evaluation")
+    if robot != "sim" and not host:
+        raise click.UsageError(f"--robot {robot} needs --host (the arm's address)")
+    overrides = {k: v for k, v in (("execute_steps", execute_steps), ("max_duration_s", max_duration_s)) if v}
+    config = _config(config_file, policy_file, env, overrides)
+    mount = np.array([float(v) for v in camera_in_flange.split(",")])
+    if mount.shape != (7,):
+        raise click.BadParameter("x,y,z,qx,qy,qz,qw: seven numbers", param_hint="--camera-in-flange")
+    spec = SessionSpec(
+        policy_file, session_dir, robot, camera, {"left": left, "right": right}, config, task, seeds, host,
+        pose_to_mat(mount), not no_realtime, sampler, stall_camera_after_s,
+        None if no_stop_key or not sys.stdin.isatty() else sys.stdin.fileno(),
+    )  # fmt: skip
+    _stop_on_sigterm()
+    count = len(seeds) if robot == "sim" else 1
+    click.echo(f"deploy: {policy_file} on --robot {robot}, {count} episode(s) -> {session_dir}")
+    try:
+        summary = run_session(spec, echo=click.echo)
+    except (ValueError, RuntimeError, FileExistsError, OSError) as error:
+        raise click.ClickException(str(error)) from error
+    click.echo(format_budget(summary["budget"], config.env.control_rate_hz))
+    if "whole_task" in summary:
+        w = summary["whole_task"]
+        line = f"Whole Task {w['successes']}/{w['n']} [{w['low']:.2f}, {w['high']:.2f}]"
+        if compared is not None:
+            c = compared["columns"]["Whole Task"]
+            interval = f"[{c['low']:.2f}, {c['high']:.2f}]"
+            line += f"; evaluation {compared['evaluation']}: {c['successes']}/{c['n']} {interval}"
+        click.echo(line)
+    click.echo(f"log: {session_dir} (deploy/steps.jsonl, deploy/summary.json)")
+    if summary["stops"]:
+        last = summary["stops"][-1]
+        raise click.ClickException(
+            f"{len(summary['stops'])} stop(s); the last: {last['limit']}: {last['message']}"
+        )
