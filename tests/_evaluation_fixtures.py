@@ -16,19 +16,20 @@ from touchwild.pipeline.cli import main
 TASK = "test_tube_collection"
 
 
-def tiny_policy_dir(folder, proprio=None):
-    """`folder` holding a random tiny policy (normalisers from small actions and `proprio` (N, 2, 10),
-    random by default) and its data.json."""
+def tiny_policy_dir(folder, proprio=None, actions=None):
+    """`folder` holding a random tiny policy (normalisers from `actions` (N, 8, 10), small moves by
+    default, and `proprio` (N, 2, 10), random by default) and its data.json."""
     folder.mkdir(parents=True)
     torch.manual_seed(0)
     encoder = EncoderConfig.from_dict(TINY_PRETRAIN["model"]["encoder"])
     unet = UNetConfig(down_dims=(16, 32), kernel_size=3)
     config = PolicyConfig("without_pretraining", encoder, tactile_dim=16, action_horizon=8, unet=unet)
     policy = Policy(config)
-    actions = torch.zeros(4, 8, 10)
-    actions[..., 3], actions[..., 7] = 1.0, 1.0  # identity rotations
-    actions[..., 9] = torch.linspace(0.02, 0.08, 4)[:, None]  # widths
-    actions[..., :3] = 0.01 * torch.randn(4, 8, 3)  # small moves
+    default_actions = torch.zeros(4, 8, 10)
+    default_actions[..., 3], default_actions[..., 7] = 1.0, 1.0  # identity rotations
+    default_actions[..., 9] = torch.linspace(0.02, 0.08, 4)[:, None]  # widths
+    default_actions[..., :3] = 0.01 * torch.randn(4, 8, 3)  # small moves
+    actions = actions if actions is not None else default_actions
     policy.fit_normalizers(actions, torch.randn(4, 2, 10) if proprio is None else proprio)
     policy.save(folder / "policy_ema.safetensors")
     data = {"task": TASK, "encoder": "without_pretraining", "train": ["sim-a/demo_00"], "val": []}

@@ -47,6 +47,7 @@ class ServoRobot:
         self.schedule = WaypointSchedule()
         self.error: BaseException | None = None
         self._target: tuple[np.ndarray, float] | None = None  # (7,) camera pose, width: the setpoint
+        self._command = threading.Lock()  # one command to the arm at a time: the servo's or a hold
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._servo_loop, name="servo", daemon=True)
 
@@ -66,8 +67,11 @@ class ServoRobot:
         self.schedule.replace(waypoints)
 
     def hold(self) -> None:
-        self.schedule.clear()
-        self._halt()
+        with self._command:
+            self.schedule.clear()
+            flange, width = self._measure()
+            self._target = (mat_to_pose(flange @ self.camera_in_flange), width)
+            self._halt(flange)
 
     def end_reason(self) -> str | None:
         return None if self.error is None else f"arm_error: {self.error!r}"
@@ -81,23 +85,24 @@ class ServoRobot:
     def _servo_loop(self) -> None:
         try:
             while not self._stop.wait(self.servo_s):
-                target = self.schedule.at(time.time_ns() + self.lookahead_ns)
-                if target is None:
-                    continue
-                self._target = target
-                pose, width = target
-                self._servo(pose_to_mat(pose) @ np.linalg.inv(self.camera_in_flange), width)
+                with self._command:
+                    target = self.schedule.at(time.time_ns() + self.lookahead_ns)
+                    if target is None:
+                        continue
+                    self._target = target
+                    pose, width = target
+                    self._servo(pose_to_mat(pose) @ np.linalg.inv(self.camera_in_flange), width)
         except BaseException as error:  # the loop sees it through end_reason()
             self.error = error
 
-    # an arm's own: its flange (4, 4) and gripper width; one servo command; stop moving
+    # an arm's own: its flange (4, 4) and gripper width; one servo command; stop at `flange` (4, 4)
     def _measure(self) -> tuple[np.ndarray, float]:
         raise NotImplementedError
 
     def _servo(self, flange: np.ndarray, width_m: float) -> None:
         raise NotImplementedError
 
-    def _halt(self) -> None:
+    def _halt(self, flange: np.ndarray) -> None:
         raise NotImplementedError
 
 
@@ -133,8 +138,12 @@ class FrankyRobot(ServoRobot):
             self.gripper.move_async(max(width_m, 0.0), 0.05)
             self._width_sent = width_m
 
-    def _halt(self) -> None:
-        self.robot.move(self.franky.CartesianStopMotion(), asynchronous=True)
+    def _halt(self, flange: np.ndarray) -> None:
+        """Decelerate to the pose measured now (the motion generator's own limits) and stay there."""
+        franky = self.franky
+        self.robot.move(
+            franky.CartesianMotion(franky.Affine(flange), franky.ReferenceType.Absolute), asynchronous=True
+        )
 
 
 class UrRobot(ServoRobot):
@@ -167,5 +176,5 @@ class UrRobot(ServoRobot):
         self.control.servoL([*flange[:3, 3], *rotvec], 0.5, 0.5, self.servo_s, 0.1, 300)
         self._width = width_m
 
-    def _halt(self) -> None:
+    def _halt(self, flange: np.ndarray) -> None:
         self.control.servoStop()

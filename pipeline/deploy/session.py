@@ -69,13 +69,13 @@ def load_policy(path: Path, sampler: tuple[str, int] | None):
     import torch
 
     from touchwild.models.policy import Policy
-    from touchwild.models.policy.config import ORACLE, read_policy_config
+    from touchwild.models.policy.config import read_policy_config
 
     config = read_policy_config(path)  # a ValueError naming the file when it is no policy file
-    if config.encoder == ORACLE:
+    if config.row.privileged:
         raise ValueError(
-            f"{path}: the `state` oracle reads the simulator's privileged state, which no robot gives; "
-            "deploy a policy of an image and pads encoder"
+            f"{path}: the `{config.encoder}` oracle reads the simulator's privileged state, which no robot "
+            "gives; deploy a policy of an image and pads encoder"
         )
     policy = Policy.load(path)
     if sampler is not None:

@@ -16,8 +16,18 @@ from touchwild.pipeline.deploy.session import SessionSpec
 LOOSE = {"max_step_m": 1.0, "max_step_deg": 180.0, "range_margin": 100.0}
 
 
-def tiny_policy(folder: Path, proprio=None) -> Path:
-    return tiny_policy_dir(folder, proprio) / "policy_ema.safetensors"
+def tiny_policy(folder: Path, proprio=None, actions=None) -> Path:
+    return tiny_policy_dir(folder, proprio, actions) / "policy_ema.safetensors"
+
+
+def still_actions(width_m: float):
+    """(4, 8, 10) training actions that all stay put at `width_m`: a policy fitted on them predicts
+    (within its normaliser's pinned range) no move and that width."""
+    import torch
+
+    actions = torch.zeros(4, 8, 10)
+    actions[..., 3], actions[..., 7], actions[..., 9] = 1.0, 1.0, width_m
+    return actions
 
 
 def sim_spec(tmp_path: Path, policy: Path, duration_s: float = 1.5, safety=None, **changes) -> SessionSpec:
