@@ -35,6 +35,7 @@ BENCHMARKS: dict[str, str] = {
     "pretrain": "touchwild.pipeline.bench.pretrain:pretrain",
     "policy": "touchwild.pipeline.bench.policy:policy",
     "repro": "touchwild.pipeline.bench.repro:repro",
+    "deploy": "touchwild.pipeline.bench.deploy:deploy",
 }
 
 

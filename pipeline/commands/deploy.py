@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import signal
 import sys
 from pathlib import Path
@@ -17,44 +16,6 @@ def _stop_on_sigterm() -> None:
         raise KeyboardInterrupt
 
     signal.signal(signal.SIGTERM, handler)
-
-
-def _evaluation(folder: Path) -> dict:
-    try:
-        summary = json.loads((folder / "summary.json").read_text())
-    except FileNotFoundError as error:
-        raise click.ClickException(
-            f"--evaluation {folder}: no summary.json (run `dvc repro evaluate@{folder.name}`)"
-        ) from error
-    if "rollout" not in summary:
-        raise click.ClickException(f"--evaluation {folder}: its summary.json keeps no rollout job; re-run it")
-    return summary
-
-
-def _config(config_file: Path | None, policy_file: Path, env: dict | None, overrides: dict):
-    """The DeployConfig of --config (or the defaults), the env of an evaluation where given, its
-    image size and obs horizon the policy's (as evaluate sets them)."""
-    import yaml
-
-    from touchwild.formats.params import ParamsError
-    from touchwild.models.policy.config import read_policy_config
-    from touchwild.pipeline.deploy.config import DeployConfig
-
-    data = yaml.safe_load(config_file.read_text()) if config_file else {}
-    if not isinstance(data, dict):
-        raise click.ClickException(f"--config {config_file}: expected a mapping of DeployConfig fields")
-    try:
-        policy = read_policy_config(policy_file)
-    except (ValueError, FileNotFoundError) as error:
-        raise click.ClickException(f"--policy: {error}") from error
-    env = {**data.get("env", {}), **(env or {})}
-    env.update(image_size_px=policy.vision_tactile.vision.image_size_px, obs_horizon=policy.obs_horizon)
-    try:
-        return DeployConfig.model_validate({**data, **overrides, "env": env})
-    except ValueError as error:
-        raise click.ClickException(
-            f"--config {config_file or '(defaults)'}: {ParamsError(None, [str(error)])}"
-        ) from error
 
 
 @click.command()
@@ -101,10 +62,14 @@ def deploy(policy_file, evaluation, robot, host, camera, left, right, session_di
     from touchwild.formats.actions import pose_to_mat
     from touchwild.pipeline.deploy.budget import format_budget
     from touchwild.pipeline.deploy.session import SessionSpec, run_session
+    from touchwild.pipeline.deploy.settings import deploy_config, read_evaluation
 
     compared, env, sampler = None, None, None
     if evaluation is not None:
-        compared = _evaluation(evaluation)
+        try:
+            compared = read_evaluation(evaluation)
+        except ValueError as error:
+            raise click.ClickException(str(error)) from error
         job = compared["rollout"]
         policy_file = policy_file or Path(job["policy_file"])
         task, env = task or job["task"], job["env"]
@@ -125,7 +90,10 @@ def deploy(policy_file, evaluation, robot, host, camera, left, right, session_di
     if robot != "sim" and not host:
         raise click.UsageError(f"--robot {robot} needs --host (the arm's address)")
     overrides = {k: v for k, v in (("execute_steps", execute_steps), ("max_duration_s", max_duration_s)) if v}
-    config = _config(config_file, policy_file, env, overrides)
+    try:
+        config = deploy_config(config_file, policy_file, env, overrides)
+    except (ValueError, FileNotFoundError) as error:
+        raise click.ClickException(f"--policy {policy_file}, --config {config_file}: {error}") from error
     mount = np.array([float(v) for v in camera_in_flange.split(",")])
     if mount.shape != (7,):
         raise click.BadParameter("x,y,z,qx,qy,qz,qw: seven numbers", param_hint="--camera-in-flange")

@@ -1,0 +1,62 @@
+"""`touchwild deploy` and `touchwild bench deploy` as a user runs them, on the simulated robot."""
+
+from __future__ import annotations
+
+import json
+
+import torch
+import yaml
+from _deploy_fixtures import LOOSE, tiny_policy
+from click.testing import CliRunner
+from safetensors.torch import save_file
+
+from touchwild.pipeline.cli import main
+
+
+def _deploy(tmp_path, policy, *extra):
+    config = tmp_path / "deploy.yaml"
+    config.write_text(yaml.safe_dump({"env": {"max_duration_s": 1.5}, "safety": LOOSE}))
+    args = ["deploy", "--policy", str(policy), "--robot", "sim", "--task", "test_tube_collection"]
+    args += ["--camera", "sim", "--left", "sim", "--right", "sim", "--session", str(tmp_path / "deploy-1")]
+    return CliRunner().invoke(main, [*args, "--seed", "500", "--config", str(config), *extra])
+
+
+def test_deploy_runs_an_episode_and_reports_its_end_budget_and_log(tmp_path):
+    result = _deploy(tmp_path, tiny_policy(tmp_path / "policy"))
+    assert result.exit_code == 0, result.output
+    assert "episode_seed500: " in result.output and "ended: time_limit" in result.output
+    assert "budget at 10 Hz over " in result.output and "Whole Task 0/1 [0.00, 0.79]" in result.output
+    summary = json.loads((tmp_path / "deploy-1" / "deploy" / "summary.json").read_text())
+    assert summary["config"]["env"]["image_size_px"] == 32  # the policy's, as evaluate sets it
+    assert summary["episodes"][0]["end_reason"] == "time_limit"
+
+
+def test_deploy_exits_non_zero_naming_the_limit_that_stopped_it(tmp_path):
+    result = _deploy(tmp_path, tiny_policy(tmp_path / "policy"), "--stall-camera-after-s", "1.5")
+    assert result.exit_code == 1
+    assert "Error: 1 stop(s); the last: stale_camera: camera sim: the newest sample is" in result.output
+
+
+def test_deploy_refuses_a_file_of_another_architecture(tmp_path):
+    other = tmp_path / "encoder_ema.safetensors"
+    save_file({"w": torch.zeros(2)}, str(other), metadata={"format": "touchwild.encoder/1"})
+    result = _deploy(tmp_path, other)
+    assert result.exit_code == 1
+    assert f"{other}: not a touchwild policy file" in result.output
+    assert not (tmp_path / "deploy-1").exists()
+
+
+def test_bench_deploy_prints_the_budget_beside_the_policy_alone(tmp_path):
+    args = [
+        "bench",
+        "deploy",
+        "--policy",
+        str(tiny_policy(tmp_path / "policy")),
+        "--task",
+        "test_tube_collection",
+    ]
+    result = CliRunner().invoke(main, [*args, "--episodes", "1", "--max-duration-s", "1.5", "--repeats", "3"])
+    assert result.exit_code == 0, result.output
+    assert "baseline: policy.act alone, 1 thread(s): p50 " in result.output
+    assert "budget at 10 Hz over " in result.output and "observation age p50 " in result.output
+    assert "cycle" in result.output.splitlines()[-1]  # the verdict
