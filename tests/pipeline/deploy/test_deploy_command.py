@@ -6,7 +6,7 @@ import json
 
 import torch
 import yaml
-from _deploy_fixtures import LOOSE, tiny_policy
+from _deploy_fixtures import LOOSE, still_actions, tiny_policy
 from click.testing import CliRunner
 from safetensors.torch import save_file
 
@@ -60,3 +60,29 @@ def test_bench_deploy_prints_the_budget_beside_the_policy_alone(tmp_path):
     assert "baseline: policy.act alone, 1 thread(s): p50 " in result.output
     assert "budget at 10 Hz over " in result.output and "observation age p50 " in result.output
     assert "cycle" in result.output.splitlines()[-1]  # the verdict
+
+
+def test_deploy_against_an_evaluation_runs_its_seeds_and_prints_both_rates(tmp_path):
+    from touchwild.pipeline.evaluate.rollouts import RolloutJob
+    from touchwild.pipeline.evaluate.stats import wilson
+    from touchwild.sim.env import EnvConfig
+
+    policy = tiny_policy(tmp_path / "policy", actions=still_actions(0.05))
+    env = EnvConfig(image_size_px=32, max_duration_s=0.8, action_lead_s=0.02, weld_timeconst_s=0.01)
+    job = RolloutJob(policy, "test_tube_collection", env, 4)
+    evaluation = tmp_path / "out" / "evaluate" / "tube"
+    evaluation.mkdir(parents=True)
+    summary = {"evaluation": "tube", "seeds": [700, 701], "columns": {"Whole Task": wilson(1, 2).as_dict()}}
+    (evaluation / "summary.json").write_text(json.dumps({**summary, "rollout": job.to_dict()}))
+    args = ["deploy", "--evaluation", str(evaluation), "--robot", "sim", "--camera", "sim"]
+    args += ["--left", "sim", "--right", "sim", "--session", str(tmp_path / "deploy-1")]
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 0, result.output
+    assert "episode_seed700: " in result.output and "episode_seed701: " in result.output
+    assert "Whole Task 0/2 [0.00, 0.66]; evaluation tube: 1/2 [0.09, 0.91]" in result.output
+    deployed = json.loads((tmp_path / "deploy-1" / "deploy" / "summary.json").read_text())
+    assert deployed["config"]["execute_steps"] == 4
+    assert (
+        deployed["config"]["env"]["action_lead_s"] == 0.02
+        and deployed["config"]["env"]["weld_timeconst_s"] == 0.01
+    )
