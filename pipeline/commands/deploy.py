@@ -18,6 +18,24 @@ def _stop_on_sigterm() -> None:
     signal.signal(signal.SIGTERM, handler)
 
 
+def _measure_camera_latency(camera: str, seconds: float, display_latency_ms: float) -> None:
+    from touchwild.pipeline.deploy.camera_latency import measure
+
+    click.echo(
+        f"hold the QR clock page (touchwild capture qr-clock) before camera {camera} for {seconds:g} s"
+    )
+    try:
+        result = measure(camera, seconds, display_latency_ms)
+    except (ValueError, RuntimeError) as error:
+        raise click.ClickException(str(error)) from error
+    low, high = result.spread_ms
+    click.echo(
+        f"camera {camera}: latency {result.latency_ms:.0f} ms over {result.frames} frames that showed a code "
+        f"(arrival - lit time p10 {low:.0f}, p90 {high:.0f} ms); in --config: "
+        f"latency: {{camera_ms: {result.latency_ms:.0f}}}"
+    )
+
+
 @click.command()
 @click.option(
     "--policy", "policy_file", type=click.Path(path_type=Path, dir_okay=False), help="policy_ema.safetensors"
@@ -27,14 +45,16 @@ def _stop_on_sigterm() -> None:
     type=click.Path(path_type=Path, file_okay=False, exists=True),
     help="out/evaluate/NAME: its policy, task, env, execute_steps and seeds (--robot sim), to compare with",
 )
-@click.option("--robot", required=True, type=click.Choice(["sim", "franky", "ur"]))
+@click.option("--robot", type=click.Choice(["sim", "franky", "ur"]), help="sim, or a real arm's client")
 @click.option("--host", default="", help="the arm's address (franky, ur)")
 @click.option(
     "--camera", required=True, help="sim (the simulated world's), /dev/videoN, an index, or a video file"
 )
-@click.option("--left", "left", required=True, help="the left pad's serial port, or sim")
-@click.option("--right", "right", required=True, help="the right pad's serial port, or sim")
-@click.option("--session", "session_dir", required=True, type=click.Path(path_type=Path, file_okay=False))
+@click.option("--left", "left", help="the left pad's serial port, or sim")
+@click.option("--right", "right", help="the right pad's serial port, or sim")
+@click.option(
+    "--session", "session_dir", type=click.Path(path_type=Path, file_okay=False), help="the log folder"
+)
 @click.option("--task", default="", help="the task (--robot sim: the simulated world's)")
 @click.option(
     "--seed", type=int, help="--robot sim: the first episode's seed (default 0, or the evaluation's)"
@@ -51,9 +71,14 @@ def _stop_on_sigterm() -> None:
 @click.option(
     "--no-stop-key", is_flag=True, help="do not watch the terminal for the stop key (q, Esc, space)"
 )
+@click.option("--measure-camera-latency-s", type=float,
+              help="only film the QR clock page this long and print latency.camera_ms")  # fmt: skip
+@click.option(
+    "--qr-display-latency-ms", default=0.0, show_default=True, help="the clock page's display delay"
+)
 def deploy(policy_file, evaluation, robot, host, camera, left, right, session_dir, task, seed, episodes,
            config_file, execute_steps, max_duration_s, camera_in_flange, no_realtime, stall_camera_after_s,
-           no_stop_key) -> None:  # fmt: skip
+           no_stop_key, measure_camera_latency_s, qr_display_latency_ms) -> None:  # fmt: skip
     """Run a policy on a robot: observations live, latency matched, safety limits, every step logged
     to --session in the raw format."""
     import numpy as np
@@ -64,6 +89,13 @@ def deploy(policy_file, evaluation, robot, host, camera, left, right, session_di
     from touchwild.pipeline.deploy.session import SessionSpec, run_session
     from touchwild.pipeline.deploy.settings import deploy_config, read_evaluation
 
+    if measure_camera_latency_s is not None:
+        _measure_camera_latency(camera, measure_camera_latency_s, qr_display_latency_ms)
+        return
+    missing = [name for name, value in (("--robot", robot), ("--left", left), ("--right", right),
+               ("--session", session_dir)) if not value]  # fmt: skip
+    if missing:
+        raise click.UsageError(f"missing {', '.join(missing)}")
     compared, env, sampler = None, None, None
     if evaluation is not None:
         try:
@@ -75,14 +107,11 @@ def deploy(policy_file, evaluation, robot, host, camera, left, right, session_di
         task, env = task or job["task"], job["env"]
         execute_steps = execute_steps or job["execute_steps"]
         sampler = tuple(job["sampler"]) if job["sampler"] else None
-        if seed is None and episodes is None:
-            seeds = tuple(compared["seeds"])
-        else:
-            seeds = tuple(
-                range(seed or compared["seeds"][0], (seed or compared["seeds"][0]) + (episodes or 1))
-            )
+    if compared is not None and seed is None and episodes is None:
+        seeds = tuple(compared["seeds"])  # the evaluation's own
     else:
-        seeds = tuple(range(seed or 0, (seed or 0) + (episodes or 1)))
+        first = seed if seed is not None else compared["seeds"][0] if compared is not None else 0
+        seeds = tuple(range(first, first + (episodes or 1)))
     if policy_file is None:
         raise click.UsageError("give --policy FILE or --evaluation DIR")
     if robot == "sim" and not task:
