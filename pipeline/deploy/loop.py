@@ -32,6 +32,7 @@ from touchwild.pipeline.deploy.streams import Stream
 
 Act = Callable[[dict[str, np.ndarray]], np.ndarray]  # the policy's observation -> (Ta, 10) chunk
 ROBOT_POLL_HZ = 100.0
+INTERRUPT = "interrupt"  # the stop of Ctrl-C or SIGTERM
 
 
 @dataclass
@@ -179,6 +180,8 @@ def run_episode(
         )
         watchdog.start()
         _cycles(act, policy, robot, sources, config, log, safety, builder, stops, report, action_latency_ns)
+    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (the command makes it one): a stop like the others
+        stops.fire(Stop(INTERRUPT, "interrupted (Ctrl-C or SIGTERM)"))
     finally:
         robot.hold()
         done.set()

@@ -69,6 +69,8 @@ class Pads:
             return f"its reader failed ({reader.error!r})"
         if reader.connected:
             return "connected"
+        if reader.link.connects == 0:
+            return f"port {self.ports[side]} never opened (is the pad plugged in, the path right?)"
         return f"port {self.ports[side]} disconnected ({reader.link.disconnects} disconnects)"
 
     def close(self) -> None:

@@ -4,8 +4,8 @@ episodes run through the loop into one session folder, and its summary.
 `--robot sim` runs one episode per seed, each in a fresh simulated world (`sim_robot.SimRobot`);
 the camera `sim` is that world's camera and the pads `sim` its pads, served on emulated serial
 ports. A real arm (`arms`) runs one episode, until a stop, the stop key or `max_duration_s`.
-The stop key ends the session; any other stop ends its episode (a simulated session goes on to
-its next seed, with the stop kept in the summary).
+The stop key and Ctrl-C (or SIGTERM) end the session; any other stop ends its episode (a
+simulated session goes on to its next seed, with the stop kept in the summary).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from touchwild.pipeline.deploy.budget import summarise
 from touchwild.pipeline.deploy.camera import OpenCvCamera
 from touchwild.pipeline.deploy.config import DeployConfig
 from touchwild.pipeline.deploy.log import DeployLog
-from touchwild.pipeline.deploy.loop import PolicyInfo, Sources, run_episode
+from touchwild.pipeline.deploy.loop import INTERRUPT, PolicyInfo, Sources, run_episode
 from touchwild.pipeline.deploy.pads import Pads, emulated_ports
 from touchwild.pipeline.deploy.safety import Stop, Stops
 from touchwild.pipeline.deploy.stop_key import StopKey
@@ -180,6 +180,8 @@ def run_session(spec: SessionSpec, echo=print) -> dict:
             }
             episodes.append(episode)
             echo(_episode_line(episode))
+            if report.stop is not None and report.stop.limit == INTERRUPT:
+                break
     finally:
         done.set()
         if pads is not None:

@@ -129,3 +129,31 @@ def test_the_stop_key_stops_the_session(tmp_path):
     (episode,) = summary["episodes"]  # the second seed never starts
     stop = _check_log(spec.session_dir, episode, "stop_key")
     assert stop["message"] == "the stop key (q) was pressed"
+
+
+def test_a_pad_that_never_answers_stops_the_start_naming_it(tmp_path):
+    missing = tmp_path / "no-such-pad"
+    spec = sim_spec(tmp_path, tiny_policy(tmp_path / "policy"), pads={"left": str(missing), "right": "sim"})
+    spec = sim_spec(
+        tmp_path,
+        spec.policy_file,
+        **{**vars(spec), "config": spec.config.model_copy(update={"start_timeout_s": 2.0})},
+    )
+    (episode,) = run_session(spec)["episodes"]
+    assert episode["stop"]["limit"] == "start" and episode["steps"] == 0
+    assert f"pad left ({missing}): port {missing} never opened" in episode["stop"]["message"]
+
+
+def test_ctrl_c_stops_the_session_as_a_stop(tmp_path):
+    import _thread
+
+    timer = threading.Timer(3.0, _thread.interrupt_main)
+    timer.start()
+    try:
+        spec = sim_spec(tmp_path, tiny_policy(tmp_path / "policy"), duration_s=8.0, seeds=(500, 501))
+        summary = run_session(spec)
+    finally:
+        timer.cancel()
+    (episode,) = summary["episodes"]
+    stop = _check_log(spec.session_dir, episode, "interrupt")
+    assert stop["message"] == "interrupted (Ctrl-C or SIGTERM)"
