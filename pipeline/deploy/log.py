@@ -44,10 +44,12 @@ def read_steps(session_dir: Path) -> list[dict]:
 class DeployLog:
     def __init__(self, session_dir: Path, meta: SessionMeta, fps: float):
         self.session_dir, self.fps = Path(session_dir), fps
-        steps = self.session_dir / DEPLOY_DIR / STEPS_FILE
-        if steps.exists():
-            raise FileExistsError(f"{steps} exists: deploy into a new session folder (--session)")
+        if self.session_dir.exists() and any(self.session_dir.iterdir()):
+            raise FileExistsError(
+                f"{self.session_dir} is not empty: deploy into a new session folder (--session)"
+            )
         write_session_meta(meta, self.session_dir)
+        steps = self.session_dir / DEPLOY_DIR / STEPS_FILE
         self.events = CaptureLog(steps)
         self._rows: dict[str, list] = {name: [] for name in TRAJECTORY_COLUMNS}
         self._video: VideoWriter | None = None

@@ -86,3 +86,15 @@ def test_deploy_against_an_evaluation_runs_its_seeds_and_prints_both_rates(tmp_p
         deployed["config"]["env"]["action_lead_s"] == 0.02
         and deployed["config"]["env"]["weld_timeconst_s"] == 0.01
     )
+
+
+def test_deploy_never_writes_into_a_folder_that_holds_something(tmp_path):
+    recording = tmp_path / "deploy-1"
+    recording.mkdir()
+    (recording / "tactile_left.csv").write_text("a recording's\n")
+    result = _deploy(tmp_path, tiny_policy(tmp_path / "policy"))
+    assert (
+        result.exit_code == 1
+        and f"{recording} is not empty: deploy into a new session folder" in result.output
+    )
+    assert (recording / "tactile_left.csv").read_text() == "a recording's\n"
