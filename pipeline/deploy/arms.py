@@ -76,6 +76,9 @@ class ServoRobot:
     def end_reason(self) -> str | None:
         return None if self.error is None else f"arm_error: {self.error!r}"
 
+    def report(self) -> dict:
+        return {}
+
     def close(self) -> None:
         self.hold()
         self._stop.set()

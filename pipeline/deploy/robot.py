@@ -43,4 +43,7 @@ class Robot(Protocol):
     def end_reason(self) -> str | None:
         """Why the episode ended by itself (a simulated task's end), or None while it goes on."""
 
+    def report(self) -> dict:
+        """What the robot says of its episode, for the summary (a simulated task's stages, its lag)."""
+
     def close(self) -> None: ...

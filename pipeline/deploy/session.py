@@ -142,12 +142,14 @@ def run_session(spec: SessionSpec, echo=print) -> dict:
         if spec.stall_camera_after_s is not None
         else Stream(f"camera {spec.camera}")
     )
-    episodes, pads, emulated = [], None, tempfile.TemporaryDirectory(prefix="touchwild-pads-")
+    episodes, pads, stop_key = [], None, None
+    emulated = tempfile.TemporaryDirectory(prefix="touchwild-pads-")
     try:
         if spec.camera != SIM:
             OpenCvCamera(spec.camera, camera, config.latency.camera_ms, done).start()
         if spec.stop_fd is not None:
-            StopKey(spec.stop_fd, lambda key: _stop_key(current, key), done).start()
+            stop_key = StopKey(spec.stop_fd, lambda key: _stop_key(current, key), done)
+            stop_key.start()
         seeds = spec.seeds if spec.robot == SIM else (None,)
         for seed in seeds:
             if current.key is not None:
@@ -173,8 +175,7 @@ def run_session(spec: SessionSpec, echo=print) -> dict:
                 "chunks": report.chunks,
                 "stop": None if report.stop is None else report.stop.as_dict(),
                 "end_reason": report.end_reason,
-                "stages": getattr(robot, "info", {}).get("stages"),
-                "max_lag_ms": getattr(robot, "max_lag_ns", 0) / 1e6,
+                **robot.report(),
                 "budget": summarise(report.budget),
                 "budget_rows": report.budget,
             }
@@ -184,6 +185,8 @@ def run_session(spec: SessionSpec, echo=print) -> dict:
                 break
     finally:
         done.set()
+        if stop_key is not None:
+            stop_key.join(timeout=1.0)  # it gives the terminal its settings back
         if pads is not None:
             pads.close()
         emulators_done.set()
@@ -215,8 +218,8 @@ def _stop_key(current: _Current, key: str) -> None:
 def _episode_line(episode: dict) -> str:
     stop = episode["stop"]
     end = f"stopped: {stop['limit']}: {stop['message']}" if stop else f"ended: {episode['end_reason']}"
-    whole = episode["stages"] and episode["stages"].get("Whole Task")
-    task = "" if episode["stages"] is None else f", Whole Task {'yes' if whole else 'no'}"
+    stages = episode.get("stages")
+    task = "" if stages is None else f", Whole Task {'yes' if stages['Whole Task'] else 'no'}"
     return f"{episode['episode']}: {episode['steps']} steps, {episode['chunks']} chunks{task}; {end}"
 
 
@@ -234,7 +237,7 @@ def _summary(spec: SessionSpec, episodes: list[dict]) -> dict:
         "budget": summarise([row for e in episodes for row in e["budget_rows"]]),
         "stops": [e["stop"] for e in episodes if e["stop"]],
     }
-    staged = [e for e in episodes if e["stages"] is not None]
+    staged = [e for e in episodes if e.get("stages") is not None]
     if staged:
         summary["whole_task"] = wilson(
             sum(bool(e["stages"]["Whole Task"]) for e in staged), len(staged)

@@ -48,7 +48,7 @@ class SimRobot:
         self.schedule = WaypointSchedule()
         self.max_lag_ns = 0
         self.error: BaseException | None = None
-        self.info: dict = {}  # the env's last info (stages, end reason): for the caller's report only
+        self.info: dict = {}  # the env's info at the episode's end (stages, end reason): for `report`
         self._lock = threading.Lock()
         self._state: RobotState | None = None
         self._counts = np.zeros((2, 12, 32), np.uint16)
@@ -76,6 +76,10 @@ class SimRobot:
         if self.error is not None:
             return f"simulator_error: {self.error!r}"
         return self._end_reason
+
+    def report(self) -> dict:
+        """The task's stages when the episode ended (or was closed) and the worst lag behind the host."""
+        return {"stages": self.info.get("stages"), "max_lag_ms": self.max_lag_ns / 1e6}
 
     def close(self) -> None:
         self._stop.set()

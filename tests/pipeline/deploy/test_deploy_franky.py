@@ -92,8 +92,15 @@ def test_the_franky_adapter_reads_and_follows_a_plan_on_the_simulated_arm(franka
             pose[0] += 0.002 * i
             plan.append(Waypoint(now + i * 100_000_000, pose, 0.03))
         robot.send(plan)
-        time.sleep(3.0)
+        deadline = (
+            time.monotonic() + 15.0
+        )  # the double is a Python MuJoCo server: slower than real time when loaded
         end = robot.read()
+        while time.monotonic() < deadline and not (
+            abs(end.pose[0] - start.pose[0] - 0.02) < 0.004 and abs(end.width_m - 0.03) < 0.005
+        ):
+            time.sleep(0.2)
+            end = robot.read()
         assert end.pose[0] - start.pose[0] == pytest.approx(0.02, abs=0.004)
         np.testing.assert_allclose(end.pose[1:3], start.pose[1:3], atol=0.004)
         assert end.width_m == pytest.approx(0.03, abs=0.005)
