@@ -61,9 +61,10 @@ def deploy(
 
     import touchwild.models.policy  # noqa: F401  before any MuJoCo EGL context
     from touchwild.pipeline.bench.timing import busy_cpus, machine_line
+    from touchwild.pipeline.commands.options import repo_params
     from touchwild.pipeline.deploy.budget import format_budget
     from touchwild.pipeline.deploy.session import SessionSpec, run_session
-    from touchwild.pipeline.deploy.settings import deploy_config, read_evaluation
+    from touchwild.pipeline.deploy.settings import deploy_config, evaluate_env, read_evaluation
 
     env, execute = None, {}
     if evaluation is not None:
@@ -78,7 +79,7 @@ def deploy(
     click.echo(f"baseline: policy.act alone, {threads} thread(s): p50 {median:.0f} / p99 {p99:.0f} ms")
     if max_duration_s is not None:
         env = {**(env or {}), "max_duration_s": max_duration_s}
-    config = deploy_config(None, policy_file, env, execute)
+    config = deploy_config(None, policy_file, env, execute, evaluate_env(repo_params(None)))
     with tempfile.TemporaryDirectory(prefix="touchwild-bench-deploy-") as scratch:
         folder = session_dir or Path(scratch) / "bench-deploy"
         seeds = tuple(range(seed, seed + episodes))

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import click
 
+from touchwild.pipeline.commands.options import params_option, repo_params
+
 
 def _stop_on_sigterm() -> None:
     """SIGTERM stops like Ctrl-C: the robot is held and the log closed."""
@@ -62,6 +64,10 @@ def _measure_camera_latency(camera: str, seconds: float, display_latency_ms: flo
 @click.option("--episodes", type=int, help="--robot sim: episodes, seeds seed, seed + 1, ... (default 1)")
 @click.option("--config", "config_file", type=click.Path(path_type=Path, dir_okay=False, exists=True),
               help="YAML of DeployConfig fields: latency, safety, env, ... (docs/deploy.md)")  # fmt: skip
+@params_option(
+    "params_file",
+    "params.yaml or a profile: its evaluate.env is the simulated robot's (default: the checkout's)",
+)
 @click.option("--execute-steps", type=int, help="control steps between observations (default 8)")
 @click.option("--max-duration-s", type=float, help="end an episode after this long")
 @click.option("--camera-in-flange", default="0,0,0,0,0,0,1", show_default=True,
@@ -77,8 +83,9 @@ def _measure_camera_latency(camera: str, seconds: float, display_latency_ms: flo
     "--qr-display-latency-ms", default=0.0, show_default=True, help="the clock page's display delay"
 )
 def deploy(policy_file, evaluation, robot, host, camera, left, right, session_dir, task, seed, episodes,
-           config_file, execute_steps, max_duration_s, camera_in_flange, no_realtime, stall_camera_after_s,
-           no_stop_key, measure_camera_latency_s, qr_display_latency_ms) -> None:  # fmt: skip
+           config_file, params_file, execute_steps, max_duration_s, camera_in_flange, no_realtime,
+           stall_camera_after_s, no_stop_key, measure_camera_latency_s,
+           qr_display_latency_ms) -> None:  # fmt: skip
     """Run a policy on a robot: observations live, latency matched, safety limits, every step logged
     to --session in the raw format."""
     import numpy as np
@@ -87,7 +94,7 @@ def deploy(policy_file, evaluation, robot, host, camera, left, right, session_di
     from touchwild.formats.actions import pose_to_mat
     from touchwild.pipeline.deploy.budget import format_budget
     from touchwild.pipeline.deploy.session import SessionSpec, run_session
-    from touchwild.pipeline.deploy.settings import deploy_config, read_evaluation
+    from touchwild.pipeline.deploy.settings import deploy_config, evaluate_env, read_evaluation
 
     if measure_camera_latency_s is not None:
         _measure_camera_latency(camera, measure_camera_latency_s, qr_display_latency_ms)
@@ -120,7 +127,8 @@ def deploy(policy_file, evaluation, robot, host, camera, left, right, session_di
         raise click.UsageError(f"--robot {robot} needs --host (the arm's address)")
     overrides = {k: v for k, v in (("execute_steps", execute_steps), ("max_duration_s", max_duration_s)) if v}
     try:
-        config = deploy_config(config_file, policy_file, env, overrides)
+        base_env = evaluate_env(repo_params(params_file)) if robot == "sim" else {}
+        config = deploy_config(config_file, policy_file, env, overrides, base_env)
     except (ValueError, FileNotFoundError) as error:
         raise click.ClickException(f"--policy {policy_file}, --config {config_file}: {error}") from error
     mount = np.array([float(v) for v in camera_in_flange.split(",")])

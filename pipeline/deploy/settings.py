@@ -7,7 +7,7 @@ from pathlib import Path
 
 import yaml
 
-from touchwild.formats.params import ParamsError
+from touchwild.formats.params import ParamsError, read_params
 from touchwild.pipeline.deploy.config import DeployConfig
 
 
@@ -27,18 +27,31 @@ def read_evaluation(folder: Path) -> dict:
     return summary
 
 
+def evaluate_env(params_file: Path | None) -> dict:
+    """The `evaluate.env` section of a params file or profile (the closed-loop env evaluations run:
+    the arm's stiffness, the lead, the action reference), {} without one."""
+    if params_file is None:
+        return {}
+    return dict(read_params(Path(params_file)).get("evaluate", {}).get("env", {}))
+
+
 def deploy_config(
-    config_file: Path | None, policy_file: Path, env: dict | None = None, overrides: dict | None = None
+    config_file: Path | None,
+    policy_file: Path,
+    env: dict | None = None,
+    overrides: dict | None = None,
+    base_env: dict | None = None,
 ) -> DeployConfig:
-    """The DeployConfig of `config_file` (else the defaults), with an evaluation's `env` where given,
-    `overrides` on top, and the policy's image size and obs horizon (as evaluate sets them)."""
+    """The DeployConfig of `config_file` (else the defaults) over `base_env` (a params file's
+    `evaluate.env`), with an evaluation's `env` where given, `overrides` on top, and the policy's
+    image size and obs horizon (as evaluate sets them)."""
     from touchwild.models.policy.config import read_policy_config
 
     data = yaml.safe_load(Path(config_file).read_text()) if config_file else {}
     if not isinstance(data, dict):
         raise ValueError(f"--config {config_file}: expected a mapping of DeployConfig fields")
     policy = read_policy_config(policy_file)  # a ValueError naming the file when it is no policy file
-    merged_env = {**data.get("env", {}), **(env or {})}
+    merged_env = {**(base_env or {}), **data.get("env", {}), **(env or {})}
     merged_env.update(
         image_size_px=policy.vision_tactile.vision.image_size_px, obs_horizon=policy.obs_horizon
     )

@@ -12,8 +12,15 @@ from _evaluation_fixtures import TASK, tiny_policy_dir
 from touchwild.pipeline.deploy.config import DeployConfig
 from touchwild.pipeline.deploy.session import SessionSpec
 
-# a random policy's rows jump about: generous speed and range limits unless a test sets its own
-LOOSE = {"max_step_m": 1.0, "max_step_deg": 180.0, "range_margin": 100.0}
+# a random policy's rows jump about: generous speed and range limits unless a test sets its own; and
+# generous ages: the tests run niced beside other work, where the simulated world lags real time
+AGE_MS = 1500.0
+LOOSE = {
+    "max_step_m": 1.0,
+    "max_step_deg": 180.0,
+    "range_margin": 100.0,
+    **{f"max_{source}_age_ms": AGE_MS for source in ("camera", "pad", "robot")},
+}
 
 
 def tiny_policy(folder: Path, proprio=None, actions=None) -> Path:

@@ -13,26 +13,37 @@ from safetensors.torch import save_file
 from touchwild.pipeline.cli import main
 
 
-def _deploy(tmp_path, policy, *extra):
+def _deploy(tmp_path, policy, *extra, duration_s: float = 1.5):
     config = tmp_path / "deploy.yaml"
-    config.write_text(yaml.safe_dump({"env": {"max_duration_s": 1.5}, "safety": LOOSE}))
+    config.write_text(yaml.safe_dump({"env": {"max_duration_s": duration_s}, "safety": LOOSE}))
     args = ["deploy", "--policy", str(policy), "--robot", "sim", "--task", "test_tube_collection"]
     args += ["--camera", "sim", "--left", "sim", "--right", "sim", "--session", str(tmp_path / "deploy-1")]
     return CliRunner().invoke(main, [*args, "--seed", "500", "--config", str(config), *extra])
 
 
 def test_deploy_runs_an_episode_and_reports_its_end_budget_and_log(tmp_path):
-    result = _deploy(tmp_path, tiny_policy(tmp_path / "policy"))
+    params = tmp_path / "params.yaml"  # the simulated robot is the evaluations' env: its arm, its lead
+    params.write_text(
+        yaml.safe_dump({"evaluate": {"env": {"weld_timeconst_s": 0.02, "action_lead_s": 0.03}}})
+    )
+    result = _deploy(tmp_path, tiny_policy(tmp_path / "policy"), "--params", str(params))
     assert result.exit_code == 0, result.output
     assert "episode_seed500: " in result.output and "ended: time_limit" in result.output
     assert "budget at 10 Hz over " in result.output and "Whole Task 0/1 [0.00, 0.79]" in result.output
     summary = json.loads((tmp_path / "deploy-1" / "deploy" / "summary.json").read_text())
     assert summary["config"]["env"]["image_size_px"] == 32  # the policy's, as evaluate sets it
+    assert (
+        summary["config"]["env"]["weld_timeconst_s"] == 0.02
+        and summary["config"]["env"]["action_lead_s"] == 0.03
+    )
+    assert summary["config"]["env"]["max_duration_s"] == 1.5  # --config's, over the params file's
     assert summary["episodes"][0]["end_reason"] == "time_limit"
 
 
 def test_deploy_exits_non_zero_naming_the_limit_that_stopped_it(tmp_path):
-    result = _deploy(tmp_path, tiny_policy(tmp_path / "policy"), "--stall-camera-after-s", "1.5")
+    result = _deploy(
+        tmp_path, tiny_policy(tmp_path / "policy"), "--stall-camera-after-s", "1.5", duration_s=8.0
+    )
     assert result.exit_code == 1
     assert "Error: 1 stop(s); the last: stale_camera: camera sim: the newest sample is" in result.output
 

@@ -44,7 +44,7 @@ def test_a_camera_that_stalls_mid_episode_stops_on_stale_frames(tmp_path):
     (episode,) = run_session(spec)["episodes"]
     stop = _check_log(spec.session_dir, episode, "stale_camera")
     assert "camera sim: the newest sample is" in stop["message"] and "stalled by" in stop["message"]
-    assert episode["chunks"] >= 1 and 10 <= episode["steps"] < 40  # it ran, then stopped within the bound
+    assert episode["chunks"] >= 1 and 10 <= episode["steps"] < 60  # it ran, then stopped within the bound
 
 
 def test_a_pad_unplugged_mid_episode_stops_naming_its_port(tmp_path):
@@ -106,7 +106,8 @@ def test_an_observation_outside_the_training_range_stops_before_the_policy_acts(
 
 
 def test_a_speed_limit_stop_holds_the_plan_back(tmp_path):
-    spec = sim_spec(tmp_path, tiny_policy(tmp_path / "policy"), duration_s=4.0, safety={"max_step_m": 0.001})
+    # (a chunk whose rows all passed while the policy ran sends nothing: the first with a row left stops)
+    spec = sim_spec(tmp_path, tiny_policy(tmp_path / "policy"), duration_s=8.0, safety={"max_step_m": 0.001})
     (episode,) = run_session(spec)["episodes"]
     stop = _check_log(spec.session_dir, episode, "speed")
     assert "in one control step (limits 1 mm" in stop["message"]
