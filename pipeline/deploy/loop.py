@@ -228,7 +228,7 @@ def _cycles(act, policy, robot, sources, config, log, safety, builder, stops, re
             config.env.action_lead_s, action_latency_ns,
         )  # fmt: skip
         current = sources.robot.newest().value
-        stop = safety.plan(plan.waypoints, current.target_pose)
+        stop = safety.plan(plan.waypoints, current.target_pose, time.time_ns(), config.period_ns)
         if stop is not None:
             stops.fire(stop)
             return

@@ -106,12 +106,15 @@ class SafetyMonitor:
                 )
         return None
 
-    def plan(self, waypoints: Sequence[Waypoint], from_pose: np.ndarray) -> Stop | None:
-        """Every target inside the workspace, each within the speed limit of the one before it
-        (the first of the robot's current setpoint `from_pose` (7,))."""
+    def plan(
+        self, waypoints: Sequence[Waypoint], from_pose: np.ndarray, from_ns: int, period_ns: int
+    ) -> Stop | None:
+        """Every target inside the workspace, and no faster than the speed limit's distance a control
+        step from the one before it (the first: from the robot's setpoint `from_pose` (7,) at
+        `from_ns`, over however many steps lie between them, at least one)."""
         lim = self.limits
         low, high = np.array(lim.workspace_min_m), np.array(lim.workspace_max_m)
-        previous = pose_to_mat(from_pose)
+        previous, previous_ns = pose_to_mat(from_pose), from_ns
         for k, w in enumerate(waypoints):
             xyz = w.pose[:3]
             if np.any(xyz < low) or np.any(xyz > high):
@@ -121,16 +124,17 @@ class SafetyMonitor:
                     f"{list(lim.workspace_min_m)} .. {list(lim.workspace_max_m)} m",
                 )
             target = pose_to_mat(w.pose)
-            step_m = float(np.linalg.norm(target[:3, 3] - previous[:3, 3]))
+            steps = max((w.time_ns - previous_ns) / period_ns, 1.0)
+            step_m = float(np.linalg.norm(target[:3, 3] - previous[:3, 3])) / steps
             cos = (np.trace(previous[:3, :3].T @ target[:3, :3]) - 1) / 2
-            step_deg = float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+            step_deg = float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))) / steps
             if step_m > lim.max_step_m or step_deg > lim.max_step_deg:
                 return Stop(
                     "speed",
-                    f"target {k} moves {step_m * 1000:.0f} mm and {step_deg:.1f} deg in one control step "
+                    f"target {k} moves {step_m * 1000:.0f} mm and {step_deg:.1f} deg a control step "
                     f"(limits {lim.max_step_m * 1000:.0f} mm, {lim.max_step_deg:.0f} deg)",
                 )
-            previous = target
+            previous, previous_ns = target, w.time_ns
         return None
 
     def observation(self, proprio: np.ndarray, offset: np.ndarray, scale: np.ndarray) -> Stop | None:

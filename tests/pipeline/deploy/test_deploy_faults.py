@@ -110,7 +110,7 @@ def test_a_speed_limit_stop_holds_the_plan_back(tmp_path):
     spec = sim_spec(tmp_path, tiny_policy(tmp_path / "policy"), duration_s=8.0, safety={"max_step_m": 0.001})
     (episode,) = run_session(spec)["episodes"]
     stop = _check_log(spec.session_dir, episode, "speed")
-    assert "in one control step (limits 1 mm" in stop["message"]
+    assert "a control step (limits 1 mm" in stop["message"]
     assert not [e for e in read_steps(spec.session_dir) if e["event"] == "chunk"]  # never sent
 
 

@@ -12,6 +12,7 @@ from touchwild.pipeline.deploy.safety import SafetyMonitor, Stops
 from touchwild.pipeline.deploy.streams import Stream
 
 MS = 1_000_000
+STEP = 100 * MS  # a control period at 10 Hz
 HOME = np.array([0.1, 0.0, 0.3, 0.0, 0.0, 0.0, 1.0])
 
 
@@ -66,19 +67,28 @@ def test_the_pads_force_limit_fires_on_a_hard_squeeze():
 
 def test_a_target_outside_the_workspace_stops():
     far = Waypoint(0, np.array([2.0, 0.0, 0.3, 0, 0, 0, 1.0]), 0.05)
-    stop = _monitor(max_step_m=10).plan([far], HOME)
+    stop = _monitor(max_step_m=10).plan([far], HOME, 0, STEP)
     assert stop.limit == "workspace" and "[2.0, 0.0, 0.3]" in stop.message
 
 
 def test_a_fast_target_stops_on_the_speed_limit_in_metres_or_degrees():
-    near = Waypoint(0, HOME + np.array([0.01, 0, 0, 0, 0, 0, 0]), 0.05)
-    jump = Waypoint(0, HOME + np.array([0.09, 0, 0, 0, 0, 0, 0]), 0.05)
-    assert _monitor().plan([near], HOME) is None
-    stop = _monitor().plan([near, jump], HOME)
+    near = Waypoint(STEP, HOME + np.array([0.01, 0, 0, 0, 0, 0, 0]), 0.05)
+    jump = Waypoint(2 * STEP, HOME + np.array([0.09, 0, 0, 0, 0, 0, 0]), 0.05)
+    assert _monitor().plan([near], HOME, 0, STEP) is None
+    stop = _monitor().plan([near, jump], HOME, 0, STEP)
     assert stop.limit == "speed" and "target 1 moves 80 mm" in stop.message
-    turn = Waypoint(0, np.array([0.1, 0.0, 0.3, 0.0, 0.0, np.sin(0.5), np.cos(0.5)]), 0.05)  # 57 deg about z
-    stop = _monitor().plan([turn], HOME)
+    turn = Waypoint(
+        STEP, np.array([0.1, 0.0, 0.3, 0.0, 0.0, np.sin(0.5), np.cos(0.5)]), 0.05
+    )  # 57 deg about z
+    stop = _monitor().plan([turn], HOME, 0, STEP)
     assert stop.limit == "speed" and "57.3 deg" in stop.message
+
+
+def test_the_first_target_may_cover_the_steps_between_now_and_its_time():
+    later = Waypoint(3 * STEP, HOME + np.array([0.12, 0, 0, 0, 0, 0, 0]), 0.05)  # 40 mm a step over 3
+    assert _monitor().plan([later], HOME, 0, STEP) is None
+    stop = _monitor().plan([later], HOME, 2 * STEP, STEP)  # one step away: 120 mm in one
+    assert stop.limit == "speed" and "target 0 moves 120 mm" in stop.message
 
 
 def test_proprioception_outside_the_training_range_stops_naming_the_value_and_range():
@@ -95,6 +105,6 @@ def test_proprioception_outside_the_training_range_stops_naming_the_value_and_ra
 
 def test_the_first_stop_wins():
     stops = Stops()
-    stops.fire(_monitor().plan([Waypoint(0, np.array([5.0, 0, 0, 0, 0, 0, 1.0]), 0)], HOME))
+    stops.fire(_monitor().plan([Waypoint(0, np.array([5.0, 0, 0, 0, 0, 0, 1.0]), 0)], HOME, 0, STEP))
     stops.fire(_check(_monitor(), 10_000 * MS, _streams(10_000 * MS, camera_ms=900)))
     assert stops.first.limit == "workspace" and stops.event.is_set()
