@@ -1,9 +1,10 @@
 """The deployment loop: observe, infer, schedule, at the policy's control rate, every step logged.
 
-Two threads share an episode. The watchdog ticks once a control period: it checks the streams
+Three threads share an episode. The watchdog ticks once a control period: it checks the streams
 (stale camera, pads or robot; the gripper's force), logs the step (each source's newest sample
-time and age, the robot's state and setpoint, the camera frame into the episode's video) and, on
-a stop, holds the robot at once, whatever the policy is doing. The loop itself runs UMI's cycle:
+time and age, the robot's state and setpoint) and, on a stop, holds the robot at once, whatever
+the policy is doing. The video thread writes the newest camera frame to the episode's video at
+its rate (`log.VIDEO_FPS`). The loop itself runs UMI's cycle:
 the observation at the newest camera frame (`observe`), its proprioception checked against the
 policy's training range, `policy.act`, the chunk planned from the observation's capture time
 (`schedule.plan_chunk`: rows already past dropped), the plan checked (workspace, speed) and sent;
@@ -23,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from touchwild.pipeline.deploy.config import DeployConfig
-from touchwild.pipeline.deploy.log import DeployLog
+from touchwild.pipeline.deploy.log import VIDEO_FPS, DeployLog
 from touchwild.pipeline.deploy.observe import ObservationBuilder, calibrate
 from touchwild.pipeline.deploy.robot import Robot
 from touchwild.pipeline.deploy.safety import SafetyMonitor, Stop, Stops
@@ -135,15 +136,25 @@ def _watchdog(
         if stop is not None and stops.first is None:
             robot.hold()
             stops.fire(stop)
-        frame, state = sources.camera.newest(), sources.robot.newest()
-        log.step(
-            {"step": report.steps, "time_ns": now, **_step_record(now, sources)},
-            None if frame is None else frame.value,
-            None if state is None else state.value,
-        )
+        log.step({"step": report.steps, "time_ns": now, **_step_record(now, sources)})
         report.steps += 1
         next_ns += period_ns
         done.wait(max(next_ns - time.time_ns(), 0) / 1e9)
+
+
+def _record_video(sources: Sources, log: DeployLog, done: threading.Event) -> None:
+    """The episode's video: in every 1/VIDEO_FPS slot the newest camera frame, with the robot's state
+    when it was captured; a slot missed (the thread held up) gets the frame too, so that the video's
+    clock stays the host's."""
+    slot_ns, start, slot = 1e9 / VIDEO_FPS, time.time_ns(), 0
+    while not done.is_set():
+        due = start + int(slot * slot_ns)
+        if due > time.time_ns():
+            done.wait((due - time.time_ns()) / 1e9)
+            continue
+        frame = sources.camera.newest()
+        log.frame(due, frame.value, sources.robot.nearest(frame.time_ns).value)
+        slot += 1
 
 
 def run_episode(
@@ -163,7 +174,7 @@ def run_episode(
     poller = threading.Thread(target=_poll_robot, args=(robot, sources.robot, done), daemon=True)
     poller.start()
     log.start_episode(episode)
-    watchdog = None
+    watchdog = recorder = None
     try:
         wait_for_sources(sources, config.env.baseline_frames, config.start_timeout_s, stops)
         if stops.first is not None:
@@ -179,13 +190,17 @@ def run_episode(
             daemon=True,
         )
         watchdog.start()
+        recorder = threading.Thread(
+            target=_record_video, args=(sources, log, done), name="video", daemon=True
+        )
+        recorder.start()
         _cycles(act, policy, robot, sources, config, log, safety, builder, stops, report, action_latency_ns)
     except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (the command makes it one): a stop like the others
         stops.fire(Stop(INTERRUPT, "interrupted (Ctrl-C or SIGTERM)"))
     finally:
         robot.hold()
         done.set()
-        for thread in (poller, watchdog):
+        for thread in (poller, watchdog, recorder):
             if thread is not None:
                 thread.join(timeout=5.0)
         report.stop = stops.first

@@ -131,7 +131,7 @@ def run_session(spec: SessionSpec, echo=print) -> dict:
         sensors={"left": config.env.sensor_ids[0], "right": config.env.sensor_ids[1]},
         notes=f"touchwild deploy of {spec.policy_file} on --robot {spec.robot}",
     )
-    log = DeployLog(spec.session_dir, meta, config.env.control_rate_hz)
+    log = DeployLog(spec.session_dir, meta)
     log.event(
         "session_start", policy=str(spec.policy_file), robot=spec.robot, config=config.model_dump(mode="json")
     )

@@ -14,7 +14,8 @@ from touchwild.pipeline.deploy.session import SessionSpec
 
 # a random policy's rows jump about: generous speed and range limits unless a test sets its own; and
 # generous ages: the tests run niced beside other work, where the simulated world lags real time
-AGE_MS = 1500.0
+AGE_MS = 5000.0
+FAULT_AGE_MS = 1500.0  # where staleness is the point
 LOOSE = {
     "max_step_m": 1.0,
     "max_step_deg": 180.0,

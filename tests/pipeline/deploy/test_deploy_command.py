@@ -42,7 +42,7 @@ def test_deploy_runs_an_episode_and_reports_its_end_budget_and_log(tmp_path):
 
 def test_deploy_exits_non_zero_naming_the_limit_that_stopped_it(tmp_path):
     result = _deploy(
-        tmp_path, tiny_policy(tmp_path / "policy"), "--stall-camera-after-s", "1.5", duration_s=8.0
+        tmp_path, tiny_policy(tmp_path / "policy"), "--stall-camera-after-s", "1.5", duration_s=12.0
     )
     assert result.exit_code == 1
     assert "Error: 1 stop(s); the last: stale_camera: camera sim: the newest sample is" in result.output
@@ -70,7 +70,7 @@ def test_bench_deploy_prints_the_budget_beside_the_policy_alone(tmp_path):
     assert result.exit_code == 0, result.output
     assert "baseline: policy.act alone, 1 thread(s): p50 " in result.output
     assert "budget at 10 Hz over " in result.output and "observation age p50 " in result.output
-    assert "cycle" in result.output.splitlines()[-1]  # the verdict
+    assert "at p99 (slack p1 " in result.output.splitlines()[-1]  # the verdict, whichever it is
 
 
 def test_deploy_against_an_evaluation_runs_its_seeds_and_prints_both_rates(tmp_path):

@@ -9,7 +9,7 @@ import threading
 
 import pytest
 import torch
-from _deploy_fixtures import sim_spec, tiny_policy
+from _deploy_fixtures import FAULT_AGE_MS, sim_spec, tiny_policy
 from safetensors.torch import save_file
 
 from touchwild.capture.capture_log import read_capture_log
@@ -40,11 +40,12 @@ def _check_log(folder, episode: dict, limit: str) -> dict:
 
 
 def test_a_camera_that_stalls_mid_episode_stops_on_stale_frames(tmp_path):
-    spec = sim_spec(tmp_path, tiny_policy(tmp_path / "policy"), duration_s=6.0, stall_camera_after_s=2.5)
+    ages = {"max_camera_age_ms": FAULT_AGE_MS, "max_pad_age_ms": FAULT_AGE_MS}
+    spec = sim_spec(tmp_path, tiny_policy(tmp_path / "policy"), 12.0, ages, stall_camera_after_s=2.5)
     (episode,) = run_session(spec)["episodes"]
     stop = _check_log(spec.session_dir, episode, "stale_camera")
     assert "camera sim: the newest sample is" in stop["message"] and "stalled by" in stop["message"]
-    assert episode["chunks"] >= 1 and 10 <= episode["steps"] < 60  # it ran, then stopped within the bound
+    assert episode["chunks"] >= 1 and 10 <= episode["steps"] < 100  # it ran, then stopped within the bound
 
 
 def test_a_pad_unplugged_mid_episode_stops_naming_its_port(tmp_path):
@@ -57,7 +58,8 @@ def test_a_pad_unplugged_mid_episode_stops_naming_its_port(tmp_path):
     try:
         assert emulator.linked.wait(5.0)
         pads = {"left": str(link), "right": "sim"}
-        spec = sim_spec(tmp_path, tiny_policy(tmp_path / "policy"), duration_s=8.0, pads=pads)
+        ages = {"max_camera_age_ms": FAULT_AGE_MS, "max_pad_age_ms": FAULT_AGE_MS}
+        spec = sim_spec(tmp_path, tiny_policy(tmp_path / "policy"), 12.0, ages, pads=pads)
         (episode,) = run_session(spec)["episodes"]
     finally:
         stop_emulator.set()

@@ -33,11 +33,15 @@ def test_an_episode_runs_to_the_tasks_time_limit_and_its_log_reads_as_a_raw_sess
     frames, pose, width, valid = demo_poses(read_trajectory(folder / "trajectory.csv"), "episode_seed500")
     video = list(VideoStream(listing.videos[0]))
     assert len(video) == len(frames) and valid.all() and video[0].image.shape == (216, 288, 3)
+    assert frames.tolist() == list(range(len(frames)))
+    assert len(frames) >= 45 + 30  # the QR clock lead-in (1.5 s at 30 fps), then a second or more
 
     events = read_steps(folder)
     steps = [e for e in events if e["event"] == "step"]
-    assert len(steps) == episode["steps"] and len(frames) == sum("video_frame" in s for s in steps)
-    np.testing.assert_allclose(pose[0], steps[0]["robot"]["pose"], atol=1e-6)  # the frame's robot pose
+    assert len(steps) == episode["steps"]
+    written = [s["video_frame"] for s in steps if s["video_frame"] is not None]  # none before the first frame
+    assert written == sorted(written) and written[0] >= 45 and written[-1] < len(frames)
+    np.testing.assert_allclose(pose[0], steps[0]["robot"]["pose"], atol=1e-3)  # the world held still
     assert np.isclose(width[0], steps[0]["robot"]["width_m"])
     chunks = [e for e in events if e["event"] == "chunk"]
     assert len(chunks) == episode["chunks"]
@@ -66,3 +70,32 @@ def test_rows_that_cannot_be_reached_in_time_are_never_sent(tmp_path):
         logged = chunk["host_time_ns"]  # after the plan was sent
         assert all(w["time_ns"] >= logged + 450e6 - 150e6 for w in chunk["sent"])  # sent before logging
         assert chunk["dropped"] >= 5  # +100 .. +500 ms rows, with the sim's own period
+
+
+def test_a_deployment_ingests_like_a_recording(tmp_path, monkeypatch):
+    """`touchwild ingest` on the deployment's folder: its video's QR clock lead-in fits, its frames pair
+    with the pads, and the episode is in the dataset with the image, pads and pose of each sample."""
+    from click.testing import CliRunner
+
+    from touchwild.formats.dataset import open_dataset
+    from touchwild.pipeline.cli import main
+
+    raw = tmp_path / "raw"
+    spec = sim_spec(tmp_path, tiny_policy(tmp_path / "policy"), duration_s=2.5, session_dir=raw / "deploy-1")
+    run_session(spec)
+    out = tmp_path / "out"
+    monkeypatch.setenv("TOUCHWILD_MLFLOW", "0")  # the stages' runs are not this checkout's
+    result = CliRunner().invoke(main, ["ingest", "--raw", str(raw), "--out", str(out), "--no-figures"])
+    assert result.exit_code == 0, result.output
+    assert "deploy-1/episode_seed500: 45 codes, ±16.7 ms" in result.output  # the lead-in, one code a frame
+    dataset = open_dataset(out)
+    assert dataset.keys == ["deploy-1/episode_seed500"]
+    rows = dataset.episode("deploy-1/episode_seed500").to_pylist()
+    assert len(rows) >= 30  # 2.5 s at 30 fps, less the lead-in's margin
+    events = read_steps(spec.session_dir)
+    first = next(e["time_ns"] for e in events if e["event"] == "step")
+    last = next(e["host_time_ns"] for e in events if e["event"] == "episode_end")  # the video ends before it
+    for row in rows:  # on the host clock the log kept, within the lead-in fit's half width
+        assert first - 2e8 < row["image_time_ns"] < last + 2e8
+        assert abs(row["tactile_time_ns"] - row["image_time_ns"]) < 1e8
+        assert len(row["pose"]) == 7 and row["gripper_width"] > 0
