@@ -87,7 +87,9 @@ def test_deploy_against_an_evaluation_runs_its_seeds_and_prints_both_rates(tmp_p
     (evaluation / "summary.json").write_text(json.dumps({**summary, "rollout": job.to_dict()}))
     args = ["deploy", "--evaluation", str(evaluation), "--robot", "sim", "--camera", "sim"]
     args += ["--left", "sim", "--right", "sim", "--session", str(tmp_path / "deploy-1")]
-    result = CliRunner().invoke(main, args)
+    config = tmp_path / "deploy.yaml"  # the ages: the world lags when the machine is busy
+    config.write_text(yaml.safe_dump({"safety": LOOSE}))
+    result = CliRunner().invoke(main, [*args, "--config", str(config)])
     assert result.exit_code == 0, result.output
     assert "episode_seed700: " in result.output and "episode_seed701: " in result.output
     assert "Whole Task 0/2 [0.00, 0.66]; evaluation tube: 1/2 [0.09, 0.91]" in result.output

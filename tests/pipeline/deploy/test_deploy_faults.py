@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import threading
+import time
 
 import pytest
 import torch
@@ -48,21 +49,39 @@ def test_a_camera_that_stalls_mid_episode_stops_on_stale_frames(tmp_path):
     assert episode["chunks"] >= 1 and 10 <= episode["steps"] < 100  # it ran, then stopped within the bound
 
 
+def _when_stepping(folder, steps: int, then) -> threading.Thread:
+    """A thread that calls `then()` once the deployment logging into `folder` has logged `steps` steps
+    (so a fault lands mid-episode however long the start took)."""
+
+    def watch():
+        for _ in range(1200):  # 2 minutes at most
+            path = folder / "deploy" / "steps.jsonl"
+            if path.is_file() and path.read_text().count('"event": "step"') >= steps:
+                then()
+                return
+            time.sleep(0.1)
+
+    thread = threading.Thread(target=watch, daemon=True)
+    thread.start()
+    return thread
+
+
 def test_a_pad_unplugged_mid_episode_stops_naming_its_port(tmp_path):
-    stop_emulator = threading.Event()
+    unplug = threading.Event()  # the emulator's stop: its pty goes, as a pad's USB unplugged
     link = tmp_path / "pad-left"
-    config = EmulatorConfig(pad_id=0, disconnect_every_s=3.5, disconnect_for_s=30.0, duration_s=30.0)
-    emulator = PadEmulator(config, link)
-    thread = threading.Thread(target=emulator.run, args=(stop_emulator,), daemon=True)
+    emulator = PadEmulator(EmulatorConfig(pad_id=0, duration_s=120.0), link)
+    thread = threading.Thread(target=emulator.run, args=(unplug,), daemon=True)
     thread.start()
     try:
         assert emulator.linked.wait(5.0)
-        pads = {"left": str(link), "right": "sim"}
         ages = {"max_camera_age_ms": FAULT_AGE_MS, "max_pad_age_ms": FAULT_AGE_MS}
-        spec = sim_spec(tmp_path, tiny_policy(tmp_path / "policy"), 12.0, ages, pads=pads)
+        spec = sim_spec(
+            tmp_path, tiny_policy(tmp_path / "policy"), 30.0, ages, pads={"left": str(link), "right": "sim"}
+        )
+        _when_stepping(spec.session_dir, 10, unplug.set)
         (episode,) = run_session(spec)["episodes"]
     finally:
-        stop_emulator.set()
+        unplug.set()
         thread.join(timeout=10)
     stop = _check_log(spec.session_dir, episode, "stale_pad")
     assert f"pad left ({link})" in stop["message"] and "disconnected" in stop["message"]
@@ -70,6 +89,7 @@ def test_a_pad_unplugged_mid_episode_stops_naming_its_port(tmp_path):
         e["event"] for e in read_capture_log(spec.session_dir / "capture_log.jsonl") if e.get("pad") == "left"
     ]
     assert events[:2] == ["connect", "disconnect"]
+    assert episode["steps"] >= 10
 
 
 def _tiny_oracle() -> PolicyConfig:
@@ -108,9 +128,12 @@ def test_an_observation_outside_the_training_range_stops_before_the_policy_acts(
 
 
 def test_a_speed_limit_stop_holds_the_plan_back(tmp_path):
-    # (a chunk whose rows all passed while the policy ran sends nothing: the first with a row left stops)
-    spec = sim_spec(tmp_path, tiny_policy(tmp_path / "policy"), duration_s=8.0, safety={"max_step_m": 0.001})
-    (episode,) = run_session(spec)["episodes"]
+    # at 2 Hz a chunk's 8 rows span 4 s: some outlast the policy's time even on a busy machine
+    spec = sim_spec(tmp_path, tiny_policy(tmp_path / "policy"), duration_s=20.0, safety={"max_step_m": 0.001})
+    slow = spec.config.model_copy(update={"env": spec.config.env.model_copy(update={"control_rate_hz": 2.0})})
+    (episode,) = run_session(sim_spec(tmp_path, spec.policy_file, **{**vars(spec), "config": slow}))[
+        "episodes"
+    ]
     stop = _check_log(spec.session_dir, episode, "speed")
     assert "a control step (limits 1 mm" in stop["message"]
     assert not [e for e in read_steps(spec.session_dir) if e["event"] == "chunk"]  # never sent
@@ -118,15 +141,13 @@ def test_a_speed_limit_stop_holds_the_plan_back(tmp_path):
 
 def test_the_stop_key_stops_the_session(tmp_path):
     read_end, write_end = os.pipe()
-    timer = threading.Timer(3.0, os.write, (write_end, b"q"))
-    timer.start()
     try:
         spec = sim_spec(
-            tmp_path, tiny_policy(tmp_path / "policy"), duration_s=8.0, stop_fd=read_end, seeds=(500, 501)
+            tmp_path, tiny_policy(tmp_path / "policy"), duration_s=30.0, stop_fd=read_end, seeds=(500, 501)
         )
+        _when_stepping(spec.session_dir, 10, lambda: os.write(write_end, b"q"))
         summary = run_session(spec)
     finally:
-        timer.cancel()
         os.close(read_end)
         os.close(write_end)
     (episode,) = summary["episodes"]  # the second seed never starts
@@ -150,13 +171,9 @@ def test_a_pad_that_never_answers_stops_the_start_naming_it(tmp_path):
 def test_ctrl_c_stops_the_session_as_a_stop(tmp_path):
     import _thread
 
-    timer = threading.Timer(3.0, _thread.interrupt_main)
-    timer.start()
-    try:
-        spec = sim_spec(tmp_path, tiny_policy(tmp_path / "policy"), duration_s=8.0, seeds=(500, 501))
-        summary = run_session(spec)
-    finally:
-        timer.cancel()
+    spec = sim_spec(tmp_path, tiny_policy(tmp_path / "policy"), duration_s=30.0, seeds=(500, 501))
+    _when_stepping(spec.session_dir, 10, _thread.interrupt_main)
+    summary = run_session(spec)
     (episode,) = summary["episodes"]
     stop = _check_log(spec.session_dir, episode, "interrupt")
     assert stop["message"] == "interrupted (Ctrl-C or SIGTERM)"
