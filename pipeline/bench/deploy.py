@@ -48,13 +48,15 @@ def _act_alone(policy_file: Path, repeats: int) -> tuple[float, float]:
 @click.option("--task", default="", help="the simulated task (with --policy)")
 @click.option("--episodes", default=2, show_default=True)
 @click.option("--seed", default=3_000_000, show_default=True, help="the first episode's seed")
+@click.option("--config", "config_file", type=click.Path(path_type=Path, dir_okay=False, exists=True),
+              help="a deployment's --config (its limits and latencies; default: the defaults)")  # fmt: skip
 @click.option("--max-duration-s", type=float, help="each episode's limit (default: the task's own)")
 @click.option("--threads", default=1, show_default=True, help="torch threads for the policy")
 @click.option("--repeats", default=20, show_default=True, help="policy calls of the baseline")
 @click.option("--session", "session_dir", type=click.Path(path_type=Path, file_okay=False),
               help="keep the session folder here (default: a temporary one)")  # fmt: skip
 def deploy(
-    policy_file, evaluation, task, episodes, seed, max_duration_s, threads, repeats, session_dir
+    policy_file, evaluation, task, episodes, seed, config_file, max_duration_s, threads, repeats, session_dir
 ) -> None:
     """The deployment loop's per-step budget at the control rate (p50/p99), beside `policy.act` alone."""
     import torch
@@ -79,7 +81,7 @@ def deploy(
     click.echo(f"baseline: policy.act alone, {threads} thread(s): p50 {median:.0f} / p99 {p99:.0f} ms")
     if max_duration_s is not None:
         env = {**(env or {}), "max_duration_s": max_duration_s}
-    config = deploy_config(None, policy_file, env, execute, evaluate_env(repo_params(None)))
+    config = deploy_config(config_file, policy_file, env, execute, evaluate_env(repo_params(None)))
     with tempfile.TemporaryDirectory(prefix="touchwild-bench-deploy-") as scratch:
         folder = session_dir or Path(scratch) / "bench-deploy"
         seeds = tuple(range(seed, seed + episodes))

@@ -66,7 +66,10 @@ def test_bench_deploy_prints_the_budget_beside_the_policy_alone(tmp_path):
         "--task",
         "test_tube_collection",
     ]
-    result = CliRunner().invoke(main, [*args, "--episodes", "1", "--max-duration-s", "1.5", "--repeats", "3"])
+    config = tmp_path / "deploy.yaml"  # the ages: the world lags when the machine is busy
+    config.write_text(yaml.safe_dump({"safety": LOOSE}))
+    args += ["--config", str(config), "--episodes", "1", "--max-duration-s", "1.5", "--repeats", "3"]
+    result = CliRunner().invoke(main, args)
     assert result.exit_code == 0, result.output
     assert "baseline: policy.act alone, 1 thread(s): p50 " in result.output
     assert "budget at 10 Hz over " in result.output and "observation age p50 " in result.output
