@@ -22,6 +22,9 @@ from touchwild.pipeline.deploy.robot import Waypoint
 from touchwild.pipeline.deploy.streams import Stream
 
 PROPRIO_NAMES = ("x", "y", "z", *(f"rot6d[{i}]" for i in range(6)), "gripper_width")  # pose (9) + width
+# the narrowest training half-range the range check takes (10,): 1 cm, 0.05 of rot6d, 5 mm of width. A
+# dimension the demos barely varied (rot6d[0] in [0.9999, 1.0]) would stop on noise at a share of its own
+MIN_HALF_RANGE = np.array([0.01] * 3 + [0.05] * 6 + [0.005])
 
 
 @dataclass(frozen=True)
@@ -139,7 +142,9 @@ class SafetyMonitor:
 
     def observation(self, proprio: np.ndarray, offset: np.ndarray, scale: np.ndarray) -> Stop | None:
         """`proprio` (To, 10) (pose in the current frame and width) against the policy's training
-        range: its normaliser's offset and scale (10,) map the range to [-1, 1]."""
+        range: its normaliser's offset and scale (10,) map the range to [-1, 1], each half-range
+        widened to `MIN_HALF_RANGE` at least."""
+        scale = np.maximum(scale, MIN_HALF_RANGE)  # (10,)
         normalised = (proprio - offset) / scale  # (To, 10)
         bound = 1.0 + 2 * self.limits.range_margin
         outside = np.argwhere(np.abs(normalised) > bound)

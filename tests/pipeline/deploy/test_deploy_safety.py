@@ -103,6 +103,17 @@ def test_proprioception_outside_the_training_range_stops_naming_the_value_and_ra
     assert "gripper_width = 0.1200" in stop.message and "[0.0200, 0.0800]" in stop.message
 
 
+def test_a_dimension_the_demos_barely_varied_stops_only_beyond_the_floor_of_its_range():
+    offset, scale = np.zeros(10), np.ones(10)
+    offset[3], scale[3] = 0.99995, 0.00005  # rot6d[0] in [0.9999, 1.0] in training
+    proprio = np.zeros((2, 10))
+    proprio[:, 3] = 0.9998  # noise beside that range: within the 0.05 floor
+    assert _monitor().observation(proprio, offset, scale) is None
+    proprio[1, 3] = 0.85  # a turn the demos never made
+    stop = _monitor().observation(proprio, offset, scale)
+    assert stop.limit == "observation_range" and "rot6d[0] = 0.8500" in stop.message
+
+
 def test_the_first_stop_wins():
     stops = Stops()
     stops.fire(_monitor().plan([Waypoint(0, np.array([5.0, 0, 0, 0, 0, 0, 1.0]), 0)], HOME, 0, STEP))
