@@ -69,4 +69,7 @@ def test_deploy_measures_the_latency_of_a_camera_filming_the_clock_page(tmp_path
     result = CliRunner().invoke(main, ["deploy", "--camera", str(clip), "--measure-camera-latency-s", "3"])
     assert result.exit_code == 0, result.output
     latency = float(result.output.split("latency ")[1].split(" ms")[0])
-    assert 10_000 < latency < 10_000 + 3_000 + 1_000  # 10 s old, read within the 3 s (plus start-up)
+    # the 20 codes are 10 s old less 0..19 periods when written: the median's age less half a period
+    # is 10 s less 10 periods at the least, more by however long writing and reading took (<= 3 s + start-up)
+    earliest = 10_000 - 10 * PAGE_CODE_PERIOD_MS
+    assert earliest <= latency < earliest + 3_000 + 1_000
