@@ -144,8 +144,7 @@ class SafetyMonitor:
         """`proprio` (To, 10) (pose in the current frame and width) against the policy's training
         range: its normaliser's offset and scale (10,) map the range to [-1, 1], each half-range
         widened to `MIN_HALF_RANGE` at least."""
-        scale = np.maximum(scale, MIN_HALF_RANGE)  # (10,)
-        normalised = (proprio - offset) / scale  # (To, 10)
+        normalised = (proprio - offset) / np.maximum(scale, MIN_HALF_RANGE)  # (To, 10)
         bound = 1.0 + 2 * self.limits.range_margin
         outside = np.argwhere(np.abs(normalised) > bound)
         if not len(outside):
