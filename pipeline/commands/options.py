@@ -20,6 +20,13 @@ def params_option(dest: str, help_text: str):
     )
 
 
+def folder_option(name: str, help_text: str, **kwargs):
+    """An optional folder option `name` (a Path, default None unless `kwargs` say otherwise)."""
+    return click.option(
+        name, type=click.Path(path_type=Path, file_okay=False), default=None, help=help_text, **kwargs
+    )
+
+
 def repo_params(params_file: Path | None) -> Path | None:
     """`params_file`, else the checkout's params.yaml where there is one."""
     if params_file is None and (repo_root() / "params.yaml").is_file():

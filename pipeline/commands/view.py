@@ -13,6 +13,8 @@ from urllib.parse import quote
 
 import click
 
+from touchwild.pipeline.commands.options import folder_option
+
 HOST = "127.0.0.1"
 APPLICATION_ID = "touchwild"
 SHOWN_KEYS = 10  # episode keys listed in the error for an unknown one
@@ -84,14 +86,16 @@ def _dataset_view(dataset: Path, episode: str | None, qr: Path | None):
     click.echo(f"episode {key}: {rows.num_rows} frames ({n_episodes} episodes; --episode picks one)")
     clock_file = (qr or root.parent / "qr") / f"{key}.clock.json"
     clock = json.loads(clock_file.read_text()) if clock_file.is_file() else None
-    if clock is None or clock.get("status") != "ok" or "codes" not in clock:
-        why = (
-            "not there"
-            if clock is None
-            else f"status {clock.get('status')}: {clock.get('reason')}"
-            if clock.get("status") != "ok"
-            else "holds no codes"
-        )
+    why = (
+        "not there"
+        if clock is None
+        else f"status {clock.get('status')}: {clock.get('reason')}"
+        if clock.get("status") != "ok"
+        else "holds no codes"
+        if "codes" not in clock
+        else None
+    )
+    if why is not None:
         click.echo(f"no QR clock fit shown: {clock_file} {why} (--qr DIR names qr_decode's folder)")
         return key, partial(log_episode, rows), blueprint()
 
@@ -146,25 +150,10 @@ def serve(recording, layout, web_port: int, grpc_port: int) -> None:
 
 
 @click.command("view")
-@click.option(
-    "--dataset",
-    type=click.Path(path_type=Path, file_okay=False),
-    default=None,
-    help="a dataset folder (OUT/dataset/, or OUT holding it)",
-)
+@folder_option("--dataset", "a dataset folder (OUT/dataset/, or OUT holding it)")
 @click.option("--episode", default=None, help="SESSION/DEMO key (default: the dataset's first episode)")
-@click.option(
-    "--qr",
-    type=click.Path(path_type=Path, file_okay=False),
-    default=None,
-    help="qr_decode's folder, for the QR clock fit (default: qr/ beside the dataset folder)",
-)
-@click.option(
-    "--evaluation",
-    type=click.Path(path_type=Path, file_okay=False),
-    default=None,
-    help="an evaluation's folder (out/evaluate/<name>): one of its episodes, replayed",
-)
+@folder_option("--qr", "qr_decode's folder, for the QR clock fit (default: qr/ beside the dataset folder)")
+@folder_option("--evaluation", "an evaluation's folder (out/evaluate/<name>): one of its episodes, replayed")
 @click.option("--seed", type=int, default=None, help="the evaluation's episode (default: its first seed)")
 @click.option(
     "--save",

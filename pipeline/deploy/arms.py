@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import threading
 import time
+from abc import ABC, abstractmethod
 from collections.abc import Sequence
 
 import numpy as np
@@ -35,7 +36,7 @@ def _client(module: str, package: str):
         raise RuntimeError(f"--robot needs the {package} package, which is not installed: {EXTRA}") from error
 
 
-class ServoRobot:
+class ServoRobot(ABC):
     """The Robot protocol over an arm that takes one flange pose at a time."""
 
     def __init__(
@@ -98,15 +99,17 @@ class ServoRobot:
         except BaseException as error:  # the loop sees it through end_reason()
             self.error = error
 
-    # an arm's own: its flange (4, 4) and gripper width; one servo command; stop at `flange` (4, 4)
+    @abstractmethod
     def _measure(self) -> tuple[np.ndarray, float]:
-        raise NotImplementedError
+        """The arm's flange pose (4, 4) and gripper width (m), as its client reads them."""
 
+    @abstractmethod
     def _servo(self, flange: np.ndarray, width_m: float) -> None:
-        raise NotImplementedError
+        """One servo command: the flange (4, 4) and the gripper's width."""
 
+    @abstractmethod
     def _halt(self, flange: np.ndarray) -> None:
-        raise NotImplementedError
+        """Stop at `flange` (4, 4)."""
 
 
 class FrankyRobot(ServoRobot):

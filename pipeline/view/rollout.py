@@ -58,7 +58,7 @@ def log_rollout(result: EpisodeResult, control_rate_hz: float, recording) -> Non
     width = np.array([f.gripper_width for f in frames])  # (T,)
     log_pose(times, np.stack([f.pose for f in frames]).astype(np.float64), width, recording)
     _log_chunks(result, 1.0 / control_rate_hz, recording)
-    _log_stages(result, recording)
+    _log_stages(result, times, recording)
 
 
 def _rgb_format(image: np.ndarray):
@@ -93,11 +93,10 @@ def _log_chunks(result: EpisodeResult, step_s: float, recording) -> None:
         )
 
 
-def _log_stages(result: EpisodeResult, recording) -> None:
+def _log_stages(result: EpisodeResult, times: list, recording) -> None:
     import rerun as rr
 
     frames = result.frames
-    times = sim_times([f.time_s for f in frames])
     for column in result.stages:
         met = np.array([f.stages.get(column, False) for f in frames], np.float64)  # (T,) latched 0/1
         entity = f"stages/{column.lower().replace(' ', '_')}"
