@@ -159,6 +159,7 @@ policy:  # touchwild stage policy, one DVC stage per run (policy@<run>); see doc
     tactile_dim: 512  # without_cross_attention's tactile CNN feature
     obs_horizon: 2
     action_horizon: 16
+    action_norm: per_dim  # the actions' ranges: per dimension over the chunk, or per_step (each chunk step its own)
     unet: {down_dims: [32, 64, 128], kernel_size: 5, groups: 8, step_embed_dim: 32}
     diffusion: {train_steps: 50, inference_steps: 16, beta_schedule: squaredcos_cap_v2, prediction_type: epsilon,
                 clip_sample: true}

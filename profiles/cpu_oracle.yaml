@@ -57,6 +57,8 @@ evaluate:
     pencil_insertion-state-e25-val: {policy: pencil_insertion-state-e25, episodes: 20, seed_start: 2000100}
     test_tube_collection-state-e200-val: {policy: test_tube_collection-state-e200, episodes: 20, seed_start: 2000100}
     test_tube_collection-state-still-val: {policy: test_tube_collection-state-still, episodes: 20, seed_start: 2000100}
+    # the state held in its training range (docs/evaluation.md "Inputs past their training range"): N 50
+    test_tube_collection-state-val50: {policy: test_tube_collection-state, episodes: 50, seed_start: 2000100}
     # the inference levers, evaluation only: 4 of 16 steps executed, DDPM 50 (no gain: the cells keep 8, DDIM 16)
     test_tube_collection-state-val-x4: {policy: test_tube_collection-state, episodes: 20, seed_start: 2000100, execute_steps: 4}
     pencil_insertion-state-val-x4: {policy: pencil_insertion-state, episodes: 20, seed_start: 2000100, execute_steps: 4}

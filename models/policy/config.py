@@ -109,6 +109,9 @@ class PolicyModelParams(Params):
     tactile_dim: int = Field(512, ge=1)  # `without_cross_attention`'s tactile CNN feature
     obs_horizon: int = Field(2, ge=1)  # image, tactile and proprioception steps
     action_horizon: int = Field(16, ge=1)
+    # the actions' ranges: one per dimension over the chunk (diffusion_policy's), or one per chunk
+    # step and dimension (the near steps keep millimetres that the far steps' range would flatten)
+    action_norm: Literal["per_dim", "per_step"] = "per_dim"
     unet: UNetConfig = UNetConfig()
     diffusion: DiffusionConfig = DiffusionConfig()
     augment: AugmentConfig = AugmentConfig()  # the image rows' training augmentation

@@ -115,13 +115,14 @@ class FusedVisuoTactile(ImageRow):
 
 
 class PrivilegedState(nn.Module):
-    """The oracle: the state the expert reads, each value scaled to [-1, 1] by its training range."""
+    """The oracle: the state the expert reads, each value scaled to [-1, 1] by its training range and
+    held there (a value past it reads as the range's edge: `RangeNormalizer`'s clamp)."""
 
     reads = (STATE_KEY,)
 
     def __init__(self, keys: tuple[str, ...]):
         super().__init__()
-        self.norm = RangeNormalizer(len(keys))
+        self.norm = RangeNormalizer(len(keys), clamp=True)
         self.feature_dim = len(keys)
 
     @classmethod

@@ -43,7 +43,8 @@ class Policy(nn.Module):
         self.obs_encoder = build_obs_encoder(config)
         cond_dim = config.obs_horizon * (self.obs_encoder.feature_dim + PROPRIO_DIM)
         self.unet = ConditionalUnet1D(ACTION_DIM, cond_dim, config.unet)
-        self.action_norm = RangeNormalizer(ACTION_DIM)
+        per_step = config.action_norm == "per_step"
+        self.action_norm = RangeNormalizer((config.action_horizon, ACTION_DIM) if per_step else ACTION_DIM)
         self.proprio_norm = RangeNormalizer(PROPRIO_DIM)
         self.noise_schedule = DDPMScheduler(**_schedule(config.diffusion))
         self.use_sampler("ddim", config.diffusion.inference_steps)

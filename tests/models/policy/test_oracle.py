@@ -10,6 +10,7 @@ from _policy_fixtures import SyntheticWindows, tiny_policy, tiny_training
 
 from touchwild.models.batches import ShuffledBatches
 from touchwild.models.policy import ENCODERS, Policy, PolicyConfig
+from touchwild.models.policy.normalizer import RangeNormalizer
 from touchwild.models.policy.train import train_policy
 
 KEYS = ("oracle_a", "oracle_b", "oracle_c")
@@ -75,16 +76,20 @@ def test_the_oracle_reads_the_state_and_nothing_of_the_image_or_pads(tmp_path):
         policy.act({key: value for key, value in blind.items() if key != "state"})
 
 
-@pytest.mark.parametrize("encoder", ["vision_only", "state"])
-def test_an_untrained_policy_acts_within_the_range_of_its_training_actions(encoder):
+@pytest.mark.parametrize(
+    ("encoder", "action_norm"), [("vision_only", "per_dim"), ("state", "per_dim"), ("state", "per_step")]
+)
+def test_an_untrained_policy_acts_within_the_range_of_its_training_actions(encoder, action_norm):
     """Actions far from 0 (x 2-3 m, width 0.3 m): DDIM's clipped sample mapped back through the
-    normaliser's scale and offset lands inside the fitted range, whatever the untrained U-Net says."""
+    normaliser's scale and offset lands inside the fitted range, whatever the untrained U-Net says;
+    with per-step ranges, inside each chunk step's own."""
     windows = StateWindows(16, seed=2)
     actions, *rest = windows.low_dim()
     actions = actions + np.array([2.0, -1.5, 0.7, *[0.0] * 6, 0.25], np.float32)  # (N, Ta, 10) off 0
     actions[..., 0] += np.linspace(0.0, 1.0, actions.shape[1], dtype=np.float32)
     torch.manual_seed(0)
-    policy = Policy(oracle() if encoder == "state" else tiny_policy(encoder))
+    config = oracle() if encoder == "state" else tiny_policy(encoder)
+    policy = Policy(config.replace(action_norm=action_norm))
     torch.nn.init.normal_(policy.unet.head[-1].weight, std=5.0)  # wild noise predictions
     state = rest[1:] if encoder == "state" else []
     policy.fit_normalizers(
@@ -93,7 +98,9 @@ def test_an_untrained_policy_acts_within_the_range_of_its_training_actions(encod
     obs = _observation(windows, 0)
     if encoder != "state":
         del obs["state"]
-    low, high = actions.reshape(-1, 10).min(0), actions.reshape(-1, 10).max(0)
+    low, high = actions.min(0), actions.max(0)  # (Ta, 10) each step's range
+    if action_norm == "per_dim":
+        low, high = low.min(0), high.max(0)  # (10,) the chunk's
     for seed in range(4):
         chunk = policy.act(obs, torch.Generator().manual_seed(seed))  # (Ta, 10)
         assert np.all(chunk >= low - 1e-4) and np.all(chunk <= high + 1e-4), (
@@ -102,3 +109,20 @@ def test_an_untrained_policy_acts_within_the_range_of_its_training_actions(encod
             chunk.max(0),
             high,
         )
+
+
+def test_a_state_past_its_training_range_reads_as_the_range_edge():
+    """A count past its largest, a grasp slipped off an axis that barely moved in training: the
+    oracle's condition saturates at the training range instead of growing with the distance."""
+    windows = StateWindows(16, seed=2)
+    states = windows.low_dim()[2]  # (N, To, 3)
+    policy = Policy(oracle())
+    policy.fit_normalizers(*(torch.from_numpy(a) for a in windows.low_dim()))
+    obs = {key: torch.from_numpy(value)[None] for key, value in _observation(windows, 0).items()}
+    edge, past = obs["state"].clone(), obs["state"].clone()  # (1, To, 3)
+    edge[..., 1], past[..., 1] = float(states[..., 1].max()), float(states[..., 1].max()) + 10.0
+    condition = lambda state: policy.condition({**obs, "state": state})
+    torch.testing.assert_close(condition(past), condition(edge))
+    assert not torch.allclose(condition(obs["state"]), condition(edge))
+    unclamped = RangeNormalizer(3).fit(torch.from_numpy(states))
+    assert float(unclamped(past).abs().max()) > 10  # a plain normaliser passes it on, stretched

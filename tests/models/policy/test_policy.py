@@ -196,3 +196,25 @@ def test_config_errors_say_what_is_allowed():
         PolicyConfig(action_horizon=10)
     config = tiny_policy("tokens")
     assert PolicyConfig.model_validate_json(config.model_dump_json()) == config
+
+
+def test_per_step_action_ranges_keep_the_near_steps_millimetres(tmp_path):
+    """A chunk that moves 1 mm a step: with one range per step, step 1's range is its own (about
+    1 mm), not the whole chunk's (8 mm); the ranges travel with the file and the inverse is exact."""
+    torch.manual_seed(0)
+    steps = torch.arange(1, 9, dtype=torch.float32)[None, :, None]  # (1, Ta, 1)
+    actions = torch.rand(32, 1, 10) * 1e-3 * steps  # (N, Ta, 10): step k within k mm
+    proprio = torch.rand(32, 2, 10)
+    per_step = Policy(tiny_policy("vision_only").replace(action_norm="per_step"))
+    per_dim = Policy(tiny_policy("vision_only"))
+    for policy in (per_step, per_dim):
+        policy.fit_normalizers(actions, proprio)
+    assert per_step.action_norm.scale.shape == (8, 10) and per_dim.action_norm.scale.shape == (10,)
+    assert float(per_step.action_norm.scale[0, 0]) < 0.6e-3 < float(per_dim.action_norm.scale[0])
+    torch.testing.assert_close(per_step.action_norm.inverse(per_step.action_norm(actions)), actions)
+    per_step.save(tmp_path / "p.safetensors")
+    loaded = Policy.load(tmp_path / "p.safetensors")
+    assert loaded.config.action_norm == "per_step"
+    torch.testing.assert_close(loaded.action_norm.scale, per_step.action_norm.scale)
+    with pytest.raises(ValueError, match=r"shape \(8, 10\)"):
+        RangeNormalizer((8, 10)).fit(torch.rand(4, 16, 10))
