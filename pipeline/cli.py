@@ -28,6 +28,7 @@ COMMANDS: dict[str, str] = {
 BENCHMARKS: dict[str, str] = {
     "sync": "touchwild.pipeline.bench.sync:sync",
     "replay": "touchwild.pipeline.bench.replay:replay_command",
+    "fit": "touchwild.pipeline.bench.fit:fit",
     "ingest": "touchwild.pipeline.bench.ingest:ingest",
     "capture": "touchwild.pipeline.bench.capture:capture",
     "sim": "touchwild.pipeline.bench.sim:sim",

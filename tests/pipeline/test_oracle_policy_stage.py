@@ -85,3 +85,19 @@ def test_the_oracle_without_raw_or_oracle_columns_is_a_clear_error(recorded, tmp
         pq.write_table(table.select([c for c in table.column_names if not c.startswith("oracle_")]), state)
     result = _policy((stripped, *recorded[1:]), tmp_path)
     assert result.exit_code != 0 and "no complete oracle_* columns" in result.output
+
+
+def test_bench_fit_measures_the_oracle_on_its_demos_windows(recorded, tmp_path, monkeypatch):
+    monkeypatch.setenv("TOUCHWILD_MLFLOW", "0")
+    assert _policy(recorded, tmp_path).exit_code == 0
+    raw, dataset, _ = recorded
+    weights = tmp_path / "policy" / "policy_ema.safetensors"
+    args = ["bench", "fit", "--task", TASK, "--policy", str(weights), "--dataset", str(dataset)]
+    result = CliRunner().invoke(main, [*args, "--raw", str(raw), "--windows", "6", "--draws", "2"])
+    assert result.exit_code == 0, result.output
+    assert "6 windows of 3 demos, 2 draws each" in result.output
+    steps = [line.split()[0] for line in result.output.splitlines()[2:]]
+    horizon = read_policy_config(weights).action_horizon
+    assert steps == [str(s) for s in sorted({1, min(4, horizon), min(8, horizon), horizon})]
+    one = CliRunner().invoke(main, [*args, "--raw", str(raw), "--draws", "1"])
+    assert one.exit_code != 0 and "at least 2 draws" in one.output
