@@ -33,6 +33,11 @@ class Params(BaseModel):
         """A copy with `changes`, validated as a new section is (pydantic's model_copy is not)."""
         return self.model_validate({**dict(self), **changes})
 
+    def merged(self: P, overrides: dict) -> P:
+        """A copy with `overrides` merged in key by key (nested sections too, as `extends:` merges a
+        params file over its base), validated."""
+        return self.model_validate(merge(self.model_dump(), overrides))
+
 
 class ParamsError(ValueError):
     """A params file that does not validate; `problems` holds one line per bad key."""
@@ -43,11 +48,12 @@ class ParamsError(ValueError):
         super().__init__(where + "; ".join(problems))
 
 
-def _merge(base: dict, override: dict) -> dict:
+def merge(base: dict, override: dict) -> dict:
+    """`base` with `override`'s keys, nested dicts merged key by key."""
     merged = dict(base)
     for key, value in override.items():
         if isinstance(value, dict) and isinstance(merged.get(key), dict):
-            merged[key] = _merge(merged[key], value)
+            merged[key] = merge(merged[key], value)
         else:
             merged[key] = value
     return merged
@@ -72,7 +78,7 @@ def read_params(path: Path, _seen: tuple[Path, ...] = ()) -> dict:
     base = data.pop(EXTENDS, None)
     if base is None:
         return data
-    return _merge(read_params(path.parent / base, (*_seen, path.resolve())), data)
+    return merge(read_params(path.parent / base, (*_seen, path.resolve())), data)
 
 
 def _field_at(model: type[BaseModel] | None, loc: tuple):
@@ -111,6 +117,7 @@ def section_errors(model: type[Params], data: object, section: str) -> list[str]
             key = ".".join([section, *map(str, problem["loc"])])
             allowed = _describe(model, loc)
             given = "(missing)" if problem["type"] == "missing" else repr(problem.get("input"))
+            shown = "" if isinstance(problem.get("input"), dict) else f" = {given}"  # not a whole section
             if problem["type"] == "extra_forbidden":
                 known = _known_keys(model, loc[:-1])
                 close = difflib.get_close_matches(str(loc[-1]), known, n=1)
@@ -119,7 +126,7 @@ def section_errors(model: type[Params], data: object, section: str) -> list[str]
             else:
                 hint = _closest_choice(problem)
                 lines.append(
-                    f"{key} = {given}: {problem['msg']}{hint}" + (f" (allowed: {allowed})" if allowed else "")
+                    f"{key}{shown}: {problem['msg']}{hint}" + (f" (allowed: {allowed})" if allowed else "")
                 )
         return lines
     return []

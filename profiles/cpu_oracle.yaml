@@ -41,6 +41,8 @@ policy:
     test_tube_collection-state-e200: {task: test_tube_collection, encoder: state, pretrain: architecture_only, epochs: 200}
     test_tube_collection-state-still: {task: test_tube_collection, encoder: state, pretrain: architecture_only,
                                        trailing_still_s: 0.5}  # the stillness lever (docs/evaluation.md)
+    test_tube_collection-state-ps: {task: test_tube_collection, encoder: state, pretrain: architecture_only,
+                                    model: {action_norm: per_step}}  # the action ranges per chunk step
 evaluate:
   episodes: 50
   seed_start: 4000000  # the cells: seeds no setting was chosen on
@@ -59,6 +61,7 @@ evaluate:
     test_tube_collection-state-still-val: {policy: test_tube_collection-state-still, episodes: 20, seed_start: 2000100}
     # the state held in its training range (docs/evaluation.md "Inputs past their training range"): N 50
     test_tube_collection-state-val50: {policy: test_tube_collection-state, episodes: 50, seed_start: 2000100}
+    test_tube_collection-state-ps-val: {policy: test_tube_collection-state-ps, episodes: 50, seed_start: 2000100}
     # the inference levers, evaluation only: 4 of 16 steps executed, DDPM 50 (no gain: the cells keep 8, DDIM 16)
     test_tube_collection-state-val-x4: {policy: test_tube_collection-state, episodes: 20, seed_start: 2000100, execute_steps: 4}
     pencil_insertion-state-val-x4: {policy: pencil_insertion-state, episodes: 20, seed_start: 2000100, execute_steps: 4}

@@ -22,6 +22,12 @@ policy:
     # the next lever: the demos' trailing stillness left out past 0.5 s (39 % of the windows; 40 epochs keep the steps)
     pencil_insertion-state-d120-still: {task: pencil_insertion, encoder: state, pretrain: architecture_only, epochs: 40,
                                         trailing_still_s: 0.5}
+    # the action ranges per chunk step (docs/evaluation.md "Inputs past their training range"): against -still
+    pencil_insertion-state-d120-still-ps: {task: pencil_insertion, encoder: state, pretrain: architecture_only,
+                                           epochs: 40, trailing_still_s: 0.5, model: {action_norm: per_step}}
+    # no observation history (a policy that copies its last step's speed stalls where it slowed): against -still
+    pencil_insertion-state-d120-still-oh1: {task: pencil_insertion, encoder: state, pretrain: architecture_only,
+                                            epochs: 40, trailing_still_s: 0.5, model: {obs_horizon: 1}}
 evaluate:
   runs:  # added to cpu_oracle's runs
     pencil_insertion-state-d120-val: {policy: pencil_insertion-state-d120, episodes: 20, seed_start: 2000100}
@@ -30,4 +36,8 @@ evaluate:
     # 30 more validation seeds for the stillness lever (2,000,120-149: with the 20 above, N 50 each)
     pencil_insertion-state-d120-val2: {policy: pencil_insertion-state-d120, episodes: 30, seed_start: 2000120}
     pencil_insertion-state-d120-still-val2: {policy: pencil_insertion-state-d120-still, episodes: 30, seed_start: 2000120}
+    pencil_insertion-state-d120-still-ps-val: {policy: pencil_insertion-state-d120-still-ps, episodes: 50,
+                                               seed_start: 2000100}
+    pencil_insertion-state-d120-still-oh1-val: {policy: pencil_insertion-state-d120-still-oh1, episodes: 50,
+                                                seed_start: 2000100}
     pencil_insertion-state-d120: {policy: pencil_insertion-state-d120, seed_start: 6000000}

@@ -3,7 +3,9 @@ training, the split and one entry per run."""
 
 from __future__ import annotations
 
-from pydantic import Field
+from typing import Any
+
+from pydantic import Field, ValidationError, model_validator
 
 from touchwild.formats.params import Params
 from touchwild.models.policy.config import ROWS, PolicyModelParams, PolicyTrainConfig
@@ -26,6 +28,8 @@ class PolicyRunParams(Params):
     demos: int | None = Field(None, ge=1)  # only this many training demos (the low-data ablation)
     epochs: int | None = Field(None, ge=1)  # overrides train.epochs
     trailing_still_s: float | None = Field(None, ge=0)  # overrides policy.trailing_still_s
+    # this run's own `policy.model` keys, merged over the section's (e.g. {action_norm: per_step})
+    model: dict[str, Any] = Field(default_factory=dict)
 
 
 class PolicyParams(Params):
@@ -48,6 +52,20 @@ class PolicyParams(Params):
     def still_s(self, spec: PolicyRunParams) -> float | None:
         """How far into a demo's trailing stillness run `spec` keeps windows (None: all)."""
         return self.trailing_still_s if spec.trailing_still_s is None else spec.trailing_still_s
+
+    @model_validator(mode="after")
+    def _runs_models_validate(self) -> PolicyParams:
+        for name, spec in self.runs.items():
+            try:
+                self.model_of(spec)
+            except ValidationError as error:
+                problems = "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in error.errors())
+                raise ValueError(f"runs.{name}.model: {problems}") from None
+        return self
+
+    def model_of(self, spec: PolicyRunParams) -> PolicyModelParams:
+        """`policy.model` with run `spec`'s own keys merged in."""
+        return self.model.merged(spec.model) if spec.model else self.model
 
     def run(self, name: str | None) -> PolicyRunParams:
         return variant_entry(self.runs, name, "policy run", "policy.runs")

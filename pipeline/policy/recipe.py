@@ -87,7 +87,7 @@ def build_recipe(
     stage1 = Path(stage1_dir) / STAGE1_FILE
     try:
         config = PolicyConfig(
-            **dict(params.model),
+            **dict(params.model_of(spec)),
             encoder=spec.encoder,
             vision_tactile=stage1_config(stage1),
             state_keys=state_keys,

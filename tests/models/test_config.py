@@ -61,3 +61,22 @@ def test_replace_validates_as_a_new_config_does():
     assert train.replace(epochs=7).epochs == 7 and train.epochs == 5
     with pytest.raises(ValueError, match="warmup_ratio"):
         train.replace(warmup_ratio=1.5)
+
+
+def test_a_run_s_own_model_keys_merge_over_the_section_s_and_are_checked(tmp_path):
+    model = {"obs_horizon": 2, "unet": {"down_dims": [64, 128], "groups": 8}}
+    own = {"action_norm": "per_step", "unet": {"groups": 4}}
+    runs = {"base": {"task": "t", "encoder": "state"}}
+    runs["mine"] = {**runs["base"], "model": own}
+    path = tmp_path / "params.yaml"
+    path.write_text(yaml.safe_dump({"policy": {"model": model, "runs": runs}}))
+    params = load_section(PolicyParams, path, "policy")
+    assert params.model_of(params.runs["base"]) == params.model
+    mine = params.model_of(params.runs["mine"])
+    assert mine.action_norm == "per_step" and mine.unet.groups == 4
+    assert mine.unet.down_dims == (64, 128)  # the section's, kept beside the run's own key
+    runs["mine"]["model"] = {"obs_horizont": 1}
+    path.write_text(yaml.safe_dump({"policy": {"model": model, "runs": runs}}))
+    with pytest.raises(ParamsError) as error:
+        load_section(PolicyParams, path, "policy")
+    assert "runs.mine.model: obs_horizont: Extra inputs are not permitted" in " | ".join(error.value.problems)

@@ -128,6 +128,7 @@ def test_every_encoder_row_trains(dataset_dir, stage1, tmp_path, monkeypatch):
         enc: {"task": TASK, "encoder": enc, "pretrain": "cls"}
         for enc in ("vision_only", "without_cross_attention", "without_pretraining")
     }
+    runs["vision_only"]["model"] = {"action_norm": "per_step"}  # a run's own keys over policy.model
     augment = {"crop_fraction": 0.9, "color_jitter": True}  # every row alike, through the stage's params
     model = {**TINY_POLICY["model"], "augment": augment}
     params = _params(tmp_path, runs, model=model, train={**TINY_POLICY["train"], "epochs": 1})
@@ -137,6 +138,9 @@ def test_every_encoder_row_trains(dataset_dir, stage1, tmp_path, monkeypatch):
         assert "tensors loaded" not in result.output  # nothing from stage 1 but the architecture
         policy = Policy.load(tmp_path / "out" / name / "policy_ema.safetensors")
         assert policy.config.augment.model_dump() == augment
+        per_step = name == "vision_only"
+        assert policy.config.action_norm == ("per_step" if per_step else "per_dim")
+        assert policy.action_norm.scale.shape == ((policy.config.action_horizon, 10) if per_step else (10,))
 
 
 def test_feature_windows_hold_the_encoder_s_features_of_each_frame_once(dataset_dir, stage1):
