@@ -25,7 +25,7 @@ policy:
     # the action ranges per chunk step (docs/evaluation.md "Inputs past their training range"): against -still
     pencil_insertion-state-d120-still-ps: {task: pencil_insertion, encoder: state, pretrain: architecture_only,
                                            epochs: 40, trailing_still_s: 0.5, model: {action_norm: per_step}}
-    # no observation history (a policy that copies its last step's speed stalls where it slowed): against -still
+    # next, not measured yet: no observation history (a policy that copies its last speed stalls where it slowed)
     pencil_insertion-state-d120-still-oh1: {task: pencil_insertion, encoder: state, pretrain: architecture_only,
                                             epochs: 40, trailing_still_s: 0.5, model: {obs_horizon: 1}}
 evaluate:
