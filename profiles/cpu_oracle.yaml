@@ -61,6 +61,8 @@ evaluate:
     test_tube_collection-state-still-val: {policy: test_tube_collection-state-still, episodes: 20, seed_start: 2000100}
     # the state held in its training range (docs/evaluation.md "Inputs past their training range"): N 50
     test_tube_collection-state-val50: {policy: test_tube_collection-state, episodes: 50, seed_start: 2000100}
+    fluid_transfer-state-val50: {policy: fluid_transfer-state, episodes: 50, seed_start: 2000100}
+    whiteboard_erasing-state-val50: {policy: whiteboard_erasing-state, episodes: 50, seed_start: 2000100}
     test_tube_collection-state-ps-val: {policy: test_tube_collection-state-ps, episodes: 50, seed_start: 2000100}
     # the inference levers, evaluation only: 4 of 16 steps executed, DDPM 50 (no gain: the cells keep 8, DDIM 16)
     test_tube_collection-state-val-x4: {policy: test_tube_collection-state, episodes: 20, seed_start: 2000100, execute_steps: 4}
