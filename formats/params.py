@@ -116,8 +116,9 @@ def section_errors(model: type[Params], data: object, section: str) -> list[str]
             loc = tuple(p for p in problem["loc"] if not isinstance(p, int))
             key = ".".join([section, *map(str, problem["loc"])])
             allowed = _describe(model, loc)
-            given = "(missing)" if problem["type"] == "missing" else repr(problem.get("input"))
-            shown = "" if isinstance(problem.get("input"), dict) else f" = {given}"  # not a whole section
+            value = problem.get("input")
+            given = "(missing)" if problem["type"] == "missing" else repr(value)
+            shown = "" if isinstance(value, dict) else f" = {given}"  # a whole section is not repeated
             if problem["type"] == "extra_forbidden":
                 known = _known_keys(model, loc[:-1])
                 close = difflib.get_close_matches(str(loc[-1]), known, n=1)

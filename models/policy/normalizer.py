@@ -35,7 +35,7 @@ class RangeNormalizer(nn.Module):
         """Set the statistics from `values` (..., *shape): its min and max per entry of `shape` map to
         -1 and 1; `output` pins a constant dimension (the module docstring)."""
         shape = self.offset.shape
-        if tuple(values.shape[values.dim() - len(shape) :]) != tuple(shape):
+        if values.shape[-len(shape) :] != shape:
             raise ValueError(
                 f"cannot fit a normaliser of shape {tuple(shape)} on values of {tuple(values.shape)}"
             )

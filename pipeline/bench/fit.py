@@ -66,9 +66,12 @@ def _windows(policy, dataset: Path, raw: Path, task: str, control_rate_hz: float
     config = policy.config
     states = None
     if config.state_keys:
-        from touchwild.pipeline.oracle_state import oracle_states
+        from touchwild.pipeline.oracle_state import OracleStateError, oracle_states
 
-        names, states = oracle_states(raw, handle, keys)
+        try:
+            names, states = oracle_states(raw, handle, keys)
+        except OracleStateError as error:
+            raise click.ClickException(str(error)) from error
         if names != config.state_keys:
             raise click.ClickException(
                 f"the ground truth under {raw} gives {len(names)} oracle values, the policy reads "
