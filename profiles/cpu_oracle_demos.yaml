@@ -25,7 +25,8 @@ policy:
     # the action ranges per chunk step (docs/evaluation.md "Inputs past their training range"): against -still
     pencil_insertion-state-d120-still-ps: {task: pencil_insertion, encoder: state, pretrain: architecture_only,
                                            epochs: 40, trailing_still_s: 0.5, model: {action_norm: per_step}}
-    # next, not measured yet: no observation history (a policy that copies its last speed stalls where it slowed)
+    # no observation history (a policy that copies its last speed stalls where it slowed): 33/50 against
+    # -still's 29/50 on 2,000,100-149 (+13 / -9), not separated; obs_horizon stays 2
     pencil_insertion-state-d120-still-oh1: {task: pencil_insertion, encoder: state, pretrain: architecture_only,
                                             epochs: 40, trailing_still_s: 0.5, model: {obs_horizon: 1}}
 evaluate:
