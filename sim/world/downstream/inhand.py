@@ -172,6 +172,22 @@ def reorient_feedback(world, scene, command: Command, phase: str, body: str) -> 
     return Command(command.pos_m + goal["normal"] * ex["reorient_push_m"], command.quat_wxyz, command.width_m)
 
 
+INSERT_PHASES = ("align", "insert")  # where the expert aims the rod's end over its socket (align_over)
+
+
+def insert_path(plan: Plan, rng: np.random.Generator, over: np.ndarray, down_m: float) -> Plan:
+    """Carry the rod to ``over``, hold there while ``align_over`` puts its end over the socket,
+    then lower it ``down_m`` in 1.6-2.2 s, still aiming: the correction comes before the descent
+    (as a person lines a pencil up before pushing it in), not during a fast one."""
+    heading = rng.uniform(0.0, 2 * np.pi)
+    miss = rng.uniform(0.0, 0.015) * np.array([np.cos(heading), np.sin(heading), 0.0])
+    return (
+        plan.to(rng.uniform(0.7, 0.9), "transport", pos_m=over + miss)
+        .hold(rng.uniform(0.4, 0.6), "align")
+        .to(rng.uniform(1.6, 2.2), "insert", pos_m=over - [0, 0, down_m])
+    )
+
+
 def align_over(world, command: Command, body: str, target_xy: np.ndarray) -> Command:
     """The expert's privileged aim while inserting: put the rod's bottom end (where the hand
     holds it now, not where the plan assumed) over ``target_xy``."""

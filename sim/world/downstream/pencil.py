@@ -19,9 +19,11 @@ import numpy as np
 from touchwild.sim.world.downstream.base import DownstreamTask
 from touchwild.sim.world.downstream.grasp import GraspLock
 from touchwild.sim.world.downstream.inhand import (
+    INSERT_PHASES,
     RodTracker,
     align_over,
     in_hand_angle,
+    insert_path,
     reorient_feedback,
     reorient_path,
 )
@@ -153,15 +155,12 @@ class PencilTask(DownstreamTask):
         tip_over = hole["top_z"] + rng.uniform(0.01, 0.015)
         over = np.append(hole["xy"], tip_over + s["arm"] + s["radius"]) - rotate(quat, pivot)
         depth = rng.uniform(INSERT_DEPTH_M + 0.004, 0.02)
-        return (
-            plan.to(rng.uniform(0.5, 0.7), "lift", pos_m=[*plan.last.pos_m[:2], over[2]])
-            .to(rng.uniform(0.7, 0.9), "transport", pos_m=over)
-            .to(rng.uniform(0.8, 1.1), "insert", pos_m=over - [0, 0, tip_over - hole["top_z"] + depth])
-            .hold(rng.uniform(0.3, 0.5), "insert")
-        )
+        plan = plan.to(rng.uniform(0.5, 0.7), "lift", pos_m=[*plan.last.pos_m[:2], over[2]])
+        down = tip_over - hole["top_z"] + depth
+        return insert_path(plan, rng, over, down).hold(rng.uniform(0.3, 0.5), "insert")
 
     def refine(self, world, scene: Scene, command, phase: str):
-        if phase == "insert" and self.lock.engaged(world):
+        if phase in INSERT_PHASES and self.lock.engaged(world):
             return align_over(world, command, "pencil", scene.extras["hole"]["xy"])
         return reorient_feedback(world, scene, command, phase, "pencil")
 

@@ -24,9 +24,11 @@ import numpy as np
 from touchwild.sim.world.downstream.base import DownstreamTask
 from touchwild.sim.world.downstream.grasp import GraspLock
 from touchwild.sim.world.downstream.inhand import (
+    INSERT_PHASES,
     RodTracker,
     align_over,
     in_hand_angle,
+    insert_path,
     reorient_feedback,
     reorient_path,
 )
@@ -237,17 +239,16 @@ class TestTubeTask(DownstreamTask):
         over = np.append(slot["xy"], bottom_over + arm + radius) - rotate(quat, pivot)
         over[:2] += rng.normal(0, 0.0003, 2)
         depth = min(rng.uniform(0.02, 0.028), arm - 0.02)
+        plan = plan.to(rng.uniform(0.5, 0.7), "lift", pos_m=[*plan.last.pos_m[:2], over[2]])
         return (
-            plan.to(rng.uniform(0.5, 0.7), "lift", pos_m=[*plan.last.pos_m[:2], over[2]])
-            .to(rng.uniform(0.7, 0.9), "transport", pos_m=over)
-            .to(rng.uniform(0.8, 1.1), "insert", pos_m=over - [0, 0, bottom_over - slot["top_z"] + depth])
+            insert_path(plan, rng, over, bottom_over - slot["top_z"] + depth)
             .hold(0.2, "insert")
             .to(0.4, "release", width_m=2 * radius + 0.02)
             .to(0.7, "retreat", pos_m=over + [0, 0, 0.04])
         )
 
     def refine(self, world, scene: Scene, command, phase: str):
-        if phase == "insert" and self.lock.engaged(world):
+        if phase in INSERT_PHASES and self.lock.engaged(world):
             return align_over(world, command, "tube", scene.extras["slot"]["xy"])
         return reorient_feedback(world, scene, command, phase, "tube")
 
