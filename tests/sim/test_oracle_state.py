@@ -8,7 +8,7 @@ import pytest
 
 import touchwild.sim as sim
 from touchwild.formats.actions import pose_to_mat
-from touchwild.sim.world.downstream.base import ORACLE_PREFIX
+from touchwild.sim.world.downstream.base import GOAL_SCALE_M, ORACLE_PREFIX, goal_offset
 
 TASKS = ("test_tube_collection", "pencil_insertion", "fluid_transfer", "whiteboard_erasing")
 
@@ -34,6 +34,28 @@ def test_the_oracle_reads_the_objects_in_the_camera_frame_and_the_decision_varia
     assert "state" not in env.policy_observation()
     with pytest.raises(ValueError, match="no privileged oracle_nothing"):
         env.privileged_observation(("oracle_nothing",))
+    env.close()
+
+
+def test_the_goal_offset_keeps_the_last_centimetre_exact_and_saturates_beyond():
+    held = np.zeros(3)
+    offset = goal_offset(held, [0.0005, -0.002, 0.05])  # half a millimetre, 2 mm, 5 cm
+    np.testing.assert_allclose(offset[:2], [0.0005, -0.002], rtol=0.02)
+    assert 0.99 * GOAL_SCALE_M < offset[2] < GOAL_SCALE_M
+
+
+@pytest.mark.parametrize("task", ("test_tube_collection", "pencil_insertion"))
+def test_the_oracle_reads_where_the_held_object_must_go_from_where_it_is(task):
+    env = sim.make(task, seed=5, image_size_px=32)
+    env.reset()
+    state = env.task.oracle_state(env.world, env.scene)
+    ((held, goal),) = env.task.oracle_goals
+
+    def read(name: str) -> np.ndarray:
+        return np.array([state[f"{ORACLE_PREFIX}{name}_{a}"] for a in "xyz"])
+
+    np.testing.assert_allclose(read(f"{held}_to_{goal}"), goal_offset(read(held), read(goal)), atol=1e-9)
+    assert np.any(np.abs(read(f"{held}_to_{goal}")) > 0.5 * GOAL_SCALE_M)  # the start is far from the goal
     env.close()
 
 

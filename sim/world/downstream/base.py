@@ -19,6 +19,12 @@ from touchwild.sim.world.tasks.base import Scene, Task
 
 WHOLE_TASK = "Whole Task"
 ORACLE_PREFIX = "oracle_"  # the `state` oracle's ground-truth columns (and privileged observation keys)
+GOAL_SCALE_M = 0.01  # the goal offsets' saturation: millimetres near the goal, direction beyond
+
+
+def goal_offset(held: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """(..., 3) the goal's offset from the held point, ``s * tanh(d / s)`` with s = GOAL_SCALE_M."""
+    return GOAL_SCALE_M * np.tanh((np.asarray(goal) - np.asarray(held)) / GOAL_SCALE_M)
 
 
 class DownstreamTask(Task):
@@ -30,6 +36,7 @@ class DownstreamTask(Task):
     demo_duration_s: float = 16.0  # recording length that fits the expert with its lead-in
     max_duration_s: float = 30.0  # closed-loop episode limit
     oracle_values: tuple[str, ...] = ()  # `task_state` keys the `state` oracle reads besides poses
+    oracle_goals: tuple[tuple[str, str], ...] = ()  # (held point, its goal) of `oracle_points`
 
     def track(self, world, scene: Scene, t_s: float) -> None:
         """Advance the task's own physics (locks, pivots, liquid, ink) and decide stages."""
@@ -68,7 +75,9 @@ class DownstreamTask(Task):
 
     def oracle_state(self, world, scene: Scene) -> dict[str, float]:
         """`oracle_<point>_{x,y,z}` and `oracle_<axis>_axis_{x,y,z}` in the camera frame (OpenCV
-        axes, the frame the policy's actions are in), then `oracle_<value>` of `oracle_values`."""
+        axes, the frame the policy's actions are in), `oracle_<point>_to_<goal>_{x,y,z}` for each of
+        `oracle_goals` (the offset ``s * tanh(d / s)``, s = GOAL_SCALE_M: its last centimetre at
+        full resolution in a normaliser that spans it), then `oracle_<value>` of `oracle_values`."""
         return self._oracle(world, scene, self.task_state(world, scene))
 
     def _oracle(self, world, scene: Scene, values: dict[str, float]) -> dict[str, float]:
@@ -76,9 +85,15 @@ class DownstreamTask(Task):
         camera = pose_to_mat(world.camera_pose())  # (4, 4) camera -> world
         to_camera, origin = camera[:3, :3].T, camera[:3, 3]
         out: dict[str, float] = {}
-        for name, point in self.oracle_points(world, scene).items():
-            local = to_camera @ (np.asarray(point, float) - origin)
+        points = {
+            name: to_camera @ (np.asarray(point, float) - origin)
+            for name, point in self.oracle_points(world, scene).items()
+        }
+        for name, local in points.items():
             out.update({f"{ORACLE_PREFIX}{name}_{a}": float(v) for a, v in zip("xyz", local)})
+        for held, goal in self.oracle_goals:
+            offset = goal_offset(points[held], points[goal])
+            out.update({f"{ORACLE_PREFIX}{held}_to_{goal}_{a}": float(v) for a, v in zip("xyz", offset)})
         for name, axis in self.oracle_axes(world, scene).items():
             local = to_camera @ np.asarray(axis, float)
             out.update({f"{ORACLE_PREFIX}{name}_axis_{a}": float(v) for a, v in zip("xyz", local)})

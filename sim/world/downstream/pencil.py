@@ -47,6 +47,7 @@ class PencilTask(DownstreamTask):
     max_duration_s = 24.0
     lock = GraspLock("pencil", on_n=1.0, off_n=0.4)
     oracle_values = ("in_hand_angle_deg", "held", "presses")
+    oracle_goals = (("pencil", "hole"),)
 
     def build(self, rng: np.random.Generator) -> Scene:
         length, radius = rng.uniform(0.12, 0.15), rng.uniform(0.0035, 0.0042)

@@ -53,6 +53,7 @@ class TestTubeTask(DownstreamTask):
     max_duration_s = 30.0
     lock = GraspLock("tube", on_n=1.0, off_n=0.4)
     oracle_values = ("in_hand_angle_deg", "held", "presses")
+    oracle_goals = (("tube", "slot"),)
 
     def build(self, rng: np.random.Generator) -> Scene:
         length, radius = rng.uniform(0.1, 0.12), rng.uniform(0.0075, 0.009)
