@@ -10,6 +10,12 @@
 # Sessions 00-05 are cpu_oracle.yaml's (same session ids, so the same seeds and demos); 06-23 are new.
 # Seeds: the lever on validation seeds 2,000,100-119 (cpu_oracle's 30-demo row there: 7/20), the cell
 # on 6,000,000 on, used for nothing else. Measured 2026-12-24: docs/evaluation.md "The oracle".
+# The chosen pencil oracle (docs/evaluation.md "Where the rod must go"): -still on the recording of the
+# expert that misses on purpose, its state with the goal offset (both on main since 2026-12-24's sixth
+# session, so this profile records them): 43/50 [0.74, 0.93] on 2,000,100-149, 42/50 [0.71, 0.92] on
+# 6,000,000-049, 8,880 steps, ~53 min with two threads alone. The rows above it were measured with the
+# expert and state of their day (the sections they name): rerun today they train on the new demos.
+#   dvc repro evaluate@pencil_insertion-state-d120-still-final
 extends: cpu_oracle.yaml
 sim_downstream:
   tasks: [pencil_insertion]
@@ -42,3 +48,5 @@ evaluate:
     pencil_insertion-state-d120-still-oh1-val: {policy: pencil_insertion-state-d120-still-oh1, episodes: 50,
                                                 seed_start: 2000100}
     pencil_insertion-state-d120: {policy: pencil_insertion-state-d120, seed_start: 6000000}
+    pencil_insertion-state-d120-still-final: {policy: pencil_insertion-state-d120-still, episodes: 50,
+                                              seed_start: 6000000}
