@@ -13,6 +13,11 @@
 # shared by 2-4 jobs: recording 36 min for the 120 downstream demos; a 25-epoch policy 1800-2025
 # steps, a 100-epoch one 7200-8100 steps (3.8 steps/s with one thread and one other job: ~32 min);
 # 20 validation episodes 4-10 min.
+# Since 2026-12-24's sixth session the recording is the in-hand experts' that miss on purpose and the
+# state carries the goal offsets (docs/evaluation.md "Where the rod must go"): `test_tube_collection-state`
+# rerun today is the test tube oracle with both levers, 27/50 [0.40, 0.67] on 2,000,100-149
+#   dvc repro evaluate@test_tube_collection-state-val50 evaluate@test_tube_collection-state-unused
+# (its cell on 9,000,000-049); the rows above were measured with the expert and state of their day.
 extends: ../params.yaml
 sim_downstream:
   sessions_per_combination: 6
@@ -61,6 +66,8 @@ evaluate:
     test_tube_collection-state-still-val: {policy: test_tube_collection-state-still, episodes: 20, seed_start: 2000100}
     # the state held in its training range (docs/evaluation.md "Inputs past their training range"): N 50
     test_tube_collection-state-val50: {policy: test_tube_collection-state, episodes: 50, seed_start: 2000100}
+    # both levers' cell (the missing expert, the goal offset): seeds used for nothing else
+    test_tube_collection-state-unused: {policy: test_tube_collection-state, episodes: 50, seed_start: 9000000}
     fluid_transfer-state-val50: {policy: fluid_transfer-state, episodes: 50, seed_start: 2000100}
     whiteboard_erasing-state-val50: {policy: whiteboard_erasing-state, episodes: 50, seed_start: 2000100}
     test_tube_collection-state-ps-val: {policy: test_tube_collection-state-ps, episodes: 50, seed_start: 2000100}
