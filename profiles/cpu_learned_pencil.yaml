@@ -8,7 +8,8 @@
 #   touchwild params show --params profiles/cpu_learned_pencil.yaml > params.new && mv params.new params.yaml
 #   dvc repro evaluate@pencil_insertion-cnn-val   # validation seeds 2,000,100-149
 #   dvc repro evaluate@pencil_insertion-cnn       # the cell: seeds 8,000,000-049, used for nothing else
-# Measured 2026-12-24 (docs/evaluation.md "Learned rows").
+# Measured 2026-12-24 (docs/evaluation.md "Learned rows"): 0/50 on 2,000,100-149 and 0/50 on 8,000,000-049
+# (Reorient 10/50 and 7/50; the oracle on these demos reorients in 45): null.
 extends: cpu_learned.yaml
 sim_downstream:
   tasks: [pencil_insertion]
