@@ -27,6 +27,11 @@ def goal_offset(held: np.ndarray, goal: np.ndarray) -> np.ndarray:
     return GOAL_SCALE_M * np.tanh((np.asarray(goal) - np.asarray(held)) / GOAL_SCALE_M)
 
 
+def _xyz_columns(stem: str, vector: np.ndarray) -> dict[str, float]:
+    """`oracle_<stem>_{x,y,z}` of a (3,) camera-frame vector."""
+    return {f"{ORACLE_PREFIX}{stem}_{a}": float(v) for a, v in zip("xyz", vector)}
+
+
 class DownstreamTask(Task):
     """A paper task with staged success; subclasses set the class attributes and ``track``."""
 
@@ -84,19 +89,17 @@ class DownstreamTask(Task):
         """`oracle_state` with the task's state `values` already computed."""
         camera = pose_to_mat(world.camera_pose())  # (4, 4) camera -> world
         to_camera, origin = camera[:3, :3].T, camera[:3, 3]
-        out: dict[str, float] = {}
         points = {
             name: to_camera @ (np.asarray(point, float) - origin)
             for name, point in self.oracle_points(world, scene).items()
         }
+        out: dict[str, float] = {}
         for name, local in points.items():
-            out.update({f"{ORACLE_PREFIX}{name}_{a}": float(v) for a, v in zip("xyz", local)})
+            out.update(_xyz_columns(name, local))
         for held, goal in self.oracle_goals:
-            offset = goal_offset(points[held], points[goal])
-            out.update({f"{ORACLE_PREFIX}{held}_to_{goal}_{a}": float(v) for a, v in zip("xyz", offset)})
+            out.update(_xyz_columns(f"{held}_to_{goal}", goal_offset(points[held], points[goal])))
         for name, axis in self.oracle_axes(world, scene).items():
-            local = to_camera @ np.asarray(axis, float)
-            out.update({f"{ORACLE_PREFIX}{name}_axis_{a}": float(v) for a, v in zip("xyz", local)})
+            out.update(_xyz_columns(f"{name}_axis", to_camera @ np.asarray(axis, float)))
         out.update({f"{ORACLE_PREFIX}{key}": float(values[key]) for key in self.oracle_values})
         return out
 

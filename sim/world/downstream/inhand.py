@@ -176,9 +176,11 @@ INSERT_PHASES = ("align", "insert")  # where the expert aims the rod's end over 
 
 
 def insert_path(plan: Plan, rng: np.random.Generator, over: np.ndarray, down_m: float) -> Plan:
-    """Carry the rod to ``over``, hold there while ``align_over`` puts its end over the socket,
-    then lower it ``down_m`` in 1.6-2.2 s, still aiming: the correction comes before the descent
-    (as a person lines a pencil up before pushing it in), not during a fast one."""
+    """Lift the rod to ``over``'s height, carry it to 0-15 mm beside ``over`` (a miss on purpose,
+    in a drawn direction), hold there while ``align_over`` puts its end over the socket, then lower
+    it ``down_m`` in 1.6-2.2 s, still aiming: the correction comes before the descent (as a person
+    lines a pencil up before pushing it in), not during a fast one."""
+    plan = plan.to(rng.uniform(0.5, 0.7), "lift", pos_m=[*plan.last.pos_m[:2], over[2]])
     heading = rng.uniform(0.0, 2 * np.pi)
     miss = rng.uniform(0.0, 0.015) * np.array([np.cos(heading), np.sin(heading), 0.0])
     return (

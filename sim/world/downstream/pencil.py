@@ -156,7 +156,6 @@ class PencilTask(DownstreamTask):
         tip_over = hole["top_z"] + rng.uniform(0.01, 0.015)
         over = np.append(hole["xy"], tip_over + s["arm"] + s["radius"]) - rotate(quat, pivot)
         depth = rng.uniform(INSERT_DEPTH_M + 0.004, 0.02)
-        plan = plan.to(rng.uniform(0.5, 0.7), "lift", pos_m=[*plan.last.pos_m[:2], over[2]])
         down = tip_over - hole["top_z"] + depth
         return insert_path(plan, rng, over, down).hold(rng.uniform(0.3, 0.5), "insert")
 

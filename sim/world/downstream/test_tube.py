@@ -240,7 +240,6 @@ class TestTubeTask(DownstreamTask):
         over = np.append(slot["xy"], bottom_over + arm + radius) - rotate(quat, pivot)
         over[:2] += rng.normal(0, 0.0003, 2)
         depth = min(rng.uniform(0.02, 0.028), arm - 0.02)
-        plan = plan.to(rng.uniform(0.5, 0.7), "lift", pos_m=[*plan.last.pos_m[:2], over[2]])
         return (
             insert_path(plan, rng, over, bottom_over - slot["top_z"] + depth)
             .hold(0.2, "insert")
